@@ -1,0 +1,95 @@
+"""pictl: predictive information (PI) of linear sensorimotor loops.
+
+Exact PI over one and ``tau`` steps (Ay, Bernigau, Der, Prokopenko 2012, Eq. 16, 36),
+its exact gradients, penalised objectives, the paper's case studies and learning
+rules. The numerical optimisation backends live in the separate package ``solvers``;
+``import pictl`` never imports casadi or cvxpy.
+"""
+
+from pictl._errors import (
+    DivergenceError,
+    InvalidParameterError,
+    LoopFileError,
+    NoiseCovarianceError,
+    NonFiniteError,
+    PictlError,
+    ShapeError,
+    SingularNoiseError,
+    UnstableLoopError,
+)
+from pictl import cases
+from pictl.approximations import (
+    is_normal,
+    isotropic_pi,
+    isotropic_state_covariance,
+    isotropic_state_power,
+    trace_pi,
+)
+from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
+from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
+from pictl.evaluation import LoopEvaluation, evaluate
+from pictl.information import (
+    LoopAnalysis,
+    analyze,
+    conditional_covariance,
+    conditional_entropy,
+    logdet_spd,
+    pi_from_whitened,
+    predictive_information,
+    state_entropy,
+    whitened_operator,
+)
+from pictl.loop import LinearLoop
+from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
+from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PictlError",
+    "ShapeError",
+    "NonFiniteError",
+    "NoiseCovarianceError",
+    "SingularNoiseError",
+    "UnstableLoopError",
+    "InvalidParameterError",
+    "LoopFileError",
+    "DivergenceError",
+    "LinearLoop",
+    "SchurLyapunov",
+    "spectral_radius",
+    "stationary_covariance",
+    "predictive_information",
+    "conditional_covariance",
+    "conditional_entropy",
+    "state_entropy",
+    "whitened_operator",
+    "pi_from_whitened",
+    "logdet_spd",
+    "LoopAnalysis",
+    "analyze",
+    "is_normal",
+    "isotropic_pi",
+    "isotropic_state_covariance",
+    "isotropic_state_power",
+    "trace_pi",
+    "Objective",
+    "Term",
+    "PI",
+    "StatePower",
+    "MotorPower",
+    "WeightDecay",
+    "Combination",
+    "Budget",
+    "Parameterization",
+    "Rotation",
+    "FullMatrix",
+    "rotation",
+    "LoopEvaluation",
+    "evaluate",
+    "GradientCheck",
+    "check_gradient",
+    "finite_difference_gradient",
+    "cases",
+    "__version__",
+]

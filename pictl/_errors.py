@@ -1,0 +1,68 @@
+"""Exception hierarchy of pictl.
+
+Every error pictl raises on bad input derives from :class:`PictlError`, which
+itself derives from :class:`ValueError`, so design scripts can catch one class.
+Messages name the offending argument and say what was expected.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PictlError",
+    "ShapeError",
+    "NonFiniteError",
+    "NoiseCovarianceError",
+    "SingularNoiseError",
+    "UnstableLoopError",
+    "InvalidParameterError",
+    "LoopFileError",
+    "DivergenceError",
+]
+
+
+class PictlError(ValueError):
+    """Base class of every error raised by pictl on bad input or an impossible request."""
+
+
+class ShapeError(PictlError):
+    """An array argument has the wrong number of dimensions or the wrong size."""
+
+
+class NonFiniteError(PictlError):
+    """An array argument contains NaN or infinity."""
+
+
+class NoiseCovarianceError(PictlError):
+    """A noise covariance is not symmetric or not positive semidefinite."""
+
+
+class SingularNoiseError(PictlError):
+    """The effective noise covariance ``D`` is singular, so the PI is infinite (Eq. 16)."""
+
+
+class UnstableLoopError(PictlError):
+    """The closed loop ``R`` has spectral radius >= 1: no stationary distribution (Eq. 13).
+
+    Parameters
+    ----------
+    message : str
+        Human readable description.
+    spectral_radius : float
+        The largest modulus of the eigenvalues of ``R`` (the largest one in a batch).
+    """
+
+    def __init__(self, message: str, spectral_radius: float) -> None:
+        super().__init__(message)
+        self.spectral_radius = float(spectral_radius)
+
+
+class InvalidParameterError(PictlError):
+    """A scalar parameter (tau, learning rate, weight, budget, ...) is out of its range."""
+
+
+class LoopFileError(PictlError):
+    """A loop file (TOML) cannot be read or has a missing or malformed key."""
+
+
+class DivergenceError(PictlError):
+    """A simulation or learning run left the stable region or produced non-finite values."""

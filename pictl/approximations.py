@@ -1,0 +1,78 @@
+"""The paper's closed forms for PI, kept as named approximations (Eq. 19, 20, Sec 3.2.5).
+
+They are exact only under conditions the paper does not always state:
+Eq. 19/20 need isotropic noise ``D = sigma^2 I`` **and** a normal ``R``
+(``R R^T = R^T R``). For ``R = [[0.5, 0.8], [0, 0.3]]``, ``D = I`` the exact PI is
+0.508176 while Eq. 20 gives 1.579126. The trace form is a small-``R`` expansion.
+Use :func:`pictl.predictive_information` for exact values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl._errors import InvalidParameterError, UnstableLoopError
+from pictl._validation import as_square_stack, check_positive
+from pictl.information import logdet_spd
+
+__all__ = ["is_normal", "isotropic_pi", "isotropic_state_covariance", "isotropic_state_power", "trace_pi"]
+
+Array = NDArray[np.float64]
+
+
+def is_normal(R: ArrayLike, rtol: float = 1e-10) -> bool | Array:
+    """Whether ``R R^T = R^T R`` within ``rtol`` (relative to ``|R|^2``)."""
+    R = as_square_stack("R", R)
+    Rt = np.swapaxes(R, -1, -2)
+    comm = np.linalg.norm(R @ Rt - Rt @ R, axis=(-2, -1))
+    scale = np.linalg.norm(R, axis=(-2, -1)) ** 2
+    out = comm <= rtol * np.maximum(scale, 1e-300)
+    return bool(out) if np.ndim(out) == 0 else out
+
+
+def _i_minus_rrt(R: Array) -> Array:
+    eye = np.eye(R.shape[-1])
+    M = eye - R @ np.swapaxes(R, -1, -2)
+    w = np.linalg.eigvalsh(M)
+    if np.any(w[..., 0] <= 0):
+        worst = float(np.sqrt(np.max(1.0 - w[..., 0])))
+        raise UnstableLoopError(
+            "Eq. 19/20 need all eigenvalues of R R^T below 1 (largest singular value of R "
+            f"is {worst:.6g})",
+            worst,
+        )
+    return M
+
+
+def isotropic_pi(R: ArrayLike) -> Array | float:
+    """Eq. 20: ``I ~ -1/2 ln det(I - R R^T)``.
+
+    Exact only when ``D = sigma^2 I`` and ``R`` is normal; otherwise an approximation
+    that can be far off (see module notes).
+    """
+    R = as_square_stack("R", R)
+    out = -0.5 * np.asarray(logdet_spd(_i_minus_rrt(R)))
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def isotropic_state_covariance(R: ArrayLike, sigma2: float = 1.0) -> Array:
+    """Eq. 19: ``Sigma ~ sigma^2 (I - R R^T)^{-1}`` (exact only for normal ``R``)."""
+    s2 = check_positive("sigma2", sigma2)
+    R = as_square_stack("R", R)
+    return s2 * np.linalg.inv(_i_minus_rrt(R))
+
+
+def isotropic_state_power(R: ArrayLike, sigma2: float = 1.0) -> Array | float:
+    """``Tr Sigma`` from Eq. 19, ``sigma^2 Tr (I - R R^T)^{-1}`` (the appendix's penalty)."""
+    out = np.trace(isotropic_state_covariance(R, sigma2), axis1=-2, axis2=-1)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def trace_pi(R: ArrayLike) -> Array | float:
+    """Sec 3.2.5 trace approximation ``I ~ 1/2 Tr(R R^T)``, for strongly damped ``R``."""
+    R = as_square_stack("R", R)
+    if R.shape[-1] < 1:
+        raise InvalidParameterError("R must be at least 1 x 1")
+    out = 0.5 * np.sum(R * R, axis=(-2, -1))
+    return float(out) if np.ndim(out) == 0 else out

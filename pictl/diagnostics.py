@@ -1,0 +1,105 @@
+"""Gradient diagnostics: central finite differences and the Taylor-remainder slope.
+
+In the style of pymanopt's ``check_gradient``, but returning numbers instead of
+plotting: for a correct gradient ``g``, the remainder
+``|f(C + t H) - f(C) - t <g, H>|`` decays like ``t^2``, so its log-log slope is 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl.loop import LinearLoop
+from pictl.objectives import Objective
+
+__all__ = ["GradientCheck", "finite_difference_gradient", "check_gradient"]
+
+Array = NDArray[np.float64]
+
+
+def finite_difference_gradient(objective: Objective, loop: LinearLoop, C: ArrayLike, h: float = 1e-6) -> Array:
+    """Central finite-difference gradient of ``objective`` w.r.t. ``C`` (shape (m, n))."""
+    C = loop.check_controller(C)
+    g = np.zeros_like(C)
+    for idx in np.ndindex(*C.shape):
+        E = np.zeros_like(C)
+        E[idx] = h
+        g[idx] = (objective.value(loop, C + E) - objective.value(loop, C - E)) / (2 * h)
+    return g
+
+
+@dataclass(frozen=True)
+class GradientCheck:
+    """Outcome of :func:`check_gradient`.
+
+    Attributes
+    ----------
+    max_abs_error : float
+        ``max |g - g_fd|`` against central finite differences.
+    rel_error : float
+        ``|g - g_fd| / max(|g_fd|, 1e-12)`` (Frobenius).
+    taylor_slope : float
+        Fitted log-log slope of the first-order Taylor remainder (2 for a correct gradient).
+    steps, remainders : ndarray
+        The step sizes and remainders the slope was fitted on.
+    """
+
+    max_abs_error: float
+    rel_error: float
+    taylor_slope: float
+    steps: Array
+    remainders: Array
+
+    @property
+    def ok(self) -> bool:
+        """Slope within 0.2 of 2 and relative error below 1e-5."""
+        return abs(self.taylor_slope - 2.0) < 0.2 and self.rel_error < 1e-5
+
+
+def check_gradient(
+    objective: Objective,
+    loop: LinearLoop,
+    C: ArrayLike,
+    *,
+    seed: int = 0,
+    h: float = 1e-6,
+    steps: ArrayLike | None = None,
+) -> GradientCheck:
+    """Compare ``objective.gradient`` with finite differences and fit the Taylor slope.
+
+    The direction ``H`` is a seeded random unit matrix; it is scaled so the largest
+    step keeps the loop stable.
+    """
+    C = loop.check_controller(C)
+    f0, g = objective.value_and_gradient(loop, C)
+    g_fd = finite_difference_gradient(objective, loop, C, h)
+    rng = np.random.default_rng(seed)
+    H = rng.standard_normal(C.shape)
+    H /= np.linalg.norm(H)
+    ts = np.asarray(np.logspace(-1, -4, 7) if steps is None else steps, dtype=float)
+    # shrink until the largest step is stable
+    scale = 1.0
+    for _ in range(60):
+        R = loop.T + loop.V @ (C + scale * ts.max() * H)
+        if np.max(np.abs(np.linalg.eigvals(R))) < 1.0:
+            break
+        scale *= 0.5
+    ts = ts * scale
+    slope_dir = float(np.sum(g * H))
+    rem = np.array([abs(objective.value(loop, C + t * H) - f0 - t * slope_dir) for t in ts])
+    good = rem > 1e-13 * max(abs(f0), 1.0)
+    if np.count_nonzero(good) >= 2:
+        slope = float(np.polyfit(np.log(ts[good]), np.log(rem[good]), 1)[0])
+    else:
+        slope = float("nan")  # remainder at round-off: the function is locally linear along H
+    err = g - g_fd
+    return GradientCheck(
+        float(np.max(np.abs(err))),
+        float(np.linalg.norm(err) / max(np.linalg.norm(g_fd), 1e-12)),
+        slope,
+        ts,
+        rem,
+    )

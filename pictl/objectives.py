@@ -1,0 +1,328 @@
+"""Objectives as small composable expressions (Eq. 16, 28, 32, 36).
+
+Terms: :class:`PI` (one- or tau-step predictive information), :class:`StatePower`
+(``Tr Sigma``, the penalty of Eq. 28), :class:`MotorPower` (``E|a|^2``) and
+:class:`WeightDecay` (``Tr C^T C``, Eq. 32). They combine linearly::
+
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+
+Every objective has an exact ``value(loop, C)`` and ``gradient(loop, C)`` with
+respect to ``C`` (adjoint Lyapunov method, one Schur factorisation for both
+solves) and ``parameter_gradient`` for a parameterised controller. A term compared
+with a number, ``pictl.StatePower() <= 2.0``, is a :class:`Budget` for the solvers.
+"""
+
+from __future__ import annotations
+
+import numbers
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl._errors import InvalidParameterError
+from pictl._validation import check_positive, check_tau
+from pictl.controllers import Parameterization
+from pictl.evaluation import LoopEvaluation
+from pictl.loop import LinearLoop
+
+__all__ = [
+    "Objective",
+    "Term",
+    "PI",
+    "StatePower",
+    "MotorPower",
+    "WeightDecay",
+    "Combination",
+    "Budget",
+]
+
+Array = NDArray[np.float64]
+_Contribution = tuple[float, Array, Array, Array]  # value, sigma_bar (Schur), R_bar (Schur), C_bar
+
+
+def _check_weight(w: object) -> float:
+    if isinstance(w, bool) or not isinstance(w, numbers.Real) or not np.isfinite(float(w)):
+        raise InvalidParameterError(f"objective weights must be finite real numbers, got {w!r}")
+    return float(w)
+
+
+class Objective(ABC):
+    """A differentiable scalar function of the controller ``C`` of a loop (to maximise)."""
+
+    @property
+    @abstractmethod
+    def terms(self) -> tuple[tuple[float, "Term"], ...]:
+        """The objective as a linear combination ``((weight, term), ...)``."""
+
+    # -- evaluation ----------------------------------------------------------
+    def _contribute(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        n, m = ev.loop.n, ev.loop.m
+        val = 0.0
+        sb = np.zeros((n, n))
+        rb = np.zeros((n, n))
+        cb = np.zeros((m, n))
+        for w, term in self.terms:
+            v, s, r, c = term._contribute(ev, need_grad)
+            val += w * v
+            if need_grad:
+                sb += w * s
+                rb += w * r
+                cb += w * c
+        return val, sb, rb, cb
+
+    def value(self, loop: LinearLoop, C: ArrayLike) -> float:
+        """Exact value of the objective at controller ``C``.
+
+        Raises
+        ------
+        UnstableLoopError
+            If ``R = T + V C`` has spectral radius >= 1.
+        """
+        return self.evaluate(LoopEvaluation(loop, C))
+
+    def evaluate(self, ev: LoopEvaluation) -> float:
+        """Value on a precomputed :class:`LoopEvaluation`."""
+        return float(self._contribute(ev, False)[0])
+
+    def value_and_gradient(self, loop: LinearLoop, C: ArrayLike) -> tuple[float, Array]:
+        """Exact value and gradient ``dK/dC`` (shape (m, n)) in one pass."""
+        ev = LoopEvaluation(loop, C)
+        val, sb, rb, cb = self._contribute(ev, True)
+        return float(val), ev.gradient_C(sb, rb, cb)
+
+    def gradient(self, loop: LinearLoop, C: ArrayLike) -> Array:
+        """Exact gradient ``dK/dC``, shape (m, n) (adjoint Lyapunov equation)."""
+        return self.value_and_gradient(loop, C)[1]
+
+    def parameter_gradient(
+        self, loop: LinearLoop, controller: Parameterization, theta: ArrayLike
+    ) -> tuple[float, Array]:
+        """Value and gradient with respect to the parameters of ``C = controller.matrix(theta)``.
+
+        For :class:`pictl.Rotation` (the paper's ``C = c U(phi)``) the gradient is
+        ``(dK/dc, dK/dphi)``.
+        """
+        theta = controller.check_params(theta)
+        val, g = self.value_and_gradient(loop, controller.matrix(theta))
+        J = controller.jacobian(theta)
+        return val, np.einsum("pij,ij->p", J, g)
+
+    # -- algebra -------------------------------------------------------------
+    def __add__(self, other: object) -> "Combination":
+        if not isinstance(other, Objective):
+            return NotImplemented
+        return Combination(self.terms + other.terms)
+
+    def __sub__(self, other: object) -> "Combination":
+        if not isinstance(other, Objective):
+            return NotImplemented
+        return Combination(self.terms + tuple((-w, t) for w, t in other.terms))
+
+    def __mul__(self, k: object) -> "Combination":
+        if isinstance(k, Objective):
+            return NotImplemented
+        kk = _check_weight(k)
+        return Combination(tuple((kk * w, t) for w, t in self.terms))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, k: object) -> "Combination":
+        kk = _check_weight(k)
+        if kk == 0.0:
+            raise InvalidParameterError("cannot divide an objective by zero")
+        return self * (1.0 / kk)
+
+    def __neg__(self) -> "Combination":
+        return self * -1.0
+
+    def weight_of(self, kind: type["Term"]) -> float:
+        """Total weight of the terms of class ``kind`` (0 if absent)."""
+        return float(sum(w for w, t in self.terms if isinstance(t, kind)))
+
+    def __repr__(self) -> str:
+        parts = []
+        for i, (w, t) in enumerate(self.terms):
+            sign = "-" if w < 0 else ("+" if i else "")
+            mag = abs(w)
+            coef = "" if mag == 1.0 else f"{mag:g} * "
+            parts.append(f"{sign} {coef}{t!r}".strip() if i else f"{sign}{coef}{t!r}")
+        return " ".join(parts) if parts else "0"
+
+
+class Term(Objective):
+    """A basic objective term; subclasses implement :meth:`_term`."""
+
+    @property
+    def terms(self) -> tuple[tuple[float, "Term"], ...]:
+        return ((1.0, self),)
+
+    def _contribute(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        return self._term(ev, need_grad)
+
+    @abstractmethod
+    def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution: ...
+
+    def __le__(self, limit: object) -> "Budget":  # type: ignore[override]
+        return Budget(self, check_positive(f"budget on {self!r}", limit))
+
+    def __ge__(self, other: object) -> "Budget":  # type: ignore[override]
+        raise InvalidParameterError("budgets are upper limits: write term <= P")
+
+    def __eq__(self, other: object) -> bool:
+        return type(self) is type(other) and vars_of(self) == vars_of(other)
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, vars_of(self)))
+
+
+def vars_of(t: Term) -> tuple[object, ...]:
+    """Identity of a term for equality: its class-specific parameters."""
+    return tuple(getattr(t, s) for s in getattr(t, "__slots__", ()))
+
+
+class PI(Term):
+    """Predictive information ``I(S_{t+tau}; S_t)`` in nats (Eq. 16; Eq. 36 for tau > 1).
+
+    Parameters
+    ----------
+    tau : int, default 1
+        Lead time.
+
+    Notes
+    -----
+    Gradient for tau = 1: ``dI/dR = P R Sigma`` with ``P = R^T P R + Sigma^{-1}``.
+    For tau > 1, with ``A = R^tau`` and ``Om = Sigma - A Sigma A^T`` (Eq. 34):
+    ``dI/dSigma = (Sigma^{-1} - Om^{-1} + A^T Om^{-1} A) / 2`` through the
+    Lyapunov equation, plus the direct term
+    ``sum_k (R^k)^T Om^{-1} A Sigma (R^{tau-1-k})^T``.
+    """
+
+    __slots__ = ("tau",)
+
+    def __init__(self, tau: int = 1) -> None:
+        self.tau = check_tau(tau)
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        n = ev.loop.n
+        if self.tau == 1:
+            val = 0.5 * (ev.logdet_Sigma - ev.logdet_D)
+            if not need_grad:
+                return val, _Z, _Z, _Z
+            return val, 0.5 * ev.Y_inv, np.zeros((n, n)), np.zeros((ev.loop.m, n))
+        S, Y = ev.lyap.S, ev.Y
+        powers = [np.eye(n)]
+        for _ in range(self.tau):
+            powers.append(powers[-1] @ S)
+        A = powers[self.tau]
+        Dw = ev.D_schur
+        Om = Dw.copy()
+        for _ in range(self.tau - 1):  # Eq. 34, summed directly for accuracy
+            Om = Dw + S @ Om @ S.T
+        Om = 0.5 * (Om + Om.T)
+        L = np.linalg.cholesky(Om)
+        val = 0.5 * ev.logdet_Sigma - float(np.sum(np.log(np.diag(L))))
+        if not need_grad:
+            return val, _Z, _Z, _Z
+        Om_inv = np.linalg.inv(Om)
+        Om_inv = 0.5 * (Om_inv + Om_inv.T)
+        sb = 0.5 * (ev.Y_inv - Om_inv + A.T @ Om_inv @ A)
+        M = Om_inv @ A @ Y
+        rb = np.zeros((n, n))
+        for k in range(self.tau):
+            rb += powers[k].T @ M @ powers[self.tau - 1 - k].T
+        return val, sb, rb, np.zeros((ev.loop.m, n))
+
+    def __repr__(self) -> str:
+        return "PI()" if self.tau == 1 else f"PI(tau={self.tau})"
+
+
+class StatePower(Term):
+    """State power ``Tr Sigma_s`` (the penalty of Eq. 28), exact for any noise.
+
+    Gradient: ``d Tr(Sigma)/dR = 2 Q R Sigma`` with ``Q = R^T Q R + I``.
+    """
+
+    __slots__ = ()
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        val = float(np.trace(ev.Y))
+        if not need_grad:
+            return val, _Z, _Z, _Z
+        n = ev.loop.n
+        return val, np.eye(n), np.zeros((n, n)), np.zeros((ev.loop.m, n))
+
+    def __repr__(self) -> str:
+        return "StatePower()"
+
+
+class MotorPower(Term):
+    """Motor power ``E|a|^2 = Tr(C Sigma C^T) + Tr Sk``."""
+
+    __slots__ = ()
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        C, Sigma = ev.C, ev.Sigma
+        val = float(np.sum((C @ Sigma) * C) + np.trace(ev.loop.motor_noise))
+        if not need_grad:
+            return val, _Z, _Z, _Z
+        n = ev.loop.n
+        sb = ev.lyap.to_schur(C.T @ C)
+        return val, sb, np.zeros((n, n)), 2.0 * C @ Sigma
+
+    def __repr__(self) -> str:
+        return "MotorPower()"
+
+
+class WeightDecay(Term):
+    """Weight decay ``Tr C^T C`` (the penalty of Eq. 32)."""
+
+    __slots__ = ()
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
+        C = ev.C
+        val = float(np.sum(C * C))
+        if not need_grad:
+            return val, _Z, _Z, _Z
+        n = ev.loop.n
+        return val, np.zeros((n, n)), np.zeros((n, n)), 2.0 * C
+
+    def __repr__(self) -> str:
+        return "WeightDecay()"
+
+
+_Z = np.zeros((0, 0))
+
+
+class Combination(Objective):
+    """A linear combination of terms; equal terms are merged and zero weights dropped."""
+
+    def __init__(self, terms: tuple[tuple[float, Term], ...]) -> None:
+        merged: dict[Term, float] = {}
+        for w, t in terms:
+            merged[t] = merged.get(t, 0.0) + _check_weight(w)
+        self._terms = tuple((w, t) for t, w in merged.items() if w != 0.0)
+
+    @property
+    def terms(self) -> tuple[tuple[float, Term], ...]:
+        return self._terms
+
+
+@dataclass(frozen=True)
+class Budget:
+    """An upper limit ``term <= limit`` on a :class:`StatePower` or :class:`MotorPower` term."""
+
+    term: Term
+    limit: float
+
+    def value(self, loop: LinearLoop, C: ArrayLike) -> float:
+        """The term's value at ``C`` (compare with :attr:`limit`)."""
+        return self.term.value(loop, C)
+
+    def slack(self, loop: LinearLoop, C: ArrayLike) -> float:
+        """``limit - term(C)``: non-negative when the budget holds."""
+        return self.limit - self.value(loop, C)
+
+    def __repr__(self) -> str:
+        return f"{self.term!r} <= {self.limit:g}"

@@ -1,0 +1,109 @@
+"""The one result type every backend returns: a status enum with a readable message."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Status", "Result", "LocalOptimum"]
+
+Array = NDArray[np.float64]
+
+
+class Status(enum.Enum):
+    """Outcome of a solve."""
+
+    OPTIMAL = "optimal"
+    OPTIMAL_INACCURATE = "optimal_inaccurate"
+    LOCAL_OPTIMUM = "local_optimum"
+    UNBOUNDED = "unbounded"
+    INFEASIBLE = "infeasible"
+    NOT_SUPPORTED = "not_supported"
+    FAILED = "failed"
+
+    @property
+    def ok(self) -> bool:
+        """Whether a controller was found that the value refers to."""
+        return self in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE, Status.LOCAL_OPTIMUM)
+
+
+@dataclass(frozen=True)
+class LocalOptimum:
+    """One local optimum found by a multistart run."""
+
+    value: float
+    C: Array
+    start: int
+
+
+@dataclass(frozen=True)
+class Result:
+    """Outcome of :func:`solvers.maximize`.
+
+    Attributes
+    ----------
+    status : Status
+    message : str
+        Readable explanation (why it failed, what was verified).
+    value : float or None
+        Exact pictl objective recomputed at ``C`` (never only the solver's number).
+    C, R, Sigma : ndarray or None
+        Controller, closed loop ``T + V C`` and stationary covariance.
+    bound : float or None
+        Certified upper bound on the objective, where the backend gives one.
+    backend : str
+    iterations : int or None
+    solve_time : float
+        Wall time in seconds.
+    stats : dict
+        The solver's raw statistics.
+    local_optima : tuple of LocalOptimum
+        Every local optimum found (multistart backends, on request).
+    """
+
+    status: Status
+    message: str
+    backend: str
+    value: float | None = None
+    C: Array | None = None
+    R: Array | None = None
+    Sigma: Array | None = None
+    bound: float | None = None
+    iterations: int | None = None
+    solve_time: float = 0.0
+    stats: dict[str, Any] = field(default_factory=dict)
+    local_optima: tuple[LocalOptimum, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        """``status.ok``."""
+        return self.status.ok
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (arrays as nested lists)."""
+
+        def arr(x: Array | None) -> Any:
+            return None if x is None else np.asarray(x).tolist()
+
+        return {
+            "status": self.status.value,
+            "message": self.message,
+            "backend": self.backend,
+            "value": self.value,
+            "bound": self.bound,
+            "C": arr(self.C),
+            "R": arr(self.R),
+            "Sigma": arr(self.Sigma),
+            "iterations": self.iterations,
+            "solve_time": self.solve_time,
+            "local_optima": [{"value": o.value, "C": arr(o.C), "start": o.start} for o in self.local_optima],
+        }
+
+    def __str__(self) -> str:
+        v = "-" if self.value is None else f"{self.value:.6g}"
+        b = "-" if self.bound is None else f"{self.bound:.6g}"
+        return f"[{self.backend}] {self.status.value}: value={v} bound={b} ({self.message})"
