@@ -36,8 +36,12 @@ class NoiseCovarianceError(PictlError):
     """A noise covariance is not symmetric or not positive semidefinite."""
 
 
-class SingularNoiseError(PictlError):
-    """The effective noise covariance ``D`` is singular, so the PI is infinite (Eq. 16)."""
+class SingularNoiseError(NoiseCovarianceError):
+    """The effective noise covariance ``D`` is singular, so the PI is infinite (Eq. 16).
+
+    A subclass of :class:`NoiseCovarianceError`: a singular ``D`` is a positive
+    semidefinite noise covariance that is not positive definite.
+    """
 
 
 class UnstableLoopError(PictlError):

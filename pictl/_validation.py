@@ -12,6 +12,7 @@ from pictl._errors import (
     NoiseCovarianceError,
     NonFiniteError,
     ShapeError,
+    SingularNoiseError,
 )
 
 __all__ = [
@@ -87,35 +88,87 @@ def check_covariance(
     value: NDArray[np.float64],
     *,
     definite: bool = False,
+    singular_error: bool = False,
 ) -> NDArray[np.float64]:
     """Check that ``value`` is a symmetric positive (semi)definite matrix (or stack).
 
-    Asymmetry up to :data:`SYMMETRY_RTOL` relative to the largest entry is removed
-    by symmetrisation; more raises.
+    Asymmetry up to :data:`SYMMETRY_RTOL` relative to the largest entry (of each
+    matrix of a stack) is removed by symmetrisation; more raises. 1 x 1 and 2 x 2
+    stacks use closed-form eigenvalues, larger ones ``eigvalsh``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : ndarray, shape (..., n, n)
+        The matrix or stack.
+    definite : bool, default False
+        Require positive definiteness (smallest eigenvalue above ``1e-12`` times the
+        largest entry).
+    singular_error : bool, default False
+        With ``definite``, report a positive semidefinite but singular matrix as
+        :class:`SingularNoiseError` (the predictive information is infinite).
+
+    Returns
+    -------
+    ndarray
+        The symmetrised matrix.
 
     Raises
     ------
     NoiseCovarianceError
         Asymmetric beyond tolerance, or with a negative eigenvalue (or a non-positive
         one when ``definite``).
+    SingularNoiseError
+        Singular, when ``definite`` and ``singular_error``.
     """
-    scale = float(np.max(np.abs(value))) if value.size else 0.0
-    asym = float(np.max(np.abs(value - np.swapaxes(value, -1, -2)))) if value.size else 0.0
-    if asym > SYMMETRY_RTOL * max(scale, 1e-300):
+    if value.size == 0:
+        return value.copy()
+    n = value.shape[-1]
+    scale = np.max(np.abs(value), axis=(-2, -1))  # per matrix
+    if n == 1:
+        asym = np.zeros_like(scale)
+        sym = value.copy()
+    else:
+        asym = np.max(np.abs(value - np.swapaxes(value, -1, -2)), axis=(-2, -1))
+    safe = np.maximum(scale, 1e-300)
+    rel = asym / safe
+    if np.any(rel > SYMMETRY_RTOL):
+        k = int(np.argmax(rel))
         raise NoiseCovarianceError(
-            f"{name} must be symmetric: largest |{name} - {name}^T| entry is {asym:.3g} "
-            f"(relative {asym / max(scale, 1e-300):.3g}, tolerance {SYMMETRY_RTOL:g})"
+            f"{name} must be symmetric: largest |{name} - {name}^T| entry is {np.ravel(asym)[k]:.3g} "
+            f"(relative {np.ravel(rel)[k]:.3g}, tolerance {SYMMETRY_RTOL:g})"
         )
-    sym = 0.5 * (value + np.swapaxes(value, -1, -2))
-    eig = np.linalg.eigvalsh(sym)
-    lo = float(np.min(eig)) if eig.size else 0.0
-    tol = 1e-12 * max(scale, 1e-300)
-    if lo < -tol:
+    if n == 1:
+        lo = value[..., 0, 0]
+    elif n == 2:
+        sym = 0.5 * (value + np.swapaxes(value, -1, -2))
+        d11, d12, d22 = sym[..., 0, 0], sym[..., 0, 1], sym[..., 1, 1]
+        half = 0.5 * (d11 + d22)
+        det = d11 * d22 - d12 * d12
+        hi = half + np.sqrt(np.maximum(half * half - det, 0.0))
+        # smallest eigenvalue det / hi avoids the cancellation of half - sqrt(...)
+        lo = np.where(hi > 0, det / np.where(hi > 0, hi, 1.0), half - np.sqrt(np.maximum(half * half - det, 0.0)))
+    else:
+        sym = 0.5 * (value + np.swapaxes(value, -1, -2))
+        lo = np.linalg.eigvalsh(sym)[..., 0]
+    tol = 1e-12 * safe
+    if np.any(lo < -tol):
+        k = int(np.argmin(np.ravel(lo / safe)))
         raise NoiseCovarianceError(
-            f"{name} must be positive semidefinite, but its smallest eigenvalue is {lo:.3g}"
+            f"{name} must be positive {'definite' if definite else 'semidefinite'}, but it is indefinite: "
+            f"its smallest eigenvalue is {np.ravel(lo)[k]:.3g}"
         )
-    if definite and lo <= tol:
-        raise NoiseCovarianceError(f"{name} must be positive definite, but its smallest eigenvalue is {lo:.3g}")
+    if definite and np.any(lo <= tol):
+        k = int(np.argmin(np.ravel(lo / safe)))
+        if singular_error:
+            raise SingularNoiseError(
+                f"{name} is singular (smallest eigenvalue {np.ravel(lo)[k]:.3g}): the predictive "
+                "information is infinite (Eq. 16)"
+            )
+        raise NoiseCovarianceError(
+            f"{name} must be positive definite, but its smallest eigenvalue is {np.ravel(lo)[k]:.3g}"
+        )
     return sym
 
 

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from pictl._errors import InvalidParameterError, UnstableLoopError
 from pictl._validation import as_square_stack, check_positive
 from pictl.information import logdet_spd
+from pictl.lyapunov import spectral_radius
 
 __all__ = ["is_normal", "isotropic_pi", "isotropic_state_covariance", "isotropic_state_power", "trace_pi"]
 
@@ -32,15 +33,22 @@ def is_normal(R: ArrayLike, rtol: float = 1e-10) -> bool | Array:
 
 
 def _i_minus_rrt(R: Array) -> Array:
+    """``I - R R^T``, checked positive definite (largest singular value of ``R`` below 1)."""
     eye = np.eye(R.shape[-1])
     M = eye - R @ np.swapaxes(R, -1, -2)
-    w = np.linalg.eigvalsh(M)
-    if np.any(w[..., 0] <= 0):
-        worst = float(np.sqrt(np.max(1.0 - w[..., 0])))
+    n = R.shape[-1]
+    if n == 1:
+        ok = M[..., 0, 0] > 0
+    elif n == 2:
+        ok = (M[..., 0, 0] > 0) & (M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] * M[..., 1, 0] > 0)
+    else:
+        ok = np.linalg.eigvalsh(M)[..., 0] > 0
+    if not np.all(ok):
+        worst = float(np.max(np.linalg.norm(R, ord=2, axis=(-2, -1))))
         raise UnstableLoopError(
-            "Eq. 19/20 need all eigenvalues of R R^T below 1 (largest singular value of R "
-            f"is {worst:.6g})",
-            worst,
+            "Eq. 19/20 need all eigenvalues of R R^T below 1, but the largest singular value of R "
+            f"is {worst:.6g} (Eq. 20 is undefined there even if R itself is stable)",
+            float(np.max(spectral_radius(R))),
         )
     return M
 

@@ -7,13 +7,14 @@ value, the functions return the full value and say so.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize as sopt
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError
+from pictl._errors import InvalidParameterError, UnstableLoopError
 from pictl._validation import check_nonnegative, check_positive, check_tau
 from pictl.controllers import rotation
 from pictl.information import predictive_information
@@ -60,11 +61,27 @@ def magic_circle(omega: ArrayLike) -> Array:
 
 def oscillator_noise(m: float, sigma: float = 1.0) -> Array:
     """Noise of the stochastic oscillator ``D = sigma^2 diag(1 - m, 1 + m)`` (Sec 4), ``|m| < 1``."""
-    mm = float(m)
-    if not np.isfinite(mm) or abs(mm) >= 1.0:
-        raise InvalidParameterError(f"noise asymmetry m must satisfy |m| < 1, got {m!r}")
+    mm = _check_asymmetry(m)
     s = check_positive("sigma", sigma)
     return s * s * np.diag([1.0 - mm, 1.0 + mm])
+
+
+def _check_asymmetry(m: object) -> float:
+    if isinstance(m, bool) or not isinstance(m, numbers.Real) or not np.isfinite(float(m)) or abs(float(m)) >= 1.0:
+        raise InvalidParameterError(f"noise asymmetry m must be a real number with |m| < 1, got {m!r}")
+    return float(m)
+
+
+def _check_gain(c: ArrayLike) -> Array:
+    c = np.asarray(c, dtype=float)
+    if not np.all(np.isfinite(c)):
+        raise InvalidParameterError("c must be finite")
+    if np.any(np.abs(c) >= 1.0):
+        worst = float(np.max(np.abs(c)))
+        raise UnstableLoopError(
+            f"R = c U(phi) has spectral radius |c| = {worst:.6g} >= 1: no stationary covariance (Eq. 13)", worst
+        )
+    return c
 
 
 def _c_phi_sq(c: ArrayLike, phi: ArrayLike) -> Array:
@@ -79,7 +96,8 @@ def random_world_det_sigma(c: ArrayLike, phi: ArrayLike, m: float, sigma: float 
     ``c_phi^2 = c^2 sin^2 phi / (c^2 - 1)^2``; ``0 <= c < 1``.
     """
     s4 = check_positive("sigma", sigma) ** 4
-    c = np.asarray(c, dtype=float)
+    c = _check_gain(c)
+    m = _check_asymmetry(m)
     out = s4 * (1.0 - m * m / (1.0 + 4.0 * _c_phi_sq(c, phi))) / (c * c - 1.0) ** 2
     return float(out) if np.ndim(out) == 0 else out
 
@@ -110,8 +128,13 @@ class RandomWorldPI:
 
 
 def random_world_pi(c: ArrayLike, phi: ArrayLike, m: float) -> RandomWorldPI:
-    """Sec 4.1 PI of ``R = c U(phi)`` under ``D = diag(1 - m, 1 + m)`` by Eq. 23/24."""
-    c = np.asarray(c, dtype=float)
+    """Sec 4.1 PI of ``R = c U(phi)`` under ``D = diag(1 - m, 1 + m)`` by Eq. 23/24.
+
+    ``I = -ln(1 - c^2) + 1/2 ln((1 - m*^2) / (1 - m^2))`` with the effective asymmetry
+    ``m*`` of :func:`effective_asymmetry`; independent of the noise scale ``sigma``.
+    """
+    c = _check_gain(c)
+    m = _check_asymmetry(m)
     ms = np.asarray(effective_asymmetry(c, phi, m))
     iso = -np.log(1.0 - c * c)
     aniso = 0.5 * np.log((1.0 - ms * ms) / (1.0 - m * m))
@@ -141,8 +164,6 @@ def resonance_pi(c: ArrayLike, phi: ArrayLike, w: float, omega: float) -> Array 
     """
     mu = np.asarray(resonance_mu(c, phi, w, omega))
     if np.any(mu >= 1.0):
-        from pictl._errors import UnstableLoopError
-
         raise UnstableLoopError("resonance loop needs mu < 1 (Eq. 26)", float(np.sqrt(np.max(mu))))
     out = -np.log(1.0 - mu)
     return float(out) if np.ndim(out) == 0 else out
@@ -229,7 +250,9 @@ def isotropic_fixed_point_pi(n: int, eps: float, lam: float) -> float:
     return 0.5 * int(n) * float(np.log(e / l_))
 
 
-def landscape_maxima(x: ArrayLike, y: ArrayLike, f: "object | None" = None, xtol: float = 1e-10) -> list[tuple[float, float]]:
+def landscape_maxima(
+    x: ArrayLike, y: ArrayLike, f: "object | None" = None, xtol: float = 1e-10
+) -> list[tuple[float, float]]:
     """Local maxima ``(x*, y*)`` of a sampled 1-D landscape, refined with ``f`` if given.
 
     Parameters

@@ -1,9 +1,10 @@
 """Shared evaluation of a loop under a controller: one Schur factorisation of ``R``.
 
 :class:`LoopEvaluation` is what every objective term reads: the closed loop
-``R = T + V C``, its Schur factorisation and the stationary covariance in Schur
-coordinates. Objective terms return their value and cotangents; a single adjoint
-Lyapunov solve then turns the accumulated ``dF/dSigma`` into ``dF/dR``.
+``R = T + V C`` (Eq. 10), its Schur factorisation and the stationary covariance in
+Schur coordinates (Eq. 13). Objective terms return their value and cotangents; a
+single adjoint Lyapunov solve then turns the accumulated ``dF/dSigma`` into
+``dF/dR`` and ``dF/dC``.
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
+from pictl._errors import PictlError
 from pictl.loop import LinearLoop
 from pictl.lyapunov import SchurLyapunov
 
@@ -28,7 +30,9 @@ class LoopEvaluation:
     Parameters
     ----------
     loop : LinearLoop
+        The world and its noise.
     C : array_like, shape (m, n)
+        Controller matrix.
 
     Attributes
     ----------
@@ -38,6 +42,13 @@ class LoopEvaluation:
         ``T + V C`` (Eq. 10).
     lyap : SchurLyapunov
         Factorisation of ``R`` (raises :class:`UnstableLoopError` if unstable).
+
+    Raises
+    ------
+    ShapeError, NonFiniteError
+        ``C`` has the wrong shape or non-finite entries.
+    UnstableLoopError
+        ``R`` has spectral radius >= 1.
     """
 
     def __init__(self, loop: LinearLoop, C: ArrayLike) -> None:
@@ -59,7 +70,7 @@ class LoopEvaluation:
     @cached_property
     def Y(self) -> Array:
         """Stationary covariance in Schur coordinates (``Sigma = U Y U^T``, Eq. 13)."""
-        return self.lyap.solve_schur(self.D_schur)
+        return self.lyap.solve_schur_from(self.loop.noise_covariance)
 
     @cached_property
     def Sigma(self) -> Array:
@@ -69,8 +80,14 @@ class LoopEvaluation:
 
     @cached_property
     def Y_cho(self) -> tuple[Array, bool]:
-        """Cholesky factor of ``Y`` (for log-determinants and inverses)."""
-        return sla.cho_factor(self.Y, lower=True, check_finite=False)
+        """Lower Cholesky factor of ``Y`` as ``(L, True)`` (usable with ``scipy.linalg.cho_solve``)."""
+        L, info = lapack.dpotrf(self.Y, lower=1, clean=1)
+        if info != 0:
+            raise PictlError(
+                "the stationary covariance is numerically not positive definite "
+                f"(Cholesky failed at column {info}); the noise covariance D is too close to singular"
+            )
+        return L, True
 
     @cached_property
     def logdet_Sigma(self) -> float:
@@ -80,25 +97,35 @@ class LoopEvaluation:
     @cached_property
     def Y_inv(self) -> Array:
         """``Sigma^{-1}`` in Schur coordinates."""
-        X = sla.cho_solve(self.Y_cho, np.eye(self.loop.n), check_finite=False)
-        return 0.5 * (X + X.T)
+        X, info = lapack.dpotri(self.Y_cho[0], lower=1)
+        if info != 0:  # pragma: no cover - only after a successful Cholesky
+            raise PictlError(f"inverting the stationary covariance failed (LAPACK info {info})")
+        # potrf(clean=1) zeroed the strict upper triangle and potri fills only the lower one
+        X = X + X.T
+        X.flat[:: self.loop.n + 1] *= 0.5
+        return X
 
-    @cached_property
+    @property
     def logdet_D(self) -> float:
         """``ln det D``."""
-        return float(np.linalg.slogdet(self.loop.noise_covariance)[1])
+        return self.loop.noise_logdet
 
-    def gradient_C(self, sigma_bar_schur: Array, R_bar_schur: Array, C_bar: Array) -> Array:
+    @cached_property
+    def V_schur(self) -> Array:
+        """``U^T V``: the motor response in Schur coordinates."""
+        return self.lyap.U.T @ self.loop.V
+
+    def gradient_C(self, sigma_bar_schur: Array, R_bar_schur: Array | None, C_bar: Array | None) -> Array:
         """Chain rule through ``Sigma = R Sigma R^T + D`` and ``R = T + V C``.
 
         Parameters
         ----------
         sigma_bar_schur : ndarray
             ``dF/dSigma`` (symmetric) in Schur coordinates.
-        R_bar_schur : ndarray
-            Direct ``dF/dR`` (holding ``Sigma`` fixed) in Schur coordinates.
-        C_bar : ndarray
-            Direct ``dF/dC`` (holding ``R`` and ``Sigma`` fixed), original coordinates.
+        R_bar_schur : ndarray or None
+            Direct ``dF/dR`` (holding ``Sigma`` fixed) in Schur coordinates; None for zero.
+        C_bar : ndarray or None
+            Direct ``dF/dC`` (holding ``R`` and ``Sigma`` fixed), original coordinates; None for zero.
 
         Returns
         -------
@@ -107,10 +134,22 @@ class LoopEvaluation:
             ``dF/dR = R_bar + 2 G R Sigma`` and ``dF/dC = C_bar + V^T dF/dR``.
         """
         Z = self.lyap.solve_schur(0.5 * (sigma_bar_schur + sigma_bar_schur.T), adjoint=True)
-        total_s = R_bar_schur + 2.0 * Z @ self.lyap.S @ self.Y
-        U = self.lyap.U
-        dR = U @ total_s @ U.T
-        return C_bar + self.loop.V.T @ dR
+        U, S, Y = self.lyap.U, self.lyap.S, self.Y
+        if self.loop.m < self.loop.n:
+            # V^T U (R_bar + 2 Z S Y) U^T from the left: every product is m x n x n.
+            Vs_T = self.V_schur.T
+            total = 2.0 * (((Vs_T @ Z) @ S) @ Y)
+            if R_bar_schur is not None:
+                total += Vs_T @ R_bar_schur
+            grad = total @ U.T
+        else:
+            total_s = 2.0 * ((Z @ S) @ Y)
+            if R_bar_schur is not None:
+                total_s += R_bar_schur
+            grad = self.loop.V.T @ (U @ total_s @ U.T)
+        if C_bar is not None:
+            grad += C_bar
+        return grad
 
 
 def evaluate(loop: LinearLoop, C: ArrayLike) -> LoopEvaluation:

@@ -55,7 +55,7 @@ class LinearLoop:
            [0. , 0.5]])
     """
 
-    __slots__ = ("_T", "_V", "_Sr", "_Sk", "_D")
+    __slots__ = ("_T", "_V", "_Sr", "_Sk", "_D", "_logdet_D")
 
     def __init__(
         self,
@@ -90,9 +90,12 @@ class LinearLoop:
                 f"{eig[0]:.3g}): the predictive information is infinite. Give sensor_noise "
                 "full rank, or motor noise that V spreads over every sensor."
             )
+        # own copies: freezing them must not make the caller's arrays read-only
+        T_arr, V_arr, Sr, Sk = T_arr.copy(), V_arr.copy(), Sr.copy(), Sk.copy()
         for arr in (T_arr, V_arr, Sr, Sk, D):
             arr.setflags(write=False)
         self._T, self._V, self._Sr, self._Sk, self._D = T_arr, V_arr, Sr, Sk, D
+        self._logdet_D = float(np.sum(np.log(eig)))
 
     # -- data ---------------------------------------------------------------
     @property
@@ -119,6 +122,11 @@ class LinearLoop:
     def noise_covariance(self) -> Array:
         """Effective noise covariance ``D = V Sk V^T + Sr`` (Eq. 9), positive definite."""
         return self._D
+
+    @property
+    def noise_logdet(self) -> float:
+        """``ln det D`` (computed once; the ``-1/2 ln det D`` of Eq. 16)."""
+        return self._logdet_D
 
     @property
     def n(self) -> int:

@@ -2,21 +2,29 @@
 
 The stationary covariance of ``s[t+1] = R s[t] + xi`` with ``xi ~ N(0, D)`` solves
 ``Sigma = R Sigma R^T + D`` (Eq. 13). Exact gradients need the adjoint equation
-``G = R^T G R + F``. :class:`SchurLyapunov` factorises ``R`` once (real Schur form)
-and serves both equations with LAPACK's ``trsyl`` after a Cayley transform, which
-is the bilinear route of ``scipy.linalg.solve_discrete_lyapunov`` without repeating
-the factorisation. Everything can stay in Schur coordinates, where
-``Sigma = U Y U^T``: log-determinants and traces are invariant, so objectives and
-their gradients never leave them until the final gradient.
+``G = R^T G R + F``. :class:`SchurLyapunov` factorises ``R`` once (real Schur form
+``R = U S U^T``) and serves both equations: a Cayley transform
+``K = (S + I)^{-1} (S - I)`` turns the Stein equation into the Sylvester equation
+``K X + X K^T = C``, solved by a recursive blocked (BLAS-3) Bartels-Stewart scheme
+with LAPACK's ``trsyl`` on the small diagonal blocks. This is the bilinear route of
+``scipy.linalg.solve_discrete_lyapunov`` without repeating the factorisation, and
+several times faster than one unblocked ``trsyl`` call for n >= 100.
+Everything can stay in Schur coordinates, where ``Sigma = U Y U^T``:
+log-determinants and traces are invariant, so objectives and their gradients never
+leave them until the final gradient.
+
+Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
-import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, UnstableLoopError
+from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError, UnstableLoopError
 from pictl._validation import as_square_stack
 
 __all__ = [
@@ -24,21 +32,32 @@ __all__ = [
     "spectral_radius",
     "stationary_covariance",
     "stein_2x2",
+    "stable_2x2",
     "check_stable",
 ]
 
 Array = NDArray[np.float64]
 
+#: Diagonal blocks up to this size are handed to LAPACK ``trsyl`` directly.
+_LEAF = 48
+
 
 def spectral_radius(R: ArrayLike) -> Array | float:
-    """Largest eigenvalue modulus of ``R`` (or of each matrix of a stack ``(..., n, n)``)."""
+    """Largest eigenvalue modulus of ``R`` (or of each matrix of a stack ``(..., n, n)``).
+
+    1 x 1 and 2 x 2 stacks use closed forms (the roots of ``z^2 - tr R z + det R``).
+    """
     R = np.asarray(R, dtype=float)
-    if R.shape[-2:] == (2, 2):
+    if R.ndim < 2 or R.shape[-1] != R.shape[-2]:
+        raise ShapeError(f"R must be a square matrix or a stack (..., n, n), got shape {R.shape}")
+    if R.shape[-2:] == (1, 1):
+        out = np.abs(R[..., 0, 0])
+    elif R.shape[-2:] == (2, 2):
         tr = R[..., 0, 0] + R[..., 1, 1]
         det = R[..., 0, 0] * R[..., 1, 1] - R[..., 0, 1] * R[..., 1, 0]
         disc = tr * tr / 4.0 - det
         sq = np.sqrt(np.abs(disc))
-        real_rad = np.maximum(np.abs(tr / 2.0 + sq), np.abs(tr / 2.0 - sq))
+        real_rad = np.abs(tr) / 2.0 + sq  # max(|tr/2 + sq|, |tr/2 - sq|)
         cplx_rad = np.sqrt(np.abs(det))
         out = np.where(disc >= 0, real_rad, cplx_rad)
     else:
@@ -46,23 +65,157 @@ def spectral_radius(R: ArrayLike) -> Array | float:
     return float(out) if np.ndim(out) == 0 else out
 
 
+def stable_2x2(t: Array, p: Array) -> Array:
+    """Jury test: both roots of ``z^2 - t z + p`` lie strictly inside the unit circle.
+
+    For a 2 x 2 matrix with trace ``t`` and determinant ``p`` this is
+    ``|p| < 1`` and ``|t| < 1 + p``, i.e. spectral radius < 1, without square roots.
+    """
+    e = 1.0 + p
+    return (e - t > 0.0) & (e + t > 0.0) & (1.0 - p > 0.0)
+
+
 def check_stable(rho: Array | float, what: str = "closed loop R") -> None:
     """Raise :class:`UnstableLoopError` if any spectral radius in ``rho`` is >= 1."""
     rho_arr = np.asarray(rho, dtype=float)
     if rho_arr.size and not np.all(rho_arr < 1.0):
-        worst = float(np.max(rho_arr))
-        if rho_arr.ndim == 0:
-            raise UnstableLoopError(
-                f"{what} is unstable: spectral radius {worst:.6g} >= 1, so no stationary covariance exists (Eq. 13)",
-                worst,
-            )
-        bad = int(np.count_nonzero(~(rho_arr < 1.0)))
-        first = tuple(int(i) for i in np.argwhere(~(rho_arr < 1.0))[0])
+        _raise_unstable(rho_arr, ~(rho_arr < 1.0), what)
+
+
+def _raise_unstable(rho: Array, bad: Array, what: str = "closed loop R") -> None:
+    bad = np.asarray(bad, dtype=bool)
+    rho = np.asarray(rho, dtype=float)
+    worst = float(np.max(np.where(np.isnan(rho), np.inf, rho)[bad])) if bad.ndim else float(rho)
+    if rho.ndim == 0:
         raise UnstableLoopError(
-            f"{what}: {bad} of {rho_arr.size} matrices are unstable (first at index {first}); "
-            f"largest spectral radius {worst:.6g} >= 1. Pass on_unstable='nan' to mark them NaN instead.",
+            f"{what} is unstable: spectral radius {worst:.6g} >= 1, so no stationary covariance exists (Eq. 13)",
             worst,
         )
+    count = int(np.count_nonzero(bad))
+    first = tuple(int(i) for i in np.argwhere(bad)[0])
+    raise UnstableLoopError(
+        f"{what}: {count} of {bad.size} matrices are unstable (first at index {first}); "
+        f"largest spectral radius {worst:.6g} >= 1, so no stationary covariance exists (Eq. 13). "
+        "Pass on_unstable='nan' to mark them NaN instead.",
+        worst,
+    )
+
+
+_LWORK: dict[tuple[str, int], int] = {}
+
+
+def _no_select(re: float, im: float) -> int:  # pragma: no cover - never called (sort_t=0)
+    return 0
+
+
+def _real_schur(R: Array) -> tuple[Array, Array, Array, Array]:
+    """Real Schur form ``R = U S U^T`` and the eigenvalues ``wr + i wi`` (LAPACK ``dgees``)."""
+    n = R.shape[0]
+    key = ("gees", n)
+    lwork = _LWORK.get(key)
+    if lwork is None:
+        work = lapack.dgees(_no_select, R, lwork=-1)[-2]
+        lwork = _LWORK[key] = max(int(work[0]), 3 * n, 1)
+    S, _sdim, wr, wi, U, _work, info = lapack.dgees(_no_select, R, lwork=lwork)
+    if info != 0:
+        raise PictlError(f"the Schur factorisation of R did not converge (LAPACK dgees info {info})")
+    return S, U, wr, wi
+
+
+@lru_cache(maxsize=16)
+def _strict_lower(n: int, k: int) -> tuple[NDArray[np.intp], ...]:
+    """Cached ``np.tril_indices(n, -k)`` (read-only)."""
+    idx = np.tril_indices(n, -k)
+    for a in idx:
+        a.setflags(write=False)
+    return idx
+
+
+def _inverse(M: Array) -> Array:
+    """``M^{-1}`` by LU (LAPACK ``getrf``/``getri``); ``M = S + I`` is never singular for a stable ``S``."""
+    n = M.shape[0]
+    lu, piv, info = lapack.dgetrf(M)
+    if info != 0:  # pragma: no cover - eigenvalues of S + I have real part > 0
+        raise PictlError(f"S + I is singular (LAPACK getrf info {info})")
+    key = ("getri", n)
+    lwork = _LWORK.get(key)
+    if lwork is None:
+        lwork = _LWORK[key] = max(int(lapack.dgetri_lwork(n)[0]), n, 1)
+    inv, info = lapack.dgetri(lu, piv, lwork=lwork)
+    if info != 0:  # pragma: no cover
+        raise PictlError(f"S + I is singular (LAPACK getri info {info})")
+    return inv
+
+
+def _split(sub: NDArray[np.bool_], lo: int, hi: int) -> int:
+    """Split point of ``[lo, hi)`` near the middle that does not cut a 2 x 2 block."""
+    mid = (lo + hi) // 2
+    if sub[mid - 1]:  # (mid, mid-1) is the lower entry of a 2x2 block
+        mid += 1
+    return mid
+
+
+class _BlockedSylvester:
+    """Recursive blocked solver of ``K X + X K^T = C`` for upper quasi-triangular ``K``.
+
+    The recursion splits ``K`` into ``[[K11, K12], [0, K22]]`` (never inside a 2 x 2
+    block) and reduces to matrix products (BLAS-3) and small ``trsyl`` calls on
+    diagonal blocks of at most ``_LEAF`` rows (Jonsson & Kagstrom's RECSY scheme).
+    """
+
+    def __init__(self, K: Array) -> None:
+        self.K = np.ascontiguousarray(K)
+        n = K.shape[0]
+        self.sub = (np.diagonal(K, -1) != 0.0) if n > 1 else np.zeros(0, dtype=bool)
+        self._trsyl = lapack.dtrsyl
+
+    def _leaf(self, a0: int, a1: int, b0: int, b1: int, C: Array) -> Array:
+        K = self.K
+        X, scale, info = self._trsyl(K[a0:a1, a0:a1], K[b0:b1, b0:b1], C, trana="N", tranb="T")
+        if info < 0:  # pragma: no cover - argument error inside LAPACK
+            raise InvalidParameterError(f"trsyl rejected argument {-info}")
+        return X if scale == 1.0 else X / scale
+
+    def sylvester(self, a0: int, a1: int, b0: int, b1: int, C: Array) -> Array:
+        """Solve ``K[a,a] X + X K[b,b]^T = C`` for index ranges ``a = [a0, a1)``, ``b = [b0, b1)``."""
+        p, q = a1 - a0, b1 - b0
+        if p <= _LEAF and q <= _LEAF:
+            return self._leaf(a0, a1, b0, b1, C)
+        K = self.K
+        X = np.empty((p, q))
+        if p >= q:
+            m = _split(self.sub, a0, a1)
+            k = m - a0
+            X[k:] = self.sylvester(m, a1, b0, b1, C[k:])
+            X[:k] = self.sylvester(a0, m, b0, b1, C[:k] - K[a0:m, m:a1] @ X[k:])
+        else:
+            m = _split(self.sub, b0, b1)
+            k = m - b0
+            X[:, k:] = self.sylvester(a0, a1, m, b1, C[:, k:])
+            X[:, :k] = self.sylvester(a0, a1, b0, m, C[:, :k] - X[:, k:] @ K[b0:m, m:b1].T)
+        return X
+
+    def lyapunov(self, lo: int, hi: int, C: Array) -> Array:
+        """Solve ``K[r,r] X + X K[r,r]^T = C`` for symmetric ``C``, ``r = [lo, hi)``."""
+        if hi - lo <= _LEAF:
+            return self._leaf(lo, hi, lo, hi, C)
+        K = self.K
+        m = _split(self.sub, lo, hi)
+        k = m - lo
+        X = np.empty((hi - lo, hi - lo))
+        X22 = self.lyapunov(m, hi, C[k:, k:])
+        X[k:, k:] = X22
+        K12 = K[lo:m, m:hi]
+        X12 = self.sylvester(lo, m, m, hi, C[:k, k:] - K12 @ X22)
+        X[:k, k:] = X12
+        X[k:, :k] = X12.T
+        W = K12 @ X12.T
+        X[:k, :k] = self.lyapunov(lo, m, C[:k, :k] - W - W.T)
+        return X
+
+    def solve(self, C: Array) -> Array:
+        X = self.lyapunov(0, self.K.shape[0], C)
+        return 0.5 * (X + X.T)
 
 
 class SchurLyapunov:
@@ -75,6 +228,10 @@ class SchurLyapunov:
 
     Attributes
     ----------
+    R : ndarray, shape (n, n)
+        The operator.
+    n : int
+        Its size.
     U : ndarray, shape (n, n)
         Orthogonal Schur vectors, ``R = U S U^T``.
     S : ndarray, shape (n, n)
@@ -84,79 +241,89 @@ class SchurLyapunov:
 
     Raises
     ------
+    ShapeError, NonFiniteError
+        ``R`` is not a finite square matrix.
     UnstableLoopError
         If the spectral radius of ``R`` is >= 1.
 
     Notes
     -----
-    With ``K = (S + I)^{-1} (S - I)``, the Stein equation ``X = S X S^T + F`` is
-    equivalent to the Sylvester equation ``K X + X K^T = -2 (S+I)^{-1} F (S+I)^{-T}``,
-    solved by ``trsyl``; the adjoint ``X = S^T X S + F`` uses ``K^T``.
+    With ``M = S + I`` and ``K = M^{-1} (S - I) = I - 2 M^{-1}``, the Stein equation
+    ``X = S X S^T + F`` is equivalent to the Sylvester equation
+    ``K X + X K^T = -2 M^{-1} F M^{-T}``; the adjoint ``X = S^T X S + F`` becomes
+    ``K^T X + X K = -2 M^{-T} F M^{-1}``, which the index reversal ``J`` maps back to
+    the forward form with ``J K^T J`` (again upper quasi-triangular). Both are solved
+    by a recursive blocked Bartels-Stewart scheme.
+
+    Examples
+    --------
+    >>> import numpy as np, pictl
+    >>> lyap = pictl.SchurLyapunov(np.array([[0.5, 1.0], [0.0, 0.2]]))
+    >>> X = lyap.solve(np.eye(2))
+    >>> bool(np.allclose(X, lyap.R @ X @ lyap.R.T + np.eye(2)))
+    True
     """
 
     def __init__(self, R: ArrayLike) -> None:
         R = np.asarray(R, dtype=float)
+        if R.ndim != 2 or R.shape[0] != R.shape[1] or R.shape[0] < 1:
+            raise ShapeError(f"R must be a square (n, n) matrix with n >= 1, got shape {R.shape}")
+        if not np.all(np.isfinite(R)):
+            raise NonFiniteError("R contains NaN or infinite entries")
         n = R.shape[0]
         self.n = n
         self.R = R
-        S, U = sla.schur(R, output="real")
+        S, U, wr, wi = _real_schur(R)
         self.S: Array = S
         self.U: Array = U
-        self.spectral_radius = self._radius_from_schur(S)
+        self.spectral_radius = float(np.max(np.hypot(wr, wi)))
         check_stable(self.spectral_radius)
+        # M^{-1} = (S + I)^{-1} is upper quasi-triangular like S; K = I - 2 M^{-1}.
         eye = np.eye(n)
-        self._lu = sla.lu_factor(S + eye, check_finite=False)
-        K = sla.lu_solve(self._lu, S - eye, check_finite=False)
-        # Keep K exactly upper quasi-triangular with S's 2x2 block pattern for trsyl.
-        mask = np.triu(np.ones((n, n), dtype=bool))
+        Minv = _inverse(S + eye)
+        if n > 2:
+            Minv[_strict_lower(n, 2)] = 0.0
         if n > 1:
-            blocks = np.nonzero(np.diag(S, -1) != 0.0)[0]
-            mask[blocks + 1, blocks] = True
-        K = np.where(mask, K, 0.0)
-        self._K: Array = np.asfortranarray(K)
-        self._trsyl = sla.get_lapack_funcs("trsyl", (K,))
+            flat = np.nonzero(np.diagonal(S, -1) == 0.0)[0]
+            Minv[flat + 1, flat] = 0.0  # exactly the 2x2 block pattern of S
+        self._Minv: Array = Minv
+        self._fwd = _BlockedSylvester(eye - 2.0 * Minv)
+        self._adj: _BlockedSylvester | None = None
+        self._W: Array | None = None
 
-    @staticmethod
-    def _radius_from_schur(S: Array) -> float:
-        n = S.shape[0]
-        if n == 0:
-            return 0.0
-        diag = np.diag(S).astype(complex)
-        sub = np.diag(S, -1) if n > 1 else np.zeros(0)
-        lam = diag.copy()
-        i = 0
-        while i < n - 1:
-            if sub[i] != 0.0:
-                blk = S[i : i + 2, i : i + 2]
-                lam[i : i + 2] = np.linalg.eigvals(blk)
-                i += 2
-            else:
-                i += 1
-        return float(np.max(np.abs(lam)))
-
-    def _cayley_rhs(self, F: Array, adjoint: bool) -> Array:
-        # forward: 2 (S+I)^{-1} F (S+I)^{-T}; adjoint: 2 (S+I)^{-T} F (S+I)^{-1}
-        trans = 1 if adjoint else 0
-        left = sla.lu_solve(self._lu, F, trans=trans, check_finite=False)
-        right = sla.lu_solve(self._lu, left.T, trans=trans, check_finite=False).T
-        return -2.0 * right
+    @property
+    def _adjoint_solver(self) -> _BlockedSylvester:
+        if self._adj is None:
+            Kf = self._fwd.K
+            self._adj = _BlockedSylvester(np.ascontiguousarray(Kf[::-1, ::-1].T))
+        return self._adj
 
     def solve_schur(self, F: ArrayLike, adjoint: bool = False) -> Array:
         """Solve in Schur coordinates: ``X = S X S^T + F`` (or ``X = S^T X S + F`` if ``adjoint``).
 
         ``F`` must be symmetric and already expressed in Schur coordinates
-        (``U^T Q U`` for a forward right-hand side ``Q``).
+        (``U^T Q U`` for a right-hand side ``Q``).
         """
         F = np.asarray(F, dtype=float)
-        C = self._cayley_rhs(F, adjoint)
+        Mi = self._Minv
         if adjoint:
-            X, scale, info = self._trsyl(self._K, self._K, C, trana="T", tranb="N")
-        else:
-            X, scale, info = self._trsyl(self._K, self._K, C, trana="N", tranb="T")
-        if info < 0:  # pragma: no cover - argument error inside LAPACK
-            raise InvalidParameterError(f"trsyl rejected argument {-info}")
-        X = X / scale
-        return 0.5 * (X + X.T)
+            C = -2.0 * (Mi.T @ F @ Mi)
+            X = self._adjoint_solver.solve(np.ascontiguousarray(C[::-1, ::-1]))
+            return np.ascontiguousarray(X[::-1, ::-1])
+        C = -2.0 * (Mi @ F @ Mi.T)
+        return self._fwd.solve(C)
+
+    def solve_schur_from(self, Q: ArrayLike) -> Array:
+        """Forward solve for a right-hand side ``Q`` in original coordinates, result in Schur ones.
+
+        Returns ``Y = U^T X U`` where ``X = R X R^T + Q``; fuses the change of
+        coordinates into the Cayley transform (``W = M^{-1} U^T`` is cached).
+        """
+        if self._W is None:
+            self._W = self._Minv @ self.U.T
+        W = self._W
+        C = -2.0 * (W @ np.asarray(Q, dtype=float) @ W.T)
+        return self._fwd.solve(C)
 
     def to_schur(self, Q: ArrayLike) -> Array:
         """Express a symmetric matrix in Schur coordinates, ``U^T Q U``."""
@@ -168,7 +335,7 @@ class SchurLyapunov:
 
     def solve(self, Q: ArrayLike) -> Array:
         """Solve ``X = R X R^T + Q`` (Eq. 13 with ``Q = D``)."""
-        X = self.from_schur(self.solve_schur(self.to_schur(Q), adjoint=False))
+        X = self.from_schur(self.solve_schur_from(Q))
         return 0.5 * (X + X.T)
 
     def solve_adjoint(self, Q: ArrayLike) -> Array:
@@ -178,7 +345,7 @@ class SchurLyapunov:
 
 
 def stein_2x2(R: Array, D: Array) -> Array:
-    """Closed-form stationary covariance for a stack of 2 x 2 loops.
+    """Closed-form stationary covariance for a stack of 2 x 2 loops (Eq. 13).
 
     Solves ``Sigma = R Sigma R^T + D`` for each ``R[..., :, :]`` by Cramer's rule on
     the 3 x 3 system of the independent entries ``(s11, s12, s22)``.
@@ -216,11 +383,14 @@ def stein_2x2(R: Array, D: Array) -> Array:
 
 def _stationary_stack(R: Array, D: Array) -> Array:
     shape = np.broadcast_shapes(R.shape, D.shape)
+    n = shape[-1]
+    if n == 1:
+        r = R[..., 0, 0]
+        return np.broadcast_to((D[..., 0, 0] / ((1.0 - r) * (1.0 + r)))[..., None, None], shape).copy()
+    if n == 2:
+        return stein_2x2(R, D)
     Rb = np.broadcast_to(R, shape)
     Db = np.broadcast_to(D, shape)
-    n = shape[-1]
-    if n == 2:
-        return stein_2x2(Rb, Db)
     out = np.empty(shape)
     for idx in np.ndindex(*shape[:-2]):
         out[idx] = SchurLyapunov(Rb[idx]).solve(Db[idx])
@@ -247,6 +417,8 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
 
     Raises
     ------
+    ShapeError, NonFiniteError
+        ``R`` or ``D`` is not a finite square stack, or their sizes differ.
     UnstableLoopError
         If a loop is unstable and ``on_unstable="raise"``.
 
@@ -259,16 +431,14 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     R = as_square_stack("R", R)
     D = as_square_stack("D", D)
     if R.shape[-1] != D.shape[-1]:
-        from pictl._errors import ShapeError
-
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
     if on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)
-    if on_unstable == "raise":
+    stable = np.asarray(rho) < 1.0
+    if on_unstable == "raise" or bool(np.all(stable)):
         check_stable(rho)
         return _stationary_stack(R, D)
-    stable = np.asarray(rho) < 1.0
     Rs = np.where(stable[..., None, None], R, 0.0)
     out = _stationary_stack(Rs, D)
     return np.where(np.broadcast_to(stable[..., None, None], out.shape), out, np.nan)

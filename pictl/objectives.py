@@ -19,9 +19,11 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError
+from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import check_positive, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
@@ -39,7 +41,17 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-_Contribution = tuple[float, Array, Array, Array]  # value, sigma_bar (Schur), R_bar (Schur), C_bar
+# value, sigma_bar (Schur), R_bar (Schur), C_bar; None stands for a zero cotangent
+_Contribution = tuple[float, "Array | None", "Array | None", "Array | None"]
+
+
+def _accumulate(acc: Array | None, w: float, x: Array | None) -> Array | None:
+    if x is None:
+        return acc
+    if acc is None:
+        return w * x
+    acc += w * x
+    return acc
 
 
 def _check_weight(w: object) -> float:
@@ -58,18 +70,17 @@ class Objective(ABC):
 
     # -- evaluation ----------------------------------------------------------
     def _contribute(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
-        n, m = ev.loop.n, ev.loop.m
         val = 0.0
-        sb = np.zeros((n, n))
-        rb = np.zeros((n, n))
-        cb = np.zeros((m, n))
+        sb: Array | None = None
+        rb: Array | None = None
+        cb: Array | None = None
         for w, term in self.terms:
             v, s, r, c = term._contribute(ev, need_grad)
             val += w * v
             if need_grad:
-                sb += w * s
-                rb += w * r
-                cb += w * c
+                sb = _accumulate(sb, w, s)
+                rb = _accumulate(rb, w, r)
+                cb = _accumulate(cb, w, c)
         return val, sb, rb, cb
 
     def value(self, loop: LinearLoop, C: ArrayLike) -> float:
@@ -90,6 +101,8 @@ class Objective(ABC):
         """Exact value and gradient ``dK/dC`` (shape (m, n)) in one pass."""
         ev = LoopEvaluation(loop, C)
         val, sb, rb, cb = self._contribute(ev, True)
+        if sb is None:
+            sb = np.zeros((loop.n, loop.n))
         return float(val), ev.gradient_C(sb, rb, cb)
 
     def gradient(self, loop: LinearLoop, C: ArrayLike) -> Array:
@@ -209,8 +222,8 @@ class PI(Term):
         if self.tau == 1:
             val = 0.5 * (ev.logdet_Sigma - ev.logdet_D)
             if not need_grad:
-                return val, _Z, _Z, _Z
-            return val, 0.5 * ev.Y_inv, np.zeros((n, n)), np.zeros((ev.loop.m, n))
+                return val, None, None, None
+            return val, 0.5 * ev.Y_inv, None, None
         S, Y = ev.lyap.S, ev.Y
         powers = [np.eye(n)]
         for _ in range(self.tau):
@@ -221,18 +234,22 @@ class PI(Term):
         for _ in range(self.tau - 1):  # Eq. 34, summed directly for accuracy
             Om = Dw + S @ Om @ S.T
         Om = 0.5 * (Om + Om.T)
-        L = np.linalg.cholesky(Om)
+        L, info = lapack.dpotrf(Om, lower=1, clean=1)
+        if info != 0:
+            raise PictlError(
+                f"the {self.tau}-step conditional covariance (Eq. 34) is numerically not positive definite"
+            )
         val = 0.5 * ev.logdet_Sigma - float(np.sum(np.log(np.diag(L))))
         if not need_grad:
-            return val, _Z, _Z, _Z
-        Om_inv = np.linalg.inv(Om)
+            return val, None, None, None
+        Om_inv = sla.cho_solve((L, True), np.eye(n), check_finite=False)
         Om_inv = 0.5 * (Om_inv + Om_inv.T)
         sb = 0.5 * (ev.Y_inv - Om_inv + A.T @ Om_inv @ A)
         M = Om_inv @ A @ Y
         rb = np.zeros((n, n))
         for k in range(self.tau):
             rb += powers[k].T @ M @ powers[self.tau - 1 - k].T
-        return val, sb, rb, np.zeros((ev.loop.m, n))
+        return val, sb, rb, None
 
     def __repr__(self) -> str:
         return "PI()" if self.tau == 1 else f"PI(tau={self.tau})"
@@ -249,9 +266,8 @@ class StatePower(Term):
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
         val = float(np.trace(ev.Y))
         if not need_grad:
-            return val, _Z, _Z, _Z
-        n = ev.loop.n
-        return val, np.eye(n), np.zeros((n, n)), np.zeros((ev.loop.m, n))
+            return val, None, None, None
+        return val, np.eye(ev.loop.n), None, None
 
     def __repr__(self) -> str:
         return "StatePower()"
@@ -263,13 +279,12 @@ class MotorPower(Term):
     __slots__ = ()
 
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
-        C, Sigma = ev.C, ev.Sigma
-        val = float(np.sum((C @ Sigma) * C) + np.trace(ev.loop.motor_noise))
+        Cs = ev.C @ ev.lyap.U  # the controller in Schur coordinates
+        CsY = Cs @ ev.Y
+        val = float(np.sum(CsY * Cs) + np.trace(ev.loop.motor_noise))
         if not need_grad:
-            return val, _Z, _Z, _Z
-        n = ev.loop.n
-        sb = ev.lyap.to_schur(C.T @ C)
-        return val, sb, np.zeros((n, n)), 2.0 * C @ Sigma
+            return val, None, None, None
+        return val, Cs.T @ Cs, None, 2.0 * CsY @ ev.lyap.U.T
 
     def __repr__(self) -> str:
         return "MotorPower()"
@@ -284,15 +299,11 @@ class WeightDecay(Term):
         C = ev.C
         val = float(np.sum(C * C))
         if not need_grad:
-            return val, _Z, _Z, _Z
-        n = ev.loop.n
-        return val, np.zeros((n, n)), np.zeros((n, n)), 2.0 * C
+            return val, None, None, None
+        return val, None, None, 2.0 * C
 
     def __repr__(self) -> str:
         return "WeightDecay()"
-
-
-_Z = np.zeros((0, 0))
 
 
 class Combination(Objective):

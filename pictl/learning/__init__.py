@@ -1,0 +1,130 @@
+"""Learning rules and the self-referential loop (Ay, Bernigau, Der, Prokopenko 2012, Sec 4.2.2, 6).
+
+A robot whose controller ``C`` follows a PI learning rule while it runs, with its
+world model learned on the fly, and tools that say where a rule ends up and
+whether that is really an optimum of the PI.
+
+- :mod:`~pictl.learning.rules`: the paper's rules (Eq. 27, 29, 30, 31, 32), exact
+  gradient ascent, normalisation (Sec 6.3), each with its paired exact objective.
+- :mod:`~pictl.learning.simulation`: :func:`simulate` an ensemble of robots.
+- :mod:`~pictl.learning.world_model`: recursive and batch least squares for ``[T V]``.
+- :mod:`~pictl.learning.estimation`: :func:`estimate_pi` from samples (the sampling problem).
+- :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`.
+- :mod:`~pictl.learning.experiments`: the paper's learning experiments as functions.
+
+Example
+-------
+>>> import numpy as np, pictl
+>>> from pictl import learning
+>>> loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+>>> rule = learning.eq29(eps=0.01, lam=0.002)
+>>> fp = learning.find_fixed_point(rule, loop, 0.1 * np.eye(2))
+>>> v = learning.judge(loop, rule.paired_objective(loop), fp.C)
+>>> v.stationary, round(v.pi, 6)
+(True, 1.609438)
+"""
+
+from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
+from pictl.learning.experiments import (
+    FrequencySweep,
+    ResonancePath,
+    ResonanceRecord,
+    Sec6Record,
+    UnderActuatedRecord,
+    sec41_frequency_sweep,
+    sec63_resonance,
+    sec6_learning,
+    sec6_under_actuated,
+    under_actuated_loop,
+)
+from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
+from pictl.learning.observation import Observation, RuleState
+from pictl.learning.parameterizations import FixedGainRotation, params_from_matrix, rotation_params
+from pictl.learning.rules import (
+    RULES,
+    Eq27,
+    Eq29,
+    Eq30,
+    Eq31,
+    Eq32,
+    Frozen,
+    GradientAscent,
+    LearningRule,
+    Normalized,
+    Rule,
+    eq27,
+    eq29,
+    eq30,
+    eq31,
+    eq32,
+    frozen,
+    gradient_ascent,
+    make_rule,
+    noise_scale,
+    normalized,
+)
+from pictl.learning.simulation import DivergenceInfo, Trajectory, batched_pi, simulate, stable_mask
+from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, condition_numbers, fit_world_model
+
+__all__ = [
+    # rules
+    "Rule",
+    "LearningRule",
+    "Observation",
+    "RuleState",
+    "GradientAscent",
+    "Eq27",
+    "Eq29",
+    "Eq30",
+    "Eq31",
+    "Eq32",
+    "Normalized",
+    "Frozen",
+    "gradient_ascent",
+    "eq27",
+    "eq29",
+    "eq30",
+    "eq31",
+    "eq32",
+    "normalized",
+    "frozen",
+    "RULES",
+    "make_rule",
+    "noise_scale",
+    "FixedGainRotation",
+    "params_from_matrix",
+    "rotation_params",
+    # simulation
+    "simulate",
+    "Trajectory",
+    "DivergenceInfo",
+    "stable_mask",
+    "batched_pi",
+    # world model
+    "RecursiveLeastSquares",
+    "WorldModelFit",
+    "fit_world_model",
+    "condition_numbers",
+    # estimation
+    "estimate_pi",
+    "PIEstimate",
+    "wishart_logdet_bias",
+    # fixed points
+    "find_fixed_point",
+    "FixedPoint",
+    "expected_path",
+    "LearningPath",
+    "judge",
+    "Verdict",
+    # experiments
+    "sec41_frequency_sweep",
+    "FrequencySweep",
+    "sec63_resonance",
+    "ResonanceRecord",
+    "ResonancePath",
+    "sec6_learning",
+    "Sec6Record",
+    "sec6_under_actuated",
+    "UnderActuatedRecord",
+    "under_actuated_loop",
+]

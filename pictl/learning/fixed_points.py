@@ -1,0 +1,553 @@
+"""Where a learning rule ends up, and whether that is really an optimum of the PI.
+
+:func:`find_fixed_point` iterates a rule's deterministic (mean) update until
+``|dC| < tol`` or says why not (diverged, cycling, max steps).
+:func:`expected_path` records such an iteration over time. :func:`judge` is the
+verdict on a controller for an exact objective: gradient norm (stationary?),
+Hessian eigenvalues (maximum? saddle?), spectrum of ``R R^T``, PI, and the gap to
+a known optimum, the toolbox's "verifying learning-rule fixed points" (the
+paper's rules are gradients of Eq. 20, exact only for normal ``R``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl._errors import PictlError, ShapeError, UnstableLoopError
+from pictl.approximations import is_normal
+from pictl.controllers import Parameterization
+from pictl.evaluation import LoopEvaluation
+from pictl.information import predictive_information
+from pictl.learning._checks import check_int, check_loop, check_positive
+from pictl.learning.observation import RuleState
+from pictl.learning.parameterizations import params_from_matrix
+from pictl.learning.rules import Rule
+from pictl.loop import LinearLoop
+from pictl.lyapunov import spectral_radius
+from pictl.objectives import PI, Objective
+
+__all__ = ["FixedPoint", "LearningPath", "Verdict", "find_fixed_point", "expected_path", "judge"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FixedPoint:
+    """Outcome of :func:`find_fixed_point`.
+
+    Attributes
+    ----------
+    converged : bool
+        ``|dC|_F < tol`` was reached.
+    C : ndarray, shape (m, n)
+        Last controller (the last stable, finite one if the iteration diverged).
+    steps : int
+        Updates applied.
+    reason : str
+        ``"converged"``, ``"diverged"``, ``"cycling"`` or ``"max_steps"``.
+    step_norm : float
+        ``|dC|_F`` of the last applied update.
+    history : ndarray, shape (steps,)
+        ``|dC|_F`` of every applied update.
+    message : str
+        Details (the error met when diverging, the period when cycling).
+    theta : ndarray or None
+        Final parameters of a parameterised rule.
+    period : int or None
+        Period of the detected cycle.
+    state : RuleState
+        Final rule state.
+    """
+
+    converged: bool
+    C: Array
+    steps: int
+    reason: str
+    step_norm: float
+    history: Array
+    message: str = ""
+    theta: Array | None = None
+    period: int | None = None
+    state: RuleState | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True)
+class LearningPath:
+    """A recorded iteration of a rule's mean update (:func:`expected_path`).
+
+    Attributes
+    ----------
+    times : ndarray of int, shape (R,)
+    C : ndarray, shape (R, m, n)
+    theta : ndarray, shape (R, p), or None
+    pi : ndarray, shape (R,)
+        Exact one-step PI of the loop at each recorded ``C``.
+    reason : str
+        Why the iteration ended: ``"steps"`` (ran all), ``"converged"``,
+        ``"diverged"``, ``"cycling"``, or the reason returned by ``stop``.
+    message : str
+    steps : int
+        Updates applied.
+    """
+
+    times: Array
+    C: Array
+    theta: Array | None
+    pi: Array
+    reason: str
+    message: str
+    steps: int
+
+
+def _check_start(rule: Rule, loop: LinearLoop, C0: ArrayLike) -> RuleState:
+    check_loop(loop)
+    if not isinstance(rule, Rule):
+        raise PictlError(f"rule must be a pictl.learning rule, got {type(rule).__name__}")
+    state = rule.init(C0)
+    if state.C.ndim != 2:
+        raise ShapeError(f"C0 must be a single controller (m, n), got a stack of shape {state.C.shape}")
+    loop.check_controller(state.C, "C0")
+    rho = float(spectral_radius(loop.closed_loop(state.C)))
+    if not rho < 1.0:
+        raise UnstableLoopError(
+            f"C0 makes the closed loop T + V C0 unstable (spectral radius {rho:.6g} >= 1): start from a stable C0",
+            rho,
+        )
+    return state
+
+
+def _iterate(
+    rule: Rule,
+    loop: LinearLoop,
+    state: RuleState,
+    max_steps: int,
+    tol: float,
+    window: int,
+    on_step: Callable[[int, RuleState], str | None] | None = None,
+) -> tuple[RuleState, Array, str, str, int | None]:
+    norms = np.empty(max_steps)
+    ring: deque[Array] = deque(maxlen=window)
+    ring.append(state.C.copy())
+    reason, message, period = "max_steps", "", None
+    k = 0
+    for k in range(max_steps):
+        try:
+            with np.errstate(over="raise", invalid="raise", divide="raise"):
+                dC, new = rule.expected_step(loop, state)
+        except (PictlError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            reason, message = "diverged", f"step {k}: {exc}"
+            break
+        nrm = float(np.linalg.norm(dC))
+        if not (np.isfinite(nrm) and np.all(np.isfinite(new.C))):
+            reason, message = "diverged", f"step {k}: the update became non-finite"
+            break
+        rho = float(spectral_radius(loop.closed_loop(new.C)))
+        if not rho < 1.0:
+            reason, message = "diverged", f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
+            break
+        state = new
+        norms[k] = nrm
+        if nrm < tol:
+            reason = "converged"
+            k += 1
+            break
+        C = new.C
+        for p in range(2, len(ring) + 1):
+            if float(np.linalg.norm(C - ring[-p])) <= 1e-6 * nrm:
+                reason, period = "cycling", p
+                message = f"the iterates repeat with period {p} while |dC| = {nrm:.3g} stays above tol"
+                break
+        if reason == "cycling":
+            k += 1
+            break
+        ring.append(C.copy())
+        if on_step is not None:
+            stop = on_step(k + 1, state)
+            if stop is not None:
+                reason = stop
+                k += 1
+                break
+    else:
+        k = max_steps
+    return state, norms[:k].copy(), reason, message, period
+
+
+def find_fixed_point(
+    rule: Rule,
+    loop: LinearLoop,
+    C0: ArrayLike,
+    *,
+    tol: float = 1e-10,
+    max_steps: int = 200000,
+    cycle_window: int = 16,
+) -> FixedPoint:
+    """Iterate ``C <- C + rule.expected_update(loop, C)`` until ``|dC|_F < tol``.
+
+    Parameters
+    ----------
+    rule : Rule
+    loop : pictl.LinearLoop
+        Supplies ``T``, ``V``, ``D`` (the true world, or a model).
+    C0 : array_like
+        Start (or, for a parameterised gradient rule, ``theta0``); the loop must
+        be stable there.
+    tol : float, default 1e-10
+        Convergence threshold on ``|dC|_F``.
+    max_steps : int, default 200000
+    cycle_window : int, default 16
+        Longest cycle period looked for: the iteration is ``"cycling"`` when an
+        iterate comes back to one ``p <= cycle_window`` steps earlier (to within
+        ``1e-6 |dC|``) while the steps stay above ``tol``.
+
+    Returns
+    -------
+    FixedPoint
+        ``reason`` is ``"converged"``, ``"diverged"`` (the loop left the stable
+        region, a value became non-finite, or the rule's domain was left; ``C`` is
+        then the last good point), ``"cycling"`` or ``"max_steps"``.
+
+    Raises
+    ------
+    UnstableLoopError
+        ``C0`` is not stabilising.
+    """
+    tol = check_positive("tol", tol)
+    max_steps = check_int("max_steps", max_steps, 1)
+    window = check_int("cycle_window", cycle_window, 2)
+    state = _check_start(rule, loop, C0)
+    state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window + 1)
+    return FixedPoint(
+        reason == "converged",
+        state.C.copy(),
+        int(norms.size),
+        reason,
+        float(norms[-1]) if norms.size else float("inf"),
+        norms,
+        message,
+        None if state.theta is None else state.theta.copy(),
+        period,
+        state,
+    )
+
+
+def expected_path(
+    rule: Rule,
+    loop: LinearLoop,
+    C0: ArrayLike,
+    steps: int,
+    *,
+    record_every: int = 1,
+    tol: float = 0.0,
+    stop: Callable[[RuleState], str | None] | None = None,
+) -> LearningPath:
+    """Record the iteration of the rule's mean update (the deterministic learning dynamics).
+
+    Parameters
+    ----------
+    rule, loop, C0
+        As in :func:`find_fixed_point`.
+    steps : int
+        Maximum number of updates.
+    record_every : int, default 1
+    tol : float, default 0
+        Stop early once ``|dC|_F < tol`` (0: never).
+    stop : callable, optional
+        ``stop(state) -> str | None``; a string ends the run with that reason.
+
+    Returns
+    -------
+    LearningPath
+    """
+    steps = check_int("steps", steps, 0)
+    every = check_int("record_every", record_every, 1)
+    state = _check_start(rule, loop, C0)
+    times = [0]
+    Cs = [state.C.copy()]
+    ths = [None if state.theta is None else state.theta.copy()]
+
+    def on_step(k: int, st: RuleState) -> str | None:
+        if k % every == 0:
+            times.append(k)
+            Cs.append(st.C.copy())
+            ths.append(None if st.theta is None else st.theta.copy())
+        return None if stop is None else stop(st)
+
+    if steps == 0:
+        final, reason, message, done = state, "steps", "", 0
+    else:
+        final, norms, reason, message, _ = _iterate(rule, loop, state, steps, tol if tol > 0 else -1.0, 2, on_step)
+        done = int(norms.size)
+        if reason == "max_steps":
+            reason = "steps"
+    if times[-1] != done:
+        times.append(done)
+        Cs.append(final.C.copy())
+        ths.append(None if final.theta is None else final.theta.copy())
+    Carr = np.stack(Cs)
+    D = loop.noise_covariance
+    pis = np.array([float(predictive_information(loop.closed_loop(C), D)) for C in Carr])
+    theta = None if ths[0] is None else np.stack([t for t in ths if t is not None])
+    return LearningPath(np.asarray(times, dtype=np.int64), Carr, theta, pis, reason, message, done)
+
+
+# -- the verdict ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What :func:`judge` says about a controller ``C`` for an exact objective ``K``.
+
+    Attributes
+    ----------
+    objective : str
+        ``repr`` of ``K``.
+    C : ndarray, shape (m, n)
+    theta : ndarray or None
+        Parameters, when judged in a parameterisation.
+    value : float
+        ``K(C)``.
+    pi : float
+        Exact one-step PI (Eq. 16).
+    gradient : ndarray
+        ``dK/dC`` (or ``dK/dtheta``).
+    gradient_norm : float
+    gradient_scale : float
+        ``sum_i |w_i| |grad term_i|``: the size of the competing term gradients,
+        against which stationarity is judged.
+    relative_gradient : float
+        ``gradient_norm / gradient_scale``.
+    stationary : bool
+        ``relative_gradient <= rtol``.
+    rtol : float
+    hessian_eigenvalues : ndarray or None
+        Of the symmetrised central finite-difference Hessian of the exact gradient
+        (``None`` if not computed).
+    flat_directions : int
+        Hessian eigenvalues within tolerance of zero (for example the orthogonal
+        invariance of the PI, Sec 6.3).
+    kind : str
+        ``"maximum"``, ``"saddle"``, ``"minimum"``, ``"degenerate"`` (all flat),
+        ``"stationary"`` (Hessian not computed) or ``"not stationary"``.
+    rrt_spectrum : ndarray, shape (n,)
+        Eigenvalues of ``R R^T`` (ascending).
+    spectral_radius : float
+    normal : bool
+        ``R R^T = R^T R`` (to 1e-8): where the paper's Eq. 19/20, and so its rules,
+        are exact.
+    optimum_value, gap : float or None
+        The given optimum and ``optimum_value - value``.
+    sigma_gap : float or None
+        ``|Sigma - Sigma*|_F / |Sigma*|_F`` against the given optimal covariance.
+    """
+
+    objective: str
+    C: Array
+    theta: Array | None
+    value: float
+    pi: float
+    gradient: Array
+    gradient_norm: float
+    gradient_scale: float
+    relative_gradient: float
+    stationary: bool
+    rtol: float
+    hessian_eigenvalues: Array | None
+    flat_directions: int
+    kind: str
+    rrt_spectrum: Array
+    spectral_radius: float
+    normal: bool
+    optimum_value: float | None = None
+    gap: float | None = None
+    sigma_gap: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (arrays as nested lists)."""
+        out: dict[str, Any] = {}
+        for key in self.__dataclass_fields__:
+            val = getattr(self, key)
+            if isinstance(val, np.ndarray):
+                val = val.tolist()
+            elif isinstance(val, (np.floating, np.integer, np.bool_)):
+                val = val.item()
+            out[key] = val
+        return out
+
+    def __str__(self) -> str:
+        def arr(x: Array | None) -> str:
+            return "not computed" if x is None else np.array2string(np.asarray(x), precision=4, separator=", ")
+
+        lines = [
+            f"verdict for K = {self.objective}",
+            f"  kind              : {self.kind}" + (f" ({self.flat_directions} flat directions)" if self.flat_directions else ""),
+            f"  K(C)              : {self.value:.6g}",
+            f"  PI                : {self.pi:.6g} nats",
+            f"  |grad K|          : {self.gradient_norm:.3g} (relative {self.relative_gradient:.3g}; "
+            f"stationary if <= {self.rtol:g}) -> {'stationary' if self.stationary else 'NOT stationary'}",
+            f"  Hessian eigs      : {arr(self.hessian_eigenvalues)}",
+            f"  R R^T spectrum    : {arr(self.rrt_spectrum)}",
+            f"  spectral radius   : {self.spectral_radius:.6g}",
+            f"  R normal          : {'yes' if self.normal else 'no (the paper rules follow Eq. 20, not the exact PI)'}",
+        ]
+        if self.optimum_value is not None:
+            lines.append(f"  optimum           : {self.optimum_value:.6g} (gap {self.gap:.3g})")
+        if self.sigma_gap is not None:
+            lines.append(f"  Sigma vs optimum  : relative difference {self.sigma_gap:.3g}")
+        return "\n".join(lines)
+
+
+def judge(
+    loop: LinearLoop,
+    objective: Objective,
+    C: ArrayLike,
+    *,
+    optimum_value: float | None = None,
+    optimum_sigma: ArrayLike | None = None,
+    rtol: float = 1e-6,
+    hessian: bool | str = "auto",
+    h: float | None = None,
+    parameterization: Parameterization | None = None,
+) -> Verdict:
+    """Judge a controller against an exact objective: stationary? maximum? how far from the optimum?
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        For example a rule's ``paired_objective(loop)``.
+    C : array_like, shape (m, n)
+        The controller (or, with ``parameterization``, its parameters ``theta``).
+    optimum_value : float, optional
+        Known optimal value of ``objective`` (for example from a solver), for the gap.
+    optimum_sigma : array_like, shape (n, n), optional
+        Stationary covariance at the optimum, compared with ``Sigma(C)``.
+    rtol : float, default 1e-6
+        Stationary when ``|grad K| <= rtol * sum_i |w_i| |grad term_i|``.
+    hessian : bool or "auto"
+        Compute the Hessian (``"auto"``: when there are at most 100 parameters).
+    h : float, optional
+        Finite-difference step (default ``1e-5 max(1, |C|_max)``).
+    parameterization : pictl.Parameterization, optional
+        Judge in the parameters ``theta`` of ``C = C(theta)``.
+
+    Returns
+    -------
+    Verdict
+        Printable (``str``) and serialisable (``to_dict``).
+
+    Raises
+    ------
+    UnstableLoopError
+        ``T + V C`` is unstable.
+    """
+    check_loop(loop)
+    if not isinstance(objective, Objective):
+        raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
+    rtol = check_positive("rtol", rtol)
+    if hessian not in (True, False, "auto"):
+        raise PictlError(f"hessian must be True, False or 'auto', got {hessian!r}")
+    theta: Array | None = None
+    if parameterization is not None:
+        arr = np.asarray(C, dtype=float)
+        theta = parameterization.check_params(arr if arr.ndim <= 1 else params_from_matrix(parameterization, arr))
+        Cm = loop.check_controller(parameterization.matrix(theta))
+    else:
+        Cm = loop.check_controller(C)
+    ev = LoopEvaluation(loop, Cm)  # raises UnstableLoopError
+
+    def grad(x: Array) -> tuple[float, Array]:
+        if parameterization is None:
+            return objective.value_and_gradient(loop, x.reshape(Cm.shape))
+        return objective.parameter_gradient(loop, parameterization, x)
+
+    x0 = Cm.reshape(-1) if theta is None else theta
+    value, g = grad(x0)
+    g = np.asarray(g, dtype=float).reshape(-1)
+    gnorm = float(np.linalg.norm(g))
+    scale = 0.0
+    for w, term in objective.terms:
+        if parameterization is None:
+            tg = term.gradient(loop, Cm)
+        else:
+            tg = term.parameter_gradient(loop, parameterization, theta)[1]
+        scale += abs(w) * float(np.linalg.norm(tg))
+    rel = gnorm / scale if scale > 0 else (0.0 if gnorm == 0 else float("inf"))
+    stationary = rel <= rtol
+
+    eig: Array | None = None
+    flat = 0
+    p = x0.size
+    if hessian is True or (hessian == "auto" and p <= 100):
+        step = 1e-5 * max(1.0, float(np.max(np.abs(x0)))) if h is None else check_positive("h", h)
+        H = np.empty((p, p))
+        for j in range(p):
+            hj = step
+            for _ in range(30):
+                e = np.zeros(p)
+                e[j] = hj
+                try:
+                    gp = np.asarray(grad(x0 + e)[1], dtype=float).reshape(-1)
+                    gm = np.asarray(grad(x0 - e)[1], dtype=float).reshape(-1)
+                    break
+                except UnstableLoopError:
+                    hj *= 0.5
+            else:  # pragma: no cover - only at the very edge of stability
+                raise UnstableLoopError("cannot take finite-difference steps: C sits on the stability boundary", 1.0)
+            H[:, j] = (gp - gm) / (2.0 * hj)
+        H = 0.5 * (H + H.T)
+        eig = np.linalg.eigvalsh(H)
+        htol = 1e-6 * max(float(np.max(np.abs(eig))), 1e-300) + 1e-9
+        flat = int(np.count_nonzero(np.abs(eig) <= htol))
+        pos = int(np.count_nonzero(eig > htol))
+        neg = int(np.count_nonzero(eig < -htol))
+    if not stationary:
+        kind = "not stationary"
+    elif eig is None:
+        kind = "stationary"
+    elif pos and neg:
+        kind = "saddle"
+    elif neg:
+        kind = "maximum"
+    elif pos:
+        kind = "minimum"
+    else:
+        kind = "degenerate"
+
+    R = ev.R
+    rrt = np.linalg.eigvalsh(R @ R.T)
+    pi = float(PI().evaluate(ev))
+    gap = None if optimum_value is None else float(optimum_value) - float(value)
+    sgap = None
+    if optimum_sigma is not None:
+        Sopt = np.asarray(optimum_sigma, dtype=float)
+        if Sopt.shape != (loop.n, loop.n):
+            raise ShapeError(f"optimum_sigma must have shape ({loop.n}, {loop.n}), got {Sopt.shape}")
+        sgap = float(np.linalg.norm(ev.Sigma - Sopt) / max(float(np.linalg.norm(Sopt)), 1e-300))
+    return Verdict(
+        objective=repr(objective),
+        C=Cm.copy(),
+        theta=None if theta is None else theta.copy(),
+        value=float(value),
+        pi=pi,
+        gradient=g.reshape(Cm.shape) if theta is None else g,
+        gradient_norm=gnorm,
+        gradient_scale=float(scale),
+        relative_gradient=float(rel),
+        stationary=bool(stationary),
+        rtol=rtol,
+        hessian_eigenvalues=eig,
+        flat_directions=flat,
+        kind=kind,
+        rrt_spectrum=rrt,
+        spectral_radius=float(ev.spectral_radius),
+        normal=bool(is_normal(R, 1e-8)),
+        optimum_value=None if optimum_value is None else float(optimum_value),
+        gap=gap,
+        sigma_gap=sgap,
+    )

@@ -1,0 +1,343 @@
+"""Learning the world model ``[T V]`` from transitions ``(s, a, s')`` (Sec 4.2.1, 6.4).
+
+The paper's rules need ``T`` and ``V``; "the latter can be learned on-line", a
+supervised task. :class:`RecursiveLeastSquares` does that online for a whole
+ensemble at once (exponential forgetting, ``O((n+m)^2)`` per robot and step);
+:func:`fit_world_model` is the batch least-squares fit.
+
+Identifiability. The regression ``s' = [T V] [s; a] + rho`` needs the regressor
+``[s; a]`` to span ``R^(n+m)``. With ``a = C s`` exactly (no motor noise, fixed
+``C``) it spans only ``n`` dimensions: only ``R = T + V C`` is identified, ``T`` and
+``V`` separately are not. Both tools report this through a condition number of the
+regressor second-moment matrix (``>= 1e12`` or so means rank deficient).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl._errors import NonFiniteError, ShapeError
+from pictl._validation import as_matrix
+from pictl.learning._checks import check_forgetting, check_int, check_positive
+
+__all__ = ["RecursiveLeastSquares", "WorldModelFit", "fit_world_model", "condition_numbers"]
+
+Array = NDArray[np.float64]
+_COND_CAP = 1.0 / np.finfo(float).eps  # condition numbers are reported up to ~4.5e15
+
+
+def condition_numbers(M: Array) -> Array:
+    """Condition numbers ``lambda_max / lambda_min`` of symmetric PSD matrices ``(..., p, p)``.
+
+    Capped at ``1/eps_machine`` (about 4.5e15), which marks a rank-deficient matrix.
+    """
+    w = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, -1, -2)))
+    top = w[..., -1]
+    low = np.maximum(w[..., 0], top / _COND_CAP)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(top > 0, top / np.where(low > 0, low, 1.0), _COND_CAP)
+    return np.minimum(out, _COND_CAP)
+
+
+class RecursiveLeastSquares:
+    """Online least squares for ``s' = T s + V a + rho``, one model per robot of an ensemble.
+
+    Minimises ``sum_i f^(t-i) |s'_i - [T V] [s_i; a_i]|^2`` (forgetting factor ``f``)
+    by the standard rank-one recursion: with ``phi = [s; a]``,
+    ``k = P phi / (f + phi^T P phi)``, ``Theta += (s' - Theta phi) k^T``,
+    ``P = (P - k phi^T P) / f``.
+
+    Parameters
+    ----------
+    n, m : int
+        Sensors and motors.
+    forgetting : float, default 0.999
+        ``f`` in (0, 1]; the memory is about ``1/(1-f)`` steps.
+    delta : float, default 100.0
+        Initial ``P = delta I`` (prior variance of the parameters). Also the cap on
+        ``P``'s eigenvalues: every ``clip_every`` steps ``P`` is clipped to ``delta``,
+        which stops covariance wind-up in directions the data never excite.
+    ensemble : int, default 1
+        Number of robots ``K`` (independent models).
+    T0, V0 : array_like, optional
+        Initial model (zeros by default).
+    clip_every : int, default 64
+        Period of the wind-up guard.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (K, n, n + m)
+        ``[T V]`` per robot.
+    P : ndarray, shape (K, n + m, n + m)
+        Scaled inverse information matrix.
+    moment : ndarray, shape (K, n + m, n + m)
+        Forgetting-weighted sum of ``phi phi^T`` (excitation; see :meth:`condition_number`).
+    steps : int
+        Updates so far.
+
+    Notes
+    -----
+    The noise model :attr:`noise_covariance` is the forgetting-weighted mean of the
+    a-priori residuals ``e e^T`` with the prior ``I`` counted as one sample, so it
+    stays positive definite.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        forgetting: float = 0.999,
+        delta: float = 100.0,
+        *,
+        ensemble: int = 1,
+        T0: ArrayLike | None = None,
+        V0: ArrayLike | None = None,
+        clip_every: int = 64,
+    ) -> None:
+        self.n = check_int("n", n, 1)
+        self.m = check_int("m", m, 1)
+        self.forgetting = check_forgetting(forgetting)
+        self.delta = check_positive("delta", delta)
+        self.ensemble = check_int("ensemble size", ensemble, 1)
+        self.clip_every = check_int("clip_every", clip_every, 1)
+        K, p = self.ensemble, self.n + self.m
+        self.theta: Array = np.zeros((K, self.n, p))
+        if T0 is not None:
+            self.theta[:, :, : self.n] = as_matrix("T0", T0, self.n, self.n)
+        if V0 is not None:
+            self.theta[:, :, self.n :] = as_matrix("V0", V0, self.n, self.m)
+        self.P: Array = np.broadcast_to(self.delta * np.eye(p), (K, p, p)).copy()
+        self._moment: Array = np.zeros((K, p, p))
+        self._noise_sum: Array = np.broadcast_to(np.eye(self.n), (K, self.n, self.n)).copy()
+        self._noise_weight = 1.0
+        self._D: Array = self._noise_sum.copy()
+        # regressors and residuals of the current block, absorbed into the moment and
+        # noise sums every clip_every steps (one batched product instead of an outer
+        # product per step)
+        B = self.clip_every
+        self._phi_buf: Array = np.zeros((K, B, p))
+        self._e_buf: Array = np.zeros((K, B, self.n))
+        self._pending = 0
+        self.steps = 0
+
+    # -- data -------------------------------------------------------------------------------
+    @property
+    def T(self) -> Array:
+        """Model of ``T``, shape (K, n, n) (a view)."""
+        return self.theta[:, :, : self.n]
+
+    @property
+    def V(self) -> Array:
+        """Model of ``V``, shape (K, n, m) (a view)."""
+        return self.theta[:, :, self.n :]
+
+    @property
+    def noise_covariance(self) -> Array:
+        """Model of ``D`` from the residuals, shape (K, n, n), positive definite.
+
+        Refreshed every ``clip_every`` steps (call :meth:`flush` for the latest).
+        """
+        return self._D
+
+    @property
+    def moment(self) -> Array:
+        """Forgetting-weighted ``sum phi phi^T`` of the regressors, shape (K, n+m, n+m)."""
+        self.flush()
+        return self._moment
+
+    def closed_loop(self, C: ArrayLike) -> Array:
+        """Model closed loop ``T^ + V^ C``, shape (K, n, n)."""
+        return self.T + self.V @ np.asarray(C, dtype=float)
+
+    # -- learning ---------------------------------------------------------------------------
+    def update(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> Array:
+        """Absorb one transition per robot.
+
+        Parameters
+        ----------
+        s, s_next : array_like, shape (K, n)
+        a : array_like, shape (K, m)
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            The a-priori prediction error ``s' - [T V] [s; a]``.
+        """
+        phi = np.concatenate((s, a), axis=-1)
+        f = self.forgetting
+        P = self.P
+        Pphi = np.einsum("kij,kj->ki", P, phi)
+        g = Pphi / (f + np.einsum("ki,ki->k", phi, Pphi))[:, None]
+        e = s_next - np.einsum("kij,kj->ki", self.theta, phi)
+        self.theta += np.einsum("ki,kj->kij", e, g)
+        P -= np.einsum("ki,kj->kij", g, Pphi)
+        if f != 1.0:
+            P *= 1.0 / f
+        j = self._pending
+        self._phi_buf[:, j] = phi
+        self._e_buf[:, j] = e
+        self._pending = j + 1
+        self.steps += 1
+        if self._pending == self.clip_every:
+            self.flush()
+            self._clip()
+        return e
+
+    def flush(self) -> None:
+        """Absorb the buffered regressors and residuals into :attr:`moment` and :attr:`noise_covariance`."""
+        b = self._pending
+        if b == 0:
+            return
+        f = self.forgetting
+        w = np.sqrt(f ** np.arange(b - 1, -1, -1.0))
+        Phi = self._phi_buf[:, :b] * w[None, :, None]
+        E = self._e_buf[:, :b] * w[None, :, None]
+        decay = f**b
+        self._moment *= decay
+        self._moment += np.swapaxes(Phi, 1, 2) @ Phi
+        self._noise_sum *= decay
+        self._noise_sum += np.swapaxes(E, 1, 2) @ E
+        self._noise_weight = decay * self._noise_weight + float(np.sum(w * w))
+        self._D = self._noise_sum / self._noise_weight
+        self._pending = 0
+
+    def _clip(self) -> None:
+        P = 0.5 * (self.P + np.swapaxes(self.P, -1, -2))
+        w, U = np.linalg.eigh(P)
+        if np.any(w > self.delta):
+            P = (U * np.minimum(w, self.delta)[:, None, :]) @ np.swapaxes(U, -1, -2)
+        self.P = P
+
+    def fit(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> "RecursiveLeastSquares":
+        """Run :meth:`update` over a sequence, arrays of shape (N, K, n) / (N, K, m)."""
+        S = np.asarray(s, dtype=float)
+        A = np.asarray(a, dtype=float)
+        S1 = np.asarray(s_next, dtype=float)
+        if S.ndim != 3 or S.shape[1:] != (self.ensemble, self.n) or A.shape != S.shape[:2] + (self.m,) or S1.shape != S.shape:
+            raise ShapeError(
+                f"fit needs s, s_next of shape (N, {self.ensemble}, {self.n}) and a of shape (N, {self.ensemble}, {self.m}); "
+                f"got {S.shape}, {A.shape}, {S1.shape}"
+            )
+        for t in range(S.shape[0]):
+            self.update(S[t], A[t], S1[t])
+        return self
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def condition_number(self) -> Array:
+        """Condition number of the excitation matrix ``sum f^(t-i) phi phi^T`` per robot, shape (K,).
+
+        About ``1e15`` (the cap) means the regressors span fewer than ``n + m``
+        dimensions: ``T`` and ``V`` are not separately identifiable.
+        """
+        if self.steps == 0:
+            return np.full(self.ensemble, _COND_CAP)
+        return condition_numbers(self.moment)
+
+    def error(self, T: ArrayLike, V: ArrayLike) -> Array:
+        """Relative Frobenius error ``|[T^ V^] - [T V]| / |[T V]|`` per robot, shape (K,)."""
+        truth = np.concatenate((as_matrix("T", T, self.n, self.n), as_matrix("V", V, self.n, self.m)), axis=1)
+        diff = self.theta - truth
+        return np.sqrt(np.sum(diff * diff, axis=(-2, -1))) / max(float(np.linalg.norm(truth)), 1e-300)
+
+    def __repr__(self) -> str:
+        return (
+            f"RecursiveLeastSquares(n={self.n}, m={self.m}, forgetting={self.forgetting:g}, "
+            f"delta={self.delta:g}, ensemble={self.ensemble})"
+        )
+
+
+@dataclass(frozen=True)
+class WorldModelFit:
+    """Batch least-squares world model (:func:`fit_world_model`).
+
+    Attributes
+    ----------
+    T, V : ndarray
+        Fitted ``T`` (n, n) and ``V`` (n, m) (minimum-norm solution if rank deficient).
+    noise_covariance : ndarray, shape (n, n)
+        Residual covariance (estimate of ``D``).
+    singular_values : ndarray, shape (n + m,)
+        Of the centred-free regressor matrix ``[s a]``.
+    condition_number : float
+        Ratio of the extreme singular values squared (the regressor moment matrix),
+        capped at ``1/eps_machine``.
+    rank : int
+        Numerical rank of ``[s a]``.
+    identifiable : bool
+        ``rank == n + m``: ``T`` and ``V`` are separately determined.
+    n_samples : int
+    """
+
+    T: Array
+    V: Array
+    noise_covariance: Array
+    singular_values: Array
+    condition_number: float
+    rank: int
+    identifiable: bool
+    n_samples: int
+
+    def error(self, T: ArrayLike, V: ArrayLike) -> float:
+        """Relative Frobenius error against the true ``[T V]``."""
+        truth = np.concatenate((np.asarray(T, dtype=float), np.asarray(V, dtype=float)), axis=1)
+        est = np.concatenate((self.T, self.V), axis=1)
+        return float(np.linalg.norm(est - truth) / max(float(np.linalg.norm(truth)), 1e-300))
+
+
+def _as_samples(name: str, x: ArrayLike) -> Array:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim < 2:
+        raise ShapeError(f"{name} must have shape (N, dim) or (N, K, dim), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return arr.reshape(-1, arr.shape[-1])
+
+
+def fit_world_model(s: ArrayLike, a: ArrayLike, s_next: ArrayLike, *, rcond: float | None = None) -> WorldModelFit:
+    """Batch least squares ``s' ~ T s + V a`` over all samples.
+
+    Parameters
+    ----------
+    s, s_next : array_like, shape (N, n) or (N, K, n)
+    a : array_like, shape (N, m) or (N, K, m)
+    rcond : float, optional
+        Relative singular-value cut-off for the rank (default ``max(N, n+m) * eps_machine``).
+
+    Returns
+    -------
+    WorldModelFit
+        With ``identifiable=False`` and a huge condition number when the regressors
+        are rank deficient (for example ``a = C s`` without motor noise).
+    """
+    S = _as_samples("s", s)
+    A = _as_samples("a", a)
+    S1 = _as_samples("s_next", s_next)
+    if S.shape != S1.shape or A.shape[0] != S.shape[0]:
+        raise ShapeError(f"s, a, s_next must have the same number of samples; got {S.shape}, {A.shape}, {S1.shape}")
+    n, m = S.shape[1], A.shape[1]
+    N = S.shape[0]
+    if N < n + m:
+        raise ShapeError(f"need at least n + m = {n + m} samples to fit [T V], got {N}")
+    Phi = np.concatenate((S, A), axis=1)
+    cut = rcond if rcond is not None else max(N, n + m) * np.finfo(float).eps
+    sol, _, rank, sv = np.linalg.lstsq(Phi, S1, rcond=cut)
+    theta = sol.T
+    resid = S1 - Phi @ sol
+    dof = max(N - int(rank), 1)
+    Dhat = resid.T @ resid / dof
+    top = float(sv[0])
+    low = float(sv[-1])
+    cond = _COND_CAP if low <= top / np.sqrt(_COND_CAP) else min((top / low) ** 2, _COND_CAP)
+    return WorldModelFit(
+        theta[:, :n].copy(),
+        theta[:, n:].copy(),
+        0.5 * (Dhat + Dhat.T),
+        sv,
+        float(cond),
+        int(rank),
+        bool(rank == n + m),
+        int(N),
+    )

@@ -1,0 +1,209 @@
+"""cvxpy formulations: the exact log-det program and the motor-power relaxations.
+
+Everything is posed in V-coordinates (:class:`VCoordinates`), where the linear
+equality of the exact program is the bb-block ``S_bb - B S B^T = D_bb``. Equalities on
+symmetric matrix expressions are imposed on the upper triangle and the diagonal only
+(``cp.upper_tri`` + ``cp.diag``): the redundant lower-triangle rows made Clarabel fail at
+n = 20.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solvers._cvx_problem import ConvexSpec, Options, VCoordinates
+
+__all__ = ["ConicOutcome", "solve_exact", "solve_motor_relaxation", "STATUS_MAP"]
+
+Array = NDArray[np.float64]
+
+#: cvxpy status -> solvers.Status value
+STATUS_MAP: dict[str, str] = {
+    "optimal": "optimal",
+    "optimal_inaccurate": "optimal_inaccurate",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "unbounded",
+    "user_limit": "failed",
+    "solver_error": "failed",
+    "infeasible_or_unbounded": "failed",
+}
+
+
+@dataclass
+class ConicOutcome:
+    """What a cvxpy solve produced.
+
+    Attributes
+    ----------
+    status : str
+        A :class:`solvers.Status` value ("optimal", "optimal_inaccurate", "infeasible",
+        "unbounded", "failed").
+    cvxpy_status : str or None
+    message : str
+    value : float or None
+        Optimal value of the program (without the constant ``-w/2 log det D``).
+    Sigma_t : ndarray or None
+        Optimal covariance, V-coordinates.
+    Y : ndarray or None
+        ``C~ Sigma~`` (relaxations only), V-coordinates.
+    stats : dict
+    """
+
+    status: str
+    cvxpy_status: str | None
+    message: str
+    value: float | None = None
+    Sigma_t: Array | None = None
+    Y: Array | None = None
+    iterations: int | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def _solver_kwargs(opts: Options) -> tuple[str, dict[str, Any]]:
+    kw: dict[str, Any] = {"verbose": opts.verbose}
+    if opts.solver == "clarabel":
+        if opts.max_iter is not None:
+            kw["max_iter"] = opts.max_iter
+        if opts.tol is not None:
+            kw.update(tol_gap_abs=opts.tol, tol_gap_rel=opts.tol, tol_feas=opts.tol)
+        return "CLARABEL", kw
+    if opts.max_iter is not None:
+        kw["max_iters"] = opts.max_iter
+    if opts.tol is not None:
+        kw.update(eps_abs=opts.tol, eps_rel=opts.tol)
+    return "SCS", kw
+
+
+def _sym_equal_zero(cp: Any, E: Any) -> list[Any]:
+    """``E == 0`` for a symmetric expression, on the diagonal and the strict upper triangle."""
+    cons = [cp.diag(E) == 0]
+    if E.shape[0] > 1:
+        cons.append(cp.upper_tri(E) == 0)
+    return cons
+
+
+def _run(cp: Any, prob: Any, opts: Options) -> tuple[str | None, str, dict[str, Any], float]:
+    """Solve ``prob``; every exception becomes a failed status with its message."""
+    name, kw = _solver_kwargs(opts)
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns when a solver reports an inaccurate solution; the status says so already
+            warnings.filterwarnings("ignore", message=".*[Ss]olution may be inaccurate.*", category=UserWarning)
+            prob.solve(solver=name, **kw)
+    except Exception as exc:  # any cvxpy or solver failure becomes a status, never an exception
+        return None, f"{name} failed inside cvxpy: {type(exc).__name__}: {exc}", {"solver": name}, (
+            time.perf_counter() - t0
+        )
+    elapsed = time.perf_counter() - t0
+    st = prob.solver_stats
+    stats: dict[str, Any] = {
+        "solver": name,
+        "cvxpy_status": prob.status,
+        "solve_time": getattr(st, "solve_time", None),
+        "setup_time": getattr(st, "setup_time", None),
+        "num_iters": getattr(st, "num_iters", None),
+        "compile_and_solve_time": elapsed,
+    }
+    return prob.status, f"{name} via cvxpy: {prob.status}", stats, elapsed
+
+
+def solve_exact(coords: VCoordinates, spec: ConvexSpec, opts: Options) -> ConicOutcome:
+    """The exact convex program (no motor terms) with cvxpy.
+
+    maximise ``w/2 log det S - lam Tr S`` over symmetric S with ``S - D >= 0``,
+    ``S_bb - B S B^T = D_bb`` and ``Tr S <= P`` if there is a state budget.
+    """
+    import cvxpy as cp
+
+    n, r = coords.n, coords.r
+    S = cp.Variable((n, n), symmetric=True)
+    cons = [S - coords.D >> 0]
+    if n - r:
+        E = S[r:, r:] - coords.B @ S @ coords.B.T - coords.D[r:, r:]
+        cons += _sym_equal_zero(cp, E)
+    if spec.state_budget is not None:
+        cons.append(cp.trace(S) <= spec.state_budget)
+    obj = -spec.lam * cp.trace(S)
+    if spec.w > 0:
+        obj = 0.5 * spec.w * cp.log_det(S) + obj
+    prob = cp.Problem(cp.Maximize(obj), cons)
+    status, msg, stats, _ = _run(cp, prob, opts)
+    return _outcome(status, msg, stats, prob, S, None)
+
+
+def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: Options) -> ConicOutcome:
+    """Convex relaxation (upper bound) of a problem with motor-power terms.
+
+    With ``Y = C~ Sigma~`` (``C~ = C Q``, V-coordinates) the motor power is
+    ``Tr(C~ Sigma~ C~^T) + Tr Sk = Tr(Y Sigma~^-1 Y^T) + Tr Sk``.
+
+    ``relaxation="lifted"`` (default): a variable ``Z >= Y Sigma^-1 Y^T`` (the LMI
+    ``[[Z, Y], [Y^T, Sigma]] >= 0``) stands for ``C Sigma C^T`` and enters the covariance
+    equation linearly, ``Sigma = T Sigma T^T + V Y T^T + T Y^T V^T + V Z V^T + D``. The slack
+    ``Z - Y Sigma^-1 Y^T`` acts as extra motor noise and is charged as motor power: the
+    optimum over stochastic controllers, a valid and tighter bound.
+
+    ``relaxation="lmi"``: ``[[Sigma - D, T Sigma + V Y], [(T Sigma + V Y)^T, Sigma]] >= 0``
+    with ``matrix_frac`` for the motor power (``Sigma >= R Sigma R^T + D``).
+    """
+    import cvxpy as cp
+
+    n = coords.n
+    Tt, Dt = coords.T, coords.D
+    Vt = coords.Q.T @ coords.V_orig
+    m = Vt.shape[1]
+    S = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((m, n))
+    cons: list[Any] = []
+    if opts.relaxation == "lifted":
+        Z = cp.Variable((m, m), symmetric=True)
+        TY = Tt @ Y.T @ Vt.T
+        E = S - (Tt @ S @ Tt.T + TY + TY.T + Vt @ Z @ Vt.T + Dt)
+        cons += _sym_equal_zero(cp, E)
+        cons.append(cp.bmat([[Z, Y], [Y.T, S]]) >> 0)
+        motor = cp.trace(Z) + Sk_trace
+    else:
+        RS = Tt @ S + Vt @ Y
+        cons.append(cp.bmat([[S - Dt, RS], [RS.T, S]]) >> 0)
+        motor = cp.matrix_frac(Y.T, S) + Sk_trace
+    if spec.state_budget is not None:
+        cons.append(cp.trace(S) <= spec.state_budget)
+    if spec.motor_budget is not None:
+        cons.append(motor <= spec.motor_budget)
+    obj = -spec.lam * cp.trace(S)
+    if spec.w > 0:
+        obj = obj + 0.5 * spec.w * cp.log_det(S)
+    if spec.mu > 0:
+        obj = obj - spec.mu * motor
+    prob = cp.Problem(cp.Maximize(obj), cons)
+    status, msg, stats, _ = _run(cp, prob, opts)
+    return _outcome(status, msg, stats, prob, S, Y)
+
+
+def _outcome(status: str | None, msg: str, stats: dict[str, Any], prob: Any, S: Any, Y: Any) -> ConicOutcome:
+    if status is None:
+        return ConicOutcome("failed", None, msg, stats=stats)
+    mapped = STATUS_MAP.get(status, "failed")
+    it = stats.get("num_iters")
+    out = ConicOutcome(mapped, status, msg, iterations=None if it is None else int(it), stats=stats)
+    if mapped in ("optimal", "optimal_inaccurate"):
+        val = prob.value
+        Sv = S.value
+        if val is None or Sv is None or not np.isfinite(val) or not np.all(np.isfinite(Sv)):
+            out.status = "failed"
+            out.message = msg + " but returned no finite solution"
+            return out
+        out.value = float(val)
+        out.Sigma_t = 0.5 * (np.asarray(Sv) + np.asarray(Sv).T)
+        if Y is not None and Y.value is not None:
+            out.Y = np.asarray(Y.value, dtype=float)
+    return out

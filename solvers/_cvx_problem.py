@@ -1,0 +1,301 @@
+"""What the convex (cvxpy) backend can pose, its options, and the coordinates it works in.
+
+The backend handles objectives of the form
+
+    w * PI() - lam * StatePower() - mu * MotorPower()      (w, lam, mu >= 0)
+
+with optional budgets ``StatePower() <= P_s`` and ``MotorPower() <= P_m``. With
+``mu = 0`` and no motor budget the problem is the EXACT convex log-det program of
+``notes/math.md``; with a motor-power term it is a convex relaxation (an upper bound).
+:func:`analyse` turns an objective and its constraints into a :class:`ConvexSpec`, or
+explains why the convex route cannot pose them.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pictl import PI, Budget, InvalidParameterError, LinearLoop, MotorPower, Objective, StatePower, WeightDecay
+
+__all__ = [
+    "ConvexSpec",
+    "Options",
+    "VCoordinates",
+    "analyse",
+    "parse_options",
+    "v_coordinates",
+    "stabilizable",
+    "KNOWN_OPTIONS",
+]
+
+Array = NDArray[np.float64]
+
+#: option name -> short description (used in error messages and docs).
+KNOWN_OPTIONS: dict[str, str] = {
+    "method": "'auto' (default: certified interior-point Newton solver, cvxpy conic fallback), 'newton' or 'conic'",
+    "solver": "conic solver used by cvxpy: 'clarabel' (default) or 'scs'",
+    "tol": "convergence tolerance (> 0); default: 1e-9 relative duality gap for Newton, the solver's own defaults",
+    "max_iter": "iteration limit (int >= 1) for the Newton solver and the conic solver",
+    "verify_tol": "relative tolerance (> 0, default 1e-6) between the exact value at the recovered C and the bound",
+    "relaxation": "motor-power relaxation: 'lifted' (default, tighter) or 'lmi'",
+    "polish": "bool (default True): polish motor-power problems locally from the recovered C",
+    "verbose": "bool (default False): solver output",
+}
+
+
+@dataclass(frozen=True)
+class Options:
+    """Validated options of :func:`solvers.cvxpy_backend.solve`."""
+
+    method: str = "auto"
+    solver: str = "clarabel"
+    tol: float | None = None
+    max_iter: int | None = None
+    verify_tol: float = 1e-6
+    relaxation: str = "lifted"
+    polish: bool = True
+    verbose: bool = False
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value.lower() not in allowed:
+        raise InvalidParameterError(f"option {name!r} must be one of {list(allowed)}, got {value!r}")
+    return value.lower()
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
+        raise InvalidParameterError(f"option {name!r} must be a finite real number, got {value!r}")
+    if float(value) <= 0:
+        raise InvalidParameterError(f"option {name!r} must be > 0, got {value!r}")
+    return float(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"option {name!r} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def parse_options(options: dict[str, Any]) -> Options:
+    """Validate backend options.
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown option (the message lists the known ones), non-finite or out-of-range value.
+    """
+    unknown = sorted(set(options) - set(KNOWN_OPTIONS))
+    if unknown:
+        known = "; ".join(f"{k}: {v}" for k, v in KNOWN_OPTIONS.items())
+        raise InvalidParameterError(f"unknown option(s) {unknown} for the cvxpy backend; known options are {known}")
+    for key, val in options.items():
+        if isinstance(val, numbers.Real) and not isinstance(val, bool) and not np.isfinite(float(val)):
+            raise InvalidParameterError(f"option {key!r} must be finite, got {val!r}")
+    out: dict[str, Any] = {}
+    if "method" in options:
+        out["method"] = _choice("method", options["method"], ("auto", "newton", "conic"))
+    if "solver" in options:
+        out["solver"] = _choice("solver", options["solver"], ("clarabel", "scs"))
+    if options.get("tol") is not None:
+        out["tol"] = _positive("tol", options["tol"])
+    if options.get("max_iter") is not None:
+        mi = options["max_iter"]
+        if isinstance(mi, bool) or not isinstance(mi, numbers.Integral) or int(mi) < 1:
+            raise InvalidParameterError(f"option 'max_iter' must be an integer >= 1, got {mi!r}")
+        out["max_iter"] = int(mi)
+    if "verify_tol" in options:
+        out["verify_tol"] = _positive("verify_tol", options["verify_tol"])
+    if "relaxation" in options:
+        out["relaxation"] = _choice("relaxation", options["relaxation"], ("lifted", "lmi"))
+    if "polish" in options:
+        out["polish"] = _flag("polish", options["polish"])
+    if "verbose" in options:
+        out["verbose"] = _flag("verbose", options["verbose"])
+    return Options(**out)
+
+
+@dataclass(frozen=True)
+class ConvexSpec:
+    """An objective and its budgets in the form the convex route understands.
+
+    Attributes
+    ----------
+    w : float
+        Weight of the one-step PI (>= 0).
+    lam : float
+        State-power penalty weight (>= 0): the objective has ``- lam * StatePower()``.
+    mu : float
+        Motor-power penalty weight (>= 0).
+    state_budget, motor_budget : float or None
+        ``Tr Sigma <= state_budget``, ``E|a|^2 <= motor_budget``.
+    reason : str or None
+        Why the convex route cannot pose the problem (None if it can).
+    """
+
+    w: float = 0.0
+    lam: float = 0.0
+    mu: float = 0.0
+    state_budget: float | None = None
+    motor_budget: float | None = None
+    reason: str | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def motor(self) -> bool:
+        """Whether a motor-power term or budget is present (the relaxation is needed)."""
+        return self.mu > 0 or self.motor_budget is not None
+
+    @property
+    def unbounded(self) -> bool:
+        """PI with no penalty and no budget: grows without limit as rho(R) -> 1."""
+        return self.w > 0 and self.lam == 0 and self.mu == 0 and self.state_budget is None and self.motor_budget is None
+
+
+def analyse(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...]) -> ConvexSpec:
+    """Read ``objective`` and ``constraints`` into a :class:`ConvexSpec`.
+
+    Never raises on a well-formed objective; a problem outside the convex route comes
+    back with :attr:`ConvexSpec.reason` set.
+    """
+    w = lam = mu = 0.0
+    reasons: list[str] = []
+    for weight, term in objective.terms:
+        if isinstance(term, PI):
+            if term.tau != 1:
+                reasons.append(
+                    f"{term!r}: the convex route covers the one-step PI only (the tau-step PI, Eq. 36, "
+                    "is not a concave function of Sigma alone); use the casadi backend"
+                )
+            w += weight
+        elif isinstance(term, StatePower):
+            lam -= weight
+        elif isinstance(term, MotorPower):
+            mu -= weight
+        elif isinstance(term, WeightDecay):
+            reasons.append(
+                "WeightDecay (Tr C^T C, Eq. 32) is not a function of Sigma and has no convex "
+                "reformulation here; use the casadi backend"
+            )
+        else:
+            reasons.append(f"the convex route does not know the term {term!r}")
+    if w < 0:
+        reasons.append(f"a negative weight on PI ({w:g}) asks to minimise a log-determinant, which is not concave")
+    if lam < 0:
+        reasons.append(
+            f"a positive weight on StatePower ({-lam:g}) is a bonus, not a penalty: the objective is then not "
+            "concave in Sigma (penalty weights must be >= 0)"
+        )
+    if mu < 0:
+        reasons.append(
+            f"a positive weight on MotorPower ({-mu:g}) is a bonus, not a penalty: the relaxation needs "
+            "penalty weights >= 0"
+        )
+    state_budget: float | None = None
+    motor_budget: float | None = None
+    for c in constraints:
+        if isinstance(c.term, StatePower):
+            state_budget = c.limit if state_budget is None else min(state_budget, c.limit)
+        elif isinstance(c.term, MotorPower):
+            motor_budget = c.limit if motor_budget is None else min(motor_budget, c.limit)
+        else:
+            reasons.append(f"budget {c!r}: only StatePower and MotorPower budgets can be posed")
+    return ConvexSpec(
+        w=w,
+        lam=lam,
+        mu=mu,
+        state_budget=state_budget,
+        motor_budget=motor_budget,
+        reason="; ".join(reasons) if reasons else None,
+    )
+
+
+@dataclass(frozen=True)
+class VCoordinates:
+    """Orthogonal coordinates ``s~ = Q^T s`` in which range(V) is spanned by the first r axes.
+
+    Attributes
+    ----------
+    Q : ndarray (n, n)
+        Orthogonal; ``Q^T V = [V1; 0]``.
+    r : int
+        Rank of V.
+    V1 : ndarray (r, m)
+        Top block of ``Q^T V`` (``S_r Wt_r`` of the SVD).
+    C_from : ndarray (m, r)
+        ``C = C_from @ Ct @ Q^T`` maps the free rows ``Ct = R~_a - T~_a`` back to a
+        controller (the minimum-norm one when V is rank deficient).
+    motor_metric : ndarray (r, r)
+        ``Tr(C Sigma C^T) = Tr(motor_metric @ Ct @ Sigma~ @ Ct^T)``.
+    T, D : ndarray (n, n)
+        ``Q^T T Q`` and ``Q^T D Q`` (exactly symmetric).
+    """
+
+    Q: Array
+    r: int
+    V1: Array
+    C_from: Array
+    motor_metric: Array
+    T: Array
+    D: Array
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.Q.shape[0])
+
+    @property
+    def B(self) -> Array:
+        """The fixed rows of the closed loop in these coordinates (``T~[r:, :]``)."""
+        return self.T[self.r :, :]
+
+    def controller(self, Ct: Array) -> Array:
+        """Original-coordinate controller ``C`` from ``Ct = R~_a - T~_a``."""
+        return self.C_from @ Ct @ self.Q.T
+
+
+def v_coordinates(loop: LinearLoop) -> VCoordinates:
+    """Coordinates where range(V) is the first ``rank(V)`` axes (an SVD of V)."""
+    V = loop.V
+    n, m = V.shape
+    U, s, Wt = np.linalg.svd(V, full_matrices=True)
+    tol = max(n, m) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+    r = int(np.sum(s > tol))
+    Q = U
+    V1 = s[:r, None] * Wt[:r, :]
+    C_from = Wt[:r, :].T / s[:r][None, :]
+    metric = np.diag(1.0 / s[:r] ** 2)
+    Tt = Q.T @ loop.T @ Q
+    Dt = Q.T @ loop.noise_covariance @ Q
+    Dt = 0.5 * (Dt + Dt.T)
+    return VCoordinates(Q=Q, r=r, V1=V1, C_from=C_from, motor_metric=metric, T=Tt, D=Dt)
+
+
+def stabilizable(loop: LinearLoop) -> tuple[bool, str]:
+    """PBH test: every eigenvalue of T on or outside the unit circle is controllable.
+
+    Returns
+    -------
+    (bool, str)
+        Whether some C makes ``T + V C`` stable, and a message naming an uncontrollable
+        unstable eigenvalue otherwise.
+    """
+    T, V = loop.T, loop.V
+    n = T.shape[0]
+    scale = max(1.0, float(np.linalg.norm(T, 2)), float(np.linalg.norm(V, 2)))
+    for lam in np.linalg.eigvals(T):
+        if abs(lam) < 1.0 - 1e-12:
+            continue
+        M = np.hstack([T - lam * np.eye(n), V])
+        smin = np.linalg.svd(M, compute_uv=False)[-1] if n else 1.0
+        if smin <= 1e-10 * scale:
+            return False, (
+                f"T has the eigenvalue {complex(lam):.6g} (|.| = {abs(lam):.6g} >= 1) that V cannot reach: "
+                "no controller makes the loop stable, so there is no stationary distribution"
+            )
+    return True, ""

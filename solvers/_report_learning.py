@@ -1,0 +1,533 @@
+"""``pictl learn`` and ``pictl check``: the learning-rule commands (built on :mod:`pictl.learning`).
+
+``learn`` simulates the loop while the file's rule adapts the controller and (by default)
+the robot learns its world model online; ``check`` runs the rule to its fixed point and
+cross-checks it against both optimisation backends.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pictl import PictlError
+from solvers._report_types import text_table
+
+__all__ = ["run_learn_command", "run_check_command", "choose_model"]
+
+
+def _learning() -> Any:
+    """The :mod:`pictl.learning` package, or a clean :class:`PictlError` if it is not there yet."""
+    try:
+        import pictl.learning.simulation as sim
+    except ImportError as exc:  # pragma: no cover - only while pictl.learning is missing
+        raise PictlError(f"pictl.learning is not available ({exc}); 'pictl learn' needs it") from None
+    return sim
+
+
+def choose_model(loop: Any, requested: str) -> tuple[str, str]:
+    """Which world model a ``learn`` run uses, and why.
+
+    ``auto`` learns ``T`` and ``V`` online (recursive least squares) when the loop has motor
+    noise, which excites the motors so that ``T`` and ``V`` are identifiable; without it only
+    ``R = T + V C`` can be identified, so the true model is used.
+    """
+    if requested == "rls":
+        return "rls", "world model learned online (recursive least squares)"
+    if requested == "true":
+        return "true", "true T, V, D given to the rule"
+    if float(np.trace(loop.motor_noise)) > 0.0:
+        return "rls", "world model learned online (recursive least squares; motor noise makes T, V identifiable)"
+    return "true", "true T, V, D given to the rule (no motor noise: T and V are not identifiable online)"
+
+
+def run_learn_command(args: argparse.Namespace) -> int:
+    """Run ``pictl learn`` (see :func:`solvers.cli.build_parser`); returns the exit code."""
+    from pictl.loopfile import build_rule, load_loop
+    from solvers import figures
+
+    sim = _learning()
+    spec = load_loop(args.file)
+    rule = build_rule(spec)
+    loop = spec.loop
+    C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
+    kind, why = choose_model(loop, args.model)
+    out = Path(args.out) if args.out is not None else Path(f"learn-{Path(args.file).stem}")
+    show = (not args.quiet) and sys.stderr.isatty()
+    model: Any = kind
+    if kind == "rls" and args.warmup > 0:
+        from pictl.learning.rules import frozen
+        from pictl.learning.world_model import RecursiveLeastSquares
+
+        model = RecursiveLeastSquares(loop.n, loop.m, 0.999, 100.0, ensemble=args.ensemble)
+        sim.simulate(loop, frozen(), C0, args.warmup, ensemble=args.ensemble, seed=args.seed + 1, model=model,
+                     progress=False)
+    traj = sim.simulate(loop, rule, C0, args.steps, ensemble=args.ensemble, seed=args.seed, model=model,
+                        progress=show)
+    out.mkdir(parents=True, exist_ok=True)
+    npz = traj.save(out / "trajectory.npz")
+    png = figures.trajectory_figure(
+        traj.times, traj.C, traj.pi, traj.model_error if kind == "rls" else None, out / "learning.png",
+        f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}",
+    )
+    pi0, pi1 = traj.pi[0], traj.pi[-1]
+    print(f"{spec.path}: rule {rule!r} on {loop!r}")
+    print(f"  model: {why}" + (f", warm-up {args.warmup} steps" if kind == "rls" and args.warmup > 0 else ""))
+    print(f"  steps: {traj.steps_done} of {traj.steps} x {traj.ensemble} robot(s), {traj.elapsed:.2f} s")
+    print(f"  PI: start {float(np.mean(pi0)):.6f} -> final {float(np.mean(pi1)):.6f} nats (mean over robots)")
+    if kind == "rls":
+        print(f"  model error: final {float(np.mean(traj.model_error[-1])):.3e} (relative, mean over robots)")
+    if traj.skipped:
+        print(f"  skipped updates: {traj.skipped} (model outside the rule's domain)")
+    print("  final C (robot 0) =\n" + np.array2string(traj.final_C[0], precision=6, suppress_small=True))
+    print(f"  wrote {npz} and {png}")
+    if traj.diverged is not None:
+        sys.stderr.write(f"pictl learn: the run {traj.diverged}\n")
+        return 1
+    return 0
+
+
+# -- check ---------------------------------------------------------------------------------
+
+GOOD_VERDICTS = ("global optimum", "local optimum")
+
+
+def _backend_results(loop: Any, objective: Any, budgets: tuple[Any, ...], C_fp: Any) -> dict[str, Any]:
+    """Solve ``objective`` with every installed backend (CasADi also started from the fixed point)."""
+    import inspect
+
+    import solvers
+    from solvers._registry import backend_module
+
+    out: dict[str, Any] = {}
+    for name, ok in solvers.available().items():
+        if not ok:
+            continue
+        try:
+            params = inspect.signature(backend_module(name).solve).parameters
+        except ImportError as exc:
+            out[name] = f"backend module missing: {exc}"
+            continue
+        opts: dict[str, Any] = {}
+        if "starts" in params:
+            opts["starts"] = 4
+        if "seed" in params:
+            opts["seed"] = 0
+        if "initial" in params and C_fp is not None:
+            opts["initial"] = [C_fp]
+        out[name] = solvers.maximize(loop, objective, name, constraints=budgets, **opts)
+    return out
+
+
+def cross_check(loop: Any, rule: Any, objective: Any, C0: Any, budgets: tuple[Any, ...] = ()) -> dict[str, Any]:
+    """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
+
+    Uses :func:`solvers.crosscheck` when it exists; until then the same table is built here
+    from :func:`pictl.learning.find_fixed_point`, :func:`pictl.learning.judge` and
+    :func:`solvers.maximize`.
+
+    Returns
+    -------
+    dict
+        ``verdict`` (``"global optimum"``, ``"local optimum"``, ``"stationary but not optimal"``,
+        ``"not stationary"`` or ``"did not converge (...)"``), ``rows`` (quantity, value),
+        ``fixed_point``, ``judge``, ``backends`` (per backend: status, value, bound, C).
+    """
+    from pictl import learning as L
+
+    fp = L.find_fixed_point(rule, loop, C0, max_steps=50000)
+    results = _backend_results(loop, objective, budgets, fp.C)
+    solved = {k: r for k, r in results.items() if not isinstance(r, str) and r.ok and r.value is not None}
+    ref = None
+    if "cvxpy" in solved:
+        ref = solved["cvxpy"]
+    elif solved:
+        ref = max(solved.values(), key=lambda r: r.value)
+    v = L.judge(loop, objective, fp.C, optimum_value=None if ref is None else ref.value,
+                optimum_sigma=None if ref is None or ref.Sigma is None else ref.Sigma)
+    tol = 1e-5 * (1.0 + abs(v.value))
+    cvx = solved.get("cvxpy")
+    if not fp.converged:
+        verdict = f"did not converge ({fp.reason})"
+    elif not v.stationary:
+        verdict = "not stationary"
+    elif cvx is not None and cvx.status.value == "optimal" and abs(cvx.value - v.value) <= tol:
+        verdict = "global optimum"
+    elif v.kind in ("maximum", "degenerate") and (ref is None or ref.value - v.value <= tol):
+        verdict = "local optimum"
+    elif v.kind == "maximum":
+        verdict = "local optimum"
+    else:
+        verdict = "stationary but not optimal"
+
+    def val(r: Any) -> str:
+        if isinstance(r, str):
+            return r
+        return f"{r.value:.6f} ({r.status.value})" if r.value is not None else r.status.value
+
+    rows = [
+        ("rule", repr(rule)),
+        ("objective", repr(objective)),
+        ("fixed point", f"{fp.reason} after {fp.steps} steps, |dC| = {fp.step_norm:.1e}"),
+        ("value at the fixed point", f"{v.value:.6f}"),
+        ("PI at the fixed point", f"{v.pi:.6f} nats"),
+    ]
+    for name in ("casadi", "cvxpy"):
+        if name in results:
+            label = "CasADi best (multistart)" if name == "casadi" else "cvxpy optimum"
+            rows.append((label, val(results[name])))
+    if cvx is not None and cvx.bound is not None:
+        rows.append(("cvxpy bound", f"{cvx.bound:.6f}"))
+    rows += [
+        ("|grad K| at the fixed point", f"{v.gradient_norm:.3e} (relative {v.relative_gradient:.1e})"),
+        ("Hessian", v.kind + (f" ({v.flat_directions} flat directions)" if v.flat_directions else "")),
+        ("R normal", "yes" if v.normal else "no"),
+    ]
+    if v.gap is not None:
+        rows.append(("gap to the optimum", f"{v.gap:.3e}"))
+    if v.sigma_gap is not None:
+        rows.append(("|Sigma - Sigma*| / |Sigma*|", f"{v.sigma_gap:.3e}"))
+    rows.append(("verdict", verdict))
+    return {
+        "verdict": verdict,
+        "rows": [list(r) for r in rows],
+        "fixed_point": {"converged": fp.converged, "reason": fp.reason, "steps": fp.steps, "C": fp.C,
+                        "message": fp.message},
+        "judge": v.to_dict(),
+        "backends": {k: ({"status": "not_available", "message": r} if isinstance(r, str) else
+                         {"status": r.status.value, "value": r.value, "bound": r.bound, "C": r.C, "message": r.message})
+                     for k, r in results.items()},
+        "value_at_fixed_point": v.value,
+        "optimum": None if ref is None else ref.value,
+        "gradient_norm": v.gradient_norm,
+        "sigma_distance": v.sigma_gap,
+    }
+
+
+def run_check_command(args: argparse.Namespace) -> int:
+    """Run ``pictl check``: exit 0 when the rule's fixed point is an optimum, 1 otherwise."""
+    from pictl.loopfile import build_rule, load_loop
+    from solvers.cli import _emit_json
+
+    spec = load_loop(args.file)
+    rule = build_rule(spec)
+    loop = spec.loop
+    objective = spec.objective if spec.objective is not None else rule.paired_objective(loop)
+    if objective is None:
+        raise PictlError(f"{spec.path}: [objective]: missing table; rule {rule!r} has no paired objective, "
+                         "so the file must give one to check against")
+    C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
+    rep = cross_check(loop, rule, objective, C0, spec.budgets)
+    paired = rule.paired_objective(loop)
+    note = ""
+    if spec.objective is not None and paired is not None and repr(paired) != repr(spec.objective):
+        note = f"note: the file's objective differs from the rule's paired objective {paired!r}"
+    if args.json:
+        _emit_json({"file": str(spec.path), **rep, "note": note}, sys.stdout)
+    else:
+        print(f"{spec.path}: cross-check of {rule!r} on {loop!r}")
+        print(text_table(["quantity", "value"], rep["rows"]))
+        if note:
+            print(note)
+    return 0 if rep["verdict"] in GOOD_VERDICTS else 1
+
+
+# -- reproduce: the learning case ----------------------------------------------------------
+
+
+def learning_case(ctx: Any) -> Any:
+    """Sec 4.1/4.2.2 frequency sweep, Sec 4.2.1/6.3 resonance learning, Sec 6.1 fixed point of Eq. 29.
+
+    Runs the deterministic (mean) learning dynamics with the true world model
+    (:mod:`pictl.learning.experiments`), so every number is exact and reproducible.
+    """
+    import pictl
+    from pictl import learning as L
+    from solvers import figures
+    from solvers._report_types import CaseResult, Comparison, fmt
+
+    sweep = L.sec41_frequency_sweep(m=0.5)
+    sweep0 = L.sec41_frequency_sweep(m=0.0)
+    res = L.sec63_resonance()
+    s6 = L.sec6_learning(n=2, eps=0.01, lam=0.002, seed=ctx.seed)
+    P = res.paths
+    om = res.omega
+
+    # the Sec 6.1 path itself, re-run on the same loop (V = I, so T = R - C)
+    loop6 = pictl.LinearLoop(s6.R - s6.C, np.eye(s6.n), s6.sigma2 * np.eye(s6.n))
+    path6 = L.expected_path(L.eq29(s6.eps, s6.lam), loop6, np.zeros((s6.n, s6.n)), s6.steps)
+    R6 = path6.C + loop6.T
+    rrt6 = np.linalg.eigvalsh(R6 @ np.swapaxes(R6, -1, -2))
+    defect6 = np.linalg.norm(np.swapaxes(R6, -1, -2) @ R6 / s6.gamma - np.eye(s6.n), axis=(-2, -1))
+    paper_pi = 0.5 * float(np.log(s6.eps / s6.lam))
+
+    def between(p: Any) -> bool:
+        return bool(min(res.phi0, om) + 1e-3 < p.phi_final < max(res.phi0, om) - 1e-3)
+
+    comps = [
+        Comparison(
+            "frequency sweep, m = 0.5 (Sec 4.1, 4.2.2)",
+            "gradient ascent drives phi to the period-4 oscillation pi/2 while c grows",
+            f"phi {sweep.phi[0]:.2f} -> {sweep.phi_final:.6f} in {int(sweep.times[-1])} steps ({sweep.reason}); "
+            f"c {sweep.c[0]:.2f} -> {sweep.c_final:.4f}",
+            abs(sweep.phi_final - np.pi / 2) < 1e-3 and sweep.c_final > sweep.c[0],
+            f"exact gradient ascent on (c, phi) of PI - {sweep.lam:g} Tr Sigma, eps = {sweep.eps:g}; the penalty "
+            "bounds c at c^2 = 1 - 2 lam (the paper's 'damping term').",
+        ),
+        Comparison(
+            "frequency sweep, isotropic noise m = 0 (Sec 4.2.2)",
+            "no dependence of the PI on the frequency: no sweep",
+            f"phi stays at {sweep0.phi_final:.6f} (start {sweep0.phi[0]:.2f})",
+            abs(sweep0.phi_final - sweep0.phi[0]) < 1e-9,
+        ),
+        Comparison(
+            f"resonance, c fixed (Sec 4.2.1), omega = {om:g}",
+            "phi converges to omega",
+            f"phi -> {P['fixed_gain'].phi_final:.6f} ({P['fixed_gain'].reason})",
+            abs(P["fixed_gain"].phi_final - om) < 1e-6,
+        ),
+        Comparison(
+            "resonance with the state-power penalty, Eq. 28/29 (Sec 6.3)",
+            "phi approaches omega but stops before reaching it",
+            f"phi {res.phi0:.2f} -> {P['state_power'].phi_final:.4f} ({P['state_power'].reason}), omega = {om:g}",
+            between(P["state_power"]) and P["state_power"].converged,
+        ),
+        Comparison(
+            "resonance with weight decay, Eq. 32, large lambda (Sec 6.3)",
+            "drives phi to omega",
+            f"phi -> {P['weight_decay'].phi_final:.6f} ({P['weight_decay'].reason})",
+            abs(P["weight_decay"].phi_final - om) < 1e-6,
+        ),
+        Comparison(
+            "resonance with weight decay, small lambda (Sec 6.3)",
+            "the logarithmic singularity wins and the learning diverges",
+            f"{P['weight_decay_small'].reason} after {int(P['weight_decay_small'].times[-1])} steps",
+            P["weight_decay_small"].reason == "diverged",
+            P["weight_decay_small"].message,
+        ),
+        Comparison(
+            "resonance with normalisation of C after each step (Sec 6.3)",
+            "an alternative to the penalty terms",
+            f"phi -> {P['normalized'].phi_final:.6f} ({P['normalized'].reason})",
+            abs(P["normalized"].phi_final - om) < 1e-6,
+            "Eq. 30 (mean update) followed by rescaling C to a fixed Frobenius norm.",
+        ),
+        Comparison(
+            "fixed point of Eq. 29, V = I, D = sigma^2 I (Sec 6.1)",
+            f"R R^T = gamma I, gamma = 1 - lam/eps = {s6.gamma:g}",
+            f"eigenvalues of R R^T: {', '.join(f'{x:.8f}' for x in s6.rrt_eigenvalues)} after {s6.steps} steps",
+            bool(np.allclose(s6.rrt_eigenvalues, s6.gamma, atol=1e-8)) and s6.converged,
+        ),
+        Comparison(
+            "R at the fixed point (Sec 6.1)",
+            "sqrt(gamma) times an orthogonal matrix",
+            f"|R^T R / gamma - I| = {s6.orthogonality_defect:.1e}",
+            s6.orthogonality_defect < 1e-8,
+        ),
+        Comparison(
+            f"PI at the fixed point, n = {s6.n}, eps = {s6.eps:g}, lam = {s6.lam:g} (Sec 6.1)",
+            f"1/2 ln(eps/lam) = {fmt(paper_pi)} nats",
+            f"{fmt(s6.pi_final)} nats = (n/2) ln(eps/lam) = {fmt(s6.pi_predicted)}",
+            False,
+            "The paper prints the value per dimension: at R R^T = gamma I, I = -(n/2) ln(1 - gamma) = "
+            f"(n/2) ln(eps/lam); exact PI and prediction agree to {abs(s6.pi_final - s6.pi_predicted):.1e} nats.",
+        ),
+        Comparison(
+            "Eq. 29 fixed point vs its exact objective PI - lam/(2 eps sigma^2) Tr Sigma",
+            "Eq. 29 is gradient ascent on Eq. 28",
+            f"{'stationary' if s6.verdict.stationary else 'NOT stationary'} (relative gradient "
+            f"{s6.verdict.relative_gradient:.1e}), Hessian: {s6.verdict.kind}"
+            + (f" with {s6.verdict.flat_directions} flat directions" if s6.verdict.flat_directions else ""),
+            bool(s6.verdict.stationary),
+            "Flat directions are the orthogonal invariance of the PI (Sec 6.3): R can rotate freely at the optimum. "
+            "Full actuation with isotropic noise keeps R normal, where Eq. 20 is exact (erratum 1).",
+        ),
+    ]
+
+    path = ctx.figure_path("learning.png")
+    if path is not None:
+        t_sw = int(sweep.times[-1])
+        t_res = max(int(p.times[-1]) for p in P.values())
+
+        def ext(times: Any, y: Any, reason: str, t_end: int) -> tuple[Any, Any]:
+            """A converged run stays at its fixed point: continue it flat to the panel's end."""
+            times, y = np.asarray(times), np.asarray(y)
+            if reason != "converged" or int(times[-1]) >= t_end:
+                return times, y
+            return np.append(times, t_end), np.append(y, y[-1])
+
+        def sw(r: Any, q: str, label: str, style: str = "-") -> dict[str, Any]:
+            t, y = ext(r.times, getattr(r, q), r.reason, t_sw)
+            return {"t": t, "y": y, "label": label, "style": style}
+
+        m0 = f"m = 0 (isotropic; fixed point at t = {int(sweep0.times[-1])})"
+        sweep_col = {
+            "title": "Sec 4.1/4.2.2 frequency sweep (T = 0)",
+            "panels": [
+                {"ylabel": "controller angle φ (rad)", "series": [sw(sweep, "phi", "m = 0.5"), sw(sweep0, "phi", m0, "--")],
+                 "hlines": [{"y": np.pi / 2, "label": "π/2 (period 4)"}], "legend_loc": "center right"},
+                {"ylabel": "controller strength c", "series": [sw(sweep, "c", "m = 0.5"), sw(sweep0, "c", "m = 0", "--")],
+                 "legend_loc": "lower right"},
+                {"ylabel": "PI (nats)", "series": [sw(sweep, "pi", "m = 0.5"), sw(sweep0, "pi", "m = 0", "--")],
+                 "legend_loc": "lower right"},
+            ],
+        }
+        labels = {"fixed_gain": "c fixed", "state_power": "Eq. 29 (state power)", "weight_decay": "Eq. 32, large λ",
+                  "weight_decay_small": "Eq. 32, small λ (diverges)", "normalized": "Eq. 30 + normalisation"}
+        ser = {q: [dict(zip(("t", "y"), ext(P[k].times, getattr(P[k], q), P[k].reason, t_res)), label=labels[k],
+                        end_marker=P[k].reason == "diverged", style="--" if k == "fixed_gain" else "-") for k in labels] for q in ("phi", "c", "pi")}
+        res_col = {
+            "title": f"Sec 4.2.1/6.3 resonance, T = {res.w:g} U(ω), ω = {om:g}",
+            "panels": [
+                {"ylabel": "controller angle φ (rad)", "series": ser["phi"],
+                 "hlines": [{"y": om, "label": "ω (resonance)"}], "legend": False},
+                {"ylabel": "controller strength c", "series": ser["c"], "legend": False},
+                {"ylabel": "PI (nats)", "series": ser["pi"], "legend_loc": "upper right"},
+            ],
+        }
+        s6_col = {
+            "title": f"Sec 6.1 Eq. 29, V = I, n = {s6.n} (ε = {s6.eps:g}, λ = {s6.lam:g})",
+            "panels": [
+                {"ylabel": "eigenvalues of R Rᵀ", "series": [{"t": path6.times, "y": rrt6, "label": "eig R Rᵀ"}],
+                 "hlines": [{"y": s6.gamma, "label": "γ = 1 − λ/ε"}]},
+                {"ylabel": "|Rᵀ R/γ − I| (1)", "series": [
+                    {"t": path6.times, "y": np.maximum(defect6, 1e-16), "label": "orthogonality defect"}], "log": True},
+                {"ylabel": "PI (nats)", "series": [{"t": path6.times, "y": path6.pi, "label": "exact PI"}],
+                 "hlines": [{"y": s6.pi_predicted, "label": "(n/2) ln(ε/λ)"},
+                            {"y": paper_pi, "label": "paper: ½ ln(ε/λ)", "style": ":", "color": "gray"}],
+                 "legend_loc": "lower right"},
+            ],
+        }
+        figures.learning_figure([sweep_col, res_col, s6_col], path,
+                                "Learning curves: the mean learning dynamics with the true world model")
+
+    data = {
+        "learning": {
+            "n": s6.n,
+            "eps": s6.eps,
+            "lam": s6.lam,
+            "gamma": s6.gamma,
+            "pi_final": s6.pi_final,
+            "pi_predicted": s6.pi_predicted,
+            "paper_pi": paper_pi,
+            "rrt_eigenvalues": s6.rrt_eigenvalues,
+            "orthogonality_defect": s6.orthogonality_defect,
+            "converged": s6.converged,
+            "steps": s6.steps,
+            "stationary": s6.verdict.stationary,
+        },
+        "learning_sweep": [
+            {"m": r.m, "lam": r.lam, "eps": r.eps, "phi_start": float(r.phi[0]), "phi_final": r.phi_final,
+             "c_final": r.c_final, "steps": int(r.times[-1]), "reason": r.reason}
+            for r in (sweep, sweep0)
+        ],
+        "learning_resonance": {
+            "w": res.w,
+            "omega": om,
+            "phi0": res.phi0,
+            "paths": {k: {"rule": p.rule, "phi_final": p.phi_final, "c_final": float(p.c[-1]),
+                          "pi_final": float(p.pi[-1]), "steps": int(p.times[-1]), "reason": p.reason}
+                      for k, p in P.items()},
+        },
+    }
+    summary = (
+        "The learning experiments run the rules' mean (expected) update with the true world model "
+        "(pictl.learning.experiments), so the curves are exact and seeded. The online version, with the "
+        "world model learned by recursive least squares, is `pictl learn`."
+    )
+    return CaseResult("learning", "Sec 4.2.2 and 6 Learning rules", data, comps, summary, path)
+
+
+# -- reproduce: the cross-check case --------------------------------------------------------
+
+
+def crosscheck_loops() -> list[tuple[str, Any, Any, Any]]:
+    """The cross-check problems: (label, loop, rule, C0)."""
+    import pictl
+    from pictl import learning as L
+
+    full = pictl.LinearLoop(np.array([[0.2, -0.1], [0.1, 0.2]]), np.eye(2), np.eye(2))
+    res = pictl.LinearLoop(0.5 * pictl.rotation(1.0), np.eye(2), np.eye(2))
+    return [
+        ("full actuation, n = m = 2, D = I", full, L.eq29(0.01, 0.002), np.zeros((2, 2))),
+        ("under-actuated, n = 3, m = 1, D = I", L.under_actuated_loop(), L.eq29(0.01, 0.002), np.zeros((1, 3))),
+        ("resonance T = 0.5 U(1), weight decay", res, L.eq32(0.01, 0.1), 0.1 * pictl.rotation(0.0)),
+    ]
+
+
+def crosscheck_case(ctx: Any) -> Any:
+    """Rule fixed points against the optimisation backends (the toolbox's fixed-point verification)."""
+    from solvers import figures
+    from solvers._report_md import md_cell
+    from solvers._report_types import CaseResult, Comparison
+
+    reports = []
+    for label, loop, rule, C0 in crosscheck_loops():
+        rep = cross_check(loop, rule, rule.paired_objective(loop), C0)
+        rep["label"] = label
+        rep["rule"] = repr(rule)
+        rep["objective"] = repr(rule.paired_objective(loop))
+        reports.append(rep)
+
+    def backend_val(rep: dict[str, Any], name: str) -> str:
+        b = rep["backends"].get(name)
+        if b is None:
+            return "-"
+        return f"{b['value']:.6f}" if b.get("value") is not None else b["status"]
+
+    headers = ["loop", "rule", "K at fixed point", "CasADi best", "cvxpy optimum", "|grad K|", "Σ distance", "verdict"]
+    rows = [
+        [r["label"], r["rule"], f"{r['value_at_fixed_point']:.6f}", backend_val(r, "casadi"), backend_val(r, "cvxpy"),
+         f"{r['gradient_norm']:.2e}", "-" if r["sigma_distance"] is None else f"{r['sigma_distance']:.2e}", r["verdict"]]
+        for r in reports
+    ]
+    full, under, wd = reports
+    comps = [
+        Comparison(
+            "Eq. 29 fixed point, full actuation (Sec 6.1)",
+            "Eq. 29 is gradient ascent on K = I - lambda Tr Sigma (Eq. 28)",
+            f"{full['verdict']}: K = {full['value_at_fixed_point']:.6f}, optimum {full['optimum']:.6f}",
+            full["verdict"] == "global optimum" or full["verdict"] == "local optimum",
+            "Paired exact objective PI - lam/(2 eps sigma^2) Tr Sigma (notes/math.md).",
+        ),
+        Comparison(
+            "Eq. 29 fixed point, under-actuated (n = 3, m = 1)",
+            "(implied) the rule maximises Eq. 28 for isotropic noise, for any V",
+            f"{under['verdict']}: |grad K| = {under['gradient_norm']:.3f}, K = {under['value_at_fixed_point']:.6f} "
+            f"below the optimum {under['optimum']:.6f}" if under["optimum"] is not None else under["verdict"],
+            under["verdict"] in ("global optimum", "local optimum"),
+            "Eq. 29 is the gradient of Eq. 20, which is exact only for normal R (erratum 1). With one motor the "
+            "fixed point has a non-normal R, so the rule converges to a point that is not even stationary for "
+            "the exact objective.",
+        ),
+        Comparison(
+            "Eq. 32 fixed point, resonance world (Sec 6.3)",
+            "weight decay drives phi to omega, a maximum of K = I - lambda Tr(C^T C)",
+            f"{wd['verdict']}: K = {wd['value_at_fixed_point']:.6f} (stationary, Hessian negative definite up to "
+            f"flat directions); CasADi: {backend_val(wd, 'casadi')}; cvxpy: {backend_val(wd, 'cvxpy')}",
+            wd["verdict"] in ("global optimum", "local optimum"),
+            "The fixed point is a local maximum only: K is unbounded above, because a finite C can push "
+            "the spectral radius of R = T + C to 1, where the PI diverges while Tr(C^T C) stays finite (the "
+            "'logarithmic singularity' of Sec 6.3). cvxpy's convex route cannot pose weight decay.",
+        ),
+    ]
+    path = ctx.figure_path("crosscheck.png")
+    if path is not None:
+        figures.table_figure(headers, rows, path, "Cross-check: learning-rule fixed points against the optimisers",
+                             highlight=[r["verdict"] not in GOOD_VERDICTS for r in reports])
+    data = {"crosscheck": [{k: r[k] for k in ("label", "rule", "objective", "verdict", "value_at_fixed_point",
+                                               "optimum", "gradient_norm", "sigma_distance", "backends")}
+                           for r in reports]}
+    summary = (
+        "Each rule is iterated to its fixed point (mean update, true model); its paired exact objective is "
+        "maximised by CasADi + IPOPT (multistart, also started at the fixed point) and by cvxpy (certified "
+        "global optimum where the convex route applies); pictl.learning.judge gives the exact gradient and "
+        "Hessian at the fixed point. The distance is measured on Sigma, since the PI is invariant under "
+        "orthogonal changes of C.\n\n| " + " | ".join(md_cell(h) for h in headers) + " |\n|" + "---|" * len(headers)
+        + "\n" + "\n".join("| " + " | ".join(md_cell(c) for c in row) + " |" for row in rows)
+    )
+    return CaseResult("crosscheck", "Cross-check of learning-rule fixed points", data, comps, summary, path)

@@ -1,0 +1,115 @@
+"""Smoke tests of the design scripts in examples/: each runs (under 30 s) and prints the right numbers."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pictl
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+NUM = r"(-?\d+(?:\.\d+)?(?:e[+-]?\d+)?)"
+
+
+def _backends_ready() -> bool:
+    try:
+        from solvers._registry import backend_module
+
+        backend_module("cvxpy")
+        backend_module("casadi")
+        return True
+    except Exception:
+        return False
+
+
+needs_backends = pytest.mark.skipif(not _backends_ready(), reason="solver backends not installed")
+
+
+def run_example(name: str, *args: str) -> str:
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "error"}
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=120)
+    elapsed = time.perf_counter() - t0
+    assert res.returncode == 0, res.stderr
+    assert elapsed < 30.0, f"{name} took {elapsed:.1f} s"
+    return res.stdout
+
+
+def grab(pattern: str, text: str) -> float:
+    m = re.search(pattern, text)
+    assert m is not None, (pattern, text)
+    return float(m.group(1))
+
+
+@needs_backends
+def test_optimal_controller() -> None:
+    out = run_example("optimal_controller.py", str(EXAMPLES / "loops" / "underactuated.toml"))
+    m = re.search(rf"cvxpy: status = optimal, value = {NUM}, bound = {NUM}", out)
+    assert m is not None, out
+    cvx, bound = float(m.group(1)), float(m.group(2))
+    cas = grab(rf"casadi: status = local_optimum, value = {NUM}", out)
+    assert cas == pytest.approx(cvx, abs=1e-5)  # multistart local optimum = certified global optimum
+    assert cvx <= bound + 1e-5
+    assert grab(rf"best: \w+, value = {NUM}", out) == pytest.approx(max(cvx, cas), abs=1e-6)
+    assert grab(rf"closed loop: PI = {NUM}", out) > 0
+
+
+@needs_backends
+def test_verify_fixed_point() -> None:
+    out = run_example("verify_fixed_point.py")
+    full, under = out.split("== under-actuated")
+    assert grab(rf"PI = {NUM} nats", full) == pytest.approx(np.log(5.0), abs=1e-6)  # (n/2) ln(eps/lam), n = 2
+    assert grab(rf"predicted PI \(n/2\) ln\(eps/lam\) = {NUM}", full) == pytest.approx(np.log(5.0), abs=1e-6)
+    assert "stationary = True" in full and abs(grab(rf"gap = {NUM}", full)) < 1e-5
+    assert "stationary = False" in under and "R normal = False" in under
+    assert grab(rf"gap = {NUM}", under) > 0.05  # the optimum is clearly above the rule's fixed point
+    assert grab(rf"gradient norm = {NUM}", under) > 0.5
+
+
+@needs_backends
+def test_underactuated_arm() -> None:
+    out = run_example("underactuated_arm.py")
+    assert "loop: n = 6, m = 2" in out
+    sys.path.insert(0, str(EXAMPLES))
+    try:
+        from underactuated_arm import arm_statespace
+    finally:
+        sys.path.remove(str(EXAMPLES))
+    loop = pictl.LinearLoop.from_statespace(arm_statespace(), sensor_noise=0.01 * np.eye(6))
+    a0 = pictl.analyze(loop, np.zeros((2, 6)))
+    assert grab(rf"open loop: PI = {NUM}", out) == pytest.approx(a0.pi, abs=1e-6)
+    cvx = grab(rf"cvxpy: status = optimal, value = {NUM}", out)
+    cas = grab(rf"casadi: status = \w+, value = {NUM}", out)
+    assert cas <= cvx + 1e-6 and cas == pytest.approx(cvx, abs=1e-4)
+    assert grab(rf"spectral radius = {NUM}\s*$", out.split("optimal loop:")[1].splitlines()[0]) < 1.0
+
+
+@needs_backends
+def test_parameter_sweep(tmp_path: Path) -> None:
+    out = run_example("parameter_sweep.py", str(tmp_path))
+    rows = [line.split() for line in out.splitlines() if re.match(r"^\d", line)]
+    assert len(rows) == 5
+    for lam, pf, closed, tf, pu, tu in (map(float, r) for r in rows):
+        assert pf == pytest.approx(closed, abs=1e-5)  # full actuation: PI* = (n/2) ln(1/(2 lam sigma^2))
+        assert tf == pytest.approx(3.0 / (2.0 * lam), rel=1e-5)  # Sigma* = I/(2 lam)
+        assert pu < pf
+    assert (tmp_path / "parameter_sweep.png").stat().st_size > 10_000
+
+
+def test_loop_files_load_and_evaluate() -> None:
+    from pictl.loopfile import load_loop
+
+    for path in sorted((EXAMPLES / "loops").glob("*.toml")):
+        spec = load_loop(path)
+        assert spec.C is not None and spec.objective is not None and spec.rule is not None
+        a = pictl.analyze(spec.loop, spec.C)
+        assert a.stability_margin > 0

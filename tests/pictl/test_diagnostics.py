@@ -1,0 +1,74 @@
+"""Gradient diagnostics: finite differences and the Taylor-remainder slope."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+from pictl.evaluation import LoopEvaluation
+from pictl.objectives import Term
+
+
+class WrongPI(Term):
+    """PI with a deliberately wrong gradient (scaled by 1.5)."""
+
+    __slots__ = ()
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool):  # type: ignore[no-untyped-def]
+        val, sb, rb, cb = pictl.PI()._term(ev, need_grad)
+        return val, (None if sb is None else 1.5 * sb), rb, cb
+
+
+class Linear(Term):
+    """sum(C): linear in C, so its Taylor remainder is pure round-off."""
+
+    __slots__ = ()
+
+    def _term(self, ev: LoopEvaluation, need_grad: bool):  # type: ignore[no-untyped-def]
+        return float(np.sum(ev.C)), None, None, (np.ones_like(ev.C) if need_grad else None)
+
+
+def make_loop() -> tuple[pictl.LinearLoop, np.ndarray]:
+    T = np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.4], [0.1, 0.0, -0.2]])
+    V = np.array([[1.0], [0.5], [0.0]])
+    return pictl.LinearLoop(T, V, np.diag([0.2, 1.0, 3.0]), [[0.4]]), np.array([[0.2, -0.3, 0.1]])
+
+
+def test_finite_difference_gradient_of_quadratic() -> None:
+    loop, C = make_loop()
+    np.testing.assert_allclose(pictl.finite_difference_gradient(pictl.WeightDecay(), loop, C), 2 * C, atol=1e-9)
+
+
+def test_check_gradient_accepts_a_correct_gradient() -> None:
+    loop, C = make_loop()
+    res = pictl.check_gradient(pictl.PI() - 0.1 * pictl.StatePower(), loop, C)
+    assert res.ok
+    assert res.taylor_slope == pytest.approx(2.0, abs=0.1)
+    assert res.rel_error < 1e-7 and res.max_abs_error < 1e-7
+    assert res.steps.shape == res.remainders.shape == (7,)
+    assert np.all(np.diff(res.remainders) < 0)  # shrinking steps, shrinking remainders
+
+
+def test_check_gradient_rejects_a_wrong_gradient() -> None:
+    loop, C = make_loop()
+    res = pictl.check_gradient(WrongPI(), loop, C)
+    assert not res.ok
+    assert res.taylor_slope == pytest.approx(1.0, abs=0.1)  # first-order error: slope 1
+    assert res.rel_error > 0.1
+
+
+def test_check_gradient_linear_function_has_no_slope() -> None:
+    loop, C = make_loop()
+    res = pictl.check_gradient(Linear(), loop, C)
+    assert np.isnan(res.taylor_slope)
+    assert res.rel_error < 1e-8
+    assert not res.ok
+
+
+def test_check_gradient_keeps_steps_stable_near_the_boundary() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    C = 0.995 * pictl.rotation(0.3)  # rho(R) = 0.995: a step of 0.1 would leave the stable region
+    res = pictl.check_gradient(pictl.PI(), loop, C, seed=3)
+    assert res.steps.max() < 0.1
+    assert res.ok

@@ -1,0 +1,206 @@
+"""Loop files: what they describe, and an error naming the file and the key for every bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pictl
+from pictl.loopfile import RULE_NAMES, LoopSpec, build_rule, load_loop, loads_loop
+
+GOOD = """\
+title = "a test loop"
+[loop]
+T = [[0.0, 0.1], [-0.1, 0.0]]
+V = [[1.0, 0.0], [0.0, 1.0]]
+sensor_noise = [[1.0, 0.0], [0.0, 1.0]]
+motor_noise = [[0.1, 0.0], [0.0, 0.1]]
+[controller]
+C = [[0.5, 0.0], [0.0, 0.5]]
+[objective]
+pi_tau = 2
+state_power = 0.1
+motor_power = 0.05
+weight_decay = 0.01
+state_power_budget = 5.0
+motor_power_budget = 3
+[rule]
+name = "eq29"
+eps = 0.01
+lam = 0.002
+"""
+
+
+@pytest.fixture
+def good_file(tmp_path: Path) -> Path:
+    p = tmp_path / "loop.toml"
+    p.write_text(GOOD)
+    return p
+
+
+def test_good_file_gives_the_api_objects(good_file: Path) -> None:
+    spec = load_loop(good_file)
+    assert isinstance(spec, LoopSpec)
+    assert spec.path == good_file and spec.title == "a test loop"
+    np.testing.assert_array_equal(spec.loop.T, [[0.0, 0.1], [-0.1, 0.0]])
+    np.testing.assert_array_equal(spec.loop.noise_covariance, np.eye(2) + 0.1 * np.eye(2))
+    np.testing.assert_array_equal(spec.C, 0.5 * np.eye(2))
+    assert spec.tau == 2
+    expected = pictl.PI(2) - 0.1 * pictl.StatePower() - 0.05 * pictl.MotorPower() - 0.01 * pictl.WeightDecay()
+    C = np.array([[0.3, -0.2], [0.1, 0.4]])
+    assert spec.objective is not None
+    assert spec.objective.value(spec.loop, C) == pytest.approx(expected.value(spec.loop, C), rel=1e-14)
+    assert [b.limit for b in spec.budgets] == [5.0, 3.0]
+    assert isinstance(spec.budgets[0].term, pictl.StatePower) and isinstance(spec.budgets[1].term, pictl.MotorPower)
+    assert spec.rule is not None and spec.rule.name == "eq29"
+    assert spec.rule.eps == 0.01 and spec.rule.lam == 0.002
+
+
+def test_optional_tables_absent() -> None:
+    spec = loads_loop("[loop]\nT = [[0.5]]\nV = [[1.0]]\nsensor_noise = [[2.0]]\n")
+    assert spec.C is None and spec.objective is None and spec.rule is None and spec.budgets == ()
+    assert spec.tau == 1 and spec.loop.n == 1
+
+
+def test_rotation_controller_and_scalar_noise() -> None:
+    spec = loads_loop(
+        "[loop]\nT = [[0.0, 0.0], [0.0, 0.0]]\nV = [[1.0, 0.0], [0.0, 1.0]]\nsensor_noise = 0.5\n"
+        "[controller]\nc = 0.8\nphi = 0.7\n"
+    )
+    np.testing.assert_allclose(spec.C, 0.8 * pictl.rotation(0.7))
+    np.testing.assert_array_equal(spec.loop.sensor_noise, 0.5 * np.eye(2))
+
+
+def test_underactuated_shapes() -> None:
+    spec = loads_loop(
+        "[loop]\nT = [[0.0, 0.3, 0.0], [0.0, 0.0, 0.3], [0.2, 0.0, 0.0]]\nV = [[1.0], [0.0], [0.0]]\n"
+        "sensor_noise = 1.0\n[controller]\nC = [[0.1, 0.0, 0.0]]\n[objective]\nstate_power = 0.1\n"
+    )
+    assert (spec.loop.n, spec.loop.m) == (3, 1) and spec.C is not None and spec.C.shape == (1, 3)
+    assert spec.objective is not None and repr(spec.objective) == "PI() - 0.1 * StatePower()"
+
+
+RULE_TABLES = {
+    "eq27": "eps = 0.01",
+    "eq29": "eps = 0.01\nlam = 0.002",
+    "eq30": "eps = 0.01",
+    "eq31": "eps = 0.01",
+    "eq32": "eps = 0.01\nlam = 0.001",
+    "gradient": 'eps = 0.05\nparameterization = "rotation"',
+    "normalized": 'norm = 0.5\nrule = { name = "eq30", eps = 0.01 }',
+    "frozen": "",
+}
+
+
+@pytest.mark.parametrize("name", RULE_NAMES)
+def test_every_rule_name_is_accepted_and_built(name: str) -> None:
+    head = GOOD.split("[rule]")[0]
+    spec = loads_loop(f'{head}[rule]\nname = "{name}"\n{RULE_TABLES[name]}\n')
+    assert spec.rule is not None and spec.rule.name == name
+    rule = build_rule(spec)
+    assert rule.name.startswith(name)
+    state = rule.init(spec.C)
+    dC = rule.expected_update(spec.loop, state.C)
+    assert np.asarray(dC).shape == (2, 2)
+
+
+def test_gradient_rule_needs_an_objective() -> None:
+    head = GOOD.split("[objective]")[0]
+    spec = loads_loop(f'{head}[rule]\nname = "gradient"\neps = 0.1\n', "g.toml")
+    with pytest.raises(pictl.LoopFileError, match=r"g.toml: \[rule\] name: .*\[objective\]"):
+        build_rule(spec)
+
+
+def test_rule_parameters_the_rule_rejects_name_the_file() -> None:
+    spec = loads_loop(GOOD.replace("lam = 0.002", "lam = 0.02"), "r.toml")  # lam >= eps: gamma <= 0
+    with pytest.raises(pictl.LoopFileError, match=r"r.toml: \[rule\]: .*lam"):
+        build_rule(spec)
+
+
+def test_examples_load() -> None:
+    for path in sorted(Path(__file__).resolve().parents[2].joinpath("examples", "loops").glob("*.toml")):
+        spec = load_loop(path)
+        assert spec.loop.n >= 1
+
+
+BAD = [
+    # (replace this, with this, words the message must contain)
+    ("V = [[1.0, 0.0], [0.0, 1.0]]", "V = [[1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]]", ["[loop] V", "2 x m", "3 x 3"]),
+    ("C = [[0.5, 0.0], [0.0, 0.5]]", "C = [[0.5, 0.0, 1.0], [0.0, 0.5, 1.0]]", ["[controller] C", "2 x 2", "got 2 x 3"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]",
+     ["[loop] sensor_noise", "2 x 2", "got 2 x 3"]),
+    ("motor_noise = [[0.1, 0.0], [0.0, 0.1]]", "motor_noise = [[0.1]]", ["[loop] motor_noise", "2 x 2", "got 1 x 1"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]", "T = [[0.0, 0.1, 0.2], [-0.1, 0.0, 0.0]]", ["[loop] T", "square", "2 x 3"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]", 'T = [[0.0, "a"], [-0.1, 0.0]]', ["[loop] T[0][1]", "expected a number", "'a'"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]", "T = [[0.0, true], [-0.1, 0.0]]", ["[loop] T[0][1]", "expected a number"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]", "T = [[0.0, 0.1], [-0.1]]", ["[loop] T", "row 1 has 1 entries"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]", "T = 3", ["[loop] T", "list of rows"]),
+    ("T = [[0.0, 0.1], [-0.1, 0.0]]\n", "", ["[loop] T", "missing key"]),
+    ("[loop]", "[world]", ["[world]", "unknown key"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 2.0], [2.0, 1.0]]",
+     ["[loop]", "sensor_noise", "positive semidefinite"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 0.5], [0.0, 1.0]]", ["sensor_noise", "symmetric"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]\nmotor_noise = [[0.1, 0.0], [0.0, 0.1]]",
+     "sensor_noise = [[1.0, 0.0], [0.0, 0.0]]", ["[loop]", "singular"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = -1.0", ["[loop] sensor_noise", ">= 0"]),
+    ("C = [[0.5, 0.0], [0.0, 0.5]]", "c = 0.5", ["[controller] phi", "missing key"]),
+    ("C = [[0.5, 0.0], [0.0, 0.5]]", "C = [[0.5, 0.0], [0.0, 0.5]]\nc = 0.5\nphi = 1.0", ["[controller]", "not both"]),
+    ("C = [[0.5, 0.0], [0.0, 0.5]]", "K = 1.0", ["[controller] K", "unknown key"]),
+    ("pi_tau = 2", "pi_tau = 0", ["[objective] pi_tau", "integer >= 1"]),
+    ("pi_tau = 2", "pi_tau = 1.5", ["[objective] pi_tau", "integer >= 1"]),
+    ("state_power = 0.1", 'state_power = "a lot"', ["[objective] state_power", "expected a number", "'a lot'"]),
+    ("state_power = 0.1", "state_power = -0.1", ["[objective] state_power", ">= 0"]),
+    ("state_power = 0.1", "state_powr = 0.1", ["[objective] state_powr", "unknown key", "state_power"]),
+    ("state_power_budget = 5.0", "state_power_budget = 0", ["[objective] state_power_budget", "> 0"]),
+    ('name = "eq29"', 'name = "eq99"', ["[rule] name", "eq29", "'eq99'"]),
+    ('name = "eq29"\n', "", ["[rule] name", "missing key"]),
+    ("eps = 0.01", "eps = -0.01", ["[rule] eps", "> 0"]),
+    ("eps = 0.01\n", "", ["[rule] eps", "missing key"]),
+    ("lam = 0.002", 'lam = "x"', ["[rule] lam", "expected a number"]),
+    ("lam = 0.002", "lam = 0.002\nnorm = 1.0", ["[rule] norm", "unknown key for rule 'eq29'"]),
+    ("lam = 0.002\n", "", ["[rule] lam", "missing key"]),
+    ('name = "eq29"', 'name = "gradient"\nparameterization = "polar"', ["[rule] parameterization", "rotation"]),
+    ('name = "eq29"\neps = 0.01\nlam = 0.002', 'name = "normalized"\nnorm = 1.0\nrule = { name = "eq30" }',
+     ["[rule].rule eps", "missing key"]),
+    ('title = "a test loop"', "title = 3", ["title", "expected a string"]),
+    ('title = "a test loop"', "extra = 3", ["extra", "unknown key"]),
+    ("[controller]", "[controller", ["not valid TOML", "line"]),
+]
+
+
+@pytest.mark.parametrize("old, new, words", BAD, ids=[f"bad{i}" for i in range(len(BAD))])
+def test_bad_input_names_file_and_key(tmp_path: Path, old: str, new: str, words: list[str]) -> None:
+    assert old in GOOD
+    p = tmp_path / "bad_loop.toml"
+    p.write_text(GOOD.replace(old, new, 1))
+    with pytest.raises(pictl.LoopFileError) as err:
+        load_loop(p)
+    msg = str(err.value)
+    assert str(p) in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_missing_loop_table(tmp_path: Path) -> None:
+    p = tmp_path / "noloop.toml"
+    p.write_text("[controller]\nC = [[1.0]]\n")
+    with pytest.raises(pictl.LoopFileError, match=r"noloop.toml: \[loop\]: missing table"):
+        load_loop(p)
+
+
+def test_unreadable_files(tmp_path: Path) -> None:
+    with pytest.raises(pictl.LoopFileError, match="cannot read"):
+        load_loop(tmp_path / "absent.toml")
+    with pytest.raises(pictl.LoopFileError, match="cannot read"):
+        load_loop(tmp_path)  # a directory
+    p = tmp_path / "binary.toml"
+    p.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(pictl.LoopFileError, match="UTF-8"):
+        load_loop(p)
+
+
+def test_loop_file_error_is_a_pictl_error() -> None:
+    with pytest.raises(pictl.PictlError):
+        loads_loop("[loop]\n")

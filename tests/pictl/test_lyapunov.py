@@ -1,0 +1,265 @@
+"""Lyapunov solvers (Eq. 12, 13): residuals, scipy agreement, closed forms, the stability boundary."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given
+from hypothesis import strategies as st
+
+import pictl
+from pictl.lyapunov import _LEAF, _split, stable_2x2, stein_2x2
+
+
+def random_stable(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
+    R = rng.standard_normal((n, n))
+    return R * (rho / np.max(np.abs(np.linalg.eigvals(R))))
+
+
+def random_spd(rng: np.random.Generator, n: int, spread: float = 1.0) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return (Q * np.exp(rng.uniform(-spread, spread, n))) @ Q.T
+
+
+def rel_residual(R: np.ndarray, D: np.ndarray, X: np.ndarray) -> float:
+    return float(np.linalg.norm(X - R @ X @ R.T - D) / np.linalg.norm(X))
+
+
+# -- exact rational reference (the Kronecker system on the upper triangle of Sigma) --
+
+
+def _exact_solve(A: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
+    n = len(b)
+    M = [row[:] + [b[i]] for i, row in enumerate(A)]
+    for i in range(n):
+        piv = next(k for k in range(i, n) if M[k][i] != 0)
+        M[i], M[piv] = M[piv], M[i]
+        for k in range(n):
+            if k != i and M[k][i] != 0:
+                f = M[k][i] / M[i][i]
+                M[k] = [M[k][j] - f * M[i][j] for j in range(n + 1)]
+    return [M[i][n] / M[i][i] for i in range(n)]
+
+
+def _exact_det(A: list[list[Fraction]]) -> Fraction:
+    n = len(A)
+    M = [row[:] for row in A]
+    det = Fraction(1)
+    for i in range(n):
+        piv = next(k for k in range(i, n) if M[k][i] != 0)
+        if piv != i:
+            M[i], M[piv] = M[piv], M[i]
+            det = -det
+        det *= M[i][i]
+        for k in range(i + 1, n):
+            f = M[k][i] / M[i][i]
+            M[k] = [M[k][j] - f * M[i][j] for j in range(n)]
+    return det
+
+
+def exact_stationary(R: np.ndarray, D: np.ndarray) -> list[list[Fraction]]:
+    """Sigma = R Sigma R^T + D solved in exact rational arithmetic (R, D taken as exact floats)."""
+    n = R.shape[0]
+    Rf = [[Fraction(float(x)) for x in row] for row in R]
+    idx = [(i, j) for i in range(n) for j in range(i, n)]
+    pos = {p: k for k, p in enumerate(idx)}
+
+    def var(i: int, j: int) -> int:
+        return pos[(min(i, j), max(i, j))]
+
+    A = [[Fraction(0)] * len(idx) for _ in idx]
+    b = [Fraction(float(D[i, j])) for i, j in idx]
+    for r, (i, j) in enumerate(idx):
+        A[r][r] += 1
+        for k in range(n):
+            for l_ in range(n):
+                A[r][var(k, l_)] -= Rf[i][k] * Rf[j][l_]
+    x = _exact_solve(A, b)
+    return [[x[var(i, j)] for j in range(n)] for i in range(n)]
+
+
+def exact_pi(R: np.ndarray, D: np.ndarray, tau: int = 1) -> float:
+    """I_tau in nats from exact rational Sigma and Sigma_{t+tau|t} (Eq. 34, 36)."""
+    n = R.shape[0]
+    S = exact_stationary(R, D)
+    Rf = [[Fraction(float(x)) for x in row] for row in R]
+    Df = [[Fraction(float(x)) for x in row] for row in D]
+
+    def mul(A: list[list[Fraction]], B: list[list[Fraction]]) -> list[list[Fraction]]:
+        return [[sum(A[i][k] * B[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+
+    def tr(A: list[list[Fraction]]) -> list[list[Fraction]]:
+        return [[A[j][i] for j in range(n)] for i in range(n)]
+
+    Om = Df
+    for _ in range(tau - 1):
+        Om = [[Df[i][j] + x for j, x in enumerate(row)] for i, row in enumerate(mul(mul(Rf, Om), tr(Rf)))]
+    return 0.5 * math.log(_exact_det(S) / _exact_det(Om))
+
+
+# -- residuals and agreement ----------------------------------------------------------
+
+
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 9), rho=st.floats(0.0, 0.99))
+def test_stationary_covariance_residual_below_1e10(seed: int, n: int, rho: float) -> None:
+    rng = np.random.default_rng(seed)
+    R = random_stable(rng, n, rho)
+    D = random_spd(rng, n, spread=2.0)
+    X = pictl.stationary_covariance(R, D)
+    assert rel_residual(R, D, X) < 1e-10
+    np.testing.assert_array_equal(X, X.T)
+
+
+@pytest.mark.parametrize("n", [1, 3, 20, _LEAF, _LEAF + 1, 97, 130])
+def test_schur_lyapunov_forward_and_adjoint_match_scipy(n: int) -> None:
+    # sizes above _LEAF exercise the recursive blocked solver (two levels at 130)
+    rng = np.random.default_rng(n)
+    R = random_stable(rng, n, 0.97)
+    Q = random_spd(rng, n)
+    lyap = pictl.SchurLyapunov(R)
+    X = lyap.solve(Q)
+    P = lyap.solve_adjoint(Q)
+    assert rel_residual(R, Q, X) < 1e-12
+    assert rel_residual(R.T, Q, P) < 1e-12
+    np.testing.assert_allclose(X, sla.solve_discrete_lyapunov(R, Q), rtol=1e-9, atol=1e-12 * np.abs(X).max())
+    np.testing.assert_allclose(P, sla.solve_discrete_lyapunov(R.T, Q), rtol=1e-9, atol=1e-12 * np.abs(P).max())
+
+
+def test_schur_coordinates_round_trip() -> None:
+    rng = np.random.default_rng(7)
+    n = 60
+    R = random_stable(rng, n, 0.9)
+    D = random_spd(rng, n)
+    lyap = pictl.SchurLyapunov(R)
+    np.testing.assert_allclose(lyap.U @ lyap.S @ lyap.U.T, R, atol=1e-12)
+    np.testing.assert_allclose(lyap.U.T @ lyap.U, np.eye(n), atol=1e-12)
+    Y = lyap.solve_schur(lyap.to_schur(D))
+    np.testing.assert_allclose(Y, lyap.solve_schur_from(D), atol=1e-12 * np.abs(Y).max())
+    np.testing.assert_allclose(Y - lyap.S @ Y @ lyap.S.T, lyap.to_schur(D), atol=1e-11 * np.abs(Y).max())
+    Z = lyap.solve_schur(lyap.to_schur(D), adjoint=True)
+    np.testing.assert_allclose(Z - lyap.S.T @ Z @ lyap.S, lyap.to_schur(D), atol=1e-11 * np.abs(Z).max())
+    np.testing.assert_allclose(lyap.from_schur(Y), pictl.stationary_covariance(R, D), atol=1e-11 * np.abs(Y).max())
+
+
+def test_blocked_solver_with_many_complex_pairs() -> None:
+    # a block-diagonal of rotations, scrambled: every 2x2 Schur block is a complex pair,
+    # so a split that cut a block would decouple its two rows and break the residual
+    rng = np.random.default_rng(11)
+    n = 2 * (_LEAF + 13)
+    blocks = [r * pictl.rotation(a) for r, a in zip(rng.uniform(0.3, 0.98, n // 2), rng.uniform(0.1, 3.0, n // 2))]
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    R = Q @ sla.block_diag(*blocks) @ Q.T
+    lyap = pictl.SchurLyapunov(R)
+    assert np.count_nonzero(np.diag(lyap.S, -1)) == n // 2
+    D = random_spd(rng, n)
+    assert rel_residual(R, D, lyap.solve(D)) < 1e-12
+    assert rel_residual(R.T, D, lyap.solve_adjoint(D)) < 1e-12
+
+
+def test_split_never_cuts_a_block() -> None:
+    sub = np.zeros(9, dtype=bool)
+    sub[4] = True  # rows 4 and 5 form a 2x2 block
+    assert _split(sub, 0, 10) == 6  # the middle (5) would cut the block
+    assert _split(sub, 0, 8) == 4
+    sub[:] = False
+    assert _split(sub, 0, 10) == 5
+
+
+def test_spectral_radius_attribute_and_unstable() -> None:
+    lyap = pictl.SchurLyapunov(np.array([[0.5, 3.0], [0.0, -0.7]]))
+    assert lyap.spectral_radius == pytest.approx(0.7)
+    with pytest.raises(pictl.UnstableLoopError) as info:
+        pictl.SchurLyapunov(np.array([[0.5, 0.0], [1.0, 1.25]]))
+    assert info.value.spectral_radius == pytest.approx(1.25)
+
+
+# -- closed forms ------------------------------------------------------------------------
+
+
+def test_stationary_covariance_1x1_closed_form() -> None:
+    X = pictl.stationary_covariance(np.array([[[0.9]], [[-0.5]]]), np.array([[2.0]]))
+    np.testing.assert_allclose(X[:, 0, 0], [2.0 / (1 - 0.81), 2.0 / (1 - 0.25)], rtol=1e-14)
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+def test_stein_2x2_matches_scipy_on_stacks(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    R = np.stack([random_stable(rng, 2, rho) for rho in rng.uniform(0, 0.99, 6)])
+    D = np.stack([random_spd(rng, 2) for _ in range(6)])
+    X = pictl.stationary_covariance(R, D)
+    for k in range(6):
+        np.testing.assert_allclose(X[k], sla.solve_discrete_lyapunov(R[k], D[k]), rtol=1e-9)
+        assert rel_residual(R[k], D[k], X[k]) < 1e-10
+    np.testing.assert_allclose(stein_2x2(R, D), X)
+
+
+def test_stationary_covariance_broadcasts_and_general_n_stack() -> None:
+    rng = np.random.default_rng(3)
+    R = np.stack([random_stable(rng, 3, 0.8) for _ in range(4)]).reshape(2, 2, 3, 3)
+    D = random_spd(rng, 3)
+    X = pictl.stationary_covariance(R, D)
+    assert X.shape == (2, 2, 3, 3)
+    for i in range(2):
+        for j in range(2):
+            np.testing.assert_allclose(X[i, j], sla.solve_discrete_lyapunov(R[i, j], D), rtol=1e-9)
+
+
+@given(seed=st.integers(0, 2**31 - 1), n=st.sampled_from([1, 2, 3, 4]))
+def test_spectral_radius_closed_forms_match_eigvals(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    R = rng.standard_normal((8, n, n))
+    expected = np.max(np.abs(np.linalg.eigvals(R)), axis=-1)
+    np.testing.assert_allclose(pictl.spectral_radius(R), expected, rtol=1e-12)
+    assert pictl.spectral_radius(R[0]) == pytest.approx(expected[0], rel=1e-12)
+    if n == 2:
+        t = R[:, 0, 0] + R[:, 1, 1]
+        p = np.linalg.det(R)
+        np.testing.assert_array_equal(stable_2x2(t, p), expected < 1.0)
+
+
+def test_stationary_covariance_on_unstable_nan() -> None:
+    R = np.stack([0.5 * np.eye(2), 1.5 * np.eye(2), pictl.rotation(0.3) * 0.9])
+    X = pictl.stationary_covariance(R, np.eye(2), on_unstable="nan")
+    assert np.all(np.isnan(X[1]))
+    np.testing.assert_allclose(X[0], np.eye(2) / 0.75)
+    np.testing.assert_allclose(X[2], np.eye(2) / (1 - 0.81))
+    with pytest.raises(
+        pictl.UnstableLoopError, match=r"1 of 3 matrices are unstable \(first at index \(1,\)\)"
+    ) as info:
+        pictl.stationary_covariance(R, np.eye(2))
+    assert info.value.spectral_radius == pytest.approx(1.5)
+
+
+# -- accuracy at the stability boundary (spectral radius 0.999) ------------------------------
+
+
+@pytest.mark.parametrize("n, seed", [(1, 0), (2, 1), (2, 2), (3, 3), (4, 4)])
+def test_near_boundary_accuracy_against_exact_rational_solution(n: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    R = random_stable(rng, n, 0.999)
+    D = random_spd(rng, n, spread=1.0)
+    S_exact = np.array([[float(x) for x in row] for row in exact_stationary(R, D)])
+    S = pictl.stationary_covariance(R, D)
+    assert np.linalg.norm(S - S_exact) / np.linalg.norm(S_exact) < 1e-10
+    assert rel_residual(R, D, S) < 1e-10
+    for tau in (1, 2):
+        ref = exact_pi(R, D, tau)
+        assert pictl.predictive_information(R, D, tau) == pytest.approx(ref, rel=1e-10)
+    if n > 1:  # the Schur route serves objectives; it must be as accurate there
+        X = pictl.SchurLyapunov(R).solve(D)
+        assert np.linalg.norm(X - S_exact) / np.linalg.norm(S_exact) < 1e-10
+
+
+def test_near_boundary_complex_pair_and_normal_closed_form() -> None:
+    # R = 0.999 U(phi) is normal: Sigma = D/(1 - 0.999^2) for D = I, PI = -ln(1 - 0.999^2)
+    R = 0.999 * pictl.rotation(0.7)
+    expected = -math.log1p(-(0.999**2))
+    assert pictl.predictive_information(R, np.eye(2)) == pytest.approx(expected, rel=1e-12)
+    Rn = np.kron(np.eye(2), R)  # 4x4, general route
+    assert pictl.predictive_information(Rn, np.eye(4)) == pytest.approx(2 * expected, rel=1e-10)
+    S = pictl.stationary_covariance(Rn, np.eye(4))
+    np.testing.assert_allclose(S, np.eye(4) / (1 - 0.999**2), rtol=1e-10, atol=1e-10 * S[0, 0])

@@ -1,0 +1,72 @@
+"""The solver front door, registry and result type (backend-independent parts)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pictl
+import solvers
+from solvers import Result, Status
+
+
+@pytest.fixture()
+def loop() -> pictl.LinearLoop:
+    return pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+
+
+def test_registry_reports_without_importing() -> None:
+    code = (
+        "import sys, json, solvers; a = solvers.available(); "
+        "print(json.dumps([a, 'casadi' in sys.modules, 'cvxpy' in sys.modules]))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    avail, casadi_loaded, cvxpy_loaded = json.loads(out.stdout)
+    assert avail == {"casadi": True, "cvxpy": True}
+    assert not casadi_loaded and not cvxpy_loaded
+
+
+def test_pictl_never_imports_solvers_or_backends() -> None:
+    code = "import sys, pictl; print(sorted(m for m in ('solvers', 'casadi', 'cvxpy') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"backend": "gurobi"}, "backend must be one of"),
+        ({"starts": float("nan")}, "option 'starts' must be finite"),
+        ({"tol": float("inf")}, "option 'tol' must be finite"),
+    ],
+)
+def test_bad_options_raise_before_solving(loop: pictl.LinearLoop, kwargs: dict, fragment: str) -> None:
+    with pytest.raises(pictl.PictlError, match=fragment):
+        solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), **kwargs)
+
+
+def test_bad_arguments(loop: pictl.LinearLoop) -> None:
+    with pytest.raises(pictl.PictlError, match="loop must be a pictl.LinearLoop"):
+        solvers.maximize("loop.toml", pictl.PI())  # type: ignore[arg-type]
+    with pytest.raises(pictl.PictlError, match="objective must be a pictl.Objective"):
+        solvers.maximize(loop, "PI")  # type: ignore[arg-type]
+    with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
+        solvers.maximize(loop, pictl.PI(), constraints=[3.0])  # type: ignore[list-item]
+    with pytest.raises(pictl.PictlError, match="must be > 0"):
+        pictl.StatePower() <= 0.0
+
+
+def test_status_ok_flags() -> None:
+    assert {s for s in Status if s.ok} == {Status.OPTIMAL, Status.OPTIMAL_INACCURATE, Status.LOCAL_OPTIMUM}
+
+
+def test_result_to_dict_is_json_ready() -> None:
+    r = Result(Status.OPTIMAL, "verified", "cvxpy", value=1.5, C=np.eye(2), bound=1.5000001)
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["status"] == "optimal" and d["C"] == [[1.0, 0.0], [0.0, 1.0]] and d["bound"] == 1.5000001
+    assert "optimal: value=1.5" in str(r)
+    assert r.ok and not Result(Status.FAILED, "x", "casadi").ok
