@@ -82,7 +82,7 @@ def batch_case() -> tuple[float, float, float]:
     phi = rng.uniform(-np.pi, np.pi, N_BATCH)
     shear = rng.uniform(-0.5, 0.5, N_BATCH)
     R = c[:, None, None] * pictl.rotation(phi)
-    R[:, 0, 1] += shear * (1.0 - c)  # non-normal loops too; stays stable (eigenvalues unchanged in size)
+    R[:, 0, 1] += shear * (1.0 - c)  # non-normal loops too (all still stable, checked below)
     R = np.ascontiguousarray(R)
     D = np.array([[0.7, 0.2], [0.2, 1.3]])
     if not bool(np.all(pictl.spectral_radius(R) < 1.0)):

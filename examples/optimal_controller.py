@@ -42,7 +42,8 @@ def main(path: Path) -> None:
         value = "-" if r.value is None else f"{r.value:.6f}"
         print(f"{backend}: status = {r.status.value}, value = {value}, bound = {bound}")
 
-    best = max((r for r in results.values() if r.ok), key=lambda r: r.value)
+    # the highest value; on a tie prefer the certified (cvxpy "optimal") answer
+    best = max((r for r in results.values() if r.ok), key=lambda r: (round(r.value, 8), r.status.value == "optimal"))
     a = pictl.analyze(loop, best.C, spec.tau)
     print(f"best: {best.backend}, value = {best.value:.6f}")
     print(f"closed loop: PI = {a.pi:.6f} nats, stability margin = {a.stability_margin:.6f}, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -125,6 +126,8 @@ def check_covariance(
     if value.size == 0:
         return value.copy()
     n = value.shape[-1]
+    if value.ndim == 2 and n == 2:  # one 2 x 2 matrix: plain floats, no array overhead
+        return _check_covariance_2x2(name, value, definite, singular_error)
     scale = np.max(np.abs(value), axis=(-2, -1))  # per matrix
     if n == 1:
         asym = np.zeros_like(scale)
@@ -135,10 +138,7 @@ def check_covariance(
     rel = asym / safe
     if np.any(rel > SYMMETRY_RTOL):
         k = int(np.argmax(rel))
-        raise NoiseCovarianceError(
-            f"{name} must be symmetric: largest |{name} - {name}^T| entry is {np.ravel(asym)[k]:.3g} "
-            f"(relative {np.ravel(rel)[k]:.3g}, tolerance {SYMMETRY_RTOL:g})"
-        )
+        _raise_asymmetric(name, float(np.ravel(asym)[k]), float(np.ravel(rel)[k]))
     if n == 1:
         lo = value[..., 0, 0]
     elif n == 2:
@@ -153,23 +153,50 @@ def check_covariance(
         sym = 0.5 * (value + np.swapaxes(value, -1, -2))
         lo = np.linalg.eigvalsh(sym)[..., 0]
     tol = 1e-12 * safe
-    if np.any(lo < -tol):
+    if np.any(lo < -tol) or (definite and np.any(lo <= tol)):
         k = int(np.argmin(np.ravel(lo / safe)))
+        _raise_not_definite(name, float(np.ravel(lo)[k]), float(np.ravel(tol)[k]), definite, singular_error)
+    return sym
+
+
+def _raise_asymmetric(name: str, asym: float, rel: float) -> None:
+    raise NoiseCovarianceError(
+        f"{name} must be symmetric: largest |{name} - {name}^T| entry is {asym:.3g} "
+        f"(relative {rel:.3g}, tolerance {SYMMETRY_RTOL:g})"
+    )
+
+
+def _raise_not_definite(name: str, lo: float, tol: float, definite: bool, singular_error: bool) -> None:
+    if lo < -tol:
         raise NoiseCovarianceError(
             f"{name} must be positive {'definite' if definite else 'semidefinite'}, but it is indefinite: "
-            f"its smallest eigenvalue is {np.ravel(lo)[k]:.3g}"
+            f"its smallest eigenvalue is {lo:.3g}"
         )
-    if definite and np.any(lo <= tol):
-        k = int(np.argmin(np.ravel(lo / safe)))
-        if singular_error:
-            raise SingularNoiseError(
-                f"{name} is singular (smallest eigenvalue {np.ravel(lo)[k]:.3g}): the predictive "
-                "information is infinite (Eq. 16)"
-            )
-        raise NoiseCovarianceError(
-            f"{name} must be positive definite, but its smallest eigenvalue is {np.ravel(lo)[k]:.3g}"
+    if singular_error:
+        raise SingularNoiseError(
+            f"{name} is singular (smallest eigenvalue {lo:.3g}): the predictive information is infinite (Eq. 16)"
         )
-    return sym
+    raise NoiseCovarianceError(f"{name} must be positive definite, but its smallest eigenvalue is {lo:.3g}")
+
+
+def _check_covariance_2x2(
+    name: str, value: NDArray[np.float64], definite: bool, singular_error: bool
+) -> NDArray[np.float64]:
+    (a, b), (c, d) = value.tolist()
+    scale = max(abs(a), abs(b), abs(c), abs(d))
+    safe = max(scale, 1e-300)
+    if abs(b - c) > SYMMETRY_RTOL * safe:
+        _raise_asymmetric(name, abs(b - c), abs(b - c) / safe)
+    off = 0.5 * (b + c)
+    half = 0.5 * (a + d)
+    det = a * d - off * off
+    root = math.sqrt(max(half * half - det, 0.0))
+    hi = half + root
+    lo = det / hi if hi > 0 else half - root
+    tol = 1e-12 * safe
+    if lo < -tol or (definite and lo <= tol):
+        _raise_not_definite(name, lo, tol, definite, singular_error)
+    return np.array([[a, off], [off, d]])
 
 
 def check_tau(tau: object) -> int:

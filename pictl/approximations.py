@@ -23,7 +23,21 @@ Array = NDArray[np.float64]
 
 
 def is_normal(R: ArrayLike, rtol: float = 1e-10) -> bool | Array:
-    """Whether ``R R^T = R^T R`` within ``rtol`` (relative to ``|R|^2``)."""
+    """Whether ``R R^T = R^T R`` within ``rtol`` (relative to ``|R|_F^2``).
+
+    Eq. 19/20 are exact only for normal ``R`` (and isotropic noise).
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Matrix or stack.
+    rtol : float, default 1e-10
+        Tolerance on ``|R R^T - R^T R|_F / |R|_F^2``.
+
+    Returns
+    -------
+    bool or ndarray of bool, shape (...)
+    """
     R = as_square_stack("R", R)
     Rt = np.swapaxes(R, -1, -2)
     comm = np.linalg.norm(R @ Rt - Rt @ R, axis=(-2, -1))
@@ -58,6 +72,21 @@ def isotropic_pi(R: ArrayLike) -> Array | float:
 
     Exact only when ``D = sigma^2 I`` and ``R`` is normal; otherwise an approximation
     that can be far off (see module notes).
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s), with all singular values below 1.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        In nats.
+
+    Raises
+    ------
+    UnstableLoopError
+        If a singular value of ``R`` is >= 1 (Eq. 20 is undefined there).
     """
     R = as_square_stack("R", R)
     out = -0.5 * np.asarray(logdet_spd(_i_minus_rrt(R)))
@@ -65,20 +94,56 @@ def isotropic_pi(R: ArrayLike) -> Array | float:
 
 
 def isotropic_state_covariance(R: ArrayLike, sigma2: float = 1.0) -> Array:
-    """Eq. 19: ``Sigma ~ sigma^2 (I - R R^T)^{-1}`` (exact only for normal ``R``)."""
+    """Eq. 19: ``Sigma ~ sigma^2 (I - R R^T)^{-1}`` (exact only for normal ``R``).
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s), with all singular values below 1.
+    sigma2 : float, default 1.0
+        Noise variance of ``D = sigma^2 I``.
+
+    Returns
+    -------
+    ndarray, shape (..., n, n)
+    """
     s2 = check_positive("sigma2", sigma2)
     R = as_square_stack("R", R)
     return s2 * np.linalg.inv(_i_minus_rrt(R))
 
 
 def isotropic_state_power(R: ArrayLike, sigma2: float = 1.0) -> Array | float:
-    """``Tr Sigma`` from Eq. 19, ``sigma^2 Tr (I - R R^T)^{-1}`` (the appendix's penalty)."""
+    """``Tr Sigma`` from Eq. 19, ``sigma^2 Tr (I - R R^T)^{-1}`` (the appendix's penalty, Eq. 28).
+
+    Parameters
+    ----------
+    R, sigma2
+        As in :func:`isotropic_state_covariance`.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+    """
     out = np.trace(isotropic_state_covariance(R, sigma2), axis1=-2, axis2=-1)
     return float(out) if np.ndim(out) == 0 else out
 
 
 def trace_pi(R: ArrayLike) -> Array | float:
-    """Sec 3.2.5 trace approximation ``I ~ 1/2 Tr(R R^T)``, for strongly damped ``R``."""
+    """Sec 3.2.5 trace approximation ``I ~ 1/2 Tr(R R^T)``, for strongly damped ``R``.
+
+    The leading term of ``-1/2 ln det(I - R R^T)`` for small ``R`` (isotropic noise);
+    far off once ``R`` is not small (``0.95 U(phi)``: 0.90 against the exact 2.33).
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s).
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        In nats.
+    """
     R = as_square_stack("R", R)
     if R.shape[-1] < 1:
         raise InvalidParameterError("R must be at least 1 x 1")

@@ -8,6 +8,7 @@ value, the functions return the full value and say so.
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -251,7 +252,7 @@ def isotropic_fixed_point_pi(n: int, eps: float, lam: float) -> float:
 
 
 def landscape_maxima(
-    x: ArrayLike, y: ArrayLike, f: "object | None" = None, xtol: float = 1e-10
+    x: ArrayLike, y: ArrayLike, f: Callable[[float], float] | None = None, xtol: float = 1e-10
 ) -> list[tuple[float, float]]:
     """Local maxima ``(x*, y*)`` of a sampled 1-D landscape, refined with ``f`` if given.
 

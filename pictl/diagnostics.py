@@ -21,7 +21,23 @@ Array = NDArray[np.float64]
 
 
 def finite_difference_gradient(objective: Objective, loop: LinearLoop, C: ArrayLike, h: float = 1e-6) -> Array:
-    """Central finite-difference gradient of ``objective`` w.r.t. ``C`` (shape (m, n))."""
+    """Central finite-difference gradient of ``objective`` w.r.t. ``C``.
+
+    Parameters
+    ----------
+    objective : Objective
+        The function to differentiate.
+    loop : LinearLoop
+        World and noise.
+    C : array_like, shape (m, n)
+        Controller at which to differentiate.
+    h : float, default 1e-6
+        Step of the central differences.
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+    """
     C = loop.check_controller(C)
     g = np.zeros_like(C)
     for idx in np.ndindex(*C.shape):
@@ -42,7 +58,8 @@ class GradientCheck:
     rel_error : float
         ``|g - g_fd| / max(|g_fd|, 1e-12)`` (Frobenius).
     taylor_slope : float
-        Fitted log-log slope of the first-order Taylor remainder (2 for a correct gradient).
+        Log-log slope of the first-order Taylor remainder, fitted on the smaller half of
+        the steps above round-off (2 for a correct gradient, 1 for a wrong one).
     steps, remainders : ndarray
         The step sizes and remainders the slope was fitted on.
     """
@@ -55,8 +72,13 @@ class GradientCheck:
 
     @property
     def ok(self) -> bool:
-        """Slope within 0.2 of 2 and relative error below 1e-5."""
-        return abs(self.taylor_slope - 2.0) < 0.2 and self.rel_error < 1e-5
+        """Relative error below 1e-5 and a Taylor slope of at least 1.8.
+
+        A wrong gradient leaves a first-order remainder (slope 1). Slopes above 2 (up to
+        3) occur for a correct gradient when the second derivative along the direction
+        is small compared with the third over the fitted steps.
+        """
+        return bool(self.taylor_slope >= 1.8) and self.rel_error < 1e-5
 
 
 def check_gradient(
@@ -72,6 +94,28 @@ def check_gradient(
 
     The direction ``H`` is a seeded random unit matrix; it is scaled so the largest
     step keeps the loop stable.
+
+    Parameters
+    ----------
+    objective : Objective
+        The function whose exact gradient is checked.
+    loop : LinearLoop
+        World and noise.
+    C : array_like, shape (m, n)
+        Controller at which to check.
+    seed : int, default 0
+        Seed of the random direction ``H``.
+    h : float, default 1e-6
+        Step of the central finite differences.
+    steps : array_like, optional
+        Step sizes ``t`` of the Taylor remainder ``|f(C + t H) - f(C) - t <g, H>|``;
+        default ``logspace(-1, -4, 7)``.
+
+    Returns
+    -------
+    GradientCheck
+        ``taylor_slope`` is 2 for a correct gradient, 1 for a wrong one, NaN when the
+        remainder is at round-off (a function linear along ``H``).
     """
     C = loop.check_controller(C)
     f0, g = objective.value_and_gradient(loop, C)
@@ -90,9 +134,12 @@ def check_gradient(
     ts = ts * scale
     slope_dir = float(np.sum(g * H))
     rem = np.array([abs(objective.value(loop, C + t * H) - f0 - t * slope_dir) for t in ts])
-    good = rem > 1e-13 * max(abs(f0), 1.0)
-    if np.count_nonzero(good) >= 2:
-        slope = float(np.polyfit(np.log(ts[good]), np.log(rem[good]), 1)[0])
+    good = np.nonzero(rem > 1e-12 * max(abs(f0), 1.0))[0]
+    if good.size >= 2:
+        # fit on the smaller half of the usable steps: at large steps higher-order terms can
+        # dominate a small quadratic coefficient and push the apparent slope towards 3
+        use = good[np.argsort(ts[good])[: max(2, (good.size + 1) // 2)]]
+        slope = float(np.polyfit(np.log(ts[use]), np.log(rem[use]), 1)[0])
     else:
         slope = float("nan")  # remainder at round-off: the function is locally linear along H
     err = g - g_fd

@@ -115,13 +115,15 @@ class LoopEvaluation:
         """``U^T V``: the motor response in Schur coordinates."""
         return self.lyap.U.T @ self.loop.V
 
-    def gradient_C(self, sigma_bar_schur: Array, R_bar_schur: Array | None, C_bar: Array | None) -> Array:
+    def gradient_C(
+        self, sigma_bar_schur: Array | None, R_bar_schur: Array | None = None, C_bar: Array | None = None
+    ) -> Array:
         """Chain rule through ``Sigma = R Sigma R^T + D`` and ``R = T + V C``.
 
         Parameters
         ----------
-        sigma_bar_schur : ndarray
-            ``dF/dSigma`` (symmetric) in Schur coordinates.
+        sigma_bar_schur : ndarray or None
+            ``dF/dSigma`` (symmetric) in Schur coordinates; None for zero.
         R_bar_schur : ndarray or None
             Direct ``dF/dR`` (holding ``Sigma`` fixed) in Schur coordinates; None for zero.
         C_bar : ndarray or None
@@ -133,9 +135,14 @@ class LoopEvaluation:
             Total ``dF/dC``. With ``G = R^T G R + dF/dSigma`` (adjoint Lyapunov),
             ``dF/dR = R_bar + 2 G R Sigma`` and ``dF/dC = C_bar + V^T dF/dR``.
         """
+        n, m = self.loop.n, self.loop.m
+        if sigma_bar_schur is None and R_bar_schur is None:
+            return np.zeros((m, n)) if C_bar is None else np.array(C_bar, dtype=float)
+        if sigma_bar_schur is None:
+            sigma_bar_schur = np.zeros((n, n))
         Z = self.lyap.solve_schur(0.5 * (sigma_bar_schur + sigma_bar_schur.T), adjoint=True)
         U, S, Y = self.lyap.U, self.lyap.S, self.Y
-        if self.loop.m < self.loop.n:
+        if m < n:
             # V^T U (R_bar + 2 Z S Y) U^T from the left: every product is m x n x n.
             Vs_T = self.V_schur.T
             total = 2.0 * (((Vs_T @ Z) @ S) @ Y)

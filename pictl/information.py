@@ -7,6 +7,7 @@ Information is in nats.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,8 +37,19 @@ _GAUSS = 0.5 * np.log(2.0 * np.pi * np.e)  # entropy constant per dimension
 def logdet_spd(X: ArrayLike) -> Array | float:
     """``ln det X`` of a symmetric positive definite matrix or stack.
 
-    1 x 1 and 2 x 2 stacks use closed forms, larger ones Cholesky. Entries that are
-    not positive definite give NaN.
+    Parameters
+    ----------
+    X : array_like, shape (..., n, n)
+        Symmetric matrix or stack.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        ``ln det X``; NaN for every matrix that is not positive definite.
+
+    Notes
+    -----
+    1 x 1 and 2 x 2 stacks use closed forms, larger ones Cholesky.
     """
     X = np.asarray(X, dtype=float)
     if X.shape[-2:] == (1, 1):
@@ -87,6 +99,20 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
 
     Equals ``Sigma - R^tau Sigma R^tauT`` (the tau-step Lyapunov equation of the
     appendix) but is summed directly, so it stays accurate near the stability boundary.
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s).
+    D : array_like, shape (..., n, n)
+        Effective noise covariance(s), positive definite, broadcastable against ``R``.
+    tau : int, default 1
+        Lead time, an integer >= 1 (``tau = 1`` gives ``D``).
+
+    Returns
+    -------
+    ndarray, shape (..., n, n)
+        Symmetric conditional covariance ``Sigma_{t+tau|t}``.
     """
     tau = check_tau(tau)
     R, D = _pair(R, D)
@@ -188,6 +214,15 @@ def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
     else:
         D4 = np.broadcast_to(D, batch + (2, 2)).reshape(-1, 4)
     coeffs = _whitening_coefficients(D4.reshape(-1, 2, 2) if D4.shape[0] > 1 else D4[0].reshape(2, 2))
+    if N == 1 and tau == 1:  # a single loop: plain floats, no array overhead
+        (a, b, c, d), (k1, k2, k3, k4) = R4[0].tolist(), (float(k) for k in coeffs)
+        t, p = a + d, a * d - b * c
+        hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
+        if hm > 0.0 and hp > 0.0 and q > 0.0:
+            x, y = (a - d) + k1 * b, k2 * (a - d) + k3 * b + k4 * c
+            h = hm * hp
+            val = 0.5 * math.log((h + x * x + y * y) / (h * q * q))
+            return val if not batch else np.full(batch, val)
     out = np.empty(N)
     stable = np.empty(N, dtype=bool)
     _pi1_2x2_flat(R4, coeffs, out, stable)
@@ -295,6 +330,16 @@ def state_entropy(Sigma: ArrayLike) -> Array | float:
 
     The paper prints the constant as ``n/2 ln 2 pi e^2``; the Gaussian constant is
     ``n/2 ln(2 pi e)``. Constants cancel in the PI either way.
+
+    Parameters
+    ----------
+    Sigma : array_like, shape (..., n, n)
+        Covariance(s) of a Gaussian state.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        NaN where ``Sigma`` is not positive definite.
     """
     Sigma = as_square_stack("Sigma", Sigma)
     out = np.asarray(logdet_spd(Sigma)) * 0.5 + Sigma.shape[-1] * _GAUSS
@@ -302,7 +347,18 @@ def state_entropy(Sigma: ArrayLike) -> Array | float:
 
 
 def conditional_entropy(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array | float:
-    """``H(S_{t+tau} | S_t) = 1/2 ln det Sigma_{t+tau|t} + n/2 ln(2 pi e)`` (Eq. 15, 35)."""
+    """``H(S_{t+tau} | S_t) = 1/2 ln det Sigma_{t+tau|t} + n/2 ln(2 pi e)`` (Eq. 15, 35).
+
+    Parameters
+    ----------
+    R, D, tau
+        As in :func:`conditional_covariance`.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        In nats; ``tau = 1`` gives the entropy of the noise ``N(0, D)``.
+    """
     Om = conditional_covariance(R, D, tau)
     out = 0.5 * np.asarray(logdet_spd(Om)) + Om.shape[-1] * _GAUSS
     return float(out) if np.ndim(out) == 0 else out
@@ -358,7 +414,18 @@ def whitened_operator(R: ArrayLike, Sigma: ArrayLike, tau: int = 1) -> Array:
 
 
 def pi_from_whitened(W: ArrayLike) -> Array | float:
-    """``I = -1/2 ln det(I - W W^T)`` (Eq. 21 for tau = 1, Eq. 37 for ``W_tau``)."""
+    """``I = -1/2 ln det(I - W W^T)`` (Eq. 21 for tau = 1, Eq. 37 for ``W_tau``).
+
+    Parameters
+    ----------
+    W : array_like, shape (..., n, n)
+        Whitened operator(s) from :func:`whitened_operator`.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        In nats; NaN where ``I - W W^T`` is not positive definite.
+    """
     W = as_square_stack("W", W)
     eye = np.eye(W.shape[-1])
     out = -0.5 * np.asarray(logdet_spd(eye - W @ np.swapaxes(W, -1, -2)))
@@ -398,7 +465,26 @@ class LoopAnalysis:
 
 
 def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
-    """PI, entropies and stability margin of ``loop`` under controller ``C``."""
+    """PI, entropies and stability margin of ``loop`` under controller ``C``.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        World and noise.
+    C : array_like, shape (m, n)
+        Controller.
+    tau : int, default 1
+        Lead time of the PI (Eq. 36).
+
+    Returns
+    -------
+    LoopAnalysis
+
+    Raises
+    ------
+    UnstableLoopError
+        If ``R = T + V C`` has spectral radius >= 1.
+    """
     tau = check_tau(tau)
     R = loop.closed_loop(C)
     D = loop.noise_covariance

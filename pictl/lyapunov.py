@@ -39,13 +39,27 @@ __all__ = [
 Array = NDArray[np.float64]
 
 #: Diagonal blocks up to this size are handed to LAPACK ``trsyl`` directly.
-_LEAF = 48
+_LEAF = 64
 
 
 def spectral_radius(R: ArrayLike) -> Array | float:
     """Largest eigenvalue modulus of ``R`` (or of each matrix of a stack ``(..., n, n)``).
 
-    1 x 1 and 2 x 2 stacks use closed forms (the roots of ``z^2 - tr R z + det R``).
+    The loop has a stationary distribution (Eq. 12, 13) iff this is below 1.
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s).
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+
+    Notes
+    -----
+    1 x 1 and 2 x 2 stacks use closed forms (the roots of ``z^2 - tr R z + det R``),
+    larger ones ``numpy.linalg.eigvals``.
     """
     R = np.asarray(R, dtype=float)
     if R.ndim < 2 or R.shape[-1] != R.shape[-2]:
@@ -76,7 +90,21 @@ def stable_2x2(t: Array, p: Array) -> Array:
 
 
 def check_stable(rho: Array | float, what: str = "closed loop R") -> None:
-    """Raise :class:`UnstableLoopError` if any spectral radius in ``rho`` is >= 1."""
+    """Raise :class:`UnstableLoopError` if any spectral radius in ``rho`` is >= 1.
+
+    Parameters
+    ----------
+    rho : float or ndarray
+        Spectral radius (or radii of a stack).
+    what : str
+        What the radius belongs to, for the message.
+
+    Raises
+    ------
+    UnstableLoopError
+        Carrying the largest radius; for a stack the message gives the count and the
+        index of the first unstable matrix.
+    """
     rho_arr = np.asarray(rho, dtype=float)
     if rho_arr.size and not np.all(rho_arr < 1.0):
         _raise_unstable(rho_arr, ~(rho_arr < 1.0), what)

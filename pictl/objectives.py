@@ -86,8 +86,21 @@ class Objective(ABC):
     def value(self, loop: LinearLoop, C: ArrayLike) -> float:
         """Exact value of the objective at controller ``C``.
 
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        C : array_like, shape (m, n)
+            Controller.
+
+        Returns
+        -------
+        float
+
         Raises
         ------
+        ShapeError, NonFiniteError
+            ``C`` has the wrong shape or non-finite entries.
         UnstableLoopError
             If ``R = T + V C`` has spectral radius >= 1.
         """
@@ -98,15 +111,38 @@ class Objective(ABC):
         return float(self._contribute(ev, False)[0])
 
     def value_and_gradient(self, loop: LinearLoop, C: ArrayLike) -> tuple[float, Array]:
-        """Exact value and gradient ``dK/dC`` (shape (m, n)) in one pass."""
+        """Exact value and gradient ``dK/dC`` in one pass.
+
+        The terms' cotangents are summed, then a single adjoint Lyapunov solve
+        ``G = R^T G R + dK/dSigma`` (sharing the Schur factorisation of the forward
+        solve) gives ``dK/dR = 2 G R Sigma + (direct terms)`` and ``dK/dC = V^T dK/dR``.
+
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        C : array_like, shape (m, n)
+            Controller.
+
+        Returns
+        -------
+        value : float
+        gradient : ndarray, shape (m, n)
+
+        Raises
+        ------
+        UnstableLoopError
+            If ``R = T + V C`` has spectral radius >= 1.
+        """
         ev = LoopEvaluation(loop, C)
         val, sb, rb, cb = self._contribute(ev, True)
-        if sb is None:
-            sb = np.zeros((loop.n, loop.n))
         return float(val), ev.gradient_C(sb, rb, cb)
 
     def gradient(self, loop: LinearLoop, C: ArrayLike) -> Array:
-        """Exact gradient ``dK/dC``, shape (m, n) (adjoint Lyapunov equation)."""
+        """Exact gradient ``dK/dC``, shape (m, n) (adjoint Lyapunov equation).
+
+        See :meth:`value_and_gradient`.
+        """
         return self.value_and_gradient(loop, C)[1]
 
     def parameter_gradient(
@@ -116,6 +152,21 @@ class Objective(ABC):
 
         For :class:`pictl.Rotation` (the paper's ``C = c U(phi)``) the gradient is
         ``(dK/dc, dK/dphi)``.
+
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        controller : Parameterization
+            Maps ``theta`` to ``C`` and provides the Jacobian ``dC/dtheta``.
+        theta : array_like, shape (p,)
+            Parameters.
+
+        Returns
+        -------
+        value : float
+        gradient : ndarray, shape (p,)
+            ``sum_ij dK/dC_ij dC_ij/dtheta_p`` (chain rule through the exact ``dK/dC``).
         """
         theta = controller.check_params(theta)
         val, g = self.value_and_gradient(loop, controller.matrix(theta))

@@ -3,33 +3,37 @@
 The NLP (maximise ``K``, i.e. minimise ``f = -K``) has the decision variables
 
 * ``theta``: the controller parameters, ``vec(C)`` (column-major) for a full ``C``;
-* ``s``: the upper triangle of the stationary covariance ``Sigma`` (Eq. 12);
-* ``o_k``, ``k = 2..tau_max``: the upper triangles of the tau-step conditional
-  covariances ``Om_k = sum_{i<k} R^i D R^iT`` (Eq. 34), present when a ``PI(tau)``
-  term with ``tau >= 2`` is posed (Eq. 36 needs ``ln det Om_tau``).
+* ``s``: the upper triangle of the stationary covariance ``Sigma`` (Eq. 12),
 
-and the equality constraints, imposed on upper triangles only (``n (n + 1) / 2`` rows each)::
+the Lyapunov equation (Eq. 13) as an equality on the upper triangle only
+(``n (n + 1) / 2`` rows)::
 
-    Sigma - R Sigma R^T - D = 0                       (Eq. 13)
-    Om_k  - R Om_{k-1} R^T - D = 0,  Om_1 = D          (Eq. 34, one step of the sum)
+    Sigma - R Sigma R^T - D = 0,        R = T + V C  (Eq. 10)
 
-plus one row per budget (``Tr Sigma``, ``Tr(C Sigma C^T)``, ``Tr C^T C``). The objective is::
+plus one row per budget (``Tr Sigma``, ``Tr(C Sigma C^T)``, ``Tr C^T C``), and the objective::
 
-    K = a/2 ln det Sigma - sum_k w_k/2 ln det Om_k + w_sp Tr Sigma + w_mp Tr(C Sigma C^T) + w_wd Tr C^T C
+    K = a/2 ln det Sigma - sum_{tau >= 2} w_tau/2 ln det Om_tau(C)
+        + w_sp Tr Sigma + w_mp Tr(C Sigma C^T) + w_wd Tr C^T C
 
-with ``a = sum_k w_k`` (Eq. 16, 36; constants such as ``ln det D`` and ``Tr Sk`` dropped:
-the backend recomputes the exact pictl value afterwards).
+with ``a = sum_tau w_tau`` (Eq. 16 and 36) and ``Om_tau = sum_{k < tau} R^k D R^kT``
+(Eq. 34), an explicit function of ``C``. Constants such as ``ln det D`` and ``Tr Sk``
+are dropped: the backend recomputes the exact pictl value afterwards.
 
-Why hand-derived derivatives: CasADi's AD on this graph is exact but slow to build
-(an MX Hessian at n = 20 took ~2 s, an SX one ~10 s). The structure is simple enough to
-write the gradient, the constraint Jacobian and the Hessian of the Lagrangian in matrix
-form with Kronecker products (see :func:`_lagrangian_hessian`); they are checked
-against CasADi's own AD in ``tests/solvers/test_casadi_backend.py``. Building the
-model takes milliseconds. ``ln det`` and ``inv`` of the symmetric blocks are evaluated
-by a small numeric callback (Cholesky): an iterate whose block is not positive definite
-gets a NaN objective, which IPOPT treats as an evaluation error and answers by
-shortening the step, so accepted iterates keep ``Sigma`` positive definite (and then
-the Lyapunov equality with ``D > 0`` keeps ``R`` stable).
+``Om_tau`` is deliberately *not* an auxiliary variable: its log-determinant is minimised,
+and a free ``Om`` tied to ``C`` only by an equality slid towards singular matrices at
+infeasible iterates (IPOPT then aborted with invalid numbers). As an explicit function
+``Om_tau(C) >= D`` holds at every iterate.
+
+Why hand-derived derivatives: CasADi's AD on this graph is exact but slow to build (an
+MX Hessian at n = 20 took ~2 s, an SX one ~10 s). The structure is simple enough to write
+the gradient, the constraint Jacobian and the Hessian of the Lagrangian in matrix form
+with Kronecker products (:func:`_lagrangian_hessian`, :func:`_om_terms`); they are
+checked against CasADi's own AD in ``tests/solvers/test_casadi_backend.py``. Building a
+model takes milliseconds. ``ln det`` and ``inv`` are evaluated by a small numeric
+callback (Cholesky): an iterate whose ``Sigma`` is not positive definite gets a NaN
+objective, which IPOPT answers by shortening the step, so accepted iterates keep
+``Sigma`` positive definite (and then the Lyapunov equality with ``D > 0`` keeps ``R``
+stable).
 
 T, V, D and the objective weights are NLP *parameters*; budget limits enter as the
 constraint bounds. One model therefore serves every loop of the same shape.
@@ -37,6 +41,8 @@ constraint bounds. One model therefore serves every loop of the same shape.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,7 +50,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ModelSpec", "Model", "build_model", "BUDGET_KINDS", "TriIndex"]
+__all__ = ["BUDGET_KINDS", "Model", "ModelSpec", "TriIndex", "build_model"]
 
 Array = NDArray[np.float64]
 
@@ -118,7 +124,9 @@ class _SpdLogdetInverse(ca.Callback):
     def has_reverse(self, nadj: int) -> bool:
         return nadj == 1
 
-    def get_reverse(self, nadj: int, name: str, inames: list[str], onames: list[str], opts: dict) -> ca.Function:
+    def get_reverse(
+        self, nadj: int, name: str, inames: Sequence[str], onames: Sequence[str], opts: Mapping[str, Any]
+    ) -> ca.Function:
         n = self._n
         S = ca.MX.sym("S", n, n)
         ld = ca.MX.sym("ld")
@@ -126,9 +134,9 @@ class _SpdLogdetInverse(ca.Callback):
         ld_bar = ca.MX.sym("ld_bar")
         Y_bar = ca.MX.sym("Y_bar", n, n)
         S_bar = ld_bar * Y - ca.mtimes(Y, ca.mtimes(Y_bar, Y))
-        return ca.Function(name, [S, ld, Y, ld_bar, Y_bar], [S_bar], inames, onames, opts)
+        return ca.Function(name, [S, ld, Y, ld_bar, Y_bar], [S_bar], list(inames), list(onames), dict(opts))
 
-    def eval(self, arg: list[Any]) -> list[Any]:
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
         S = np.asarray(arg[0], dtype=float)
         S = 0.5 * (S + S.T)
         # Not positive definite: ln det is NaN (IPOPT rejects the trial point and shortens the
@@ -197,14 +205,6 @@ class Model:
     build_time: float
     keep: list[Any] = field(default_factory=list)  # callbacks must outlive the functions
 
-    def theta_slice(self) -> slice:
-        return slice(0, self.spec.n_theta)
-
-    def block_slice(self, k: int) -> slice:
-        """Slice of symmetric block ``k`` in ``x``: 0 is ``Sigma``, ``k >= 1`` is ``Om_{k+1}``."""
-        start = self.spec.n_theta + k * self.tri.size
-        return slice(start, start + self.tri.size)
-
     def pack_params(self, T: Array, V: Array, D: Array, weights: Array) -> Array:
         """The NLP parameter vector ``[vec T, vec V, vec D, weights]`` (column-major)."""
         return np.concatenate(
@@ -252,6 +252,80 @@ def _param_functions(spec: ModelSpec, cexpr: Any) -> tuple[ca.Function, ca.Funct
     return ca.Function("cmap", [theta], [vc, J]), ca.Function("chess", [theta, gsym], [H])
 
 
+def _om_terms(
+    n: int,
+    m: int,
+    R: ca.MX,
+    V: ca.MX,
+    D: ca.MX,
+    w_pi: list[ca.MX],
+    cb: _SpdLogdetInverse,
+) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """``F = sum_{tau >= 2} w_tau / 2 ln det Om_tau(C)`` with its gradient and Hessian in ``vec C``.
+
+    Notes
+    -----
+    Forward recursion ``X_1 = D``, ``X_{k+1} = D + R X_k R^T`` (Eq. 34), ``X_tau = Om_tau``,
+    with Jacobians ``J_k = d vec X_k / d vec C``::
+
+        J_1 = 0,  J_{k+1} = A_k + Pi A_k + (R kron R) J_k,  A_k = (R X_k) kron V
+
+    (``Pi`` permutes ``vec M`` to ``vec M^T``). For ``phi = ln det X_tau``, ``W = X_tau^{-1}``
+    and the adjoints ``W_tau = W``, ``W_k = R^T W_{k+1} R``::
+
+        d phi / d C = sum_{k<tau} 2 V^T W_{k+1} R X_k
+        d^2 phi     = -J_tau^T (W kron W) J_tau
+                      + sum_{k<tau} [ 2 (I_n kron G_k) J_k + (.)^T + 2 (X_k kron V^T W_{k+1} V) ],
+                      G_k = V^T W_{k+1} R.
+    """
+    tau_max = len(w_pi)
+    mn = m * n
+    F = ca.MX(0)
+    grad = ca.MX(mn, 1)
+    H = ca.MX(mn, mn)
+    if tau_max < 2:
+        return F, grad, H
+    perm = [0] * (n * n)  # perm[i + n j] = j + n i
+    for j in range(n):
+        for i in range(n):
+            perm[i + n * j] = j + n * i
+    RR = ca.kron(R, R)
+    In = ca.DM.eye(n)
+    X = [D]
+    J: list[ca.MX | None] = [None]  # J_1 = 0
+    for _ in range(1, tau_max):
+        Xk, Jk = X[-1], J[-1]
+        RX = ca.mtimes(R, Xk)
+        A = ca.kron(RX, V)
+        Jn = A + A[perm, :]
+        if Jk is not None:
+            Jn = Jn + ca.mtimes(RR, Jk)
+        X.append(D + ca.mtimes(RX, R.T))
+        J.append(Jn)
+    for tau in range(2, tau_max + 1):
+        w = 0.5 * w_pi[tau - 1]
+        out = cb(X[tau - 1])
+        ld, W = out[0], out[1]
+        F = F + w * ld
+        Jt = J[tau - 1]  # J_tau, not None for tau >= 2
+        Hp = -ca.mtimes(Jt.T, ca.mtimes(ca.kron(W, W), Jt)) if Jt is not None else ca.MX(mn, mn)
+        gp = ca.MX(mn, 1)
+        Wk = W  # W_{k+1} for k = tau - 1
+        for k in range(tau - 1, 0, -1):  # k = tau-1 .. 1 (1-based, X[k-1] is X_k)
+            Xk = X[k - 1]
+            G = ca.mtimes(V.T, ca.mtimes(Wk, R))
+            gp = gp + ca.vec(2.0 * ca.mtimes(G, Xk))
+            Hp = Hp + 2.0 * ca.kron(Xk, ca.mtimes(V.T, ca.mtimes(Wk, V)))
+            Jk = J[k - 1]
+            if Jk is not None:
+                Ak = 2.0 * ca.mtimes(ca.kron(In, G), Jk)
+                Hp = Hp + Ak + Ak.T
+            Wk = ca.mtimes(R.T, ca.mtimes(Wk, R))
+        grad = grad + w * gp
+        H = H + w * Hp
+    return F, grad, H
+
+
 def build_model(spec: ModelSpec, cexpr: Any = None) -> Model:
     """Build the NLP functions and the IPOPT solver for ``spec``.
 
@@ -266,19 +340,15 @@ def build_model(spec: ModelSpec, cexpr: Any = None) -> Model:
     -------
     Model
     """
-    import time
-
     t0 = time.perf_counter()
     n, m, tau_max = spec.n, spec.m, spec.tau_max
     tri = TriIndex(n)
     nl = tri.size
-    n_blocks = tau_max  # Sigma, Om_2 .. Om_tau_max
-    n_x = spec.n_theta + n_blocks * nl
-    nw = spec.n_weights
+    n_x = spec.n_theta + nl
     x = ca.MX.sym("x", n_x)
-    p = ca.MX.sym("p", 2 * n * n + n * m + nw)
+    p = ca.MX.sym("p", 2 * n * n + n * m + spec.n_weights)
     lam_f = ca.MX.sym("lam_f")
-    n_eq = n_blocks * nl
+    n_eq = nl
     n_g = n_eq + len(spec.budgets)
     lam_g = ca.MX.sym("lam_g", n_g)
 
@@ -293,98 +363,62 @@ def build_model(spec: ModelSpec, cexpr: Any = None) -> Model:
     theta = x[0 : spec.n_theta]
     pf = _param_functions(spec, cexpr)
     if pf is None:
-        vecC = theta
-        Jc = None
+        vecC, Jc = theta, None
     else:
         vecC, Jc = pf[0](theta)
     C = ca.reshape(vecC, m, n)
-    blocks_s = [x[spec.n_theta + k * nl : spec.n_theta + (k + 1) * nl] for k in range(n_blocks)]
-    Bm = [_sym(tri, s) for s in blocks_s]  # Bm[0] = Sigma, Bm[k] = Om_{k+1}
-    S = Bm[0]
+    s = x[spec.n_theta :]
+    S = _sym(tri, s)
     R = T + ca.mtimes(V, C)
 
     global _CALLBACKS
     _CALLBACKS += 1
     cb = _SpdLogdetInverse(f"spd_logdet_inv_{_CALLBACKS}", n)
-    ld, inv = [], []
-    for B in Bm:
-        out = cb(B)
-        ld.append(out[0])
-        inv.append(out[1])
+    ld_S, S_inv = cb(S)
+    F_om, g_om, H_om = _om_terms(n, m, R, V, D, w_pi, cb)
 
     CS = ca.mtimes(C, S)
-    # ---- objective f = -K -------------------------------------------------
-    K = 0.5 * a_sig * ld[0] + w_sp * ca.trace(S) + w_mp * ca.sum1(ca.sum2(CS * C)) + w_wd * ca.sumsqr(C)
-    for k in range(1, n_blocks):
-        K = K - 0.5 * w_pi[k] * ld[k]
-    f = -K
+    motor = ca.sum1(ca.sum2(CS * C))
+    # ---- objective f = -K -------------------------------------------------------------
+    f = -(0.5 * a_sig * ld_S + w_sp * ca.trace(S) + w_mp * motor + w_wd * ca.sumsqr(C)) + F_om
 
-    # ---- constraints ----------------------------------------------------------
-    # equation 0: Sigma = R Sigma R^T + D; equation k >= 1: Om_{k+1} = R Om_k R^T + D with Om_1 = D
-    eq_B = [S] + [D if k == 1 else Bm[k - 1] for k in range(1, n_blocks)]
-    g_parts = []
-    for k in range(n_blocks):
-        RB = ca.mtimes(R, eq_B[k])
-        g_parts.append(_triu_rows(tri, Bm[k] - ca.mtimes(RB, R.T) - D))
-    budget_expr = {
-        "state": ca.trace(S),
-        "motor": ca.sum1(ca.sum2(CS * C)),
-        "decay": ca.sumsqr(C),
-    }
-    for kind in spec.budgets:
-        g_parts.append(budget_expr[kind])
-    g = ca.vertcat(*g_parts)
+    # ---- constraints: Lyapunov equation (upper triangle), budgets ------------------------
+    RS = ca.mtimes(R, S)
+    budget_expr = {"state": ca.trace(S), "motor": motor, "decay": ca.sumsqr(C)}
+    g = ca.vertcat(_triu_rows(tri, S - ca.mtimes(RS, R.T) - D), *[budget_expr[k] for k in spec.budgets])
 
     P = tri.P
-    trP = ca.DM(P.T @ ca.vec(ca.DM.eye(n)))  # d Tr(S) / ds
 
     def s_grad(G: ca.MX) -> ca.MX:
         return ca.mtimes(P.T, ca.vec(G))
 
-    # ---- gradient of f ------------------------------------------------------------
-    dK_dC = 2.0 * w_mp * CS + 2.0 * w_wd * C
-    dK_dS = 0.5 * a_sig * inv[0] + w_sp * ca.DM.eye(n) + w_mp * ca.mtimes(C.T, C)
-    grad_parts_C = -ca.vec(dK_dC)
-    grad_theta = grad_parts_C if Jc is None else ca.mtimes(Jc.T, grad_parts_C)
-    grad_blocks = [-s_grad(dK_dS)] + [s_grad(0.5 * w_pi[k] * inv[k]) for k in range(1, n_blocks)]
-    grad_f = ca.vertcat(grad_theta, *grad_blocks)
+    def chain(JC: ca.MX) -> ca.MX:
+        return JC if Jc is None else ca.mtimes(JC, Jc)
 
-    # ---- constraint Jacobian --------------------------------------------------------
-    RR_up = ca.mtimes(ca.kron(R, R)[tri.up, :], P)  # rows of vec(R dB R^T) on the upper triangle
-    I_nl = ca.DM.eye(nl)
-    zero_nl = ca.MX(nl, nl)
-    jac_rows = []
-    for k in range(n_blocks):
-        Q = ca.kron(ca.mtimes(R, eq_B[k]), V)  # vec(V dC B R^T) = (R B kron V) vec(dC)
-        JC = -(Q[tri.up, :] + Q[tri.up_t, :])
-        row = [JC if Jc is None else ca.mtimes(JC, Jc)]
-        for j in range(n_blocks):
-            if j == k and k == 0:
-                row.append(I_nl - RR_up)
-            elif j == k:
-                row.append(ca.MX(I_nl))
-            elif k >= 2 and j == k - 1:
-                row.append(-RR_up)
-            else:
-                row.append(zero_nl)
-        jac_rows.append(ca.horzcat(*row))
+    # ---- gradient of f -------------------------------------------------------------------
+    grad_C = -ca.vec(2.0 * w_mp * CS + 2.0 * w_wd * C) + g_om
+    grad_S = -(0.5 * a_sig * S_inv + w_sp * ca.DM.eye(n) + w_mp * ca.mtimes(C.T, C))
+    grad_theta = grad_C if Jc is None else ca.mtimes(Jc.T, grad_C)
+    grad_f = ca.vertcat(grad_theta, s_grad(grad_S))
+
+    # ---- constraint Jacobian -------------------------------------------------------------
+    # d(S - R S R^T) = dS - (V dC S R^T + its transpose) - R dS R^T,
+    # vec(V dC S R^T) = (R S kron V) vec dC; the transpose's upper rows are the mirrored rows.
+    Q = ca.kron(RS, V)
+    rows = [ca.horzcat(chain(-(Q[tri.up, :] + Q[tri.up_t, :])), ca.DM.eye(nl) - ca.mtimes(ca.kron(R, R)[tri.up, :], P))]
+    trP = ca.DM(P.T @ ca.vec(ca.DM.eye(n)))
     for kind in spec.budgets:
         if kind == "state":
-            dC = ca.MX(1, m * n)
-            dS = ca.MX(trP.T)
+            rows.append(ca.horzcat(ca.MX(1, spec.n_theta), ca.MX(trP.T)))
         elif kind == "motor":
-            dC = ca.vec(2.0 * CS).T
-            dS = s_grad(ca.mtimes(C.T, C)).T
+            rows.append(ca.horzcat(chain(ca.vec(2.0 * CS).T), s_grad(ca.mtimes(C.T, C)).T))
         else:
-            dC = ca.vec(2.0 * C).T
-            dS = ca.MX(1, nl)
-        row = [dC if Jc is None else ca.mtimes(dC, Jc), dS] + [ca.MX(1, nl)] * (n_blocks - 1)
-        jac_rows.append(ca.horzcat(*row))
-    jac_g = ca.vertcat(*jac_rows)
+            rows.append(ca.horzcat(chain(ca.vec(2.0 * C).T), ca.MX(1, nl)))
+    jac_g = ca.vertcat(*rows)
 
-    # ---- Hessian of the Lagrangian lam_f f + lam_g . g -------------------------------------
+    # ---- Hessian of the Lagrangian lam_f f + lam_g . g -------------------------------------------
     H = _lagrangian_hessian(
-        tri, n, m, n_blocks, spec.budgets, lam_f, lam_g, C, S, R, V, eq_B, inv, a_sig, w_pi, w_mp, w_wd, Jc, pf, theta
+        tri, n, m, spec.budgets, lam_f, lam_g, C, S, R, V, S_inv, a_sig, w_mp, w_wd, H_om, g_om, Jc, pf, theta
     )
 
     opts: dict[str, Any] = {
@@ -398,10 +432,8 @@ def build_model(spec: ModelSpec, cexpr: Any = None) -> Model:
         "show_eval_warnings": False,
         "print_time": False,
         "error_on_fail": False,
+        "ipopt": dict(spec.ipopt),
     }
-    ipopt = {"print_level": 0, "sb": "yes"}
-    ipopt.update(dict(spec.ipopt))
-    opts["ipopt"] = ipopt
     solver = ca.nlpsol("pictl_pi", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
     return Model(spec, solver, tri, n_x, n_g, n_eq, time.perf_counter() - t0, keep=[cb, pf])
 
@@ -410,7 +442,6 @@ def _lagrangian_hessian(
     tri: TriIndex,
     n: int,
     m: int,
-    n_blocks: int,
     budgets: tuple[str, ...],
     lam_f: ca.MX,
     lam_g: ca.MX,
@@ -418,12 +449,12 @@ def _lagrangian_hessian(
     S: ca.MX,
     R: ca.MX,
     V: ca.MX,
-    eq_B: list[ca.MX],
-    inv: list[ca.MX],
+    S_inv: ca.MX,
     a_sig: ca.MX,
-    w_pi: list[ca.MX],
     w_mp: ca.MX,
     w_wd: ca.MX,
+    H_om: ca.MX,
+    g_om: ca.MX,
     Jc: ca.MX | None,
     pf: tuple[ca.Function, ca.Function] | None,
     theta: ca.MX,
@@ -432,59 +463,40 @@ def _lagrangian_hessian(
 
     Notes
     -----
-    With ``vec`` column-major and ``Q(C, B) = Tr(L R B R^T)``, ``R = T + V C``,
-    ``L`` symmetric (the multipliers of an upper-triangle equality, see :func:`_lam_matrix`)::
+    With ``vec`` column-major and ``Q(C, S) = Tr(L R S R^T)``, ``R = T + V C``, ``L``
+    symmetric (the multipliers of the upper-triangle equality, :func:`_lam_matrix`)::
 
-        d^2 Q [dC, dB] = 2 Tr(L V dC B dC^T V^T) + 4 Tr(L V dC dB R^T)
+        d^2 Q [dC, dS] = 2 Tr(L V dC S dC^T V^T) + 4 Tr(L V dC dS R^T)
 
-    so ``H_CC = 2 (B kron V^T L V)`` and ``H_CB = 2 (I_n kron V^T L R) P`` (the columns of
-    ``kron(I_n, .)`` index ``vec(dB^T) = vec(dB)``). Motor power ``Tr(C S C^T)`` is the
-    same form with ``L = I_m``, ``V = I_m``, ``R = C``. ``ln det B`` has the Hessian
-    ``-(B^{-1} kron B^{-1})``; the upper-triangle parameterisation maps every block by ``P``.
-    For ``C = C(theta)``: ``H_tt = J^T H_CC J + sum_k (dL/dvecC)_k d^2 vecC_k / dtheta^2``.
+    so ``H_CC = 2 (S kron V^T L V)`` and ``H_CS = 2 (I_n kron V^T L R) P`` (the columns of
+    ``kron(I_n, .)`` index ``vec(dS^T) = vec(dS)``). Motor power ``Tr(C S C^T)`` is the same
+    form with ``L = I_m``, ``V = I_m``, ``R = C``. ``ln det S`` has the Hessian
+    ``-(S^{-1} kron S^{-1})``, mapped to the upper triangle by ``P``. For ``C = C(theta)``:
+    ``H_tt = J^T H_CC J + sum_k (dL/dvecC)_k d^2 vecC_k / dtheta^2``.
     """
     nl = tri.size
     P = tri.P
-    Im = ca.DM.eye(m)
-    In = ca.DM.eye(n)
-    mu = {}
+    mu_mp: ca.MX | float = 0.0
+    mu_wd: ca.MX | float = 0.0
     for i, kind in enumerate(budgets):
-        mu.setdefault(kind, 0)
-        mu[kind] = mu[kind] + lam_g[n_blocks * nl + i]
-    mu_mp = mu.get("motor", 0)
-    mu_wd = mu.get("decay", 0)
-
+        if kind == "motor":
+            mu_mp = mu_mp + lam_g[nl + i]
+        elif kind == "decay":
+            mu_wd = mu_wd + lam_g[nl + i]
     coef_mp = -lam_f * w_mp + mu_mp  # coefficient of Tr(C S C^T) in the Lagrangian
     coef_wd = -lam_f * w_wd + mu_wd  # coefficient of Tr(C^T C)
-    HCC = 2.0 * coef_mp * ca.kron(S, Im) + 2.0 * coef_wd * ca.DM.eye(m * n)
-    HCB = [2.0 * coef_mp * ca.mtimes(ca.kron(In, C), P)] + [ca.MX(m * n, nl) for _ in range(n_blocks - 1)]
-    gradC_L = ca.vec(2.0 * coef_mp * ca.mtimes(C, S) + 2.0 * coef_wd * C)
-    for k in range(n_blocks):
-        Lk = _lam_matrix(tri, lam_g[k * nl : (k + 1) * nl])
-        VLV = ca.mtimes(V.T, ca.mtimes(Lk, V))
-        VLR = ca.mtimes(V.T, ca.mtimes(Lk, R))
-        HCC = HCC - 2.0 * ca.kron(eq_B[k], VLV)
-        gradC_L = gradC_L - ca.vec(2.0 * ca.mtimes(VLR, eq_B[k]))
-        # the B of equation k is Sigma (k = 0), D (k = 1, constant) or Om_k (block k - 1)
-        if k == 0:
-            HCB[0] = HCB[0] - 2.0 * ca.mtimes(ca.kron(In, VLR), P)
-        elif k >= 2:
-            HCB[k - 1] = HCB[k - 1] - 2.0 * ca.mtimes(ca.kron(In, VLR), P)
-    HBB = []
-    for k in range(n_blocks):
-        coef = 0.5 * lam_f * a_sig if k == 0 else -0.5 * lam_f * w_pi[k]
-        HBB.append(coef * ca.mtimes(P.T, ca.mtimes(ca.kron(inv[k], inv[k]), P)))
-
+    L = _lam_matrix(tri, lam_g[0:nl])
+    VLV = ca.mtimes(V.T, ca.mtimes(L, V))
+    VLR = ca.mtimes(V.T, ca.mtimes(L, R))
+    In = ca.DM.eye(n)
+    HCC = 2.0 * coef_mp * ca.kron(S, ca.DM.eye(m)) + 2.0 * coef_wd * ca.DM.eye(m * n) - 2.0 * ca.kron(S, VLV)
+    HCC = HCC + lam_f * H_om
+    HCS = ca.mtimes(ca.kron(In, 2.0 * coef_mp * C - 2.0 * VLR), P)
+    HSS = 0.5 * lam_f * a_sig * ca.mtimes(P.T, ca.mtimes(ca.kron(S_inv, S_inv), P))
     if Jc is None or pf is None:
-        Htt = HCC
-        HtB = HCB
+        Htt, HtS = HCC, HCS
     else:
+        gradC_L = ca.vec(2.0 * coef_mp * ca.mtimes(C, S) + 2.0 * coef_wd * C - 2.0 * ca.mtimes(VLR, S)) + lam_f * g_om
         Htt = ca.mtimes(Jc.T, ca.mtimes(HCC, Jc)) + pf[1](theta, gradC_L)
-        HtB = [ca.mtimes(Jc.T, h) for h in HCB]
-    rows = [ca.horzcat(Htt, *HtB)]
-    for k in range(n_blocks):
-        row = [HtB[k].T]
-        for j in range(n_blocks):
-            row.append(HBB[k] if j == k else ca.MX(nl, nl))
-        rows.append(ca.horzcat(*row))
-    return ca.vertcat(*rows)
+        HtS = ca.mtimes(Jc.T, HCS)
+    return ca.vertcat(ca.horzcat(Htt, HtS), ca.horzcat(HtS.T, HSS))

@@ -17,7 +17,6 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 import pictl
-from pictl._validation import as_matrix
 from pictl import (
     PI,
     Budget,
@@ -32,22 +31,29 @@ from pictl import (
     StatePower,
     WeightDecay,
 )
+from pictl._validation import as_matrix
 
 __all__ = [
-    "Weights",
-    "objective_weights",
-    "budget_rows",
     "Controller",
+    "Weights",
+    "budget_rows",
     "make_controller",
+    "objective_weights",
     "parse_bounds",
-    "stabilizable",
     "random_start",
-    "conditional_covariances",
+    "stabilizable",
+    "stabilizing_gain",
+    "unsupported_budget",
+    "unsupported_term",
 ]
 
 Array = NDArray[np.float64]
 
-_PENALTIES: tuple[tuple[type, str], ...] = ((StatePower, "StatePower"), (MotorPower, "MotorPower"), (WeightDecay, "WeightDecay"))
+_PENALTIES: tuple[tuple[type, str], ...] = (
+    (StatePower, "StatePower"),
+    (MotorPower, "MotorPower"),
+    (WeightDecay, "WeightDecay"),
+)
 
 
 @dataclass(frozen=True)
@@ -75,7 +81,10 @@ def unsupported_term(objective: Objective) -> str | None:
     """Reason why a term of ``objective`` cannot be posed, or ``None``."""
     for _, term in objective.terms:
         if not isinstance(term, (PI, StatePower, MotorPower, WeightDecay)):
-            return f"the casadi backend cannot pose the term {term!r} (supported: PI(tau), StatePower, MotorPower, WeightDecay)"
+            return (
+                f"the casadi backend cannot pose the term {term!r} "
+                "(supported: PI(tau), StatePower, MotorPower, WeightDecay)"
+            )
     return None
 
 
@@ -240,13 +249,13 @@ def make_controller(loop: LinearLoop, parameterization: Any) -> Controller | str
         return Controller("full", m, n, full_names, ("full",), None, None)
     if isinstance(parameterization, FullMatrix):
         if (parameterization.m, parameterization.n) != (m, n):
-            raise ShapeError(
-                f"parameterization {parameterization!r} does not match the loop: C must be ({m}, {n})"
-            )
+            raise ShapeError(f"parameterization {parameterization!r} does not match the loop: C must be ({m}, {n})")
         return Controller("full", m, n, full_names, ("full",), None, parameterization)
     if isinstance(parameterization, Rotation):
         if (m, n) != (2, 2):
-            raise ShapeError(f"pictl.Rotation gives a 2 x 2 controller C = c U(phi); this loop needs C of shape ({m}, {n})")
+            raise ShapeError(
+                f"pictl.Rotation gives a 2 x 2 controller C = c U(phi); this loop needs C of shape ({m}, {n})"
+            )
         return Controller("rotation", 2, 2, ("c", "phi"), ("rotation",), _rotation_expr, parameterization)
     cm = getattr(parameterization, "casadi_matrix", None)
     names = getattr(parameterization, "names", None)
@@ -353,6 +362,11 @@ def stabilizing_gain(T: Array, V: Array) -> Array | None:
     return C
 
 
+def _haar_orthogonal(n: int, rng: np.random.Generator) -> Array:
+    Q, Rq = np.linalg.qr(rng.standard_normal((n, n)))
+    return Q * np.sign(np.diag(Rq))
+
+
 def random_start(
     ctrl: Controller,
     loop: LinearLoop,
@@ -360,19 +374,31 @@ def random_start(
     ub: Array,
     rng: np.random.Generator,
     base: Array | None,
+    aim: bool = False,
     tries: int = 60,
 ) -> Array | None:
     """A random NLP controller vector with a stable closed loop (``rho(T + V C) < 0.98``), or ``None``.
 
-    Full ``C``: ``C = C0 + a G`` with ``C0`` stabilising (:func:`stabilizing_gain`), ``G``
-    Gaussian normalised to ``||V G||_2 = 1`` and ``a ~ U(0.2, 0.95)``, halved until stable.
-    Parameterised: uniform within finite bounds, else ``c ~ U(0, 1) / ||V||`` and
-    ``phi ~ U(-pi, pi)`` for :class:`pictl.Rotation`, ``N(0, 0.5^2)`` otherwise; resampled
-    until stable.
+    Full ``C``, ``aim=False``: ``C = C0 + a G`` with ``C0`` stabilising
+    (:func:`stabilizing_gain`), ``G`` Gaussian normalised to ``||V G||_2 = 1`` and
+    ``a ~ U(0.2, 0.95)``, halved until stable. ``aim=True``: the least-squares ``C`` for
+    ``T + V C = r Q`` with ``Q`` Haar-orthogonal and ``r ~ U(0.3, 0.95)``, a closed loop with
+    every singular value excited (such starts avoid the optima that switch a direction off,
+    which are common for tau > 1; Gaussian ones do better under-actuated, so the backend
+    alternates). Parameterised: uniform within finite bounds, else ``c ~ U(0, 1) / ||V||``
+    and ``phi ~ U(-pi, pi)`` for :class:`pictl.Rotation`, ``N(0, 0.5^2)`` otherwise;
+    resampled until stable.
     """
     T, V = loop.T, loop.V
     for _ in range(tries):
         if ctrl.kind == "full":
+            if aim:
+                target = rng.uniform(0.3, 0.95) * _haar_orthogonal(ctrl.n, rng)
+                C = np.linalg.lstsq(V, target - T, rcond=None)[0]
+                x = np.clip(C.reshape(-1, order="F"), lb, ub)
+                if pictl.spectral_radius(T + V @ ctrl.matrix(x)) < 0.98:
+                    return x
+                continue
             if base is None:
                 return None
             G = rng.standard_normal((ctrl.m, ctrl.n))
@@ -405,14 +431,3 @@ def random_start(
         if pictl.spectral_radius(T + V @ C) < 0.98:
             return x
     return None
-
-
-def conditional_covariances(R: Array, D: Array, tau_max: int) -> list[Array]:
-    """``Om_k = sum_{i<k} R^i D R^iT`` for ``k = 2..tau_max`` (Eq. 34), exactly symmetric."""
-    out: list[Array] = []
-    Om = D
-    for _ in range(2, tau_max + 1):
-        Om = D + R @ Om @ R.T
-        Om = 0.5 * (Om + Om.T)
-        out.append(Om)
-    return out

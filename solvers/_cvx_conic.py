@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from solvers._cvx_problem import ConvexSpec, Options, VCoordinates
 
-__all__ = ["ConicOutcome", "solve_exact", "solve_motor_relaxation", "STATUS_MAP"]
+__all__ = ["STATUS_MAP", "ConicOutcome", "solve_exact", "solve_motor_relaxation"]
 
 Array = NDArray[np.float64]
 
@@ -99,7 +99,7 @@ def _run(cp: Any, prob: Any, opts: Options) -> tuple[str | None, str, dict[str, 
             # cvxpy warns when a solver reports an inaccurate solution; the status says so already
             warnings.filterwarnings("ignore", message=".*[Ss]olution may be inaccurate.*", category=UserWarning)
             prob.solve(solver=name, **kw)
-    except Exception as exc:  # any cvxpy or solver failure becomes a status, never an exception
+    except Exception as exc:  # noqa: BLE001 - any cvxpy or solver failure becomes a status, never an exception
         return None, f"{name} failed inside cvxpy: {type(exc).__name__}: {exc}", {"solver": name}, (
             time.perf_counter() - t0
         )
@@ -125,19 +125,26 @@ def solve_exact(coords: VCoordinates, spec: ConvexSpec, opts: Options) -> ConicO
     import cvxpy as cp
 
     n, r = coords.n, coords.r
+    s = _scale(coords)  # Sigma = s * S: the program in units of the average noise variance
+    Dn = coords.D / s
     S = cp.Variable((n, n), symmetric=True)
-    cons = [S - coords.D >> 0]
+    cons = [S - Dn >> 0]
     if n - r:
-        E = S[r:, r:] - coords.B @ S @ coords.B.T - coords.D[r:, r:]
+        E = S[r:, r:] - coords.B @ S @ coords.B.T - Dn[r:, r:]
         cons += _sym_equal_zero(cp, E)
     if spec.state_budget is not None:
-        cons.append(cp.trace(S) <= spec.state_budget)
-    obj = -spec.lam * cp.trace(S)
+        cons.append(cp.trace(S) <= spec.state_budget / s)
+    obj = -(spec.lam * s) * cp.trace(S)
     if spec.w > 0:
         obj = 0.5 * spec.w * cp.log_det(S) + obj
     prob = cp.Problem(cp.Maximize(obj), cons)
     status, msg, stats, _ = _run(cp, prob, opts)
-    return _outcome(status, msg, stats, prob, S, None)
+    return _outcome(status, msg, stats, prob, S, None, s, 0.5 * spec.w * n * np.log(s))
+
+
+def _scale(coords: VCoordinates) -> float:
+    """Average noise variance ``Tr D / n``: the programs are posed for ``Sigma / s``."""
+    return float(np.trace(coords.D)) / coords.n
 
 
 def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: Options) -> ConicOutcome:
@@ -158,8 +165,9 @@ def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: flo
     import cvxpy as cp
 
     n = coords.n
-    Tt, Dt = coords.T, coords.D
-    Vt = coords.Q.T @ coords.V_orig
+    s = _scale(coords)  # Sigma = s S, Y = s Y', Z = s Z'
+    Tt, Dt = coords.T, coords.D / s
+    Vt = coords.Vt
     m = Vt.shape[1]
     S = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
@@ -170,29 +178,34 @@ def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: flo
         E = S - (Tt @ S @ Tt.T + TY + TY.T + Vt @ Z @ Vt.T + Dt)
         cons += _sym_equal_zero(cp, E)
         cons.append(cp.bmat([[Z, Y], [Y.T, S]]) >> 0)
-        motor = cp.trace(Z) + Sk_trace
+        motor = s * cp.trace(Z) + Sk_trace
     else:
         RS = Tt @ S + Vt @ Y
         cons.append(cp.bmat([[S - Dt, RS], [RS.T, S]]) >> 0)
-        motor = cp.matrix_frac(Y.T, S) + Sk_trace
+        motor = s * cp.matrix_frac(Y.T, S) + Sk_trace
     if spec.state_budget is not None:
-        cons.append(cp.trace(S) <= spec.state_budget)
+        cons.append(cp.trace(S) <= spec.state_budget / s)
     if spec.motor_budget is not None:
         cons.append(motor <= spec.motor_budget)
-    obj = -spec.lam * cp.trace(S)
+    obj = -(spec.lam * s) * cp.trace(S)
     if spec.w > 0:
         obj = obj + 0.5 * spec.w * cp.log_det(S)
     if spec.mu > 0:
         obj = obj - spec.mu * motor
     prob = cp.Problem(cp.Maximize(obj), cons)
     status, msg, stats, _ = _run(cp, prob, opts)
-    return _outcome(status, msg, stats, prob, S, Y)
+    return _outcome(status, msg, stats, prob, S, Y, s, 0.5 * spec.w * n * np.log(s))
 
 
-def _outcome(status: str | None, msg: str, stats: dict[str, Any], prob: Any, S: Any, Y: Any) -> ConicOutcome:
+def _outcome(
+    status: str | None, msg: str, stats: dict[str, Any], prob: Any, S: Any, Y: Any, scale: float, offset: float
+) -> ConicOutcome:
+    """Map a solved problem back: ``Sigma = scale * S``, ``Y = scale * Y'``, value + ``offset``."""
     if status is None:
         return ConicOutcome("failed", None, msg, stats=stats)
     mapped = STATUS_MAP.get(status, "failed")
+    if status == "user_limit":
+        msg += " (the solver stopped at its iteration or time limit; raise max_iter)"
     it = stats.get("num_iters")
     out = ConicOutcome(mapped, status, msg, iterations=None if it is None else int(it), stats=stats)
     if mapped in ("optimal", "optimal_inaccurate"):
@@ -202,8 +215,8 @@ def _outcome(status: str | None, msg: str, stats: dict[str, Any], prob: Any, S: 
             out.status = "failed"
             out.message = msg + " but returned no finite solution"
             return out
-        out.value = float(val)
-        out.Sigma_t = 0.5 * (np.asarray(Sv) + np.asarray(Sv).T)
+        out.value = float(val) + offset
+        out.Sigma_t = 0.5 * scale * (np.asarray(Sv) + np.asarray(Sv).T)
         if Y is not None and Y.value is not None:
-            out.Y = np.asarray(Y.value, dtype=float)
+            out.Y = scale * np.asarray(Y.value, dtype=float)
     return out

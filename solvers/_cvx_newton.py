@@ -26,10 +26,9 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import SchurLyapunov
-
 from solvers._cvx_problem import VCoordinates
 
-__all__ = ["NewtonOutcome", "newton_solve", "interior_start"]
+__all__ = ["NewtonOutcome", "interior_start", "newton_solve"]
 
 _T0 = 1.0
 _MU = 20.0
@@ -70,7 +69,7 @@ class NewtonOutcome:
 
 def _chol(M: Array) -> Array | None:
     try:
-        return np.linalg.cholesky(M)
+        return np.asarray(np.linalg.cholesky(M), dtype=np.float64)
     except np.linalg.LinAlgError:
         return None
 
@@ -163,6 +162,8 @@ def newton_solve(
     iu = np.triu_indices(k)
     offdiag = iu[0] != iu[1]
     q = iu[0].size
+    tp, tq = np.triu_indices(n)
+    tw = np.where(tp == tq, 1.0, 2.0)  # <X, Y> of symmetric matrices from their upper triangles
     I = np.eye(n)
     nu_bar = n + (1 if budget is not None else 0)
     b_norm2 = float(np.linalg.norm(B, 2)) ** 2 if k else 0.0
@@ -257,10 +258,11 @@ def newton_solve(
         if k:
             L1 = Sc[r:, :]
             L2 = B @ Sc
-            Psi = np.einsum("ap,aq->apq", L1[iu[0]], L1[iu[1]]) - np.einsum("ap,aq->apq", L2[iu[0]], L2[iu[1]])
-            Psi[offdiag] += np.swapaxes(Psi[offdiag], 1, 2)
-            Pf = Psi.reshape(q, n * n)
-            K = Pf @ (Pf / Om.reshape(1, -1)).T
+            # Psi_ij = A^T(E_ij) in the congruence basis, upper triangle (p <= q) only: it is symmetric
+            a1, b1, a2, b2 = L1[iu[0]], L1[iu[1]], L2[iu[0]], L2[iu[1]]
+            Pt = a1[:, tp] * b1[:, tq] - a2[:, tp] * b2[:, tq]
+            Pt[offdiag] += a1[offdiag][:, tq] * b1[offdiag][:, tp] - a2[offdiag][:, tq] * b2[offdiag][:, tp]
+            K = Pt @ (Pt * (tw / Om[tp, tq])[None, :]).T
             if budget is not None:
                 a = inner_E(A_op(h))
                 K -= np.outer(a, a) * (beta / denom)
@@ -326,10 +328,14 @@ def newton_solve(
                 # no decrease representable in floating point: centred to working precision
                 inner_ok = dec2 / 2.0 <= 1e-6 and infeas <= 1e-9 * eq_scale
                 break
-            S = _project(Sn)
-            fn = factor(S)
-            if fn is None:  # pragma: no cover - the correction is at rounding level
-                S, fn = Sn, factor(Sn)
+            Sp = _project(Sn)
+            fp = factor(Sp)
+            if fp is not None:
+                S, fn = Sp, fp
+            else:  # pragma: no cover - the correction is at rounding level
+                S = Sn
+            if fn is None:  # pragma: no cover - accepted steps are in the domain
+                break
             Ls, Lx = fn
         if not inner_ok and iters >= max_iter:
             break

@@ -14,7 +14,7 @@ explains why the convex route cannot pose them.
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,14 +23,14 @@ from numpy.typing import NDArray
 from pictl import PI, Budget, InvalidParameterError, LinearLoop, MotorPower, Objective, StatePower, WeightDecay
 
 __all__ = [
+    "KNOWN_OPTIONS",
     "ConvexSpec",
     "Options",
     "VCoordinates",
     "analyse",
     "parse_options",
-    "v_coordinates",
     "stabilizable",
-    "KNOWN_OPTIONS",
+    "v_coordinates",
 ]
 
 Array = NDArray[np.float64]
@@ -144,7 +144,6 @@ class ConvexSpec:
     state_budget: float | None = None
     motor_budget: float | None = None
     reason: str | None = None
-    notes: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def motor(self) -> bool:
@@ -253,6 +252,13 @@ class VCoordinates:
     def B(self) -> Array:
         """The fixed rows of the closed loop in these coordinates (``T~[r:, :]``)."""
         return self.T[self.r :, :]
+
+    @property
+    def Vt(self) -> Array:
+        """``Q^T V = [V1; 0]``, shape (n, m)."""
+        out = np.zeros((self.n, self.V1.shape[1]))
+        out[: self.r, :] = self.V1
+        return out
 
     def controller(self, Ct: Array) -> Array:
         """Original-coordinate controller ``C`` from ``Ct = R~_a - T~_a``."""

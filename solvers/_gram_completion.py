@@ -112,5 +112,5 @@ def complete(coords: VCoordinates, Sigma_t: Array, rtol: float = 1e-10) -> Compl
     Rt = coords.T.copy()
     Rt[:r, :] = A
     res = Rt @ S @ Rt.T + coords.D - S
-    residual = float(np.linalg.norm(res) / max(np.linalg.norm(S), 1e-300))
+    residual = float(np.linalg.norm(res)) / max(float(np.linalg.norm(S)), 1e-300)
     return Completion(C=C, residual=residual, psd_clip=clip)

@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from pictl import PictlError
-from solvers._report_types import text_table
+from pictl import LinearLoop, Objective, PictlError
+from pictl.objectives import Budget
+from solvers._report_types import CaseContext, CaseResult, text_table
 
 __all__ = ["run_learn_command", "run_check_command", "choose_model"]
 
@@ -29,7 +30,7 @@ def _learning() -> Any:
     return sim
 
 
-def choose_model(loop: Any, requested: str) -> tuple[str, str]:
+def choose_model(loop: LinearLoop, requested: str) -> tuple[str, str]:
     """Which world model a ``learn`` run uses, and why.
 
     ``auto`` learns ``T`` and ``V`` online (recursive least squares) when the loop has motor
@@ -81,6 +82,9 @@ def run_learn_command(args: argparse.Namespace) -> int:
     print(f"  PI: start {float(np.mean(pi0)):.6f} -> final {float(np.mean(pi1)):.6f} nats (mean over robots)")
     if kind == "rls":
         print(f"  model error: final {float(np.mean(traj.model_error[-1])):.3e} (relative, mean over robots)")
+        if float(np.trace(loop.motor_noise)) == 0.0:
+            print("  warning: without motor noise T and V are not identifiable online (a = C s exactly); the rule "
+                  "sees a wrong model. Add motor_noise to [loop] or use --model true.")
     if traj.skipped:
         print(f"  skipped updates: {traj.skipped} (model outside the rule's domain)")
     print("  final C (robot 0) =\n" + np.array2string(traj.final_C[0], precision=6, suppress_small=True))
@@ -96,8 +100,11 @@ def run_learn_command(args: argparse.Namespace) -> int:
 GOOD_VERDICTS = ("global optimum", "local optimum")
 
 
-def _backend_results(loop: Any, objective: Any, budgets: tuple[Any, ...], C_fp: Any) -> dict[str, Any]:
-    """Solve ``objective`` with every installed backend (CasADi also started from the fixed point)."""
+def _backend_results(
+    loop: LinearLoop, objective: Objective, budgets: tuple[Budget, ...], start: np.ndarray, par: Any = None
+) -> dict[str, Any]:
+    """Solve ``objective`` with every installed backend (CasADi also started from the fixed point ``start``,
+    in the rule's parameterisation ``par`` if it has one; cvxpy always over the full C)."""
     import inspect
 
     import solvers
@@ -117,13 +124,17 @@ def _backend_results(loop: Any, objective: Any, budgets: tuple[Any, ...], C_fp: 
             opts["starts"] = 4
         if "seed" in params:
             opts["seed"] = 0
-        if "initial" in params and C_fp is not None:
-            opts["initial"] = [C_fp]
+        if name == "casadi":
+            opts["initial"] = [start]
+            if par is not None:
+                opts["parameterization"] = par
         out[name] = solvers.maximize(loop, objective, name, constraints=budgets, **opts)
     return out
 
 
-def cross_check(loop: Any, rule: Any, objective: Any, C0: Any, budgets: tuple[Any, ...] = ()) -> dict[str, Any]:
+def cross_check(
+    loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray, budgets: tuple[Budget, ...] = ()
+) -> dict[str, Any]:
     """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
 
     Uses :func:`solvers.crosscheck` when it exists; until then the same table is built here
@@ -140,15 +151,17 @@ def cross_check(loop: Any, rule: Any, objective: Any, C0: Any, budgets: tuple[An
     from pictl import learning as L
 
     fp = L.find_fixed_point(rule, loop, C0, max_steps=50000)
-    results = _backend_results(loop, objective, budgets, fp.C)
+    par = getattr(rule, "parameterization", None)
+    start = fp.C if par is None or fp.theta is None else fp.theta
+    results = _backend_results(loop, objective, budgets, start, par)
     solved = {k: r for k, r in results.items() if not isinstance(r, str) and r.ok and r.value is not None}
     ref = None
     if "cvxpy" in solved:
         ref = solved["cvxpy"]
     elif solved:
         ref = max(solved.values(), key=lambda r: r.value)
-    v = L.judge(loop, objective, fp.C, optimum_value=None if ref is None else ref.value,
-                optimum_sigma=None if ref is None or ref.Sigma is None else ref.Sigma)
+    v = L.judge(loop, objective, start, optimum_value=None if ref is None else ref.value,
+                optimum_sigma=None if ref is None or ref.Sigma is None else ref.Sigma, parameterization=par)
     tol = 1e-5 * (1.0 + abs(v.value))
     cvx = solved.get("cvxpy")
     if not fp.converged:
@@ -171,7 +184,7 @@ def cross_check(loop: Any, rule: Any, objective: Any, C0: Any, budgets: tuple[An
 
     rows = [
         ("rule", repr(rule)),
-        ("objective", repr(objective)),
+        ("objective", repr(objective) + ("" if par is None else f", judged over the parameters of {par!r}")),
         ("fixed point", f"{fp.reason} after {fp.steps} steps, |dC| = {fp.step_norm:.1e}"),
         ("value at the fixed point", f"{v.value:.6f}"),
         ("PI at the fixed point", f"{v.pi:.6f} nats"),
@@ -239,7 +252,7 @@ def run_check_command(args: argparse.Namespace) -> int:
 # -- reproduce: the learning case ----------------------------------------------------------
 
 
-def learning_case(ctx: Any) -> Any:
+def learning_case(ctx: CaseContext) -> CaseResult:
     """Sec 4.1/4.2.2 frequency sweep, Sec 4.2.1/6.3 resonance learning, Sec 6.1 fixed point of Eq. 29.
 
     Runs the deterministic (mean) learning dynamics with the true world model
@@ -248,7 +261,7 @@ def learning_case(ctx: Any) -> Any:
     import pictl
     from pictl import learning as L
     from solvers import figures
-    from solvers._report_types import CaseResult, Comparison, fmt
+    from solvers._report_types import Comparison, fmt
 
     sweep = L.sec41_frequency_sweep(m=0.5)
     sweep0 = L.sec41_frequency_sweep(m=0.0)
@@ -445,7 +458,7 @@ def learning_case(ctx: Any) -> Any:
 # -- reproduce: the cross-check case --------------------------------------------------------
 
 
-def crosscheck_loops() -> list[tuple[str, Any, Any, Any]]:
+def crosscheck_loops() -> list[tuple[str, LinearLoop, Any, np.ndarray]]:
     """The cross-check problems: (label, loop, rule, C0)."""
     import pictl
     from pictl import learning as L
@@ -459,11 +472,11 @@ def crosscheck_loops() -> list[tuple[str, Any, Any, Any]]:
     ]
 
 
-def crosscheck_case(ctx: Any) -> Any:
+def crosscheck_case(ctx: CaseContext) -> CaseResult:
     """Rule fixed points against the optimisation backends (the toolbox's fixed-point verification)."""
     from solvers import figures
     from solvers._report_md import md_cell
-    from solvers._report_types import CaseResult, Comparison
+    from solvers._report_types import Comparison
 
     reports = []
     for label, loop, rule, C0 in crosscheck_loops():
@@ -507,8 +520,8 @@ def crosscheck_case(ctx: Any) -> Any:
         Comparison(
             "Eq. 32 fixed point, resonance world (Sec 6.3)",
             "weight decay drives phi to omega, a maximum of K = I - lambda Tr(C^T C)",
-            f"{wd['verdict']}: K = {wd['value_at_fixed_point']:.6f} (stationary, Hessian negative definite up to "
-            f"flat directions); CasADi: {backend_val(wd, 'casadi')}; cvxpy: {backend_val(wd, 'cvxpy')}",
+            f"{wd['verdict']}: K = {wd['value_at_fixed_point']:.6f} (stationary, Hessian: {wd['judge']['kind']}); "
+            f"CasADi: {backend_val(wd, 'casadi')}; cvxpy: {backend_val(wd, 'cvxpy')}",
             wd["verdict"] in ("global optimum", "local optimum"),
             "The fixed point is a local maximum only: K is unbounded above, because a finite C can push "
             "the spectral radius of R = T + C to 1, where the PI diverges while Tr(C^T C) stays finite (the "

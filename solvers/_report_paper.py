@@ -407,7 +407,8 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
             f"{gap3[1]:.0%} and {gap4[1]:.0%} of the landscape's range",
             gap3[1] > 0.5 and gap4[1] > 0.5,
             "Much lower relative to the landscape's variation, which is what Fig. 2 shows; in absolute terms the "
-            "whole landscape varies by less than 0.2 % at tau = 3, 4 because the noise asymmetry m = 0.05 is small.",
+            f"whole landscape varies by only {_span(curves[3]):.2%} (tau = 3) and {_span(curves[4]):.2%} (tau = 4) "
+            f"of its mean, because the noise asymmetry m = {m} is small.",
         ),
         Comparison(
             "PI vs lead time (Sec 5)",
@@ -425,6 +426,11 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
         "(Eq. 36) over phi in [0, pi]. Maxima from a 2001-point grid refined by Brent search to 1e-10 rad."
     )
     return CaseResult("multistep", "Sec 5 PI over several time steps (Fig. 2)", data, comps, summary, path)
+
+
+def _span(y: np.ndarray) -> float:
+    """Range of a landscape relative to its mean."""
+    return float((np.max(y) - np.min(y)) / np.mean(y))
 
 
 def _phis(entries: list[dict[str, object]], tau: int, glob: bool) -> list[float]:

@@ -9,17 +9,35 @@ upper triangle, and maximises::
     sum_tau w_tau PI(tau)  -  lam_s Tr Sigma  -  lam_m E|a|^2  -  lam_w Tr C^T C
 
 with ``PI(1) = 1/2 ln det Sigma - 1/2 ln det D`` (Eq. 16) and, for ``tau > 1``,
-``PI(tau) = 1/2 ln det Sigma - 1/2 ln det Om_tau`` where ``Om_tau`` is the sum of Eq. 34
-carried as auxiliary symmetric variables (Eq. 36), optionally subject to budgets
-``Tr Sigma <= P``, ``E|a|^2 = Tr(C Sigma C^T) + Tr Sk <= P`` and ``Tr C^T C <= P``.
-IPOPT runs with exact Hessians (hand-derived, checked against CasADi's AD in the tests).
-``Result.value`` is always the exact pictl objective recomputed at the returned ``C``.
+``PI(tau) = 1/2 ln det Sigma - 1/2 ln det Om_tau`` with ``Om_tau`` the sum of Eq. 34 as
+an explicit function of ``C`` (Eq. 36), optionally subject to budgets ``Tr Sigma <= P``,
+``E|a|^2 = Tr(C Sigma C^T) + Tr Sk <= P`` and ``Tr C^T C <= P``. IPOPT runs with exact
+Hessians (hand-derived, checked against CasADi's AD in the tests). ``Result.value`` is
+always the exact pictl objective recomputed at the returned ``C``; ``Result.Sigma`` is
+pictl's stationary covariance there.
 
 One NLP is built per (shape, controller parameterisation, largest tau, budget kinds,
 IPOPT options) and cached at module level; ``T``, ``V``, ``D`` and the objective weights
 are NLP parameters and the budget limits are constraint bounds, so re-solving another
-loop of the same shape, or with other weights or limits, reuses it
-(:func:`cache_info`).
+loop of the same shape, or with other weights or limits, reuses it (:func:`cache_info`).
+Building one takes milliseconds (25 ms at n = 20), so the cache saves little time now;
+the solve is dominated by IPOPT's sparse factorisations of an almost dense KKT matrix.
+
+Starts and robustness
+---------------------
+Every start is stable with the consistent ``Sigma`` from :func:`pictl.stationary_covariance`
+(exactly symmetric), so IPOPT starts feasible. Random starts alternate between
+``T + V C ~ r Q`` (Q Haar-orthogonal) and Gaussian perturbations of a stabilising gain
+(:func:`solvers._casadi_problem.random_start`). Per start, ``(Sigma, D)`` is divided by
+the start's mean variance (R and PI unchanged), IPOPT's filter bound ``theta_max_fact``
+is 10 (long steps far off the Lyapunov manifold had sent starts into 500-iteration
+excursions), and a start that ends in a numerical failure is re-run from its last stable
+iterate (at most twice). IPOPT's ``return_status`` maps to ``Result.status``:
+``Solve_Succeeded`` and ``Solved_To_Acceptable_Level`` -> ``LOCAL_OPTIMUM`` (the latter
+with a note in the message), ``Infeasible_Problem_Detected`` at every start ->
+``INFEASIBLE``, divergence without a bounding structure -> ``UNBOUNDED``, anything else
+-> ``FAILED`` with IPOPT's reason in words. Exceptions raised inside CasADi become
+``FAILED`` results.
 
 Unboundedness
 -------------
@@ -30,10 +48,11 @@ so the spectral radius of ``R`` reaches 1 at a finite ``s*``, where ``ln det Sig
 diverges (``u^* Sigma u >= d_min |u|^2 / (1 - |lam|^2)`` along the eigenvector) while
 ``Om_tau``, ``Tr C^T C`` stay finite. So weight decay does NOT bound PI, not even for a
 fully actuated loop. Such problems are reported as ``UNBOUNDED`` without solving. With a
-parameterised or bounded controller the structure does not decide it (``c`` fixed in the
-resonance case is bounded); there the solve runs and divergence (IPOPT's
-``Diverging_Iterates`` or a returned loop with ``rho(R) >= 1 - 1e-6``) is reported as
-``UNBOUNDED``.
+parameterised or bounded controller, or a weight-decay *budget*, the structure does not
+decide it (``c`` fixed in the resonance case is bounded; ``Tr C^T C <= P`` with
+``sqrt(P) < 1 - ||T||_2`` keeps ``rho(R) < 1``); there the solve runs and divergence
+(IPOPT's ``Diverging_Iterates`` or a returned loop with ``rho(R) >= 1 - 1e-6``) is
+reported as ``UNBOUNDED``.
 
 Penalty signs
 -------------
@@ -43,6 +62,7 @@ A StatePower, MotorPower or WeightDecay term must enter as ``- lam * term`` with
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import time
@@ -55,12 +75,12 @@ from numpy.typing import NDArray
 
 import pictl
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, PictlError, UnstableLoopError
+from solvers._blas_threads import single_blas_thread
 from solvers._casadi_model import Model, ModelSpec, build_model
 from solvers._casadi_problem import (
     Controller,
     Weights,
     budget_rows,
-    conditional_covariances,
     make_controller,
     objective_weights,
     parse_bounds,
@@ -72,7 +92,7 @@ from solvers._casadi_problem import (
 )
 from solvers._result import LocalOptimum, Result, Status
 
-__all__ = ["can_pose", "solve", "cache_info", "clear_cache", "KNOWN_OPTIONS", "DEFAULTS"]
+__all__ = ["DEFAULTS", "KNOWN_OPTIONS", "cache_info", "can_pose", "clear_cache", "solve"]
 
 Array = NDArray[np.float64]
 BACKEND = "casadi"
@@ -87,9 +107,10 @@ DEFAULTS: dict[str, Any] = {
     "bounds": None,
     "fixed": None,
     "max_iter": 500,
-    "tol": 1e-9,
+    "tol": 1e-8,
     "ipopt": None,
     "verbose": False,
+    "warm": False,
 }
 KNOWN_OPTIONS: tuple[str, ...] = tuple(DEFAULTS)
 
@@ -116,6 +137,7 @@ _IPOPT_TEXT: dict[str, str] = {
 # ---- model cache --------------------------------------------------------------------------------
 
 _MODELS: dict[ModelSpec, Model] = {}
+_MAX_MODELS = 64  # oldest dropped first (custom parameterisations are keyed by object identity)
 _CACHE_STATS: dict[str, float] = {"hits": 0, "misses": 0, "build_time": 0.0}
 
 
@@ -136,6 +158,8 @@ def _get_model(spec: ModelSpec, ctrl: Controller) -> tuple[Model, bool]:
         _CACHE_STATS["hits"] += 1
         return model, True
     model = build_model(spec, ctrl.cexpr)
+    while len(_MODELS) >= _MAX_MODELS:
+        del _MODELS[next(iter(_MODELS))]
     if ctrl.user is not None and ctrl.kind == "custom":
         model.keep.append(ctrl.user)  # its id is part of the key: keep it alive while cached
     _MODELS[spec] = model
@@ -158,17 +182,22 @@ class _Options:
     fixed: Any
     ipopt: tuple[tuple[str, Any], ...]
     max_iter: int
+    warm: bool
+
+    @property
+    def ipopt_warm(self) -> tuple[tuple[str, Any], ...]:
+        """IPOPT options of a warm start: keep the given (zero) multipliers, start with a tiny barrier."""
+        return tuple(sorted({**dict(self.ipopt), "warm_start_init_point": "yes", "mu_init": 1e-9}.items()))
 
 
 def _int_option(name: str, v: object, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-        if isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(float(v)) and float(v).is_integer():
-            v = int(v)
-        else:
-            raise InvalidParameterError(f"option {name!r} must be an integer >= {lo}, got {v!r}")
-    if int(v) < lo:
+    """``v`` as an int >= ``lo`` (an integral float such as ``8.0`` is accepted)."""
+    if isinstance(v, bool) or not isinstance(v, (numbers.Integral, numbers.Real)):
         raise InvalidParameterError(f"option {name!r} must be an integer >= {lo}, got {v!r}")
-    return int(v)
+    f = float(v)
+    if not math.isfinite(f) or not f.is_integer() or f < lo:
+        raise InvalidParameterError(f"option {name!r} must be an integer >= {lo}, got {v!r}")
+    return int(f)
 
 
 def _parse_options(options: Mapping[str, Any]) -> _Options:
@@ -185,7 +214,7 @@ def _parse_options(options: Mapping[str, Any]) -> _Options:
     tol = o["tol"]
     if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not math.isfinite(float(tol)) or float(tol) <= 0:
         raise InvalidParameterError(f"option 'tol' must be a finite number > 0, got {tol!r}")
-    for name in ("return_all", "verbose"):
+    for name in ("return_all", "verbose", "warm"):
         if not isinstance(o[name], (bool, np.bool_)):
             raise InvalidParameterError(f"option {name!r} must be True or False, got {o[name]!r}")
     initial = o["initial"]
@@ -193,13 +222,28 @@ def _parse_options(options: Mapping[str, Any]) -> _Options:
         initial = ()
     elif isinstance(initial, np.ndarray) and initial.ndim <= 2:
         initial = (initial,)
+    elif isinstance(initial, np.ndarray) and initial.ndim == 3:
+        initial = tuple(initial)  # a stack of controllers
     elif not isinstance(initial, (list, tuple)):
         raise InvalidParameterError(
-            f"option 'initial' must be a list of starting controllers (or parameter vectors), got {type(initial).__name__}"
+            "option 'initial' must be a list of starting controllers (or parameter vectors), "
+            f"got {type(initial).__name__}"
         )
     elif initial and all(isinstance(v, numbers.Real) for v in initial):
         initial = (np.asarray(initial, dtype=float),)  # one parameter vector given flat
-    ipopt: dict[str, Any] = {"max_iter": max_iter, "tol": float(tol), "print_level": 5 if o["verbose"] else 0, "sb": "yes"}
+    ipopt: dict[str, Any] = {
+        "max_iter": max_iter,
+        "tol": float(tol),
+        "print_level": 5 if o["verbose"] else 0,
+        "sb": "yes",
+        # Filter bound on the constraint violation (theta_max = 10 for our feasible starts, in
+        # the scaled problem): rejects long steps that leave the Lyapunov manifold far behind,
+        # which otherwise sent some starts into 500-iteration excursions.
+        "theta_max_fact": 10.0,
+        # Degenerate optima (flat orbits of equivalent controllers) can stall just above tol
+        # through round-off; stop after 5 iterations at the acceptable level instead of 15.
+        "acceptable_iter": 5,
+    }
     user = o["ipopt"]
     if user is not None:
         if not isinstance(user, Mapping):
@@ -225,6 +269,7 @@ def _parse_options(options: Mapping[str, Any]) -> _Options:
         o["fixed"],
         tuple(sorted(ipopt.items())),
         max_iter,
+        bool(o["warm"]),
     )
 
 
@@ -292,12 +337,17 @@ def solve(
         ``{name: value}``: shorthand for equal bounds, e.g. ``fixed={"c": 0.2}``.
     max_iter : int, default 500
         IPOPT iteration limit per start.
-    tol : float, default 1e-9
+    tol : float, default 1e-8
         IPOPT's convergence tolerance.
     ipopt : dict, optional
         Further IPOPT options (``{"mu_strategy": "adaptive"}``).
     verbose : bool, default False
         Let IPOPT print its iterations.
+    warm : bool, default False
+        The starts are close to an optimum (for example ``initial=[previous.C]`` after a small
+        change of T, V, D): run IPOPT in warm-start mode (given zero multipliers, barrier
+        1e-9), which takes about 3 instead of 8 iterations there; a start that fails in this
+        mode is re-run normally.
 
     Returns
     -------
@@ -344,16 +394,15 @@ def solve(
 
     # -- decisions that need no solve ---------------------------------------------------------
     for b in constraints:
-        floor = _budget_floor(loop, b)
+        floor, why = _budget_floor(loop, b)
         if b.limit < floor:
             return early(
-                Status.INFEASIBLE,
-                f"budget {b!r} is below its minimum {floor:.6g} over all controllers "
-                + ("(Tr Sigma >= Tr D since Sigma - D = R Sigma R^T >= 0, Eq. 13)" if floor == float(np.trace(loop.noise_covariance)) else "(E|a|^2 >= Tr Sk)"),
+                Status.INFEASIBLE, f"budget {b!r} is below {floor:.6g}, the minimum over all controllers: {why}"
             )
     pi_total = float(sum(weights.w_pi))
     bounded = weights.w_sp < 0 or weights.w_mp < 0 or any(k in ("state", "motor") for k in kinds)
-    free = ctrl.kind == "full" and not (np.any(np.isfinite(lb)) or np.any(np.isfinite(ub)))
+    # A weight-decay budget may or may not keep C inside the stable region: solve and see.
+    free = ctrl.kind == "full" and not (np.any(np.isfinite(lb)) or np.any(np.isfinite(ub))) and "decay" not in kinds
     if pi_total > 0 and not bounded and free:
         return early(Status.UNBOUNDED, _unbounded_message(weights))
     base = stabilizing_gain(loop.T, loop.V) if ctrl.kind == "full" else None
@@ -369,12 +418,12 @@ def solve(
     starts: list[tuple[str, Array]] = [("initial", x) for x in user_starts]
     n_random = max(0, opts.starts - len(starts))
     missing = 0
-    for _ in range(n_random):
-        x = random_start(ctrl, loop, lb, ub, rng, base)
-        if x is None:
+    for k in range(n_random):
+        xr = random_start(ctrl, loop, lb, ub, rng, base, aim=k % 2 == 0)
+        if xr is None:
             missing += 1
         else:
-            starts.append(("random", x))
+            starts.append(("random", xr))
     if not starts:
         return early(
             Status.FAILED,
@@ -383,27 +432,43 @@ def solve(
         )
 
     spec = ModelSpec(loop.n, loop.m, ctrl.key, ctrl.n_theta, weights.tau_max, kinds, opts.ipopt)
+    built_before = _CACHE_STATS["build_time"]
     try:
         model, hit = _get_model(spec, ctrl)
+        warm_model = None
+        if opts.warm:
+            warm_model, hit_w = _get_model(dataclasses.replace(spec, ipopt=opts.ipopt_warm), ctrl)
+            hit = hit and hit_w
     except (RuntimeError, ValueError, TypeError, NotImplementedError) as exc:
+        if "No such IPOPT option" in str(exc):
+            bad = str(exc).rsplit("No such IPOPT option:", 1)[-1].strip().split()[0]
+            raise InvalidParameterError(f"option 'ipopt': IPOPT has no option {bad!r}") from None
         return early(Status.FAILED, f"building the CasADi model failed: {_first_line(exc)}")
 
-    outcomes = [
-        _run_start(model, loop, objective, constraints, ctrl, weights, lb, ub, ub_budget, k, origin, x, opts, bounded)
-        for k, (origin, x) in enumerate(starts)
-    ]
-    return _aggregate(outcomes, loop, ctrl, opts, model, hit, bounded, weights, missing, t0)
+    with single_blas_thread():  # MUMPS's dense kernels: thread wake-ups cost more than they save here
+        outcomes = []
+        for k, (origin, x) in enumerate(starts):
+            args = (loop, objective, constraints, ctrl, weights, lb, ub, ub_budget, k, origin, x, opts, bounded)
+            out = None
+            if warm_model is not None:
+                out = _run_start(warm_model, *args)
+                if out.status is not Status.LOCAL_OPTIMUM:  # warm mode is fragile far from an optimum
+                    out = None
+            outcomes.append(out if out is not None else _run_start(model, *args))
+    cache = {"cache_hit": hit, "build_time": float(_CACHE_STATS["build_time"] - built_before)}
+    return _aggregate(outcomes, loop, ctrl, opts, cache, bounded, missing, t0)
 
 
 # ---- one start ------------------------------------------------------------------------------------
 
 
-def _budget_floor(loop: LinearLoop, b: Budget) -> float:
+def _budget_floor(loop: LinearLoop, b: Budget) -> tuple[float, str]:
+    """Smallest value the budgeted term takes over all controllers, and why."""
     if isinstance(b.term, pictl.StatePower):
-        return float(np.trace(loop.noise_covariance))
+        return float(np.trace(loop.noise_covariance)), "Tr Sigma >= Tr D because Sigma - D = R Sigma R^T >= 0 (Eq. 13)"
     if isinstance(b.term, pictl.MotorPower):
-        return float(np.trace(loop.motor_noise))
-    return 0.0
+        return float(np.trace(loop.motor_noise)), "E|a|^2 = Tr(C Sigma C^T) + Tr Sk >= Tr Sk"
+    return 0.0, "Tr C^T C >= 0"
 
 
 def _first_line(exc: BaseException, limit: int = 300) -> str:
@@ -412,13 +477,61 @@ def _first_line(exc: BaseException, limit: int = 300) -> str:
 
 
 def _unbounded_message(weights: Weights) -> str:
-    extra = " Weight decay alone does not bound it: Tr C^T C stays finite on the stability boundary." if weights.w_wd < 0 else ""
+    extra = (
+        " Weight decay alone does not bound it: Tr C^T C stays finite on the stability boundary."
+        if weights.w_wd < 0
+        else ""
+    )
     return (
         "the objective is unbounded above: with PI weight > 0 and neither a StatePower/MotorPower penalty nor a "
         "budget, PI grows without limit as the spectral radius of R = T + V C approaches 1, which a finite C "
         f"reaches (Eq. 13: Sigma diverges).{extra} Add a penalty (PI() - lam * StatePower()) or a budget "
         "(StatePower() <= P)."
     )
+
+
+def _ipopt_once(
+    model: Model,
+    loop: LinearLoop,
+    ctrl: Controller,
+    weights: Weights,
+    lb: Array,
+    ub: Array,
+    ub_budget: tuple[float, ...],
+    x_theta: Array,
+) -> tuple[Array, dict[str, Any]]:
+    """One IPOPT run from the controller ``x_theta`` (with the consistent ``Sigma``); may raise."""
+    T, V, D = loop.T, loop.V, loop.noise_covariance
+    tri = model.tri
+    tau_max = model.spec.tau_max
+    S0 = pictl.stationary_covariance(T + V @ ctrl.matrix(x_theta), D)
+    # Scale the covariances by the start's mean variance: (Sigma, D) -> (Sigma, D) / s leaves R
+    # and the PI unchanged, multiplies Tr Sigma and E|a|^2 by 1/s (their weights by s), and makes
+    # IPOPT's absolute tolerances and its filter bound theta_max comparable across loops.
+    scale = float(np.trace(S0)) / loop.n
+    x0 = np.concatenate([x_theta, tri.pack(S0 / scale)])
+    lbx = np.concatenate([lb, np.full(tri.size, -np.inf)])
+    ubx = np.concatenate([ub, np.full(tri.size, np.inf)])
+    kinds = model.spec.budgets
+    ub_scaled = [u / scale if k in ("state", "motor") else u for k, u in zip(kinds, ub_budget, strict=True)]
+    lbg = np.concatenate([np.zeros(model.n_eq), np.full(len(ub_budget), -np.inf)])
+    ubg = np.concatenate([np.zeros(model.n_eq), np.asarray(ub_scaled, dtype=float)])
+    w = weights.vector(tau_max)
+    w[tau_max : tau_max + 2] *= scale
+    p = model.pack_params(T, V, D / scale, w)
+    sol = model.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    return np.asarray(sol["x"], dtype=float).reshape(-1), dict(model.solver.stats())
+
+
+#: IPOPT outcomes after which a start is re-run from its last iterate (projected back onto the
+#: Lyapunov manifold by recomputing Sigma), at most _RESTARTS times.
+_RESTART_ON = (
+    "Invalid_Number_Detected",
+    "Restoration_Failed",
+    "Error_In_Step_Computation",
+    "Search_Direction_Becomes_Too_Small",
+)
+_RESTARTS = 2
 
 
 def _run_start(
@@ -437,30 +550,31 @@ def _run_start(
     opts: _Options,
     bounded: bool,
 ) -> _Start:
-    T, V, D = loop.T, loop.V, loop.noise_covariance
-    tri = model.tri
-    tau_max = model.spec.tau_max
-    C0 = ctrl.matrix(x_theta)
-    R0 = T + V @ C0
-    S0 = pictl.stationary_covariance(R0, D)
-    blocks = [tri.pack(S0)] + [tri.pack(Om) for Om in conditional_covariances(R0, D, tau_max)]
-    x0 = np.concatenate([x_theta] + blocks)
-    n_blk = model.n_x - ctrl.n_theta
-    lbx = np.concatenate([lb, np.full(n_blk, -np.inf)])
-    ubx = np.concatenate([ub, np.full(n_blk, np.inf)])
-    lbg = np.concatenate([np.zeros(model.n_eq), np.full(len(ub_budget), -np.inf)])
-    ubg = np.concatenate([np.zeros(model.n_eq), np.asarray(ub_budget, dtype=float)])
-    p = model.pack_params(T, V, D, weights.vector(tau_max))
-    try:
-        sol = model.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        stats = dict(model.solver.stats())
-    except Exception as exc:  # anything raised inside casadi/IPOPT becomes a status
-        return _Start(index, origin, Status.FAILED, "exception", f"CasADi/IPOPT raised {_first_line(exc)}")
-    rs = str(stats.get("return_status", "unknown"))
-    its = int(stats.get("iter_count", 0) or 0)
-    x = np.asarray(sol["x"], dtype=float).reshape(-1)
-    theta = x[: ctrl.n_theta]
+    T, V = loop.T, loop.V
+    its = 0
+    restarts = 0
+    while True:
+        try:
+            x, stats = _ipopt_once(model, loop, ctrl, weights, lb, ub, ub_budget, x_theta)
+        except Exception as exc:  # noqa: BLE001 - anything raised inside casadi/IPOPT becomes a status
+            return _Start(
+                index, origin, Status.FAILED, "exception", f"CasADi/IPOPT raised {_first_line(exc)}", iterations=its
+            )
+        rs = str(stats.get("return_status", "unknown"))
+        its += int(stats.get("iter_count", 0) or 0)
+        theta = x[: ctrl.n_theta]
+        if rs not in _RESTART_ON or restarts >= _RESTARTS or not np.all(np.isfinite(theta)):
+            break
+        try:
+            if pictl.spectral_radius(T + V @ ctrl.matrix(theta)) >= 0.999:
+                break
+        except PictlError:
+            break
+        restarts += 1
+        x_theta = np.clip(theta, lb, ub)
     out = _Start(index, origin, Status.FAILED, rs, "", iterations=its, stats=stats)
+    if restarts:
+        stats["restarts"] = restarts
     try:
         C = ctrl.matrix(theta)
     except PictlError as exc:
@@ -469,7 +583,7 @@ def _run_start(
     R = T + V @ C
     out.C, out.theta = C, theta
     out.rho = float(pictl.spectral_radius(R)) if np.all(np.isfinite(R)) else math.inf
-    diverged = rs == "Diverging_Iterates" or (out.rho is not None and out.rho >= 1.0 - 1e-6)
+    diverged = rs == "Diverging_Iterates" or out.rho >= 1.0 - 1e-6
     if diverged and not bounded:
         out.status = Status.UNBOUNDED
         out.message = f"the iterates ran to the stability boundary (rho(R) = {out.rho:.8g}): PI grows without limit"
@@ -502,20 +616,32 @@ def _run_start(
 # ---- aggregation ---------------------------------------------------------------------------------
 
 
+def _val(s: _Start) -> float:
+    """Value of a start that converged (``-inf`` for one that did not)."""
+    return -math.inf if s.value is None else float(s.value)
+
+
 def _distinct(oks: list[_Start]) -> list[_Start]:
-    out: list[_Start] = []
-    for s in sorted(oks, key=lambda s: -float(s.value or 0.0)):
-        assert_val = float(s.value)  # value is set for every LOCAL_OPTIMUM start
-        same = False
-        for o in out:
-            dv = abs(assert_val - float(o.value)) <= 1e-6 * (1.0 + abs(assert_val))
-            ds = float(np.linalg.norm(s.Sigma - o.Sigma)) <= 1e-4 * (1.0 + float(np.linalg.norm(o.Sigma)))
-            if dv and ds:
-                same = True
-                break
-        if not same:
-            out.append(s)
-    return out
+    """The distinct optima among converged starts, best first.
+
+    Two starts count as one optimum when their values agree within 1e-6 (relative) and
+    the spectra of their ``Sigma`` within 1e-4 (relative): optima of PI objectives come in
+    families (orthogonal changes of ``C`` that keep ``Sigma``'s spectrum), so comparing ``C``
+    or ``Sigma`` entrywise would list one family many times.
+    """
+    out: list[tuple[_Start, Array]] = []
+    for st in sorted(oks, key=_val, reverse=True):
+        spec = np.asarray(np.linalg.eigvalsh(st.Sigma) if st.Sigma is not None else np.zeros(0), dtype=float)
+        v = _val(st)
+        dup = any(
+            abs(v - _val(o)) <= 1e-6 * (1.0 + abs(v))
+            and spec.shape == so.shape
+            and float(np.max(np.abs(spec - so), initial=0.0)) <= 1e-4 * (1.0 + float(np.max(np.abs(so), initial=0.0)))
+            for o, so in out
+        )
+        if not dup:
+            out.append((st, spec))
+    return [o for o, _ in out]
 
 
 def _start_summary(s: _Start) -> dict[str, Any]:
@@ -536,18 +662,15 @@ def _aggregate(
     loop: LinearLoop,
     ctrl: Controller,
     opts: _Options,
-    model: Model,
-    hit: bool,
+    cache: dict[str, Any],
     bounded: bool,
-    weights: Weights,
     missing: int,
     t0: float,
 ) -> Result:
     n_st = len(outcomes)
     extra: dict[str, Any] = {
         "starts": [_start_summary(s) for s in outcomes],
-        "cache_hit": hit,
-        "build_time": 0.0 if hit else model.build_time,
+        **cache,
         "total_iterations": int(sum(s.iterations for s in outcomes)),
     }
     if missing:
@@ -571,41 +694,39 @@ def _aggregate(
         )
 
     if unb and not bounded:
-        s = unb[0]
+        first_unb = unb[0]
         best_txt = ""
         if oks:
-            b = max(oks, key=lambda o: float(o.value))  # type: ignore[arg-type]
-            best_txt = f" The best finite stationary point found had value {b.value:.6g} (start {b.index})."
+            b = max(oks, key=_val)
+            best_txt = f" The best finite stationary point found had value {_val(b):.6g} (start {b.index})."
         return finish(
             Status.UNBOUNDED,
-            f"the objective appears unbounded above: from start {s.index} {s.message} (Eq. 13: Sigma diverges as "
-            f"rho(R) -> 1); {len(unb)} of {n_st} starts diverged.{best_txt} Add a StatePower/MotorPower penalty or "
-            "budget, or bound the controller parameters.",
-            s,
+            f"the objective appears unbounded above: from start {first_unb.index} {first_unb.message} (Eq. 13: "
+            f"Sigma diverges as rho(R) -> 1); {len(unb)} of {n_st} starts diverged.{best_txt} Add a "
+            "StatePower/MotorPower penalty or budget, or bound the controller parameters.",
+            first_unb,
         )
     if oks:
-        best = max(oks, key=lambda o: float(o.value))  # type: ignore[arg-type]
-        C = best.C
-        assert_C = np.asarray(C)
-        R = loop.T + loop.V @ assert_C
+        best = max(oks, key=_val)
+        C = np.asarray(best.C)
         note = ""
         if best.return_status == "Solved_To_Acceptable_Level":
             note = " IPOPT stopped at its acceptable (looser) tolerance at this start: the optimum is less accurate."
         msg = (
             f"IPOPT converged to a local optimum (KKT point) from {len(oks)} of {n_st} starts; the best, value "
-            f"{best.value:.10g}, came from start {best.index} ({best.origin}). IPOPT is a local method: global "
+            f"{_val(best):.10g}, came from start {best.index} ({best.origin}). IPOPT is a local method: global "
             f"optimality is not certified.{note}"
         )
         local: tuple[LocalOptimum, ...] = ()
         if opts.return_all:
-            local = tuple(LocalOptimum(float(s.value), np.asarray(s.C), s.index) for s in _distinct(oks))  # type: ignore[arg-type]
+            local = tuple(LocalOptimum(_val(o), np.asarray(o.C), o.index) for o in _distinct(oks))
         return finish(
             Status.LOCAL_OPTIMUM,
             msg,
             best,
-            value=float(best.value),  # type: ignore[arg-type]
-            C=assert_C,
-            R=R,
+            value=_val(best),
+            C=C,
+            R=loop.T + loop.V @ C,
             Sigma=best.Sigma,
             local_optima=local,
         )
@@ -623,6 +744,7 @@ def _aggregate(
     summary = ", ".join(f"{k} x{v}" for k, v in sorted(counts.items()))
     return finish(
         Status.FAILED,
-        f"IPOPT found no local optimum from {n_st} start(s): {first.message} (start {first.index}); return statuses: {summary}",
+        f"IPOPT found no local optimum from {n_st} start(s): {first.message} (start {first.index}); "
+        f"return statuses: {summary}",
         first,
     )

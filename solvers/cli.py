@@ -13,9 +13,13 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn, TextIO
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 from pictl import PictlError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pictl.loopfile import LoopSpec
+    from solvers._report_types import CaseResult
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_GOAL", "EXIT_INPUT"]
 
@@ -98,7 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pictl`` with its five subcommands."""
     from solvers.reproduce import CASES
 
+    import pictl
+
     p = _Parser(prog="pictl", description=_DESCRIPTION, epilog=_EPILOG, formatter_class=_formatter)
+    p.add_argument("-V", "--version", action="version", version=f"pictl {pictl.__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     sp = sub.add_parser(
@@ -154,8 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--model", choices=("auto", "rls", "true"), default="auto",
                     help="world model: rls = learned online, true = given; auto = rls when the loop has motor "
                     "noise (T, V identifiable), else true")
-    sl.add_argument("--warmup", type=_nonneg_int, default=500,
-                    help="steps of model learning with C frozen before the rule starts (rls only, default 500)")
+    sl.add_argument("--warmup", type=_nonneg_int, default=2000,
+                    help="steps of model learning with C frozen before the rule starts (rls only, default 2000)")
     sl.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sc = sub.add_parser(
@@ -251,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 # -- commands -------------------------------------------------------------------------------
 
 
-def _load(path: Path) -> Any:
+def _load(path: Path) -> LoopSpec:
     from pictl.loopfile import load_loop
 
     return load_loop(path)
@@ -305,55 +312,31 @@ def cmd_pi(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _solve_one(spec: Any, backend: str, options: dict[str, Any]) -> tuple[str, dict[str, Any], bool]:
+#: Options of ``pictl solve`` each backend takes (cvxpy's convex route has no starts).
+BACKEND_OPTIONS: dict[str, tuple[str, ...]] = {"casadi": ("starts", "seed"), "cvxpy": ()}
+
+
+def _options_for(backend: str, spec: LoopSpec, options: dict[str, Any]) -> dict[str, Any]:
+    """The options ``backend`` accepts; for ``auto`` those of the backend :func:`solvers.maximize` will pick."""
+    from solvers._registry import backend_module
+
+    if backend == "auto":
+        cv = backend_module("cvxpy")
+        backend = "cvxpy" if cv.can_pose(spec.loop, spec.objective, spec.budgets) is None else "casadi"
+    return {k: v for k, v in options.items() if v is not None and k in BACKEND_OPTIONS.get(backend, ())}
+
+
+def _solve_one(spec: LoopSpec, backend: str, options: dict[str, Any]) -> tuple[str, dict[str, Any], bool]:
     """Run one backend; a backend module that is missing becomes a 'not_available' row."""
     import solvers
 
     try:
-        res = solvers.maximize(spec.loop, spec.objective, backend, constraints=spec.budgets, **_accepted(backend, options))
+        opts = _options_for(backend, spec, options)
+        res = solvers.maximize(spec.loop, spec.objective, backend, constraints=spec.budgets, **opts)
     except ImportError as exc:
         return backend, {"status": "not_available", "value": None, "bound": None, "C": None,
                          "message": f"backend module missing: {exc}"}, False
-    d = res.to_dict()
-    return res.backend, d, bool(res.ok)
-
-
-def _accepted(backend: str, options: dict[str, Any]) -> dict[str, Any]:
-    """The subset of ``options`` the backend's ``solve`` accepts (cvxpy has no multistart)."""
-    import inspect
-
-    from solvers._registry import BACKENDS, backend_module
-
-    opts = {k: v for k, v in options.items() if v is not None}
-    names = [b for b in BACKENDS] if backend == "auto" else [backend]
-    keep: dict[str, Any] = {}
-    for key, val in opts.items():
-        for name in names:
-            try:
-                sig = inspect.signature(backend_module(name).solve)
-            except (ImportError, PictlError):
-                continue
-            params = sig.parameters
-            if key in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-                keep[key] = val
-    if backend == "auto":  # maximize forwards the options to whichever backend it picks
-        return {k: v for k, v in keep.items() if _all_accept(k)}
-    return keep
-
-
-def _all_accept(key: str) -> bool:
-    import inspect
-
-    from solvers._registry import BACKENDS, backend_module
-
-    for name in BACKENDS:
-        try:
-            params = inspect.signature(backend_module(name).solve).parameters
-        except (ImportError, PictlError):
-            continue
-        if key not in params and not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-            return False
-    return True
+    return res.backend, res.to_dict(), bool(res.ok)
 
 
 def _num(x: object, digits: int = 6) -> str:
@@ -425,7 +408,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else (None if args.json else Path("report"))
     t0 = time.perf_counter()
 
-    def progress(i: int, total: int, r: Any) -> None:
+    def progress(i: int, total: int, r: CaseResult) -> None:
         state = f"not run ({r.skipped})" if r.skipped else f"{len(r.comparisons)} rows, {r.n_differences} differ"
         sys.stderr.write(f"[{i}/{total}] {r.name}: {state}, {r.seconds:.1f} s\n")
         sys.stderr.flush()

@@ -48,6 +48,14 @@ class PIEstimate:
     tau : int
     ci : float
     method : str
+    var1_radius : float
+        Spectral radius ``rho`` of the fitted VAR(1) ``R^ = C^(1)^T C^(0)^{-1}``.
+    effective_samples : float
+        ``N (1 - rho^2) / (1 + rho^2)``, the number of pairs discounted by the
+        correlation time. Below 20 the first-order corrections are not trusted and the
+        independent-pairs (Wishart) bias with a kernel variance is used instead; the
+        estimate is then rough (a process that close to non-stationarity needs more
+        samples).
     """
 
     value: float
@@ -60,6 +68,8 @@ class PIEstimate:
     tau: int
     ci: float
     method: str
+    var1_radius: float = float("nan")
+    effective_samples: float = float("nan")
 
     def contains(self, x: float) -> bool:
         """Whether ``x`` lies in the confidence interval."""
@@ -133,6 +143,76 @@ def _mi_from_cov(S: Array, n: int) -> Array:
     return 0.5 * (ld(S[..., :n, :n]) + ld(S[..., n:, n:]) - ld(S))
 
 
+def _var1_corrections(
+    C0: Array,
+    C1: Array,
+    tau: int,
+    Sxx: Array,
+    Syy: Array,
+    S: Array,
+    G: Array,
+    N: int,
+) -> tuple[float, float, float] | None:
+    """First-order bias and asymptotic variance of the plug-in under a fitted Gaussian VAR(1).
+
+    With ``R = C1^T C0^{-1}`` the autocovariances are ``C(k) = E s_t s_{t+k}^T = C0 (R^T)^k``
+    and those of the pairs ``z_t = (s_t, s_{t+tau})`` are
+    ``Gamma_h = [[C(h), C(h+tau)], [C(h-tau), C(h)]]`` (``C(-k) = C(k)^T``). For a
+    sample covariance ``Q^`` (divisor ``N - 1``) of a block of ``z`` with covariance
+    ``Q`` and ``M = Q^{-1}``, the second-order delta method gives
+    ``E ln det Q^ - ln det Q = d ln(N/(N-1)) - tr(M LRV)/N
+    - (1/2N) sum_h [(tr M Gamma_h)^2 + tr(M Gamma_h^T M Gamma_h^T)]``
+    (Isserlis; ``LRV = sum_h Gamma_h`` from the mean estimate), and the influence
+    ``psi = z^T G z`` has long-run variance ``2 sum_h tr(G Gamma_h G Gamma_h^T)``.
+
+    Returns ``(bias, long-run variance of psi, spectral radius of R)`` or ``None`` if
+    the fitted VAR(1) is not stationary.
+    """
+    n = C0.shape[0]
+    try:
+        R = np.linalg.solve(C0, C1).T
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(R)):
+        return None
+    rho = float(np.max(np.abs(np.linalg.eigvals(R))))
+    if not rho < 0.9999:
+        return None
+    H = tau + 2 if rho < 1e-12 else int(np.ceil(np.log(1e-13) / np.log(rho))) + tau + 2
+    H = max(tau + 2, min(H, int(4e6 // (n * n)), 200000))
+    Cs = np.empty((H + tau + 1, n, n))
+    Cs[0] = C0
+    RT = R.T
+    for k in range(1, H + tau + 1):
+        Cs[k] = Cs[k - 1] @ RT
+    h = np.arange(H + 1)
+    Cm = np.where((h - tau >= 0)[:, None, None], Cs[np.abs(h - tau)], np.swapaxes(Cs[np.abs(h - tau)], 1, 2))
+    Gj = np.empty((H + 1, 2 * n, 2 * n))
+    Gj[:, :n, :n] = Cs[: H + 1]
+    Gj[:, n:, n:] = Cs[: H + 1]
+    Gj[:, :n, n:] = Cs[tau : H + tau + 1]
+    Gj[:, n:, :n] = Cm
+    w = np.full(H + 1, 2.0)
+    w[0] = 1.0
+
+    def beta(Q: Array, Gam: Array) -> float:
+        M = np.linalg.inv(Q)
+        d = Q.shape[0]
+        lrv = Gam[0] + np.sum(Gam[1:] + np.swapaxes(Gam[1:], 1, 2), axis=0)
+        tr1 = np.einsum("ij,hji->h", M, Gam)
+        A = M @ np.swapaxes(Gam, 1, 2)
+        tr2 = np.einsum("hij,hji->h", A, A)
+        curv = float(np.sum(w * (tr1 * tr1 + tr2)))
+        return d * np.log(N / (N - 1.0)) - float(np.trace(M @ lrv)) / N - curv / (2.0 * N)
+
+    Gx = Cs[: H + 1]
+    bias = 0.5 * (beta(Sxx, Gx) + beta(Syy, Gx) - beta(S, Gj))
+    B1 = G @ Gj
+    B2 = G @ np.swapaxes(Gj, 1, 2)
+    lrv_psi = 2.0 * float(np.sum(w * np.einsum("hij,hji->h", B1, B2)))
+    return float(bias), max(lrv_psi, 0.0), rho
+
+
 def estimate_pi(
     states: ArrayLike,
     tau: int = 1,
@@ -155,18 +235,23 @@ def estimate_pi(
     ci : float, default 0.95
         Confidence level in (0, 1).
     method : {"asymptotic", "bootstrap"}
-        ``asymptotic``: delta method with the influence function
-        ``psi_t = z_t^T G z_t``, ``G = dI/dS = 1/2 [blkdiag(S_xx^-1, S_yy^-1) - S^-1]``,
-        and a long-run (autocorrelation-robust) variance of ``psi``: AR(1)
-        prewhitening and a Bartlett kernel. ``bootstrap``: non-overlapping block
-        bootstrap of the pairs (blocks of about ``max(N^(1/3), 4 tau_psi)``
-        pairs), ``n_boot`` resamples, basic interval.
+        ``asymptotic``: normal interval with the delta-method variance of the
+        influence ``psi_t = z_t^T G z_t``, ``G = dI/dS = 1/2 [blkdiag(S_xx^-1,
+        S_yy^-1) - S^-1]``, summed over the autocovariances of the fitted VAR(1)
+        (the paper's process, Eq. 9). ``bootstrap``: the standard error from a
+        non-overlapping block bootstrap of the pairs (``n_boot`` resamples), which
+        does not rely on the VAR(1) form (use it for saturated or thinned data).
+        Both give the normal interval ``bias_corrected +- z se``; the block
+        bootstrap slightly under-covers for short, strongly correlated series
+        (about 0.88 instead of 0.95 for AR(1) ``a = 0.9``, ``N = 2000``).
     seed : int, default 0
         Seed of the bootstrap resampling.
     n_boot : int, default 200
         Bootstrap resamples.
     block_length : int, optional
-        Bootstrap block length (pairs).
+        Bootstrap block length in pairs; default ``(N t^2)^(1/3)`` (at most
+        ``N/10``) with ``t = (1 + rho^2)/(1 - rho^2)`` the correlation time of the
+        influence values and ``rho`` the spectral radius of the fitted VAR(1).
 
     Returns
     -------
@@ -174,17 +259,22 @@ def estimate_pi(
 
     Notes
     -----
-    The bias correction is exact for independent Gaussian pairs: a sample
-    covariance with ``nu = N - 1`` degrees of freedom has
-    ``E ln det S - ln det Sigma = d ln(2/nu) + sum_i psi((nu - i + 1)/2)``
-    (:func:`wishart_logdet_bias`), so the plug-in is biased by
-    ``1/2 [2 b(n) - b(2n)]``, about ``n^2 / (2N)``. For a time series the
-    dependence between pairs changes the bias only at higher order, well below
-    the standard error (tested by coverage).
+    Bias correction. The plug-in is biased at order ``1/N``: for independent
+    pairs only by the curvature of ``ln det`` (the Wishart result
+    ``E ln det S - ln det Sigma = d ln(2/nu) + sum_i psi((nu - i + 1)/2)``,
+    :func:`wishart_logdet_bias`, about ``+n^2/(2N)`` for the PI), but a time series
+    adds a larger, negative term (Kendall's bias of autocorrelations, for AR(1)
+    ``a = 0.9`` about ``-12/N`` nats). The correction subtracts the full first-order
+    bias of the second-order delta method evaluated at the fitted VAR(1)
+    ``R^ = C^(1)^T C^(0)^{-1}`` (:func:`_var1_corrections`); if that fit is not
+    stationary or the effective sample size is below 20
+    (:attr:`PIEstimate.effective_samples`), the Wishart correction and a kernel
+    estimate of the variance are used instead.
 
     The estimator targets the stationary PI: start from the stationary
     distribution (or drop a burn-in) and do not thin the trajectory unless ``tau``
-    is meant in units of the thinning.
+    is meant in units of the thinning. The cost is a few ``N x n x n`` matrix
+    products plus ``O(H n^3)`` for ``H`` autocovariance lags.
 
     Examples
     --------
@@ -210,10 +300,13 @@ def estimate_pi(
             f"got {max(Np, 0)} x {K}"
         )
     npairs = Np * K
-    mu = arr.reshape(-1, n).mean(axis=0)
-    Z = arr - mu
-    X = Z[:-tau].reshape(npairs, n)
-    Y = Z[tau:].reshape(npairs, n)
+    flat = arr.reshape(-1, n)
+    mu = flat.mean(axis=0)
+    spread = float(np.mean(flat[: min(len(flat), 4096)].var(axis=0))) if len(flat) > 1 else 0.0
+    if float(mu @ mu) > 1e4 * max(spread, 1e-300):
+        arr = arr - mu  # large offsets: centre before the uncentred products below
+    X = arr[:-tau].reshape(npairs, n)
+    Y = arr[tau:].reshape(npairs, n)
     mx = X.mean(axis=0)
     my = Y.mean(axis=0)
     dof = npairs - 1.0
@@ -227,27 +320,48 @@ def estimate_pi(
     ld_y = _logdet_chol(Syy, f"s_(t+{tau})")
     ld_j = _logdet_chol(S, "the lagged pairs")
     value = 0.5 * (ld_x + ld_y - ld_j)
-    bias = 0.5 * (2.0 * wishart_logdet_bias(n, dof) - wishart_logdet_bias(2 * n, dof))
-    corrected = value - bias
 
-    # influence function psi_t = z^T G z with G = dI/dS
-    Sinv = np.linalg.inv(S)
-    G = -0.5 * Sinv
+    G = -0.5 * np.linalg.inv(S)
     G[:n, :n] += 0.5 * np.linalg.inv(Sxx)
     G[n:, n:] += 0.5 * np.linalg.inv(Syy)
     G = 0.5 * (G + G.T)
-    Xc = X - mx
-    Yc = Y - my
-    Wx = Xc @ G[:n, :n] + Yc @ G[n:, :n]
-    Wy = Xc @ G[:n, n:] + Yc @ G[n:, n:]
-    psi = (np.einsum("ij,ij->i", Wx, Xc) + np.einsum("ij,ij->i", Wy, Yc)).reshape(Np, K)
+
+    # the VAR(1) fit: C(0), C(1) from the lag-1 pairs
+    if tau == 1:
+        C1 = Sxy
+    else:
+        X1 = arr[:-1].reshape(-1, n)
+        Y1 = arr[1:].reshape(-1, n)
+        m1x, m1y = X1.mean(axis=0), Y1.mean(axis=0)
+        C1 = (X1.T @ Y1 - X1.shape[0] * np.outer(m1x, m1y)) / (X1.shape[0] - 1.0)
+    C0 = 0.5 * (Sxx + Syy)
+    var1 = _var1_corrections(C0, C1, tau, Sxx, Syy, S, G, npairs)
+    try:
+        radius = float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(C0, C1)))))
+    except np.linalg.LinAlgError:
+        radius = float("nan")
+    r2 = min(radius, 1.0) ** 2 if np.isfinite(radius) else 1.0
+    n_eff = npairs * (1.0 - r2) / (1.0 + r2)
+    if n_eff < 20.0:
+        var1 = None
+
+    psi: Array | None = None
+    if var1 is None:
+        bias = 0.5 * (2.0 * wishart_logdet_bias(n, dof) - wishart_logdet_bias(2 * n, dof))
+        Xc, Yc = X - mx, Y - my
+        psi = _psi(Xc, Yc, G, n).reshape(Np, K)
+        lrv = _long_run_variance(psi)
+        rho = 1.0
+    else:
+        bias, lrv, rho = var1
+    corrected = value - bias
 
     if method == "asymptotic":
-        se = float(np.sqrt(_long_run_variance(psi) / npairs))
-        zq = float(norm.ppf(0.5 + level / 2.0))
-        lo, hi = corrected - zq * se, corrected + zq * se
+        se = float(np.sqrt(lrv / npairs))
     else:
-        lo, hi, se = _bootstrap(Xc, Yc, psi, Np, K, n, value, level, seed, n_boot, block_length)
+        se = _bootstrap(X - mx, Y - my, Np, K, n, seed, n_boot, block_length, rho)
+    zq = float(norm.ppf(0.5 + level / 2.0))
+    lo, hi = corrected - zq * se, corrected + zq * se
     return PIEstimate(
         float(value),
         float(corrected),
@@ -259,27 +373,34 @@ def estimate_pi(
         tau,
         level,
         method,
+        radius,
+        float(n_eff),
     )
+
+
+def _psi(Xc: Array, Yc: Array, G: Array, n: int) -> Array:
+    Wx = Xc @ G[:n, :n] + Yc @ G[n:, :n]
+    Wy = Xc @ G[:n, n:] + Yc @ G[n:, n:]
+    return np.einsum("ij,ij->i", Wx, Xc) + np.einsum("ij,ij->i", Wy, Yc)
 
 
 def _bootstrap(
     Xc: Array,
     Yc: Array,
-    psi: Array,
     Np: int,
     K: int,
     n: int,
-    value: float,
-    level: float,
     seed: int,
     n_boot: int,
     block_length: int | None,
-) -> tuple[float, float, float]:
+    rho: float,
+) -> float:
+    """Block-bootstrap standard error of the plug-in (non-overlapping blocks, multinomial block counts)."""
     if block_length is None:
-        p = psi - psi.mean()
-        r = float(np.sum(p[1:] * p[:-1]) / max(np.sum(p[:-1] * p[:-1]), 1e-300)) if Np > 2 else 0.0
-        r = min(max(abs(r), 0.0), 0.98)
-        Lb = int(np.ceil(max(Np ** (1.0 / 3.0), 4.0 / (1.0 - r))))
+        r2 = min(abs(rho), 0.99) ** 2
+        tau_c = (1.0 + r2) / (1.0 - r2)  # correlation time of psi, whose autocorrelation decays like rho^2
+        Lb = int(np.ceil(max(Np ** (1.0 / 3.0), (Np * tau_c * tau_c) ** (1.0 / 3.0))))
+        Lb = min(Lb, max(1, Np // 10))
     else:
         Lb = check_int("block_length", block_length, 1)
     Lb = max(1, min(Lb, Np // 4 if Np >= 8 else 1))
@@ -301,6 +422,4 @@ def _bootstrap(
     reps = reps[np.isfinite(reps)]
     if reps.size < 10:
         raise PictlError("the bootstrap failed: too many degenerate resamples (use more samples or method='asymptotic')")
-    alpha = 1.0 - level
-    q_lo, q_hi = np.quantile(reps, [alpha / 2.0, 1.0 - alpha / 2.0])
-    return 2.0 * value - float(q_hi), 2.0 * value - float(q_lo), float(np.std(reps, ddof=1))
+    return float(np.std(reps, ddof=1))

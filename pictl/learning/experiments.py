@@ -29,11 +29,11 @@ import numpy as np
 import scipy.optimize as sopt
 from numpy.typing import NDArray
 
-from pictl._errors import PictlError
+from pictl._errors import InvalidParameterError, PictlError
 from pictl.cases import isotropic_fixed_point_pi, oscillator_noise
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
-from pictl.learning._checks import check_int, check_positive
+from pictl.learning._checks import check_int, check_nonnegative, check_positive
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import RuleState
 from pictl.learning.parameterizations import FixedGainRotation
@@ -78,8 +78,7 @@ def _plain(obj: Any) -> Any:
 class _Record:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (arrays as lists)."""
-        out = _plain(self)
-        assert isinstance(out, dict)
+        out: dict[str, Any] = _plain(self)
         return out
 
 
@@ -112,7 +111,9 @@ class FrequencySweep(_Record):
     pi : ndarray, shape (R,)
         Exact PI along the path.
     reason : str
-        ``"converged"``, ``"steps"`` or ``"c_max"`` (stopped when ``c`` reached ``c_max``).
+        ``"converged"``, ``"steps"``, ``"c_max"`` (stopped when ``c`` reached
+        ``c_max``) or ``"diverged"`` (the next step would leave the stable region;
+        the record ends at the last stable point).
     """
 
     m: float
@@ -173,22 +174,20 @@ def sec41_frequency_sweep(
     tol, record_every
         Convergence threshold on the step and record period.
     """
-    lam = float(lam)
-    if lam < 0:
-        raise PictlError(f"lam must be >= 0, got {lam!r}")
+    lam = check_nonnegative("lam", lam)
     c_max = check_positive("c_max", c_max)
     loop = LinearLoop(np.zeros((2, 2)), np.eye(2), oscillator_noise(m))
     objective = PI() - lam * StatePower() if lam > 0 else PI()
     rule = gradient_ascent(objective, eps, Rotation())
 
     def stop(st: RuleState) -> str | None:
-        assert st.theta is not None
-        return "c_max" if abs(float(st.theta[0])) >= c_max else None
+        c = float(st.theta[0]) if st.theta is not None else 0.0
+        return "c_max" if abs(c) >= c_max else None
 
     path = expected_path(rule, loop, np.array([c0, phi0]), steps, record_every=record_every, tol=tol, stop=stop)
-    assert path.theta is not None
+    theta = path.theta if path.theta is not None else np.zeros((path.times.size, 2))
     return FrequencySweep(
-        float(m), lam, float(eps), path.times, path.theta[:, 0].copy(), path.theta[:, 1].copy(), path.pi, path.reason
+        float(m), lam, float(eps), path.times, theta[:, 0].copy(), theta[:, 1].copy(), path.pi, path.reason
     )
 
 
@@ -271,6 +270,10 @@ def sec63_resonance(
     steps: int = 20000,
     tol: float = 1e-12,
     record_every: int = 10,
+    online: bool = False,
+    online_steps: int = 4000,
+    ensemble: int = 20,
+    seed: int = 0,
 ) -> ResonanceRecord:
     """Sec 4.2.1 / 6.3: resonance of the controller with the world's own oscillation.
 
@@ -291,6 +294,10 @@ def sec63_resonance(
     - ``weight_decay_small``: Eq. 32 with ``lam_decay_small``: no fixed point, the
       logarithmic singularity wins and the learning diverges (Sec 6.3).
     - ``normalized``: Eq. 30 followed by rescaling to ``|C|_F = sqrt(2) c_fixed``.
+    - ``normalized_online`` (with ``online=True``): the same rule in the
+      self-referential loop, :func:`simulate` with the world model learned by RLS,
+      ``ensemble`` robots for ``online_steps`` steps (half of ``D`` as motor noise
+      for excitation); ``c``, ``phi`` and ``pi`` are ensemble means.
     """
     check_int("steps", steps, 1)
     loop = LinearLoop(w * rotation(omega), np.eye(2), np.eye(2))
@@ -310,6 +317,21 @@ def sec63_resonance(
         ("normalized", normalized(eq30(eps), np.sqrt(2.0) * c_fixed), c_fixed * rotation(phi0)),
     ):
         add(name, expected_path(rule, loop, start, steps, record_every=record_every, tol=tol), repr(rule))
+    if online:
+        rule = normalized(eq30(eps), np.sqrt(2.0) * c_fixed)
+        world = LinearLoop(w * rotation(omega), np.eye(2), 0.5 * np.eye(2), 0.5 * np.eye(2))
+        traj = simulate(world, rule, c_fixed * rotation(phi0), online_steps, ensemble=ensemble, seed=seed, progress=False)
+        c, phi = rotation_part(traj.C)
+        rec.paths["normalized_online"] = ResonancePath(
+            "normalized_online",
+            repr(rule),
+            traj.times,
+            c.mean(axis=1),
+            phi.mean(axis=1),
+            traj.pi.mean(axis=1),
+            "steps" if traj.ok else "diverged",
+            "" if traj.diverged is None else str(traj.diverged),
+        )
     return rec
 
 
@@ -340,6 +362,8 @@ class Sec6Record(_Record):
     R, C : ndarray
     verdict : Verdict
         :func:`judge` for the paired objective ``PI - lam/(2 eps sigma^2) StatePower``.
+    T : ndarray
+        The world matrix used (``R = T + C``).
     """
 
     n: int
@@ -357,6 +381,7 @@ class Sec6Record(_Record):
     R: Array
     C: Array
     verdict: Verdict
+    T: Array | None = None
 
 
 def sec6_learning(
@@ -369,12 +394,11 @@ def sec6_learning(
     mode: str = "expected",
     steps: int = 200000,
     tol: float = 1e-12,
-    rule: str = "eq29",
 ) -> Sec6Record:
     """Sec 6.1: Eq. 29 with full actuation drives ``R`` to ``sqrt(gamma)`` times an orthogonal matrix.
 
-    World: a seeded random ``T`` with ``|T|_2 = 0.5``, ``V = I``, ``D = sigma2 I``,
-    ``C0 = 0``. The rule's fixed points satisfy ``R R^T = gamma I``,
+    World: a seeded random ``T`` with ``|T|_2 = 0.5``, ``V = I``, ``D = sigma2 I``
+    (half sensor, half motor noise), ``C0 = 0``. The rule's fixed points satisfy ``R R^T = gamma I``,
     ``gamma = 1 - lam/eps``, where the PI is ``(n/2) ln(eps/lam)``.
 
     Parameters
@@ -395,20 +419,18 @@ def sec6_learning(
         Maximum steps.
     tol : float
         Convergence threshold (expected mode).
-    rule : {"eq29"}
-        Reserved for variants.
     """
     n = check_int("n", n, 1)
     r = eq29(eps, lam)
     s2 = check_positive("sigma2", sigma2)
     if mode not in ("expected", "online"):
-        raise PictlError(f"mode must be 'expected' or 'online', got {mode!r}")
-    if rule != "eq29":
-        raise PictlError(f"rule must be 'eq29', got {rule!r}")
+        raise InvalidParameterError(f"mode must be 'expected' or 'online', got {mode!r}")
     rng = np.random.default_rng(seed)
     T = rng.standard_normal((n, n))
     T *= 0.5 / np.linalg.norm(T, 2)
-    loop = LinearLoop(T, np.eye(n), s2 * np.eye(n))
+    # D = sigma2 I, half sensor noise and half motor noise: the motor noise excites the
+    # regression so that the online run can learn V (a = C s alone would not, Sec 6.4)
+    loop = LinearLoop(T, np.eye(n), 0.5 * s2 * np.eye(n), 0.5 * s2 * np.eye(n))
     C0 = np.zeros((n, n))
     if mode == "expected":
         fp: FixedPoint = find_fixed_point(r, loop, C0, tol=tol, max_steps=steps)
@@ -436,6 +458,7 @@ def sec6_learning(
         R,
         C,
         verdict,
+        T,
     )
 
 

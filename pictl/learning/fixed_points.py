@@ -11,7 +11,6 @@ paper's rules are gradients of Eq. 20, exact only for normal ``R``).
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -132,8 +131,9 @@ def _iterate(
     on_step: Callable[[int, RuleState], str | None] | None = None,
 ) -> tuple[RuleState, Array, str, str, int | None]:
     norms = np.empty(max_steps)
-    ring: deque[Array] = deque(maxlen=window)
-    ring.append(state.C.copy())
+    ring = np.empty((window,) + state.C.shape)  # the last iterates, most recent at pos - 1
+    ring[0] = state.C
+    pos, filled = 1 % window, 1
     reason, message, period = "max_steps", "", None
     k = 0
     for k in range(max_steps):
@@ -158,15 +158,20 @@ def _iterate(
             k += 1
             break
         C = new.C
-        for p in range(2, len(ring) + 1):
-            if float(np.linalg.norm(C - ring[-p])) <= 1e-6 * nrm:
-                reason, period = "cycling", p
-                message = f"the iterates repeat with period {p} while |dC| = {nrm:.3g} stays above tol"
+        if filled >= 2:
+            lags = np.arange(2, filled + 1)
+            diff = ring[(pos - lags) % window] - C
+            dist = np.sqrt(np.sum(diff * diff, axis=(1, 2)))
+            hit = np.flatnonzero(dist <= 1e-6 * nrm)
+            if hit.size:
+                period = int(lags[hit[0]])
+                reason = "cycling"
+                message = f"the iterates repeat with period {period} while |dC| = {nrm:.3g} stays above tol"
+                k += 1
                 break
-        if reason == "cycling":
-            k += 1
-            break
-        ring.append(C.copy())
+        ring[pos] = C
+        pos = (pos + 1) % window
+        filled = min(filled + 1, window)
         if on_step is not None:
             stop = on_step(k + 1, state)
             if stop is not None:
@@ -221,7 +226,7 @@ def find_fixed_point(
     max_steps = check_int("max_steps", max_steps, 1)
     window = check_int("cycle_window", cycle_window, 2)
     state = _check_start(rule, loop, C0)
-    state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window + 1)
+    state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window)
     return FixedPoint(
         reason == "converged",
         state.C.copy(),

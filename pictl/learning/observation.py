@@ -40,7 +40,8 @@ class Observation:
     V : ndarray, shape (n, m) or (..., n, m)
         Current world model of ``V``.
     D : ndarray, shape (n, n) or (..., n, n)
-        Current model of the effective noise covariance ``D = V Sk V^T + Sr`` (Eq. 9).
+        Current model of the effective noise covariance ``D = V Sk V^T + Sr`` (Eq. 9)
+        (the paper's rules do not read it; exact gradient ascent does).
     step : int
         Time index ``t``.
 

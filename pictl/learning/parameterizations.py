@@ -35,6 +35,7 @@ class FixedGainRotation:
         self.c = check_nonnegative("c", c)
 
     def check_params(self, theta: ArrayLike) -> Array:
+        """Validate ``theta = (phi,)`` and return it as a float vector."""
         arr = np.asarray(theta, dtype=float).reshape(-1)
         if arr.size != 1:
             raise ShapeError(f"theta (phi,) must have 1 entry, got {arr.size}")
@@ -43,10 +44,12 @@ class FixedGainRotation:
         return arr
 
     def matrix(self, theta: ArrayLike) -> Array:
+        """``C = c U(phi)``, shape (2, 2)."""
         (phi,) = self.check_params(theta)
         return self.c * rotation(phi)
 
     def jacobian(self, theta: ArrayLike) -> Array:
+        """``dC/dphi = c U(phi + pi/2)``, shape (1, 2, 2)."""
         (phi,) = self.check_params(theta)
         return (self.c * rotation(phi + np.pi / 2))[None]
 

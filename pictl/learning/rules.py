@@ -7,20 +7,23 @@ A rule is a small stateless object; its state travels separately::
     dC, state = rule.update(state, obs)       # obs: Observation of one step
     dC_mean = rule.expected_update(loop, C)   # deterministic (mean) update
 
-Rules provided (``R = T + V C``, ``Q = I - R R^T``, ``gamma = 1 - lam/eps``):
+Rules provided (``R = T + V C``, ``Q = I - R R^T``, ``gamma = 1 - lam/eps``), each
+with its paired exact objective ``K`` (``expected_update = eps grad K`` where ``R`` is
+normal and ``D = sigma^2 I``):
 
-========================  =====================================================  =============================================
-constructor               update ``dC``                                          paired objective ``K`` (``dC = eps grad K``)
-========================  =====================================================  =============================================
-``gradient_ascent(K)``    ``eps dK/dC`` (exact adjoint gradient), or on theta    ``K`` itself, everywhere
-``eq27(eps)``             ``eps V^T Q^{-1} R`` (Eq. 27)                          ``PI()``
-``eq29(eps, lam)``        ``eps V^T Q^{-2} (gamma I - R R^T) R`` (Eq. 29)         ``PI() - lam/(2 eps sigma^2) StatePower()``
-``eq30(eps)``             ``eps V^T s s^T R`` (Eq. 30, stochastic)               ``sigma^2 PI()``
-``eq31(eps)``             ``eps a~ s~^T``, ``a~ = V^T s``, ``s~ = R^T s`` (Eq. 31)  ``sigma^2 PI()``
-``eq32(eps, lam)``        Eq. 30 ``- lam C`` (weight decay of Eq. 32)            ``sigma^2 PI() - lam/(2 eps) WeightDecay()``
-``normalized(r, norm)``   ``r``'s step, then ``C <- norm C / |C|_F`` (Sec 6.3)     none (a projected rule)
-``frozen()``              ``0`` (a constant controller, for baselines)           none
-========================  =====================================================  =============================================
+- ``gradient_ascent(K, eps)``: ``dC = eps dK/dC`` (exact adjoint gradient), or
+  ``dtheta = eps dK/dtheta`` with a parameterisation; paired with ``K`` itself, everywhere.
+- ``eq27(eps)``: ``dC = eps V^T Q^{-1} R`` (Eq. 27); ``K = PI()``.
+- ``eq29(eps, lam)``: ``dC = eps V^T Q^{-2} (gamma I - R R^T) R`` (Eq. 29);
+  ``K = PI() - lam/(2 eps sigma^2) StatePower()``.
+- ``eq30(eps)``: ``dC = eps V^T s s^T R`` (Eq. 30, stochastic); ``K = sigma^2 PI()``.
+- ``eq31(eps)``: ``dC_ij = eps a~_i s~_j`` with ``a~ = V^T s``, ``s~ = R^T s`` (Eq. 31,
+  Hebbian); ``K = sigma^2 PI()``.
+- ``eq32(eps, lam)``: Eq. 30 ``- lam C`` (weight decay, Eq. 32);
+  ``K = sigma^2 PI() - lam/(2 eps) WeightDecay()``.
+- ``normalized(rule, norm)``: the rule's step, then ``C <- norm C / |C|_F`` (Sec 6.3);
+  no paired objective (a projected rule).
+- ``frozen()``: ``dC = 0`` (a constant controller, for baselines); none.
 
 ``sigma^2 = Tr D / n``. The pairings are exact where ``R`` is normal and
 ``D = sigma^2 I`` (then Eq. 19/20 are exact and so are their gradients); elsewhere
@@ -35,6 +38,12 @@ the adjoint ``P = R^T P R + Sigma^{-1}`` is ``I / sigma^2`` and ``dI/dR = P R Si
 Q^{-1} R``; likewise ``d Tr Sigma/dR = 2 sigma^2 Q^{-2} R``. Eq. 30 replaces
 ``Q^{-1} = Sigma / sigma^2`` by the sample ``s s^T`` (sigma^2 absorbed into eps),
 so its mean is ``eps V^T Sigma R = eps sigma^2 dI/dC``.
+
+Notes on the paper's text. Sec 6.2.1 writes ``(I - R R^T) = Sigma_s D^{-1}``; Eq. 19
+gives ``(I - R R^T)^{-1} = Sigma_s D^{-1}``. Sec 6.2.2 writes ``s~ = C^T a~ = R^T s``,
+which holds for its two-layer network without world dynamics (``T = 0``); in general
+``s~ = R^T s = T^T s + C^T a~`` (used here). Without a penalty (Eq. 27, 30, 31) the
+PI has no maximum: the rules drive ``R`` to the stability boundary.
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ from collections.abc import Callable, Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import DivergenceError, InvalidParameterError, PictlError
@@ -121,6 +131,15 @@ def _swap(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
 
 
+def _row_times(x: Array, M: Array) -> Array:
+    """``x^T M`` over the last axes, broadcasting leading (ensemble) axes; ``O(size of M)``."""
+    if M.ndim == 2:
+        return x @ M  # one BLAS product for the whole ensemble
+    if M.shape[-1] * M.shape[-2] <= 64:
+        return np.einsum("...i,...ij->...j", x, M)  # many tiny matrices: einsum beats batched matmul
+    return np.matmul(x[..., None, :], M)[..., 0, :]
+
+
 class LearningRule(ABC):
     """Base class: an unconstrained matrix rule ``C <- C + dC``.
 
@@ -179,13 +198,36 @@ class LearningRule(ABC):
 # -- Eq. 27 / 29: the isotropic-noise rules -------------------------------------------------
 
 
-def _isotropic_direction(R: Array, V: Array, gamma: float | None) -> tuple[Array, Array, Array]:
+def _isotropic_direction(R: Array, V: Array, gamma: float | None) -> tuple[Array, Array, Array | None]:
     """``V^T f(R R^T) R`` with ``f(x) = 1/(1-x)`` (Eq. 27) or ``(gamma-x)/(1-x)^2`` (Eq. 29).
 
     Returns the direction, the mask of robots inside the domain (all eigenvalues of
-    ``R R^T`` below 1) and the largest eigenvalue of ``R R^T``.
+    ``R R^T`` below 1, i.e. ``Q = I - R R^T`` positive definite) and, when some robot
+    is outside, the largest eigenvalue of each ``R R^T`` (else ``None``).
+
+    Inside the domain (the usual case) a Cholesky factorisation of ``Q`` checks it and
+    two solves give ``Q^{-1} R`` or ``Q^{-1} Q^{-1} (gamma I - R R^T) R``; otherwise an
+    eigen-decomposition of ``R R^T`` serves the robots inside and zeroes the others.
     """
-    w, U = np.linalg.eigh(R @ _swap(R))
+    n = R.shape[-1]
+    M = R @ _swap(R)
+    Q = np.eye(n) - M
+    rhs = R if gamma is None else gamma * R - M @ R
+    try:
+        if Q.ndim == 2:
+            cf = sla.cho_factor(Q, lower=True, check_finite=False)
+            X = sla.cho_solve(cf, rhs, check_finite=False)
+            if gamma is not None:
+                X = sla.cho_solve(cf, X, check_finite=False)
+        else:
+            np.linalg.cholesky(Q)  # raises unless every Q is positive definite
+            X = np.linalg.solve(Q, rhs)
+            if gamma is not None:
+                X = np.linalg.solve(Q, X)
+        return _swap(V) @ X, np.ones(R.shape[:-2], dtype=bool), None
+    except np.linalg.LinAlgError:
+        pass
+    w, U = np.linalg.eigh(M)
     top = w[..., -1]
     inside = top < 1.0
     safe = np.where(inside[..., None], 1.0 - w, 1.0)
@@ -218,9 +260,10 @@ class Eq27(LearningRule):
     def _expected(self, loop: LinearLoop, C: Array) -> Array:
         d, inside, top = _isotropic_direction(loop.closed_loop(C), loop.V, self._gamma)
         if not bool(inside):
+            largest = float("nan") if top is None else float(top)
             raise DivergenceError(
                 f"{self.name} is defined only while all eigenvalues of R R^T are below 1 (Sec 6.1); "
-                f"the largest is {float(top):.6g}"
+                f"the largest is {largest:.6g}"
             )
         return self.eps * d
 
@@ -287,8 +330,8 @@ class Eq30(LearningRule):
 
     def _direction(self, C: Array, obs: Observation) -> tuple[Array, int]:
         s = obs.s
-        sV = np.einsum("...n,...ni->...i", s, obs.V)  # s^T V = (V^T s)^T
-        sR = np.einsum("...n,...nj->...j", s, obs.T) + np.einsum("...i,...ij->...j", sV, C)  # s^T R
+        sV = _row_times(s, obs.V)  # s^T V = (V^T s)^T
+        sR = _row_times(s, obs.T) + _row_times(sV, C)  # s^T R = s^T T + (s^T V) C
         return self.eps * np.einsum("...i,...j->...ij", sV, sR), 0
 
     def _expected(self, loop: LinearLoop, C: Array) -> Array:
@@ -314,9 +357,9 @@ class Eq31(Eq30):
     name = "eq31"
 
     def _direction(self, C: Array, obs: Observation) -> tuple[Array, int]:
-        a_t = np.einsum("...ni,...n->...i", obs.V, obs.s)  # a~ = V^T s: back through the motor layer
-        s_t = np.einsum("...nj,...n->...j", obs.T, obs.s) + np.einsum("...ij,...i->...j", C, a_t)  # s~ = R^T s
-        return (self.eps * a_t)[..., :, None] * s_t[..., None, :], 0  # dC_ij = eps a~_i s~_j
+        a_t = _row_times(obs.s, obs.V)  # a~ = V^T s: s propagated back through the motor layer
+        s_t = _row_times(obs.s, obs.T) + _row_times(a_t, C)  # s~ = R^T s = T^T s + C^T a~
+        return np.einsum("...i,...j->...ij", self.eps * a_t, s_t), 0  # dC_ij = eps a~_i s~_j
 
 
 class Eq32(Eq30):
@@ -406,6 +449,7 @@ class GradientAscent(LearningRule):
         return np.asarray(p.matrix(th), dtype=float), th
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
+        """One exact gradient step per robot on its world model ``(obs.T, obs.V, obs.D)``."""
         C = state.C
         batch = C.shape[:-2]
         newC = C.copy()
@@ -431,6 +475,7 @@ class GradientAscent(LearningRule):
         return dC, RuleState(newC, state.step + 1, theta, state.skipped + skipped)
 
     def expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
+        """One exact gradient step on ``loop`` (keeps ``theta`` of a parameterised rule)."""
         check_loop(loop)
         C = loop.check_controller(state.C)
         Cn, th = self._step_one(loop, C, state.theta)
@@ -514,11 +559,13 @@ class Normalized:
         return dataclasses.replace(st, C=self._rescale(st.C, strict=True))
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
+        """The inner rule's step, then the rescaling of every robot's ``C``."""
         _, st = self.rule.update(state, obs)
         C = self._rescale(st.C, strict=False)
         return C - state.C, dataclasses.replace(st, C=C)
 
     def expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
+        """The inner rule's mean step, then the rescaling."""
         _, st = self.rule.expected_step(loop, state)
         C = self._rescale(st.C, strict=False)
         return C - state.C, dataclasses.replace(st, C=C)

@@ -279,6 +279,25 @@ def stable_mask(R: Array) -> Array:
     return ok
 
 
+def closed_loops(T: Array, V: Array, C: Array, kron: Array | None = None) -> Array:
+    """``T + V C_k`` for a stack of controllers ``C`` (K, m, n).
+
+    With ``kron = (V kron I_n)^T`` (see :func:`closed_loop_kron`) one matrix product
+    serves the whole ensemble, ``vec(V C) = (V kron I) vec(C)`` (row-major), which
+    is fastest for small loops.
+    """
+    if kron is not None:
+        K, m, n = C.shape
+        return T + (C.reshape(K, m * n) @ kron).reshape(K, n, n)
+    return T + V @ C
+
+
+def closed_loop_kron(V: Array) -> Array | None:
+    """``(V kron I_n)^T`` for :func:`closed_loops` when ``m n <= 16``, else ``None``."""
+    n, m = V.shape
+    return np.kron(V, np.eye(n)).T.copy() if m * n <= 16 else None
+
+
 def _radius(R: Array) -> Array:
     return np.max(np.abs(np.linalg.eigvals(R)), axis=-1)
 
@@ -377,10 +396,13 @@ def simulate(
     ensemble : int, default 1
         Number of independent robots ``K``, >= 1.
     seed : int, default 0
-        Seed of all random draws (initial states and noise).
+        Seed of all random draws: the initial states, then per block of 256 steps
+        the sensor noise (steps, K, n) and, if there is motor noise, the motor noise
+        (steps, K, m) as standard normals mapped through ``L L^T = S``.
     model : {"rls", "true"} or RecursiveLeastSquares, default "rls"
         Learn ``T, V, D`` online with :class:`RecursiveLeastSquares` (started at
-        zero), use the true ones, or use the given (pre-trained) RLS model.
+        zero; its noise model ``D^`` is refreshed every 64 steps), use the true
+        ones, or use the given (pre-trained) RLS model, which keeps learning.
     forgetting : float, default 0.999
         RLS forgetting factor in (0, 1].
     saturate : bool, default False
@@ -448,7 +470,8 @@ def simulate(
         raise ShapeError(f"C0 must have shape ({m}, {n}) or ({K}, {m}, {n}) for this loop and ensemble, got {state.C.shape}")
     C = state.C
     T, V = loop.T, loop.V
-    R0 = T + V @ C
+    kron = closed_loop_kron(V)
+    R0 = closed_loops(T, V, C, kron)
     ok0 = stable_mask(R0)
     if not np.all(ok0):
         bad = np.flatnonzero(~ok0)
@@ -479,8 +502,9 @@ def simulate(
     rng = np.random.default_rng(seed)
     s = _initial_state(loop, C, initial_state, rng, K)
     D = loop.noise_covariance
-    Lr = noise_factor(np.asarray(loop.sensor_noise))
-    Lk = noise_factor(np.asarray(loop.motor_noise))
+    LrT = noise_factor(np.asarray(loop.sensor_noise)).T
+    LkT = noise_factor(np.asarray(loop.motor_noise)).T
+    motor = bool(np.any(LkT != 0.0))
     TT, VT = T.T, V.T
 
     times: list[int] = []
@@ -494,7 +518,7 @@ def simulate(
         times.append(t)
         recC.append(C_now.copy())
         recS.append(s_now.copy())
-        Rn = T + V @ C_now if R_now is None else R_now
+        Rn = closed_loops(T, V, C_now, kron) if R_now is None else R_now
         recPI.append(batched_pi(Rn, D))
         if rls is None:
             recErr.append(np.zeros(K))
@@ -509,15 +533,15 @@ def simulate(
     done = 0
     if rls is None:
         Tm, Vm, Dm = T, V, D
-    rho = kap = np.zeros((0, K, n))
+    rho, kap = np.zeros((0, K, n)), np.zeros((0, K, m))
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
             for t in range(steps):
                 j = t % _CHUNK
                 if j == 0:
-                    Z = rng.standard_normal((min(_CHUNK, steps - t), K, n + m))
-                    rho = Z[..., :n] @ Lr.T
-                    kap = Z[..., n:] @ Lk.T
+                    B = min(_CHUNK, steps - t)
+                    rho = rng.standard_normal((B, K, n)) @ LrT
+                    kap = rng.standard_normal((B, K, m)) @ LkT if motor else np.zeros((B, K, m))
                 Cs = np.einsum("kmn,kn->km", C, s)
                 a = (np.tanh(Cs) if saturate else Cs) + kap[j]
                 s_next = s @ TT + a @ VT + rho[j]
@@ -548,7 +572,7 @@ def simulate(
                     )
                     break
                 if (t + 1) % check_every == 0:
-                    Rn = T + V @ Cn
+                    Rn = closed_loops(T, V, Cn, kron)
                     okm = stable_mask(Rn)
                     if not np.all(okm):
                         bad = np.flatnonzero(~okm)

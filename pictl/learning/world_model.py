@@ -58,14 +58,16 @@ class RecursiveLeastSquares:
         ``f`` in (0, 1]; the memory is about ``1/(1-f)`` steps.
     delta : float, default 100.0
         Initial ``P = delta I`` (prior variance of the parameters). Also the cap on
-        ``P``'s eigenvalues: every ``clip_every`` steps ``P`` is clipped to ``delta``,
-        which stops covariance wind-up in directions the data never excite.
+        ``P``'s eigenvalues: every ``clip_every`` steps eigenvalues above ``delta``
+        are clipped to it, which stops covariance wind-up in directions the data
+        never excite.
     ensemble : int, default 1
         Number of robots ``K`` (independent models).
     T0, V0 : array_like, optional
         Initial model (zeros by default).
-    clip_every : int, default 64
-        Period of the wind-up guard.
+    clip_every : int, default 256
+        Period of the wind-up guard (between two guards ``P`` can grow by at most
+        ``f^-clip_every``).
 
     Attributes
     ----------
@@ -95,7 +97,7 @@ class RecursiveLeastSquares:
         ensemble: int = 1,
         T0: ArrayLike | None = None,
         V0: ArrayLike | None = None,
-        clip_every: int = 64,
+        clip_every: int = 256,
     ) -> None:
         self.n = check_int("n", n, 1)
         self.m = check_int("m", m, 1)
@@ -104,41 +106,60 @@ class RecursiveLeastSquares:
         self.ensemble = check_int("ensemble size", ensemble, 1)
         self.clip_every = check_int("clip_every", clip_every, 1)
         K, p = self.ensemble, self.n + self.m
-        self.theta: Array = np.zeros((K, self.n, p))
+        # storage is "robot axis last" (n, p, K) and (p, p, K): every update is a few
+        # operations on contiguous length-K vectors; theta and P are views (K, ., .)
+        self._th: Array = np.zeros((self.n, p, K))
         if T0 is not None:
-            self.theta[:, :, : self.n] = as_matrix("T0", T0, self.n, self.n)
+            self._th[:, : self.n, :] = as_matrix("T0", T0, self.n, self.n)[:, :, None]
         if V0 is not None:
-            self.theta[:, :, self.n :] = as_matrix("V0", V0, self.n, self.m)
-        self.P: Array = np.broadcast_to(self.delta * np.eye(p), (K, p, p)).copy()
+            self._th[:, self.n :, :] = as_matrix("V0", V0, self.n, self.m)[:, :, None]
+        self._P: Array = np.broadcast_to((self.delta * np.eye(p))[:, :, None], (p, p, K)).copy()
+        self._outer: Array = np.empty((p, p, K))
         self._moment: Array = np.zeros((K, p, p))
         self._noise_sum: Array = np.broadcast_to(np.eye(self.n), (K, self.n, self.n)).copy()
         self._noise_weight = 1.0
         self._D: Array = self._noise_sum.copy()
         # regressors and residuals of the current block, absorbed into the moment and
-        # noise sums every clip_every steps (one batched product instead of an outer
+        # noise sums every 64 steps (one batched product instead of an outer
         # product per step)
-        B = self.clip_every
-        self._phi_buf: Array = np.zeros((K, B, p))
-        self._e_buf: Array = np.zeros((K, B, self.n))
+        B = 64
+        self._phi_buf: Array = np.zeros((B, p, K))
+        self._e_buf: Array = np.zeros((B, self.n, K))
         self._pending = 0
+        self._phi: Array = np.zeros((p, K))
+        # views (K, ., .) of the in-place storage, made once
+        self._theta_view: Array = np.moveaxis(self._th, -1, 0)
+        self._P_view: Array = np.moveaxis(self._P, -1, 0)
+        self._T_view: Array = self._theta_view[:, :, : self.n]
+        self._V_view: Array = self._theta_view[:, :, self.n :]
         self.steps = 0
 
     # -- data -------------------------------------------------------------------------------
     @property
+    def theta(self) -> Array:
+        """``[T V]`` per robot, shape (K, n, n + m) (a view)."""
+        return self._theta_view
+
+    @property
+    def P(self) -> Array:
+        """Scaled inverse information matrix per robot, shape (K, n + m, n + m) (a view)."""
+        return self._P_view
+
+    @property
     def T(self) -> Array:
         """Model of ``T``, shape (K, n, n) (a view)."""
-        return self.theta[:, :, : self.n]
+        return self._T_view
 
     @property
     def V(self) -> Array:
         """Model of ``V``, shape (K, n, m) (a view)."""
-        return self.theta[:, :, self.n :]
+        return self._V_view
 
     @property
     def noise_covariance(self) -> Array:
         """Model of ``D`` from the residuals, shape (K, n, n), positive definite.
 
-        Refreshed every ``clip_every`` steps (call :meth:`flush` for the latest).
+        Refreshed every 64 steps (call :meth:`flush` for the latest).
         """
         return self._D
 
@@ -166,25 +187,38 @@ class RecursiveLeastSquares:
         ndarray, shape (K, n)
             The a-priori prediction error ``s' - [T V] [s; a]``.
         """
-        phi = np.concatenate((s, a), axis=-1)
+        s, a, s_next = np.asarray(s, dtype=float), np.asarray(a, dtype=float), np.asarray(s_next, dtype=float)
+        K = self.ensemble
+        if s.shape != (K, self.n) or a.shape != (K, self.m) or s_next.shape != (K, self.n):
+            raise ShapeError(
+                f"update needs s, s_next of shape ({K}, {self.n}) and a of shape ({K}, {self.m}); "
+                f"got {s.shape}, {a.shape}, {s_next.shape}"
+            )
+        phi = self._phi
+        phi[: self.n] = np.transpose(s)
+        phi[self.n :] = np.transpose(a)
         f = self.forgetting
-        P = self.P
-        Pphi = np.einsum("kij,kj->ki", P, phi)
-        g = Pphi / (f + np.einsum("ki,ki->k", phi, Pphi))[:, None]
-        e = s_next - np.einsum("kij,kj->ki", self.theta, phi)
-        self.theta += np.einsum("ki,kj->kij", e, g)
-        P -= np.einsum("ki,kj->kij", g, Pphi)
+        P = self._P
+        Pphi = np.einsum("ijk,jk->ik", P, phi)
+        g = Pphi / (f + np.einsum("ik,ik->k", phi, Pphi))
+        e = np.transpose(s_next) - np.einsum("ijk,jk->ik", self._th, phi)
+        outer = self._outer
+        np.multiply(e[:, None, :], g[None, :, :], out=outer[: self.n])
+        self._th += outer[: self.n]
+        np.multiply(g[:, None, :], Pphi[None, :, :], out=outer)
+        P -= outer
         if f != 1.0:
             P *= 1.0 / f
         j = self._pending
-        self._phi_buf[:, j] = phi
-        self._e_buf[:, j] = e
+        self._phi_buf[j] = phi
+        self._e_buf[j] = e
         self._pending = j + 1
         self.steps += 1
-        if self._pending == self.clip_every:
+        if self._pending == self._phi_buf.shape[0]:
             self.flush()
+        if self.steps % self.clip_every == 0:
             self._clip()
-        return e
+        return np.transpose(e)
 
     def flush(self) -> None:
         """Absorb the buffered regressors and residuals into :attr:`moment` and :attr:`noise_covariance`."""
@@ -193,8 +227,8 @@ class RecursiveLeastSquares:
             return
         f = self.forgetting
         w = np.sqrt(f ** np.arange(b - 1, -1, -1.0))
-        Phi = self._phi_buf[:, :b] * w[None, :, None]
-        E = self._e_buf[:, :b] * w[None, :, None]
+        Phi = np.ascontiguousarray(np.moveaxis(self._phi_buf[:b] * w[:, None, None], -1, 0))  # (K, b, p)
+        E = np.ascontiguousarray(np.moveaxis(self._e_buf[:b] * w[:, None, None], -1, 0))
         decay = f**b
         self._moment *= decay
         self._moment += np.swapaxes(Phi, 1, 2) @ Phi
@@ -205,11 +239,13 @@ class RecursiveLeastSquares:
         self._pending = 0
 
     def _clip(self) -> None:
-        P = 0.5 * (self.P + np.swapaxes(self.P, -1, -2))
-        w, U = np.linalg.eigh(P)
-        if np.any(w > self.delta):
-            P = (U * np.minimum(w, self.delta)[:, None, :]) @ np.swapaxes(U, -1, -2)
-        self.P = P
+        P = self._P
+        P[...] = 0.5 * (P + np.swapaxes(P, 0, 1))
+        big = np.flatnonzero(np.trace(P) > self.delta)  # else no eigenvalue can exceed delta
+        if big.size:
+            w, U = np.linalg.eigh(np.moveaxis(P[:, :, big], -1, 0))
+            clipped = (U * np.minimum(w, self.delta)[:, None, :]) @ np.swapaxes(U, -1, -2)
+            P[:, :, big] = np.moveaxis(clipped, 0, -1)
 
     def fit(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> "RecursiveLeastSquares":
         """Run :meth:`update` over a sequence, arrays of shape (N, K, n) / (N, K, m)."""

@@ -98,10 +98,12 @@ def test_parameter_sweep(tmp_path: Path) -> None:
     out = run_example("parameter_sweep.py", str(tmp_path))
     rows = [line.split() for line in out.splitlines() if re.match(r"^\d", line)]
     assert len(rows) == 5
-    for lam, pf, closed, tf, pu, tu in (map(float, r) for r in rows):
+    for lam, kf, pf, closed, tf, ku, pu, tu in (map(float, r) for r in rows):
         assert pf == pytest.approx(closed, abs=1e-5)  # full actuation: PI* = (n/2) ln(1/(2 lam sigma^2))
         assert tf == pytest.approx(3.0 / (2.0 * lam), rel=1e-5)  # Sigma* = I/(2 lam)
-        assert pu < pf
+        assert kf == pytest.approx(pf - lam * tf, abs=1e-5)
+        assert ku <= kf + 1e-6  # same noise, fewer motors: never a higher optimum
+        assert ku == pytest.approx(pu - lam * tu, abs=1e-5)
     assert (tmp_path / "parameter_sweep.png").stat().st_size > 10_000
 
 

@@ -179,6 +179,31 @@ def test_indefinite_noise(n: int) -> None:
         pictl.LinearLoop(np.zeros((n, n)), np.eye(n), np.eye(n), bad)
 
 
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_bad_noise_inside_a_stack(n: int) -> None:
+    D = np.stack([np.eye(n)] * 4)
+    R = 0.5 * np.eye(n)
+    indefinite = D.copy()
+    indefinite[2, -1, -1] = -1.0
+    with pytest.raises(pictl.NoiseCovarianceError, match="D must be positive definite, but it is indefinite"):
+        pictl.predictive_information(R, indefinite)
+    singular = D.copy()
+    singular[1, -1, -1] = 0.0
+    with pytest.raises(pictl.SingularNoiseError, match="D is singular"):
+        pictl.predictive_information(R, singular)
+    if n > 1:
+        asym = D.copy()
+        asym[3, 0, 1] = 0.1
+        with pytest.raises(pictl.NoiseCovarianceError, match="D must be symmetric"):
+            pictl.predictive_information(R, asym)
+    # the tolerance is per matrix: a tiny but well-conditioned D next to a huge one is fine
+    scaled = D.copy()
+    scaled[0] *= 1e8
+    scaled[1] *= 1e-8
+    out = pictl.predictive_information(R, scaled)
+    np.testing.assert_allclose(out, out[2], rtol=1e-12)
+
+
 def test_singular_d() -> None:
     with pytest.raises(pictl.SingularNoiseError, match=r"D = V Sk V\^T \+ Sr is singular.*infinite"):
         loop2(sensor_noise=np.zeros((2, 2)))

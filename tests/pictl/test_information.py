@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
@@ -39,6 +39,7 @@ loops = st.tuples(
 )
 
 
+@settings(max_examples=100)
 @given(loop=loops, tau=st.integers(1, 4))
 def test_pi_is_nonnegative_and_matches_reference(loop: tuple[int, int, float], tau: int) -> None:
     seed, n, rho = loop
@@ -49,6 +50,7 @@ def test_pi_is_nonnegative_and_matches_reference(loop: tuple[int, int, float], t
     assert value == pytest.approx(reference_pi(R, D, tau), rel=1e-8, abs=1e-11)
 
 
+@settings(max_examples=100)
 @given(loop=loops, qseed=st.integers(0, 2**31 - 1), tau=st.integers(1, 3))
 def test_pi_invariant_under_regular_change_of_coordinates(loop: tuple[int, int, float], qseed: int, tau: int) -> None:
     # S -> Q S maps (R, D) to (Q R Q^-1, Q D Q^T) and leaves I(S_{t+tau}; S_t) unchanged
@@ -120,6 +122,20 @@ def test_batched_2x2_matches_per_matrix_route() -> None:
                 Omk = sum(np.linalg.matrix_power(R[k], j) @ D @ np.linalg.matrix_power(R[k], j).T for j in range(tau))
                 expected = 0.5 * (np.linalg.slogdet(X)[1] - np.linalg.slogdet(Omk)[1])
                 assert out[k] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_single_matrix_path_matches_batched_path() -> None:
+    rng = np.random.default_rng(17)
+    R = np.stack([random_stable(rng, 2, rho) for rho in rng.uniform(0, 0.99, 50)])
+    D = random_spd(rng, 2, spread=2.0)
+    batched = pictl.predictive_information(R, D)
+    for k in range(50):
+        single = pictl.predictive_information(R[k], D)
+        assert isinstance(single, float)
+        assert single == pytest.approx(batched[k], rel=1e-13, abs=1e-15)
+        assert single == pytest.approx(reference_pi(R[k], D), rel=1e-9)
+    one = pictl.predictive_information(R[:1], D[None])  # a stack of one keeps its shape
+    assert one.shape == (1,) and one[0] == pytest.approx(batched[0], rel=1e-13)
 
 
 @pytest.mark.parametrize(
@@ -198,6 +214,19 @@ def test_entropies_and_their_difference() -> None:
         hc = pictl.conditional_entropy(R, D, tau)
         assert h - hc == pytest.approx(pictl.predictive_information(R, D, tau), rel=1e-12)
     assert pictl.conditional_entropy(R, D, 1) == pytest.approx(0.5 * np.log(1e-4) + 2 * GAUSS)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_entropies_on_stacks(n: int) -> None:
+    rng = np.random.default_rng(n)
+    R = np.stack([random_stable(rng, n, rho) for rho in (0.1, 0.5, 0.9)])
+    D = random_spd(rng, n)
+    S = pictl.stationary_covariance(R, D)
+    h = pictl.state_entropy(S)
+    hc = pictl.conditional_entropy(R, D, 2)
+    assert h.shape == hc.shape == (3,)
+    np.testing.assert_allclose(h - hc, pictl.predictive_information(R, D, 2), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(h, 0.5 * np.linalg.slogdet(S)[1] + n * GAUSS, rtol=1e-12)
 
 
 @given(loop=loops, tau=st.integers(1, 3))

@@ -8,7 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
@@ -104,6 +104,7 @@ def exact_pi(R: np.ndarray, D: np.ndarray, tau: int = 1) -> float:
 # -- residuals and agreement ----------------------------------------------------------
 
 
+@settings(max_examples=100)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 9), rho=st.floats(0.0, 0.99))
 def test_stationary_covariance_residual_below_1e10(seed: int, n: int, rho: float) -> None:
     rng = np.random.default_rng(seed)

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
+from pictl.lyapunov import _LEAF
 
 
 def random_spd(rng: np.random.Generator, n: int, spread: float = 1.0) -> np.ndarray:
@@ -118,6 +119,7 @@ def test_budget() -> None:
 # -- gradients ------------------------------------------------------------------------------
 
 
+@settings(max_examples=100)
 @given(
     seed=st.integers(0, 2**31 - 1),
     nm=st.sampled_from([(2, 1), (3, 1), (3, 2), (4, 2), (5, 3), (6, 2)]),
@@ -129,7 +131,9 @@ def test_gradient_matches_finite_differences_under_actuated(seed: int, nm: tuple
     K = OBJECTIVES[k]
     check = pictl.check_gradient(K, loop, C, seed=seed)
     assert check.rel_error < 1e-6
-    assert check.taylor_slope == pytest.approx(2.0, abs=0.15)
+    # 2 for a correct gradient (a wrong one gives 1); up to 3 when the curvature along the
+    # random direction happens to be small compared with the third derivative
+    assert 1.85 < check.taylor_slope < 3.1
     assert check.ok
 
 
@@ -141,9 +145,9 @@ def test_gradient_fully_and_over_actuated(K: pictl.Objective) -> None:
         np.testing.assert_allclose(g, pictl.finite_difference_gradient(K, loop, C), rtol=1e-6, atol=1e-8)
 
 
-@pytest.mark.parametrize("n, m", [(60, 20), (60, 60)])
+@pytest.mark.parametrize("n, m", [(_LEAF + 6, 20), (_LEAF + 6, _LEAF + 6)])
 def test_directional_derivative_at_larger_n(n: int, m: int) -> None:
-    # n > 48 runs the blocked Lyapunov recursion in both the forward and the adjoint solve
+    # n > _LEAF runs the blocked Lyapunov recursion in both the forward and the adjoint solve
     loop, C = random_loop(n + m, n, m, rho=0.9)
     H = np.random.default_rng(5).standard_normal(C.shape)
     H /= np.linalg.norm(H)

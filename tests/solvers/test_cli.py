@@ -192,12 +192,14 @@ BAD_FILES = {
 }
 
 
-@pytest.mark.parametrize("cmd", ["pi", "solve", "learn", "check"])
-@pytest.mark.parametrize("case", sorted(BAD_FILES))
+# every command on every bad file, except the rule's own values, which only learn and check read
+BAD_CASES = [(cmd, case) for case in sorted(BAD_FILES) for cmd in ("pi", "solve", "learn", "check")
+             if not (case == "bad_rule_value" and cmd in ("pi", "solve"))]
+
+
+@pytest.mark.parametrize("cmd, case", BAD_CASES)
 def test_bad_files_exit_2_naming_the_key(capsys: pytest.CaptureFixture[str], tmp_path: Path, cmd: str, case: str) -> None:
     text, key = BAD_FILES[case]
-    if case == "bad_rule_value" and cmd in ("pi", "solve"):
-        pytest.skip("pi and solve do not build the rule")
     p = tmp_path / f"{case}.toml"
     p.write_text(text)
     extra = ["--out", str(tmp_path / "o")] if cmd == "learn" else []
@@ -283,3 +285,13 @@ def test_subprocess_entry_point(small: Path) -> None:
     bad = subprocess.run([*cmd, "pi", str(small.with_name("absent.toml"))], capture_output=True, text=True,
                          env=env, timeout=120)
     assert bad.returncode == 2 and "absent.toml" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_learn_online_model_on_the_example(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    path = ROOT / "examples" / "loops" / "oscillator.toml"  # has motor noise: the model is learned online
+    code, out, err = run(capsys, ["learn", str(path), "--steps", "300", "--ensemble", "2", "--warmup", "1000",
+                                  "--out", str(tmp_path)])
+    assert code == 0, err
+    assert "recursive least squares" in out and "model error: final" in out
+    with np.load(tmp_path / "trajectory.npz") as z:
+        assert float(np.max(z["model_error"])) > 0  # a learned model has an error

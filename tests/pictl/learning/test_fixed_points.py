@@ -1,0 +1,151 @@
+"""Fixed points of learning rules and the verdict on them (the toolbox's "verifying learning-rule fixed points")."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import pictl
+from pictl import learning as L
+
+
+@pytest.mark.parametrize("n", [2, 5])
+@pytest.mark.parametrize("sigma2", [1.0, 0.3])
+def test_eq29_full_actuation_converges_to_sqrt_gamma_orthogonal(n: int, sigma2: float) -> None:
+    """Sec 6.1 (must pass): V = I, D = sigma^2 I: R R^T = gamma I and PI = (n/2) ln(eps/lam)."""
+    eps, lam = 0.01, 0.002
+    rng = np.random.default_rng(n)
+    T = rng.standard_normal((n, n))
+    T *= 0.5 / np.linalg.norm(T, 2)
+    loop = pictl.LinearLoop(T, np.eye(n), sigma2 * np.eye(n))
+    rule = L.eq29(eps, lam)
+    fp = L.find_fixed_point(rule, loop, 0.05 * rng.standard_normal((n, n)))
+    assert fp.converged and fp.reason == "converged" and fp.step_norm < 1e-10
+    assert fp.history.shape == (fp.steps,) and fp.history[-1] == fp.step_norm
+    R = loop.closed_loop(fp.C)
+    np.testing.assert_allclose(R @ R.T, rule.gamma * np.eye(n), atol=1e-8)
+    np.testing.assert_allclose(R.T @ R, rule.gamma * np.eye(n), atol=1e-8)  # R / sqrt(gamma) is orthogonal
+    pi = pictl.predictive_information(R, loop.noise_covariance)
+    assert pi == pytest.approx(0.5 * n * np.log(eps / lam), abs=1e-8)
+    assert pi == pytest.approx(pictl.cases.isotropic_fixed_point_pi(n, eps, lam), abs=1e-8)
+    v = L.judge(loop, rule.paired_objective(loop), fp.C)
+    assert v.stationary and v.kind == "maximum" and v.normal
+    assert v.flat_directions >= n * (n - 1) // 2  # the orthogonal orbit: PI is invariant (Sec 6.3)
+    np.testing.assert_allclose(v.rrt_spectrum, rule.gamma, atol=1e-8)
+
+
+def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
+    """notes/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
+    loop = L.under_actuated_loop()
+    assert (loop.n, loop.m) == (3, 1)
+    np.testing.assert_array_equal(loop.noise_covariance, np.eye(3))
+    rule = L.eq29(0.01, 0.002)
+    fp = L.find_fixed_point(rule, loop, np.zeros((1, 3)), tol=1e-13)
+    assert fp.converged and fp.step_norm < 1e-13
+    v = L.judge(loop, rule.paired_objective(loop), fp.C)
+    assert not v.stationary and v.kind == "not stationary"
+    assert v.gradient_norm > 0.5 and v.relative_gradient > 0.05
+    assert not v.normal
+    assert "NOT stationary" in str(v)
+
+
+def test_under_actuated_record_shows_the_gap() -> None:
+    rec = L.sec6_under_actuated()
+    assert rec.fixed_point.converged and not rec.verdict.stationary
+    assert rec.local_optimum_verdict.stationary and rec.local_optimum_verdict.kind == "maximum"
+    assert rec.verdict.gap is not None and rec.verdict.gap > 0.05
+    assert rec.local_optimum_value > rec.verdict.value
+    json.dumps(rec.to_dict())
+
+
+def test_eq27_diverges() -> None:
+    """Eq. 27 ascends the unbounded PI: the iteration leaves the domain / stable region and says so."""
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    fp = L.find_fixed_point(L.eq27(0.05), loop, 0.1 * np.eye(2), max_steps=10000)
+    assert fp.reason == "diverged" and not fp.converged and fp.message
+    assert np.all(np.isfinite(fp.C)) and pictl.spectral_radius(loop.closed_loop(fp.C)) < 1
+
+
+class Flip(L.Frozen):
+    """A rule whose mean update jumps C between B - C and C (period 2)."""
+
+    name = "flip"
+
+    def _expected(self, loop: pictl.LinearLoop, C: np.ndarray) -> np.ndarray:
+        return 0.1 * np.eye(2) - 2.0 * C
+
+
+def test_cycling_and_max_steps() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    fp = L.find_fixed_point(Flip(), loop, 0.3 * np.eye(2))
+    assert fp.reason == "cycling" and fp.period == 2 and not fp.converged
+    slow = L.find_fixed_point(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), max_steps=20)
+    assert slow.reason == "max_steps" and slow.steps == 20 and not slow.converged
+
+
+def test_judge_kinds_and_output(normal_loop: pictl.LinearLoop) -> None:
+    K = pictl.PI() - 0.5 * pictl.StatePower()
+    fp = L.find_fixed_point(L.gradient_ascent(K, 0.2), normal_loop, np.zeros((2, 2)), tol=1e-12)
+    assert fp.converged
+    v = L.judge(normal_loop, K, fp.C)
+    assert v.kind == "maximum" and v.stationary
+    assert L.judge(normal_loop, -1.0 * K, fp.C).kind == "minimum"
+    not_st = L.judge(normal_loop, K, fp.C + 0.05)
+    assert not_st.kind == "not stationary"
+    opt_sigma = pictl.stationary_covariance(normal_loop.closed_loop(fp.C), normal_loop.noise_covariance)
+    w = L.judge(normal_loop, K, fp.C + 0.05, optimum_value=v.value, optimum_sigma=opt_sigma)
+    assert w.gap is not None and w.gap > 0 and w.sigma_gap is not None and w.sigma_gap > 0
+    d = w.to_dict()
+    json.dumps(d)
+    assert d["kind"] == "not stationary" and isinstance(d["C"], list)
+    text = str(w)
+    for word in ("kind", "PI", "Hessian", "R R^T", "optimum"):
+        assert word in text
+    assert L.judge(normal_loop, K, fp.C, hessian=False).kind == "stationary"
+
+
+def test_judge_finds_a_saddle() -> None:
+    """n = 1, two motors: R = c1 + c2. At C = 0, K = PI - 0.75 |C|^2 is stationary with
+    Hessian [[1, 1], [1, 1]] - 1.5 I, eigenvalues -1.5 and 0.5: a saddle."""
+    loop = pictl.LinearLoop(np.zeros((1, 1)), np.array([[1.0, 1.0]]), np.eye(1))
+    v = L.judge(loop, pictl.PI() - 0.75 * pictl.WeightDecay(), np.zeros((2, 1)))
+    assert v.stationary and v.kind == "saddle"
+    assert v.hessian_eigenvalues is not None
+    np.testing.assert_allclose(v.hessian_eigenvalues, [-1.5, 0.5], atol=1e-6)
+
+
+def test_judge_in_parameters() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), pictl.cases.oscillator_noise(0.4))
+    K = pictl.PI() - 0.3 * pictl.StatePower()
+    rule = L.gradient_ascent(K, 0.1, pictl.Rotation())
+    fp = L.find_fixed_point(rule, loop, np.array([0.3, 1.2]), tol=1e-10, max_steps=20000)
+    assert fp.converged and fp.theta is not None
+    assert fp.theta[1] == pytest.approx(np.pi / 2, abs=1e-6)
+    v = L.judge(loop, K, fp.theta, parameterization=pictl.Rotation())
+    assert v.stationary and v.kind == "maximum" and v.theta is not None
+
+
+def test_expected_path_records() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    path = L.expected_path(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), 1000, record_every=100, tol=1e-10)
+    assert path.reason == "converged" and path.times[0] == 0 and path.times[-1] == path.steps
+    assert path.C.shape == (len(path.times), 2, 2) and np.all(np.diff(path.pi) >= -1e-12)
+    assert path.pi[-1] == pytest.approx(np.log(5.0), abs=1e-8)
+    full = L.expected_path(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), 50)
+    assert full.reason == "steps" and full.steps == 50 and len(full.times) == 51
+
+
+def test_bad_fixed_point_input() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.UnstableLoopError, match="C0"):
+        L.find_fixed_point(L.eq29(0.01, 0.002), loop, 2 * np.eye(2))
+    with pytest.raises(pictl.InvalidParameterError, match="tol"):
+        L.find_fixed_point(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), tol=0.0)
+    with pytest.raises(pictl.InvalidParameterError, match="max_steps"):
+        L.find_fixed_point(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), max_steps=0)
+    with pytest.raises(pictl.UnstableLoopError):
+        L.judge(loop, pictl.PI(), 2 * np.eye(2))
+    with pytest.raises(pictl.PictlError, match="objective"):
+        L.judge(loop, "PI", 0.1 * np.eye(2))  # type: ignore[arg-type]
