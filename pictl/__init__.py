@@ -17,7 +17,7 @@ from pictl._errors import (
     SingularNoiseError,
     UnstableLoopError,
 )
-from pictl import cases
+from pictl import cases, learning
 from pictl.approximations import (
     is_normal,
     isotropic_pi,
@@ -40,6 +40,7 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
+from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
 
@@ -91,5 +92,8 @@ __all__ = [
     "check_gradient",
     "finite_difference_gradient",
     "cases",
+    "learning",
+    "load_loop",
+    "LoopSpec",
     "__version__",
 ]

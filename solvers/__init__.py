@@ -6,7 +6,8 @@ themselves are imported only when a solve asks for them.
 """
 
 from solvers._front import maximize
+from solvers.crosscheck import CONCLUSIONS, CrossCheck, crosscheck
 from solvers._registry import available
 from solvers._result import LocalOptimum, Result, Status
 
-__all__ = ["maximize", "available", "Result", "Status", "LocalOptimum"]
+__all__ = ["maximize", "available", "crosscheck", "CrossCheck", "CONCLUSIONS", "Result", "Status", "LocalOptimum"]
