@@ -10,9 +10,9 @@ drift on shared machines); each number is the median of several repeats.
     Targets: >= 2e6 robot-steps per second, and >= 50x the plain loop.
 (b) Per-step cost of one robot's ``rule.update`` for Eq. 30/31 (no inverse) and
     Eq. 27/29 (solves with I - R R^T) at n = 10, 50, 200 (V = I, m = n), with the
-    log-log exponents fitted over the three sizes, raw and after subtracting the
-    fixed per-call cost measured at n = 2 (numpy dispatch, which flattens the
-    small-n end). Targets: the marginal exponent over n = 50 -> 200 is <= 2.4 for
+    log-log exponent fitted over the three sizes (raw) and the marginal exponent
+    from n = 50 to 200 after subtracting the fixed per-call cost measured at n = 2
+    (numpy dispatch, which flattens the small-n end of the raw fit). Targets: the marginal exponent over n = 50 -> 200 is <= 2.4 for
     Eq. 30/31 (quadratic) and >= 2.3 for Eq. 27/29 (cubic; LAPACK is not yet fully
     in its n^3 regime at n = 200), and Eq. 29 costs >= 10x Eq. 30 at n = 200.
 (c) ``pictl.learning.estimate_pi`` on 10^6 samples of n = 10. Target: under 1 s.
@@ -168,18 +168,17 @@ def main() -> int:
 
     costs = rule_costs()
     print("(b) per-step cost of one robot's update [microseconds]; n = 2 is the per-call overhead")
-    print("    rule     " + "".join(f"{'n=' + str(n):>10}" for n in (2,) + SIZES) + "   exp(raw)  exp(marginal 10-200)  exp(marginal 50-200)")
+    print("    rule     " + "".join(f"{'n=' + str(n):>10}" for n in (2,) + SIZES) + "   exp(raw, 10-200)  exp(marginal, 50-200)")
     marg: dict[str, float] = {}
     for name, c in costs.items():
         raw = [c[n] for n in SIZES]
         over = c[2]
-        net = [max(c[n] - over, 1e-9) for n in SIZES]
+        net = [max(c[n] - over, 1e-9) for n in SIZES[1:]]
         e_raw = exponent(SIZES, raw)
-        e_all = exponent(SIZES, net)
-        e_top = float(np.log(net[2] / net[1]) / np.log(SIZES[2] / SIZES[1]))
+        e_top = float(np.log(net[1] / net[0]) / np.log(SIZES[2] / SIZES[1]))
         marg[name] = e_top
         cells = "".join(f"{c[n] * 1e6:10.1f}" for n in (2,) + SIZES)
-        print(f"    {name:8} {cells}   {e_raw:8.2f}  {e_all:20.2f}  {e_top:20.2f}")
+        print(f"    {name:8} {cells}   {e_raw:16.2f}  {e_top:21.2f}")
     ok_quad = max(marg["eq30"], marg["eq31"]) <= EXP_QUADRATIC_MAX
     ok_cub = min(marg["eq27"], marg["eq29"]) >= EXP_CUBIC_MIN
     ratio200 = costs["eq29"][200] / costs["eq30"][200]

@@ -300,6 +300,7 @@ class _Start:
     rho: float | None = None
     iterations: int = 0
     stats: dict[str, Any] = field(default_factory=dict)
+    last_value: float | None = None  # exact value at the last iterate of a start that did not converge
 
 
 def solve(
@@ -610,6 +611,12 @@ def _run_start(
         out.message = _IPOPT_TEXT[rs]
         return out
     out.message = _IPOPT_TEXT.get(rs, f"IPOPT returned {rs}").format(max_iter=opts.max_iter)
+    if out.rho is not None and out.rho < 1.0:
+        try:
+            out.last_value = objective.value(loop, C)
+            out.message += f"; its last iterate (stable, value {out.last_value:.8g}) is in stats['starts']"
+        except PictlError:
+            pass
     return out
 
 
@@ -654,6 +661,8 @@ def _start_summary(s: _Start) -> dict[str, Any]:
         "iterations": s.iterations,
         "rho": s.rho,
         "message": s.message,
+        "last_value": s.last_value,
+        "C": s.C,
     }
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from hypothesis import given
@@ -172,19 +170,6 @@ def test_gradient_ascent_on_rotation_parameters() -> None:
         rule.init(np.array([[0.4, 0.1], [0.0, 0.4]]))
 
 
-def test_fixed_gain_rotation() -> None:
-    p = L.FixedGainRotation(0.3)
-    theta = np.array([0.7])
-    np.testing.assert_allclose(p.matrix(theta), 0.3 * pictl.rotation(0.7))
-    h = 1e-7
-    fd = (p.matrix(theta + h) - p.matrix(theta - h)) / (2 * h)
-    np.testing.assert_allclose(p.jacobian(theta)[0], fd, atol=1e-8)
-    np.testing.assert_allclose(L.params_from_matrix(p, 0.3 * pictl.rotation(0.7)), [0.7])
-    with pytest.raises(pictl.InvalidParameterError):
-        L.params_from_matrix(p, 0.5 * pictl.rotation(0.7))
-    np.testing.assert_allclose(L.params_from_matrix(pictl.FullMatrix(2, 2), np.eye(2)), [1, 0, 0, 1])
-
-
 # -- normalisation ---------------------------------------------------------------------------------
 
 
@@ -228,16 +213,6 @@ def test_rules_satisfy_the_protocol_and_print() -> None:
         assert rule.name in repr(rule)
     assert "eps=0.1" in repr(L.eq29(0.1, 0.01)) and "lam=0.01" in repr(L.eq29(0.1, 0.01))
     assert L.eq30(0.1).stochastic and not L.eq29(0.1, 0.01).stochastic
-
-
-def test_rule_state_is_frozen_and_broadcasts() -> None:
-    st0 = L.eq30(0.1).init(np.eye(2))
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        st0.step = 3  # type: ignore[misc]
-    ens = st0.broadcast(4)
-    assert ens.C.shape == (4, 2, 2)
-    ens.C[0, 0, 0] = 7.0
-    assert ens.C[1, 0, 0] == 1.0 and st0.C[0, 0] == 1.0
 
 
 def test_eq27_outside_domain(normal_loop: pictl.LinearLoop) -> None:

@@ -1,0 +1,19 @@
+"""The README's design-script example runs and prints what its comment says."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+
+def test_readme_example_runs() -> None:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S)
+    assert code is not None
+    out = subprocess.run([sys.executable, "-c", code.group(1)], capture_output=True, text=True, check=True).stdout
+    first = out.splitlines()[0].split()
+    assert first[0] == "optimal"
+    assert abs(float(first[1]) - 0.22154) < 1e-5 and abs(float(first[2]) - float(first[1])) < 1e-6
+    assert "NOT stationary" in out and "verdict                       | not stationary" in out
