@@ -1,8 +1,9 @@
 """``pictl learn`` and ``pictl check``: the learning-rule commands (built on :mod:`pictl.learning`).
 
-``learn`` simulates the loop while the file's rule adapts the controller and (by default)
-the robot learns its world model online; ``check`` runs the rule to its fixed point and
-cross-checks it against both optimisation backends.
+``learn`` simulates the loop while the file's rule adapts the controller and (when the loop
+has motor noise) the robot learns its world model online; ``check`` runs the rule to its fixed
+point and cross-checks it against both optimisation backends (:func:`solvers.crosscheck`).
+Also the reproduction cases that need :mod:`pictl.learning`: ``learning`` and ``crosscheck``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from pictl import LinearLoop, Objective, PictlError
-from pictl.objectives import Budget
 from solvers._report_types import CaseContext, CaseResult, text_table
 
 __all__ = ["run_learn_command", "run_check_command", "choose_model"]
@@ -100,124 +100,100 @@ def run_learn_command(args: argparse.Namespace) -> int:
 GOOD_VERDICTS = ("global optimum", "local optimum")
 
 
-def _backend_results(
-    loop: LinearLoop, objective: Objective, budgets: tuple[Budget, ...], start: np.ndarray, par: Any = None
-) -> dict[str, Any]:
-    """Solve ``objective`` with every installed backend (CasADi also started from the fixed point ``start``,
-    in the rule's parameterisation ``par`` if it has one; cvxpy always over the full C)."""
-    import inspect
-
-    import solvers
-    from solvers._registry import backend_module
-
-    out: dict[str, Any] = {}
-    for name, ok in solvers.available().items():
-        if not ok:
-            continue
-        try:
-            params = inspect.signature(backend_module(name).solve).parameters
-        except ImportError as exc:
-            out[name] = f"backend module missing: {exc}"
-            continue
-        opts: dict[str, Any] = {}
-        if "starts" in params:
-            opts["starts"] = 4
-        if "seed" in params:
-            opts["seed"] = 0
-        if name == "casadi":
-            opts["initial"] = [start]
-            if par is not None:
-                opts["parameterization"] = par
-        out[name] = solvers.maximize(loop, objective, name, constraints=budgets, **opts)
-    return out
+def _res_dict(r: Any) -> dict[str, Any]:
+    """The stable per-backend keys of a :class:`solvers.Result`."""
+    return {"status": r.status.value, "value": r.value, "bound": r.bound, "C": r.C, "message": r.message}
 
 
-def cross_check(
-    loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray, budgets: tuple[Budget, ...] = ()
-) -> dict[str, Any]:
+def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray) -> dict[str, Any]:
     """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
 
-    Uses :func:`solvers.crosscheck` when it exists; until then the same table is built here
-    from :func:`pictl.learning.find_fixed_point`, :func:`pictl.learning.judge` and
-    :func:`solvers.maximize`.
+    Matrix rules go through :func:`solvers.crosscheck`. A rule that ascends the parameters of
+    ``C = C(theta)`` (``"gradient"`` with ``parameterization = "rotation"``) is judged in those
+    parameters instead (:func:`pictl.learning.judge` with the parameterisation, CasADi over
+    ``theta``, cvxpy over the full ``C`` as the global reference), since a fixed point of the
+    parameter dynamics need not be stationary over the full ``C``.
 
     Returns
     -------
     dict
-        ``verdict`` (``"global optimum"``, ``"local optimum"``, ``"stationary but not optimal"``,
-        ``"not stationary"`` or ``"did not converge (...)"``), ``rows`` (quantity, value),
-        ``fixed_point``, ``judge``, ``backends`` (per backend: status, value, bound, C).
+        ``verdict`` (one of :data:`solvers.CONCLUSIONS`), ``rows`` (quantity, value), ``message``,
+        ``rule_value``, ``optimum_value``, ``optimum_certified``, ``gradient_norm``, ``hessian``,
+        ``sigma_distance``, ``fixed_point`` and ``backends`` (per backend: status, value, bound, C, message).
     """
+    import solvers
+
+    par = getattr(rule, "parameterization", None)
+    if par is None:
+        cc = solvers.crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0)
+        d = cc.to_dict()
+        d["rows"] = [list(r) for r in cc.rows()]
+        d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}
+        del d["casadi"], d["cvxpy"]
+        return d
+    return _cross_check_parameterized(loop, rule, objective, C0, par)
+
+
+def _cross_check_parameterized(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray,
+                               par: Any) -> dict[str, Any]:
+    """:func:`cross_check` for a rule on the parameters ``theta`` of ``C = par.matrix(theta)``."""
+    import solvers
     from pictl import learning as L
 
     fp = L.find_fixed_point(rule, loop, C0, max_steps=50000)
-    par = getattr(rule, "parameterization", None)
-    start = fp.C if par is None or fp.theta is None else fp.theta
-    results = _backend_results(loop, objective, budgets, start, par)
-    solved = {k: r for k, r in results.items() if not isinstance(r, str) and r.ok and r.value is not None}
-    ref = None
-    if "cvxpy" in solved:
-        ref = solved["cvxpy"]
-    elif solved:
-        ref = max(solved.values(), key=lambda r: r.value)
-    v = L.judge(loop, objective, start, optimum_value=None if ref is None else ref.value,
-                optimum_sigma=None if ref is None or ref.Sigma is None else ref.Sigma, parameterization=par)
-    tol = 1e-5 * (1.0 + abs(v.value))
-    cvx = solved.get("cvxpy")
+    theta = fp.theta if fp.theta is not None else fp.C
+    cas = solvers.maximize(loop, objective, "casadi", starts=4, seed=0, initial=[theta], parameterization=par)
+    cvx = solvers.maximize(loop, objective, "cvxpy")
+    ref, certified = (cvx, True) if cvx.status.value == "optimal" else ((cas, False) if cas.ok else (None, False))
+    v = L.judge(loop, objective, theta, parameterization=par, optimum_value=None if ref is None else ref.value,
+                optimum_sigma=None if ref is None else ref.Sigma)
+    tol = 1e-5 * max(1.0, abs(v.value))
     if not fp.converged:
-        verdict = f"did not converge ({fp.reason})"
+        verdict, message = "not converged", f"the rule did not reach a fixed point ({fp.reason}: {fp.message})"
     elif not v.stationary:
-        verdict = "not stationary"
-    elif cvx is not None and cvx.status.value == "optimal" and abs(cvx.value - v.value) <= tol:
-        verdict = "global optimum"
-    elif v.kind in ("maximum", "degenerate") and (ref is None or ref.value - v.value <= tol):
-        verdict = "local optimum"
+        verdict, message = "not stationary", f"not stationary over {par!r}: relative gradient {v.relative_gradient:.3g}"
+    elif ref is not None and v.value >= ref.value - tol:
+        verdict = "global optimum" if certified else "local optimum"
+        message = "the fixed point attains the optimum over all controllers"
     elif v.kind == "maximum":
         verdict = "local optimum"
+        message = (f"a maximum over {par!r}, {ref.value - v.value:.3g} below the optimum over all C"
+                   if ref is not None else f"a maximum over {par!r}")
     else:
-        verdict = "stationary but not optimal"
+        verdict, message = "stationary but not optimal", f"stationary ({v.kind}) but below the optimum"
 
-    def val(r: Any) -> str:
-        if isinstance(r, str):
-            return r
-        return f"{r.value:.6f} ({r.status.value})" if r.value is not None else r.status.value
+    def res(r: Any) -> str:
+        val = "-" if r.value is None else f"{r.value:.8g}"
+        return val + f" ({r.status.value}" + ("" if r.bound is None else f", bound {r.bound:.8g}") + ")"
 
     rows = [
         ("rule", repr(rule)),
-        ("objective", repr(objective) + ("" if par is None else f", judged over the parameters of {par!r}")),
-        ("fixed point", f"{fp.reason} after {fp.steps} steps, |dC| = {fp.step_norm:.1e}"),
-        ("value at the fixed point", f"{v.value:.6f}"),
-        ("PI at the fixed point", f"{v.pi:.6f} nats"),
+        ("objective K", f"{objective!r}, judged over the parameters of {par!r}"),
+        ("fixed point", f"{fp.reason} after {fp.steps} steps (|dC| = {fp.step_norm:.3g})"),
+        ("K at the fixed point", f"{v.value:.8g}"),
+        (f"CasADi best over {par!r}", res(cas)),
+        ("cvxpy optimum over all C", res(cvx)),
+        ("|grad K| at the fixed point", f"{v.gradient_norm:.3g}"),
+        ("Hessian at the fixed point", v.kind),
+        ("Sigma distance to the optimum", "-" if v.sigma_gap is None else f"{v.sigma_gap:.3g}"),
+        ("verdict", verdict),
     ]
-    for name in ("casadi", "cvxpy"):
-        if name in results:
-            label = "CasADi best (multistart)" if name == "casadi" else "cvxpy optimum"
-            rows.append((label, val(results[name])))
-    if cvx is not None and cvx.bound is not None:
-        rows.append(("cvxpy bound", f"{cvx.bound:.6f}"))
-    rows += [
-        ("|grad K| at the fixed point", f"{v.gradient_norm:.3e} (relative {v.relative_gradient:.1e})"),
-        ("Hessian", v.kind + (f" ({v.flat_directions} flat directions)" if v.flat_directions else "")),
-        ("R normal", "yes" if v.normal else "no"),
-    ]
-    if v.gap is not None:
-        rows.append(("gap to the optimum", f"{v.gap:.3e}"))
-    if v.sigma_gap is not None:
-        rows.append(("|Sigma - Sigma*| / |Sigma*|", f"{v.sigma_gap:.3e}"))
-    rows.append(("verdict", verdict))
     return {
-        "verdict": verdict,
-        "rows": [list(r) for r in rows],
-        "fixed_point": {"converged": fp.converged, "reason": fp.reason, "steps": fp.steps, "C": fp.C,
-                        "message": fp.message},
-        "judge": v.to_dict(),
-        "backends": {k: ({"status": "not_available", "message": r} if isinstance(r, str) else
-                         {"status": r.status.value, "value": r.value, "bound": r.bound, "C": r.C, "message": r.message})
-                     for k, r in results.items()},
-        "value_at_fixed_point": v.value,
-        "optimum": None if ref is None else ref.value,
+        "rule": repr(rule),
+        "objective": repr(objective),
+        "fixed_point": {"converged": fp.converged, "reason": fp.reason, "steps": fp.steps,
+                        "step_norm": fp.step_norm, "C": fp.C},
+        "rule_value": v.value,
+        "optimum_value": None if ref is None else ref.value,
+        "optimum_certified": certified,
         "gradient_norm": v.gradient_norm,
+        "hessian": v.kind,
         "sigma_distance": v.sigma_gap,
+        "rrt_distance": None,
+        "verdict": verdict,
+        "message": message,
+        "rows": [list(r) for r in rows],
+        "backends": {"casadi": _res_dict(cas), "cvxpy": _res_dict(cvx)},
     }
 
 
@@ -234,18 +210,22 @@ def run_check_command(args: argparse.Namespace) -> int:
         raise PictlError(f"{spec.path}: [objective]: missing table; rule {rule!r} has no paired objective, "
                          "so the file must give one to check against")
     C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
-    rep = cross_check(loop, rule, objective, C0, spec.budgets)
+    rep = cross_check(loop, rule, objective, C0)
+    notes = []
     paired = rule.paired_objective(loop)
-    note = ""
     if spec.objective is not None and paired is not None and repr(paired) != repr(spec.objective):
-        note = f"note: the file's objective differs from the rule's paired objective {paired!r}"
+        notes.append(f"note: the file's objective differs from the rule's paired objective {paired!r}")
+    if spec.budgets:
+        notes.append("note: the budgets of [objective] are not part of a rule's fixed point and were not used "
+                     "(pictl solve uses them)")
     if args.json:
-        _emit_json({"file": str(spec.path), **rep, "note": note}, sys.stdout)
+        _emit_json({"file": str(spec.path), **rep, "notes": notes}, sys.stdout)
     else:
         print(f"{spec.path}: cross-check of {rule!r} on {loop!r}")
         print(text_table(["quantity", "value"], rep["rows"]))
-        if note:
-            print(note)
+        print(rep["message"])
+        for n in notes:
+            print(n)
     return 0 if rep["verdict"] in GOOD_VERDICTS else 1
 
 
@@ -483,7 +463,6 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
         rep = cross_check(loop, rule, rule.paired_objective(loop), C0)
         rep["label"] = label
         rep["rule"] = repr(rule)
-        rep["objective"] = repr(rule.paired_objective(loop))
         reports.append(rep)
 
     def backend_val(rep: dict[str, Any], name: str) -> str:
@@ -494,7 +473,7 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
 
     headers = ["loop", "rule", "K at fixed point", "CasADi best", "cvxpy optimum", "|grad K|", "Σ distance", "verdict"]
     rows = [
-        [r["label"], r["rule"], f"{r['value_at_fixed_point']:.6f}", backend_val(r, "casadi"), backend_val(r, "cvxpy"),
+        [r["label"], r["rule"], f"{r['rule_value']:.6f}", backend_val(r, "casadi"), backend_val(r, "cvxpy"),
          f"{r['gradient_norm']:.2e}", "-" if r["sigma_distance"] is None else f"{r['sigma_distance']:.2e}", r["verdict"]]
         for r in reports
     ]
@@ -503,15 +482,15 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
         Comparison(
             "Eq. 29 fixed point, full actuation (Sec 6.1)",
             "Eq. 29 is gradient ascent on K = I - lambda Tr Sigma (Eq. 28)",
-            f"{full['verdict']}: K = {full['value_at_fixed_point']:.6f}, optimum {full['optimum']:.6f}",
+            f"{full['verdict']}: K = {full['rule_value']:.6f}, optimum {full['optimum_value']:.6f}",
             full["verdict"] == "global optimum" or full["verdict"] == "local optimum",
             "Paired exact objective PI - lam/(2 eps sigma^2) Tr Sigma (notes/math.md).",
         ),
         Comparison(
             "Eq. 29 fixed point, under-actuated (n = 3, m = 1)",
             "(implied) the rule maximises Eq. 28 for isotropic noise, for any V",
-            f"{under['verdict']}: |grad K| = {under['gradient_norm']:.3f}, K = {under['value_at_fixed_point']:.6f} "
-            f"below the optimum {under['optimum']:.6f}" if under["optimum"] is not None else under["verdict"],
+            f"{under['verdict']}: |grad K| = {under['gradient_norm']:.3f}, K = {under['rule_value']:.6f} "
+            f"below the optimum {under['optimum_value']:.6f}" if under["optimum_value"] is not None else under["verdict"],
             under["verdict"] in ("global optimum", "local optimum"),
             "Eq. 29 is the gradient of Eq. 20, which is exact only for normal R (erratum 1). With one motor the "
             "fixed point has a non-normal R, so the rule converges to a point that is not even stationary for "
@@ -520,7 +499,7 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
         Comparison(
             "Eq. 32 fixed point, resonance world (Sec 6.3)",
             "weight decay drives phi to omega, a maximum of K = I - lambda Tr(C^T C)",
-            f"{wd['verdict']}: K = {wd['value_at_fixed_point']:.6f} (stationary, Hessian: {wd['judge']['kind']}); "
+            f"{wd['verdict']}: K = {wd['rule_value']:.6f} (stationary, Hessian: {wd['hessian']}); "
             f"CasADi: {backend_val(wd, 'casadi')}; cvxpy: {backend_val(wd, 'cvxpy')}",
             wd["verdict"] in ("global optimum", "local optimum"),
             "The fixed point is a local maximum only: K is unbounded above, because a finite C can push "
@@ -532,14 +511,15 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
     if path is not None:
         figures.table_figure(headers, rows, path, "Cross-check: learning-rule fixed points against the optimisers",
                              highlight=[r["verdict"] not in GOOD_VERDICTS for r in reports])
-    data = {"crosscheck": [{k: r[k] for k in ("label", "rule", "objective", "verdict", "value_at_fixed_point",
-                                               "optimum", "gradient_norm", "sigma_distance", "backends")}
+    data = {"crosscheck": [{k: r[k] for k in ("label", "rule", "objective", "verdict", "message", "rule_value",
+                                               "optimum_value", "optimum_certified", "gradient_norm", "hessian",
+                                               "sigma_distance", "rrt_distance", "backends")}
                            for r in reports]}
     summary = (
-        "Each rule is iterated to its fixed point (mean update, true model); its paired exact objective is "
-        "maximised by CasADi + IPOPT (multistart, also started at the fixed point) and by cvxpy (certified "
-        "global optimum where the convex route applies); pictl.learning.judge gives the exact gradient and "
-        "Hessian at the fixed point. The distance is measured on Sigma, since the PI is invariant under "
+        "solvers.crosscheck iterates each rule to its fixed point (mean update, true model), maximises its "
+        "paired exact objective with CasADi + IPOPT (multistart, also started at the fixed point) and with cvxpy "
+        "(certified global optimum where the convex route applies), and judges the fixed point by its exact "
+        "gradient and Hessian (pictl.learning.judge). The distance is measured on Sigma, since the PI is invariant under "
         "orthogonal changes of C.\n\n| " + " | ".join(md_cell(h) for h in headers) + " |\n|" + "---|" * len(headers)
         + "\n" + "\n".join("| " + " | ".join(md_cell(c) for c in row) + " |" for row in rows)
     )

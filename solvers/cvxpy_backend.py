@@ -47,8 +47,6 @@ verbose : bool
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -164,29 +162,6 @@ def solve(
         if spec.motor:
             return _solve_motor(loop, objective, cons, spec, coords, opts, t0)
         return _solve_state(loop, objective, cons, spec, coords, opts, t0)
-
-
-def _advertised_signature() -> inspect.Signature:
-    """The signature :func:`solve` advertises: its options as keyword-only parameters.
-
-    ``solve`` takes ``**options`` so that an unknown option becomes an
-    :class:`pictl.InvalidParameterError` naming the known ones (not a ``TypeError``), while
-    ``inspect.signature(solve)`` lists exactly the accepted options (the CLI filters the
-    options it forwards with it).
-    """
-    P = inspect.Parameter
-    params = [
-        P("loop", P.POSITIONAL_OR_KEYWORD, annotation=LinearLoop),
-        P("objective", P.POSITIONAL_OR_KEYWORD, annotation=Objective),
-        P("constraints", P.POSITIONAL_OR_KEYWORD, default=(), annotation=Sequence[Budget]),
-    ]
-    defaults = Options()
-    for f in dataclasses.fields(Options):
-        params.append(P(f.name, P.KEYWORD_ONLY, default=getattr(defaults, f.name), annotation=f.type))
-    return inspect.Signature(params, return_annotation=Result)
-
-
-solve.__signature__ = _advertised_signature()  # type: ignore[attr-defined]
 
 
 # -- helpers -------------------------------------------------------------------------------------------

@@ -169,7 +169,16 @@ def test_check_full_actuation_is_global_optimum(capsys: pytest.CaptureFixture[st
     code, out, err = run(capsys, ["check", str(small), "--json"])
     assert code == 0, err
     d = json.loads(out)
-    assert "global" in d["verdict"].lower()
+    assert d["verdict"] == "global optimum"
+    assert {"rows", "rule_value", "optimum_value", "gradient_norm", "sigma_distance", "backends"} <= set(d)
+    assert set(d["backends"]) == {"casadi", "cvxpy"}
+    spec = load_loop(small)
+    from pictl.loopfile import build_rule
+
+    direct = solvers.crosscheck(spec.loop, build_rule(spec), spec.objective, C0=spec.C)
+    assert d["rule_value"] == pytest.approx(direct.rule_value, rel=1e-9)
+    assert d["optimum_value"] == pytest.approx(direct.optimum_value, rel=1e-6)
+    assert d["rule_value"] == pytest.approx(np.log(5.0) - 1.0, abs=1e-6)
 
 
 @pytest.mark.skipif(not (_have("cvxpy") and _have("casadi")), reason="backends not installed")

@@ -8,7 +8,6 @@ checked against multistart local search on pictl's exact gradient.
 
 from __future__ import annotations
 
-import inspect
 import json
 import sys
 
@@ -432,8 +431,11 @@ def test_blas_thread_limit_is_restored() -> None:
     assert [get() for _, get in _openblas_setters()] == before
 
 
-def test_signature_advertises_exactly_the_options() -> None:
-    params = inspect.signature(cvxpy_backend.solve).parameters
-    kw = [p.name for p in params.values() if p.kind is inspect.Parameter.KEYWORD_ONLY]
-    assert kw == list(KNOWN_OPTIONS) and set(kw) == {f for f in Options.__dataclass_fields__}
-    assert not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+def test_known_options_are_exactly_the_options_dataclass() -> None:
+    assert set(KNOWN_OPTIONS) == set(Options.__dataclass_fields__)
+    # what the CLI forwards to each backend is an option that backend knows
+    from solvers import casadi_backend
+    from solvers.cli import BACKEND_OPTIONS
+
+    assert set(BACKEND_OPTIONS["cvxpy"]) <= set(KNOWN_OPTIONS)
+    assert set(BACKEND_OPTIONS["casadi"]) <= set(casadi_backend.KNOWN_OPTIONS)

@@ -177,4 +177,4 @@ def test_crosscheck_case_and_figures(tmp_path: Path) -> None:
     full, under, wd = verdicts.values()
     assert full in ("global optimum", "local optimum") and under == "not stationary" and wd == "local optimum"
     row = results[1].data["crosscheck"][1]
-    assert row["optimum"] > row["value_at_fixed_point"] + 0.05
+    assert row["optimum_value"] > row["rule_value"] + 0.05 and row["optimum_certified"]
