@@ -123,78 +123,12 @@ def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarra
     """
     import solvers
 
-    par = getattr(rule, "parameterization", None)
-    if par is None:
-        cc = solvers.crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0)
-        d = cc.to_dict()
-        d["rows"] = [list(r) for r in cc.rows()]
-        d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}
-        del d["casadi"], d["cvxpy"]
-        return d
-    return _cross_check_parameterized(loop, rule, objective, C0, par)
-
-
-def _cross_check_parameterized(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray,
-                               par: Any) -> dict[str, Any]:
-    """:func:`cross_check` for a rule on the parameters ``theta`` of ``C = par.matrix(theta)``."""
-    import solvers
-    from pictl import learning as L
-
-    fp = L.find_fixed_point(rule, loop, C0, max_steps=50000)
-    theta = fp.theta if fp.theta is not None else fp.C
-    cas = solvers.maximize(loop, objective, "casadi", starts=4, seed=0, initial=[theta], parameterization=par)
-    cvx = solvers.maximize(loop, objective, "cvxpy")
-    ref, certified = (cvx, True) if cvx.status.value == "optimal" else ((cas, False) if cas.ok else (None, False))
-    v = L.judge(loop, objective, theta, parameterization=par, optimum_value=None if ref is None else ref.value,
-                optimum_sigma=None if ref is None else ref.Sigma)
-    tol = 1e-5 * max(1.0, abs(v.value))
-    if not fp.converged:
-        verdict, message = "not converged", f"the rule did not reach a fixed point ({fp.reason}: {fp.message})"
-    elif not v.stationary:
-        verdict, message = "not stationary", f"not stationary over {par!r}: relative gradient {v.relative_gradient:.3g}"
-    elif ref is not None and v.value >= ref.value - tol:
-        verdict = "global optimum" if certified else "local optimum"
-        message = "the fixed point attains the optimum over all controllers"
-    elif v.kind == "maximum":
-        verdict = "local optimum"
-        message = (f"a maximum over {par!r}, {ref.value - v.value:.3g} below the optimum over all C"
-                   if ref is not None else f"a maximum over {par!r}")
-    else:
-        verdict, message = "stationary but not optimal", f"stationary ({v.kind}) but below the optimum"
-
-    def res(r: Any) -> str:
-        val = "-" if r.value is None else f"{r.value:.8g}"
-        return val + f" ({r.status.value}" + ("" if r.bound is None else f", bound {r.bound:.8g}") + ")"
-
-    rows = [
-        ("rule", repr(rule)),
-        ("objective K", f"{objective!r}, judged over the parameters of {par!r}"),
-        ("fixed point", f"{fp.reason} after {fp.steps} steps (|dC| = {fp.step_norm:.3g})"),
-        ("K at the fixed point", f"{v.value:.8g}"),
-        (f"CasADi best over {par!r}", res(cas)),
-        ("cvxpy optimum over all C", res(cvx)),
-        ("|grad K| at the fixed point", f"{v.gradient_norm:.3g}"),
-        ("Hessian at the fixed point", v.kind),
-        ("Sigma distance to the optimum", "-" if v.sigma_gap is None else f"{v.sigma_gap:.3g}"),
-        ("verdict", verdict),
-    ]
-    return {
-        "rule": repr(rule),
-        "objective": repr(objective),
-        "fixed_point": {"converged": fp.converged, "reason": fp.reason, "steps": fp.steps,
-                        "step_norm": fp.step_norm, "C": fp.C},
-        "rule_value": v.value,
-        "optimum_value": None if ref is None else ref.value,
-        "optimum_certified": certified,
-        "gradient_norm": v.gradient_norm,
-        "hessian": v.kind,
-        "sigma_distance": v.sigma_gap,
-        "rrt_distance": None,
-        "verdict": verdict,
-        "message": message,
-        "rows": [list(r) for r in rows],
-        "backends": {"casadi": _res_dict(cas), "cvxpy": _res_dict(cvx)},
-    }
+    cc = solvers.crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0)
+    d = cc.to_dict()
+    d["rows"] = [list(r) for r in cc.rows()]
+    d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}
+    del d["casadi"], d["cvxpy"]
+    return d
 
 
 def run_check_command(args: argparse.Namespace) -> int:

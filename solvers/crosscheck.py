@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl import InvalidParameterError, LinearLoop, Objective, PictlError, UnstableLoopError
+from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError, UnstableLoopError
 from pictl._validation import check_positive
 from pictl.learning import FixedPoint, Rule, Verdict, find_fixed_point, judge
 from pictl.lyapunov import spectral_radius, stationary_covariance
@@ -64,6 +64,10 @@ class CrossCheck:
         One of :data:`CONCLUSIONS`.
     message : str
         Why.
+    parameterization : str or None
+        ``repr`` of the parameterisation the rule ascends (``C = C(theta)``), if any:
+        the fixed point is then judged in ``theta`` and CasADi optimises over ``theta``,
+        while cvxpy's optimum over all ``C`` stays the global reference.
     """
 
     rule: str
@@ -80,6 +84,7 @@ class CrossCheck:
     rrt_distance: float | None
     conclusion: str
     message: str
+    parameterization: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -100,13 +105,14 @@ class CrossCheck:
             return f"{v} ({r.status.value}{b})"
 
         fp = self.fixed_point
+        over = "" if self.parameterization is None else f" over {self.parameterization}"
         return [
             ("rule", self.rule),
-            ("paired objective K", self.objective),
+            ("paired objective K", self.objective + ("" if not over else f", judged{over}")),
             ("fixed point", f"{fp.reason} after {fp.steps} steps (|dC| = {fp.step_norm:.3g})"),
             ("K at the fixed point", num(self.rule_value)),
-            ("CasADi best", res(self.casadi)),
-            ("cvxpy optimum", res(self.cvxpy)),
+            ("CasADi best" + over, res(self.casadi)),
+            ("cvxpy optimum" + (" over all C" if over else ""), res(self.cvxpy)),
             ("|grad K| at the fixed point", num(self.gradient_norm, ".3g")),
             ("Hessian at the fixed point", "-" if self.verdict is None else self.verdict.kind),
             ("Sigma distance to the optimum", num(self.sigma_distance, ".3g")),
@@ -144,6 +150,7 @@ class CrossCheck:
             "rrt_distance": self.rrt_distance,
             "verdict": self.conclusion,
             "message": self.message,
+            "parameterization": self.parameterization,
         }
 
 
@@ -173,6 +180,7 @@ def crosscheck(
     tol: float = 1e-5,
     fixed_point_tol: float = 1e-10,
     max_steps: int = 200000,
+    parameterization: Parameterization | None = None,
 ) -> CrossCheck:
     """Run ``rule`` to its fixed point and compare it with the exact optimum of its objective.
 
@@ -195,6 +203,11 @@ def crosscheck(
         Relative tolerance for "the fixed point attains the optimum".
     fixed_point_tol, max_steps
         Passed to :func:`pictl.learning.find_fixed_point`.
+    parameterization : pictl.Parameterization, optional
+        Judge the fixed point in the parameters of ``C = C(theta)``; default the
+        rule's own ``parameterization`` attribute (a ``gradient`` rule on
+        ``pictl.Rotation()``), else the full ``C``. A fixed point of the parameter
+        dynamics need not be stationary over the full ``C``.
 
     Returns
     -------
@@ -226,18 +239,23 @@ def crosscheck(
                 float(spectral_radius(loop.T)),
             )
         C0 = np.zeros((loop.m, loop.n))
+    par = parameterization if parameterization is not None else getattr(rule, "parameterization", None)
     fp = find_fixed_point(rule, loop, C0, tol=fixed_point_tol, max_steps=max_steps)
+    x_fp = fp.theta if par is not None and fp.theta is not None else fp.C
 
     casadi_res = None
     if "casadi" in backends:
-        casadi_res = maximize(loop, objective, "casadi", starts=starts, seed=seed, initial=[fp.C])
+        extra = {} if par is None else {"parameterization": par}
+        casadi_res = maximize(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_fp], **extra)
     cvx_res = maximize(loop, objective, "cvxpy") if "cvxpy" in backends else None
     ref, certified = _reference(casadi_res, cvx_res)
     opt_value = None if ref is None else ref.value
     opt_sigma = None if ref is None or ref.Sigma is None else np.asarray(ref.Sigma)
 
     try:
-        verdict = judge(loop, objective, fp.C, optimum_value=opt_value, optimum_sigma=opt_sigma)
+        verdict = judge(
+            loop, objective, x_fp, optimum_value=opt_value, optimum_sigma=opt_sigma, parameterization=par
+        )
     except UnstableLoopError:
         verdict = None
     rule_value = None if verdict is None else verdict.value
@@ -254,8 +272,9 @@ def crosscheck(
         message = f"the rule did not reach a fixed point ({fp.reason}: {fp.message})"
     elif not verdict.stationary:
         conclusion = "not stationary"
+        where = "" if par is None else f" over {par!r}"
         message = (
-            f"the rule's fixed point is not a stationary point of {objective!r}: relative gradient "
+            f"the rule's fixed point is not a stationary point of {objective!r}{where}: relative gradient "
             f"{verdict.relative_gradient:.3g} (R normal: {verdict.normal}); the rule follows Eq. 20, "
             "exact only for normal R"
         )
@@ -268,7 +287,12 @@ def crosscheck(
         )
     elif verdict.kind == "maximum":
         conclusion = "local optimum"
-        message = f"a local maximum, {opt_value - rule_value:.3g} below the optimum" if opt_value is not None and rule_value is not None else "a local maximum"
+        where = "" if par is None else f" over {par!r}"
+        message = (
+            f"a local maximum{where}, {opt_value - rule_value:.3g} below the optimum"
+            if opt_value is not None and rule_value is not None
+            else f"a local maximum{where}"
+        )
     else:
         conclusion = "stationary but not optimal"
         message = f"stationary ({verdict.kind}) but below the optimum"
@@ -287,4 +311,5 @@ def crosscheck(
         rrt_distance=rrt_d,
         conclusion=conclusion,
         message=message,
+        parameterization=None if par is None else repr(par),
     )

@@ -61,3 +61,27 @@ def test_bad_arguments() -> None:
     unstable = pictl.LinearLoop(1.2 * np.eye(2), np.eye(2), np.eye(2))
     with pytest.raises(pictl.UnstableLoopError, match="pass a stabilising C0"):
         crosscheck(unstable, rule)
+
+
+def test_parameterized_rule_is_judged_in_its_parameters() -> None:
+    # Gradient ascent on (c, phi) of C = c U(phi), anisotropic noise, T = 0 (Sec 4.1): phi -> pi/2.
+    # Within the parameterisation the fixed point is a maximum; over all C the optimum is higher.
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.diag([0.5, 1.5]))
+    K = pictl.PI() - 0.3 * pictl.StatePower()
+    rule = learning.gradient_ascent(K, eps=0.05, parameterization=pictl.Rotation())
+    cc = crosscheck(loop, rule, C0=[0.3, 0.1], starts=3)
+    assert cc.parameterization == "Rotation()"
+    assert cc.fixed_point.theta is not None and cc.fixed_point.theta[1] == pytest.approx(np.pi / 2, abs=1e-6)
+    assert cc.casadi is not None and cc.casadi.value == pytest.approx(cc.rule_value, abs=1e-7)
+    assert cc.cvxpy is not None and cc.cvxpy.value == pytest.approx(-0.34533334, abs=1e-6)
+    assert cc.conclusion == "local optimum" and "over Rotation()" in cc.message
+    assert cc.rule_value is not None and cc.cvxpy.value - cc.rule_value == pytest.approx(0.0216, abs=1e-3)
+
+
+def test_parameterized_rule_reaching_the_global_optimum() -> None:
+    loop = pictl.LinearLoop(0.4 * pictl.rotation(0.8), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.3 * pictl.StatePower()
+    rule = learning.gradient_ascent(K, eps=0.05, parameterization=pictl.Rotation())
+    cc = crosscheck(loop, rule, C0=[0.1, 0.0], starts=3)
+    assert cc.conclusion == "global optimum", str(cc)
+    assert cc.sigma_distance is not None and cc.sigma_distance < 1e-6
