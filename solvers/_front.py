@@ -41,7 +41,8 @@ def maximize(
         For example ``pictl.PI() - 0.1 * pictl.StatePower()``.
     backend : {"auto", "casadi", "cvxpy"}
         ``auto`` uses the certified convex route (cvxpy) when it can pose the
-        problem, else CasADi + IPOPT.
+        problem with the options given, else CasADi + IPOPT: options only CasADi
+        takes (``starts``, ``initial``, ``parameterization``, ...) select CasADi.
     constraints : sequence of pictl.Budget
         Budgets such as ``pictl.StatePower() <= 2.0``.
     **options
@@ -68,7 +69,8 @@ def maximize(
     check_options(options)
     if backend == "auto":
         cv = backend_module("cvxpy")
-        if cv.can_pose(loop, objective, constraints) is None:
+        convex_options = set(cv.KNOWN_OPTIONS)
+        if set(options) <= convex_options and cv.can_pose(loop, objective, constraints) is None:
             return cv.solve(loop, objective, constraints, **options)
         backend = "casadi"
     mod = backend_module(backend)

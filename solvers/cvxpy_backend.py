@@ -85,6 +85,13 @@ UNBOUNDED_MESSAGE = (
 )
 
 
+#: Why the convex route does not take ``parameterization=`` (the front door's ``auto`` then picks CasADi).
+PARAMETERIZATION_MESSAGE = (
+    "the convex route optimises over the full controller C (its optimum is a certified upper bound "
+    "for any parameterisation); it cannot restrict C to {par!r}: use backend='casadi'"
+)
+
+
 def can_pose(loop: LinearLoop, objective: Objective, constraints: Sequence[Budget] = ()) -> str | None:
     """None if the convex route can pose the problem, else the reason it cannot.
 
@@ -146,7 +153,12 @@ def solve(
     """
     t0 = time.perf_counter()
     cons = _check_inputs(loop, objective, constraints)
+    options = dict(options)
+    par = options.pop("parameterization", None)
     opts = parse_options(options)
+    if par is not None:
+        return Result(Status.NOT_SUPPORTED, PARAMETERIZATION_MESSAGE.format(par=par), BACKEND,
+                      solve_time=time.perf_counter() - t0)
     spec = analyse(loop, objective, cons)
     if spec.reason is not None:
         return Result(Status.NOT_SUPPORTED, f"the convex route cannot pose this problem: {spec.reason}", BACKEND,

@@ -70,3 +70,18 @@ def test_result_to_dict_is_json_ready() -> None:
     assert d["status"] == "optimal" and d["C"] == [[1.0, 0.0], [0.0, 1.0]] and d["bound"] == 1.5000001
     assert "optimal: value=1.5" in str(r)
     assert r.ok and not Result(Status.FAILED, "x", "casadi").ok
+
+
+def test_auto_picks_the_convex_route_when_it_can_pose_the_problem(loop: pictl.LinearLoop) -> None:
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    assert solvers.maximize(loop, K).backend == "cvxpy"
+    # options only CasADi takes, or objectives the convex route cannot pose, select CasADi
+    assert solvers.maximize(loop, K, starts=2).backend == "casadi"
+    assert solvers.maximize(loop, pictl.PI(2) - 0.1 * pictl.StatePower(), starts=2).backend == "casadi"
+    r = solvers.maximize(loop, pictl.PI(), parameterization=pictl.Rotation(), fixed={"c": 0.3}, starts=2)
+    assert r.backend == "casadi" and r.ok
+
+
+def test_cvxpy_reports_a_parameterisation_as_not_supported(loop: pictl.LinearLoop) -> None:
+    r = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy", parameterization=pictl.Rotation())
+    assert r.status is Status.NOT_SUPPORTED and "full controller C" in r.message and r.value is None
