@@ -23,18 +23,74 @@ __all__ = [
     "check_tau",
     "check_positive",
     "check_nonnegative",
+    "check_loop",
+    "check_int",
+    "as_real_array",
     "SYMMETRY_RTOL",
+    "MAX_ABS",
+    "MAX_TAU",
 ]
 
 #: Relative tolerance under which an asymmetric covariance is symmetrised silently.
 SYMMETRY_RTOL = 1e-8
 
+#: Largest entry magnitude accepted in a matrix argument: beyond it, the products of the
+#: Lyapunov equation and the log-determinants overflow double precision.
+MAX_ABS = 1e100
+
+#: Largest lead time ``tau``: the tau-step sums (Eq. 34) take ``tau`` matrix products.
+MAX_TAU = 100_000
+
 
 def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``value`` as a float array; strings, booleans, complex and ragged input are rejected.
+
+    ``np.asarray(..., dtype=float)`` alone would parse ``"1.5"``, turn ``True`` into 1,
+    drop imaginary parts (with only a warning) and make ``None`` a NaN.
+    """
+    if isinstance(value, (str, bytes)):
+        raise ShapeError(f"{name} must be a real numeric array, got a {type(value).__name__}: {value!r:.40}")
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged rows
         raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
+    kind = raw.dtype.kind
+    if kind == "c":
+        raise ShapeError(f"{name} must be real, got a complex array (dtype {raw.dtype})")
+    if kind == "b":
+        raise ShapeError(f"{name} must be a real numeric array, got booleans")
+    if kind == "O":
+        for x in raw.flat:
+            if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+                raise ShapeError(f"{name} must be a real numeric array, but it holds {type(x).__name__} {x!r:.40}")
+    elif kind not in "iuf":
+        raise ShapeError(f"{name} must be a real numeric array, got dtype {raw.dtype}")
+    try:
+        arr = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
+    return arr
+
+
+def _check_entries(name: str, arr: NDArray[np.float64]) -> None:
+    """Finite entries of magnitude at most :data:`MAX_ABS`, else :class:`NonFiniteError`."""
+    if arr.size == 0:
+        return
+    amax = float(np.max(np.abs(arr)))
+    if amax <= MAX_ABS:
+        return
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    raise NonFiniteError(
+        f"{name} has an entry of magnitude {amax:.3g} > {MAX_ABS:g}: products of such entries overflow; "
+        "rescale the problem"
+    )
+
+
+def as_real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float array of any shape (rejecting strings, bools, complex)."""
+    arr = _to_float_array(name, value)
+    _check_entries(name, arr)
     return arr
 
 
@@ -69,8 +125,7 @@ def as_matrix(
     want_c = "any" if cols is None else cols
     if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
         raise ShapeError(f"{name} must have shape ({want_r}, {want_c}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    _check_entries(name, arr)
     return arr
 
 
@@ -79,8 +134,9 @@ def as_square_stack(name: str, value: ArrayLike) -> NDArray[np.float64]:
     arr = _to_float_array(name, value)
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2]:
         raise ShapeError(f"{name} must be a square matrix or a stack (..., n, n), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    if arr.shape[-1] == 0:
+        raise ShapeError(f"{name} must be at least 1 x 1, got shape {arr.shape}")
+    _check_entries(name, arr)
     return arr
 
 
@@ -208,13 +264,35 @@ def check_tau(tau: object) -> int:
             raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
     if int(tau) < 1:
         raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
+    if int(tau) > MAX_TAU:
+        raise InvalidParameterError(f"tau must be at most {MAX_TAU}, got {tau!r}")
     return int(tau)
+
+
+def check_int(name: str, value: object, minimum: int | None) -> int:
+    """Return ``value`` as an int >= ``minimum`` (any int if None) or raise :class:`InvalidParameterError`.
+
+    Integral floats (``3.0``) and numpy integers are accepted; bools, strings, NaN and
+    fractions are not.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value).is_integer():
+            value = int(value)
+        else:
+            want = "an integer" if minimum is None else f"an integer >= {minimum}"
+            raise InvalidParameterError(f"{name} must be {want}, got {value!r:.40}")
+    if minimum is not None and int(value) < minimum:
+        raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def _check_real(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise InvalidParameterError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond the float range
+        raise InvalidParameterError(f"{name} must be finite, got {value!r:.40}") from None
     if not np.isfinite(v):
         raise InvalidParameterError(f"{name} must be finite, got {value!r}")
     return v
@@ -234,3 +312,11 @@ def check_nonnegative(name: str, value: object) -> float:
     if v < 0:
         raise InvalidParameterError(f"{name} must be >= 0, got {value!r}")
     return v
+
+
+def check_loop(loop: object, name: str = "loop") -> None:
+    """Raise :class:`InvalidParameterError` unless ``loop`` is a :class:`pictl.LinearLoop`."""
+    from pictl.loop import LinearLoop  # lazy: pictl.loop imports this module
+
+    if not isinstance(loop, LinearLoop):
+        raise InvalidParameterError(f"{name} must be a pictl.LinearLoop, got {type(loop).__name__}")

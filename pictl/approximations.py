@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, UnstableLoopError
-from pictl._validation import as_square_stack, check_positive
+from pictl._validation import as_square_stack, check_nonnegative, check_positive
 from pictl.information import logdet_spd
 from pictl.lyapunov import spectral_radius
 
@@ -39,6 +39,7 @@ def is_normal(R: ArrayLike, rtol: float = 1e-10) -> bool | Array:
     bool or ndarray of bool, shape (...)
     """
     R = as_square_stack("R", R)
+    rtol = check_nonnegative("rtol", rtol)
     Rt = np.swapaxes(R, -1, -2)
     comm = np.linalg.norm(R @ Rt - Rt @ R, axis=(-2, -1))
     scale = np.linalg.norm(R, axis=(-2, -1)) ** 2

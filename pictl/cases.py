@@ -15,10 +15,19 @@ import numpy as np
 import scipy.optimize as sopt
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, UnstableLoopError
-from pictl._validation import check_nonnegative, check_positive, check_tau
+from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._validation import (
+    _check_real,
+    as_real_array,
+    as_square_stack,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_tau,
+)
 from pictl.controllers import rotation
 from pictl.information import predictive_information
+from pictl.lyapunov import spectral_radius
 
 __all__ = [
     "rotation",
@@ -51,7 +60,7 @@ def magic_circle(omega: ArrayLike) -> Array:
     ``c U(phi) + w M(omega)`` sits at ``phi ~ -omega`` with these conventions (the
     paper prints ``+omega``; the eigenvalues agree).
     """
-    w = np.asarray(omega, dtype=float)
+    w = as_real_array("omega", omega)
     out = np.empty(w.shape + (2, 2))
     out[..., 0, 0] = 1.0
     out[..., 0, 1] = w
@@ -64,19 +73,22 @@ def oscillator_noise(m: float, sigma: float = 1.0) -> Array:
     """Noise of the stochastic oscillator ``D = sigma^2 diag(1 - m, 1 + m)`` (Sec 4), ``|m| < 1``."""
     mm = _check_asymmetry(m)
     s = check_positive("sigma", sigma)
+    if s > 1e50:
+        raise InvalidParameterError(f"sigma must be at most 1e50 (sigma^4 overflows), got {sigma!r}")
     return s * s * np.diag([1.0 - mm, 1.0 + mm])
 
 
 def _check_asymmetry(m: object) -> float:
-    if isinstance(m, bool) or not isinstance(m, numbers.Real) or not np.isfinite(float(m)) or abs(float(m)) >= 1.0:
-        raise InvalidParameterError(f"noise asymmetry m must be a real number with |m| < 1, got {m!r}")
+    if isinstance(m, bool) or not isinstance(m, numbers.Real) or not abs(float(m) if abs(m) < 2 else 2.0) < 1.0:
+        raise InvalidParameterError(f"noise asymmetry m must be a real number with |m| < 1, got {m!r:.40}")
     return float(m)
 
 
 def _check_gain(c: ArrayLike) -> Array:
-    c = np.asarray(c, dtype=float)
-    if not np.all(np.isfinite(c)):
-        raise InvalidParameterError("c must be finite")
+    try:
+        c = as_real_array("c", c)
+    except PictlError as exc:
+        raise InvalidParameterError(f"c must be finite real numbers: {exc}") from None
     if np.any(np.abs(c) >= 1.0):
         worst = float(np.max(np.abs(c)))
         raise UnstableLoopError(
@@ -86,8 +98,8 @@ def _check_gain(c: ArrayLike) -> Array:
 
 
 def _c_phi_sq(c: ArrayLike, phi: ArrayLike) -> Array:
-    c = np.asarray(c, dtype=float)
-    return c * c * np.sin(phi) ** 2 / (c * c - 1.0) ** 2
+    c = _check_gain(c)  # |c| < 1: c_phi is undefined at |c| = 1
+    return c * c * np.sin(as_real_array("phi", phi)) ** 2 / (c * c - 1.0) ** 2
 
 
 def random_world_det_sigma(c: ArrayLike, phi: ArrayLike, m: float, sigma: float = 1.0) -> Array | float:
@@ -96,7 +108,7 @@ def random_world_det_sigma(c: ArrayLike, phi: ArrayLike, m: float, sigma: float 
     ``det Sigma = sigma^4 (1 - m^2 / (1 + 4 c_phi^2)) / (c^2 - 1)^2`` with
     ``c_phi^2 = c^2 sin^2 phi / (c^2 - 1)^2``; ``0 <= c < 1``.
     """
-    s4 = check_positive("sigma", sigma) ** 4
+    s4 = oscillator_noise(0.0, sigma)[0, 0] ** 2  # sigma^4, with sigma checked
     c = _check_gain(c)
     m = _check_asymmetry(m)
     out = s4 * (1.0 - m * m / (1.0 + 4.0 * _c_phi_sq(c, phi))) / (c * c - 1.0) ** 2
@@ -105,7 +117,7 @@ def random_world_det_sigma(c: ArrayLike, phi: ArrayLike, m: float, sigma: float 
 
 def effective_asymmetry(c: ArrayLike, phi: ArrayLike, m: float) -> Array | float:
     """Re-scaled noise asymmetry ``m* = m / sqrt(1 + 4 c_phi^2)`` of Eq. 23/24."""
-    out = m / np.sqrt(1.0 + 4.0 * _c_phi_sq(c, phi))
+    out = _check_asymmetry(m) / np.sqrt(1.0 + 4.0 * _c_phi_sq(c, phi))
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -147,13 +159,16 @@ def random_world_pi(c: ArrayLike, phi: ArrayLike, m: float) -> RandomWorldPI:
 def random_world_landscape(phi: ArrayLike, c: float, m: float, tau: int = 1) -> Array:
     """Exact PI over ``tau`` steps of ``R = c U(phi)``, ``D = diag(1-m, 1+m)`` (Sec 4.1, Fig. 2)."""
     tau = check_tau(tau)
+    c = _check_real("c", c)
     return np.asarray(predictive_information(c * rotation(phi), oscillator_noise(m), tau))
 
 
 def resonance_mu(c: ArrayLike, phi: ArrayLike, w: float, omega: float) -> Array | float:
     """``mu = c^2 + w^2 + 2 c w cos(phi - omega)`` with ``R R^T = mu I`` (Eq. 25, 26)."""
-    c = np.asarray(c, dtype=float)
-    out = c * c + w * w + 2.0 * c * w * np.cos(np.asarray(phi) - omega)
+    c = as_real_array("c", c)
+    w = _check_real("w", w)
+    omega = _check_real("omega", omega)
+    out = c * c + w * w + 2.0 * c * w * np.cos(as_real_array("phi", phi) - omega)
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -172,13 +187,15 @@ def resonance_pi(c: ArrayLike, phi: ArrayLike, w: float, omega: float) -> Array 
 
 def magic_circle_pi(phi: ArrayLike, c: float, w: float, omega: float, tau: int = 1) -> Array:
     """Exact PI of ``R = c U(phi) + w M(omega)`` with ``D = I`` (Sec 4.3)."""
+    c, w, omega = _check_real("c", c), _check_real("w", w), _check_real("omega", omega)
+    tau = check_tau(tau)
     R = c * rotation(phi) + w * magic_circle(omega)
     return np.asarray(predictive_information(R, np.eye(2), tau, on_unstable="nan"))
 
 
 def normalized_operator(R: ArrayLike) -> Array:
     """``P = R / sqrt(det R)`` (Sec 4.3), whose eigenvalues give the controlled frequency."""
-    R = np.asarray(R, dtype=float)
+    R = as_square_stack("R", R)
     det = np.linalg.det(R)
     if np.any(det <= 0):
         raise InvalidParameterError("normalized_operator needs det R > 0")
@@ -217,8 +234,15 @@ def magic_circle_optimum(omega: float, c: float = 0.2, w: float = 0.1, grid: int
     """Maximise the PI of ``c U(phi) + w M(omega)`` over ``phi`` (grid, then Brent refinement)."""
     check_nonnegative("c", c)
     check_nonnegative("w", w)
+    _check_real("omega", omega)
+    grid = check_int("grid", grid, 3)
+    if grid > 10**7:
+        raise InvalidParameterError(f"grid must be at most 10**7 points, got {grid}")
     phis = np.linspace(-np.pi, np.pi, grid)
     vals = magic_circle_pi(phis, c, w, omega)
+    if np.all(np.isnan(vals)):
+        rho = float(np.max(spectral_radius(c * rotation(phis) + w * magic_circle(omega))))
+        raise UnstableLoopError(f"c U(phi) + w M(omega) is unstable for every phi (c={c}, w={w}, omega={omega})", rho)
     k = int(np.nanargmax(vals))
     h = phis[1] - phis[0]
     res = sopt.minimize_scalar(
@@ -246,9 +270,12 @@ def isotropic_fixed_point_pi(n: int, eps: float, lam: float) -> float:
     l_ = check_positive("lam", lam)
     if l_ >= e:
         raise InvalidParameterError(f"need 0 < lam < eps so that gamma = 1 - lam/eps > 0, got lam={lam}, eps={eps}")
-    if int(n) < 1:
+    n = check_int("n", n, None)
+    if n < 1:
         raise InvalidParameterError(f"n must be >= 1, got {n}")
-    return 0.5 * int(n) * float(np.log(e / l_))
+    if n > 10**12:
+        raise InvalidParameterError(f"n must be at most 10**12, got an integer of {len(str(n))} digits")
+    return 0.5 * n * float(np.log(e / l_))
 
 
 def landscape_maxima(
@@ -263,8 +290,13 @@ def landscape_maxima(
     f : callable, optional
         Scalar function to refine each interior grid maximum by bounded Brent search.
     """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
+    x = as_real_array("x", x)
+    y = as_real_array("y", y)
+    if x.ndim != 1 or y.shape != x.shape:
+        raise ShapeError(f"x and y must be 1-D arrays of the same length, got shapes {x.shape} and {y.shape}")
+    xtol = check_positive("xtol", xtol)
+    if f is not None and not callable(f):
+        raise InvalidParameterError(f"f must be callable or None, got {type(f).__name__}")
     out: list[tuple[float, float]] = []
     for i in range(1, len(x) - 1):
         if y[i] >= y[i - 1] and y[i] > y[i + 1]:

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import ShapeError
-from pictl._validation import as_matrix
+from pictl._validation import as_matrix, as_real_array, check_int
 
 __all__ = ["Parameterization", "Rotation", "FullMatrix", "rotation"]
 
@@ -23,7 +23,7 @@ Array = NDArray[np.float64]
 
 def rotation(phi: ArrayLike) -> Array:
     """Rotation matrix ``U(phi) = [[cos, -sin], [sin, cos]]`` (Sec 4.1); stacks for array ``phi``."""
-    phi = np.asarray(phi, dtype=float)
+    phi = as_real_array("phi", phi)
     c, s = np.cos(phi), np.sin(phi)
     out = np.empty(phi.shape + (2, 2))
     out[..., 0, 0] = c
@@ -56,10 +56,7 @@ class Parameterization(Protocol):
 
 
 def _vector(name: str, theta: ArrayLike, size: int) -> Array:
-    try:
-        arr = np.asarray(theta, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be a real vector: {exc}") from None
+    arr = as_real_array(name, theta).reshape(-1)
     if arr.size != size:
         raise ShapeError(f"{name} must have {size} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -95,9 +92,10 @@ class FullMatrix:
     """An unconstrained ``m x n`` controller flattened row-major into ``theta``."""
 
     def __init__(self, m: int, n: int) -> None:
+        m, n = check_int("FullMatrix m", m, None), check_int("FullMatrix n", n, None)
         if m < 1 or n < 1:
             raise ShapeError(f"FullMatrix needs m, n >= 1, got ({m}, {n})")
-        self.m, self.n = int(m), int(n)
+        self.m, self.n = m, n
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -12,8 +12,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pictl._errors import InvalidParameterError, ShapeError
+from pictl._validation import as_real_array, check_int, check_loop, check_positive
 from pictl.loop import LinearLoop
 from pictl.objectives import Objective
+
+
+def _check_args(objective: object, loop: object, C: ArrayLike, h: object) -> tuple[Array, float]:
+    if not isinstance(objective, Objective):
+        raise InvalidParameterError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
+    check_loop(loop)
+    return loop.check_controller(C), check_positive("h", h)  # type: ignore[attr-defined]
 
 __all__ = ["GradientCheck", "finite_difference_gradient", "check_gradient"]
 
@@ -38,7 +47,7 @@ def finite_difference_gradient(objective: Objective, loop: LinearLoop, C: ArrayL
     -------
     ndarray, shape (m, n)
     """
-    C = loop.check_controller(C)
+    C, h = _check_args(objective, loop, C, h)
     g = np.zeros_like(C)
     for idx in np.ndindex(*C.shape):
         E = np.zeros_like(C)
@@ -117,7 +126,12 @@ def check_gradient(
         ``taylor_slope`` is 2 for a correct gradient, 1 for a wrong one, NaN when the
         remainder is at round-off (a function linear along ``H``).
     """
-    C = loop.check_controller(C)
+    C, h = _check_args(objective, loop, C, h)
+    seed = check_int("seed", seed, 0)
+    if steps is not None:
+        steps = as_real_array("steps", steps)
+        if steps.ndim != 1 or steps.size < 2 or not np.all(steps > 0):
+            raise ShapeError(f"steps must be a 1-D array of at least two positive step sizes, got shape {steps.shape}")
     f0, g = objective.value_and_gradient(loop, C)
     g_fd = finite_difference_gradient(objective, loop, C, h)
     rng = np.random.default_rng(seed)

@@ -16,6 +16,7 @@ import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import PictlError
+from pictl._validation import check_loop
 from pictl.loop import LinearLoop
 from pictl.lyapunov import SchurLyapunov
 
@@ -52,6 +53,7 @@ class LoopEvaluation:
     """
 
     def __init__(self, loop: LinearLoop, C: ArrayLike) -> None:
+        check_loop(loop)
         self.loop = loop
         self.C: Array = loop.check_controller(C)
         self.R: Array = loop.T + loop.V @ self.C

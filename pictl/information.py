@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import as_square_stack, check_covariance, check_tau
+from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
 from pictl.loop import LinearLoop
 from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stationary_covariance
 
@@ -51,7 +51,9 @@ def logdet_spd(X: ArrayLike) -> Array | float:
     -----
     1 x 1 and 2 x 2 stacks use closed forms, larger ones Cholesky.
     """
-    X = np.asarray(X, dtype=float)
+    X = _to_float_array("X", X)  # NaN entries allowed: they give NaN (used by on_unstable="nan")
+    if X.ndim < 2 or X.shape[-1] != X.shape[-2] or X.shape[-1] == 0:
+        raise ShapeError(f"X must be a square matrix or a stack (..., n, n) with n >= 1, got shape {X.shape}")
     if X.shape[-2:] == (1, 1):
         x = X[..., 0, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -311,7 +313,7 @@ def predictive_information(
     0.830366
     """
     tau = check_tau(tau)
-    if on_unstable not in ("raise", "nan"):
+    if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     R, D = _pair(R, D)
     n = R.shape[-1]
@@ -486,6 +488,7 @@ def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
         If ``R = T + V C`` has spectral radius >= 1.
     """
     tau = check_tau(tau)
+    check_loop(loop)
     R = loop.closed_loop(C)
     D = loop.noise_covariance
     rho = float(spectral_radius(R))

@@ -24,8 +24,8 @@ import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import as_square_stack
+from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack
 
 __all__ = [
     "SchurLyapunov",
@@ -61,9 +61,7 @@ def spectral_radius(R: ArrayLike) -> Array | float:
     1 x 1 and 2 x 2 stacks use closed forms (the roots of ``z^2 - tr R z + det R``),
     larger ones ``numpy.linalg.eigvals``.
     """
-    R = np.asarray(R, dtype=float)
-    if R.ndim < 2 or R.shape[-1] != R.shape[-2]:
-        raise ShapeError(f"R must be a square matrix or a stack (..., n, n), got shape {R.shape}")
+    R = as_square_stack("R", R)
     if R.shape[-2:] == (1, 1):
         out = np.abs(R[..., 0, 0])
     elif R.shape[-2:] == (2, 2):
@@ -293,11 +291,10 @@ class SchurLyapunov:
     """
 
     def __init__(self, R: ArrayLike) -> None:
-        R = np.asarray(R, dtype=float)
+        R = _to_float_array("R", R)
         if R.ndim != 2 or R.shape[0] != R.shape[1] or R.shape[0] < 1:
             raise ShapeError(f"R must be a square (n, n) matrix with n >= 1, got shape {R.shape}")
-        if not np.all(np.isfinite(R)):
-            raise NonFiniteError("R contains NaN or infinite entries")
+        _check_entries("R", R)
         n = R.shape[0]
         self.n = n
         self.R = R
@@ -332,7 +329,7 @@ class SchurLyapunov:
         ``F`` must be symmetric and already expressed in Schur coordinates
         (``U^T Q U`` for a right-hand side ``Q``).
         """
-        F = np.asarray(F, dtype=float)
+        F = as_matrix("F", F, self.n, self.n)
         Mi = self._Minv
         if adjoint:
             C = -2.0 * (Mi.T @ F @ Mi)
@@ -350,16 +347,16 @@ class SchurLyapunov:
         if self._W is None:
             self._W = self._Minv @ self.U.T
         W = self._W
-        C = -2.0 * (W @ np.asarray(Q, dtype=float) @ W.T)
+        C = -2.0 * (W @ as_matrix("Q", Q, self.n, self.n) @ W.T)
         return self._fwd.solve(C)
 
     def to_schur(self, Q: ArrayLike) -> Array:
         """Express a symmetric matrix in Schur coordinates, ``U^T Q U``."""
-        return self.U.T @ np.asarray(Q, dtype=float) @ self.U
+        return self.U.T @ as_matrix("Q", Q, self.n, self.n) @ self.U
 
     def from_schur(self, X: ArrayLike) -> Array:
         """Return ``U X U^T`` (back to the original coordinates)."""
-        return self.U @ np.asarray(X, dtype=float) @ self.U.T
+        return self.U @ as_matrix("X", X, self.n, self.n) @ self.U.T
 
     def solve(self, Q: ArrayLike) -> Array:
         """Solve ``X = R X R^T + Q`` (Eq. 13 with ``Q = D``)."""
@@ -460,7 +457,7 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     D = as_square_stack("D", D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
-    if on_unstable not in ("raise", "nan"):
+    if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)
     stable = np.asarray(rho) < 1.0

@@ -55,9 +55,13 @@ def _accumulate(acc: Array | None, w: float, x: Array | None) -> Array | None:
 
 
 def _check_weight(w: object) -> float:
-    if isinstance(w, bool) or not isinstance(w, numbers.Real) or not np.isfinite(float(w)):
-        raise InvalidParameterError(f"objective weights must be finite real numbers, got {w!r}")
-    return float(w)
+    try:
+        ok = not isinstance(w, bool) and isinstance(w, numbers.Real) and bool(np.isfinite(float(w)))
+    except OverflowError:  # an int beyond the float range
+        ok = False
+    if not ok:
+        raise InvalidParameterError(f"objective weights must be finite real numbers, got {w!r:.40}")
+    return float(w)  # type: ignore[arg-type]
 
 
 class Objective(ABC):
@@ -362,7 +366,14 @@ class Combination(Objective):
 
     def __init__(self, terms: tuple[tuple[float, Term], ...]) -> None:
         merged: dict[Term, float] = {}
-        for w, t in terms:
+        if isinstance(terms, (str, bytes)) or not isinstance(terms, (tuple, list)):
+            raise InvalidParameterError(
+                f"Combination needs a tuple of (weight, term) pairs, got {type(terms).__name__}"
+            )
+        for pair in terms:
+            if not isinstance(pair, (tuple, list)) or len(pair) != 2 or not isinstance(pair[1], Term):
+                raise InvalidParameterError(f"Combination needs (weight, term) pairs, got {pair!r:.60}")
+            w, t = pair
             merged[t] = merged.get(t, 0.0) + _check_weight(w)
         self._terms = tuple((w, t) for t, w in merged.items() if w != 0.0)
 
@@ -377,6 +388,11 @@ class Budget:
 
     term: Term
     limit: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.term, Term):
+            raise InvalidParameterError(f"a budget bounds a term such as StatePower(), got {self.term!r:.60}")
+        object.__setattr__(self, "limit", check_positive(f"budget on {self.term!r}", self.limit))
 
     def value(self, loop: LinearLoop, C: ArrayLike) -> float:
         """The term's value at ``C`` (compare with :attr:`limit`)."""

@@ -250,6 +250,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         sys.stderr.write(f"pictl {args.command}: error: {exc}\n")
         return EXIT_INPUT
+    except MemoryError as exc:  # e.g. --ensemble far beyond the machine: a bad count, not a crash
+        detail = " ".join(str(exc).split()) or "out of memory"
+        sys.stderr.write(f"pictl {args.command}: error: the request does not fit in memory ({detail}); "
+                         "use a smaller --ensemble, --steps or --starts\n")
+        return EXIT_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("pictl: interrupted\n")
         return 130

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import InvalidParameterError
+from pictl._validation import check_int
 from solvers._report_md import render_report
 from solvers._report_paper import magic_circle_case, multistep_case, oscillator_case, resonance_case
 from solvers._report_types import CaseContext, CaseResult, jsonable
@@ -96,7 +97,7 @@ def run_cases(
         A case whose module is missing comes back with ``skipped`` set, not as an exception.
     """
     todo = _check_names(names)
-    ctx = CaseContext(None if out is None else Path(out), int(seed))
+    ctx = CaseContext(None if out is None else Path(out), check_int("seed", seed, 0))
     results: list[CaseResult] = []
     for i, name in enumerate(todo, 1):
         title, fn = CASES[name]

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import check_nonnegative, check_positive
+from pictl._validation import check_int, check_nonnegative, check_positive
 from pictl.loop import LinearLoop
 
 __all__ = [
@@ -22,18 +20,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-
-def check_int(name: str, value: object, minimum: int) -> int:
-    """Return ``value`` as an int >= ``minimum`` or raise :class:`InvalidParameterError`."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value).is_integer():
-            value = int(value)
-        else:
-            raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if int(value) < minimum:
-        raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def check_rate(value: object, name: str = "eps") -> float:

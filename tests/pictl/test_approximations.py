@@ -89,3 +89,12 @@ def test_approximations_on_stacks() -> None:
     np.testing.assert_allclose(pictl.isotropic_state_power(R, 2.0), 2 * 2.0 / (1 - c**2), rtol=1e-12)
     R3 = np.stack([np.kron(np.eye(2), r)[:3, :3] for r in R])  # 3x3 normal (block diagonal)
     np.testing.assert_allclose(pictl.isotropic_pi(R3), pictl.predictive_information(R3, np.eye(3)), rtol=1e-10)
+
+
+# -- fuzz review ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("rtol", ["x", None, -1.0, float("nan"), [1e-10], 10**400])
+def test_is_normal_checks_rtol(rtol) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="rtol"):
+        pictl.is_normal(0.5 * np.eye(2), rtol)

@@ -141,3 +141,42 @@ def test_landscape_maxima_grid_and_refined() -> None:
 
 def test_rotation_reexported() -> None:
     assert cases.rotation is pictl.rotation
+
+
+# -- fuzz review: bad arguments of the case formulas are PictlErrors ------------------------
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: cases.magic_circle("abc"),
+        lambda: cases.magic_circle(1j),
+        lambda: cases.resonance_mu(0.3, "x", 0.5, 1.0),
+        lambda: cases.resonance_pi(0.3, 0.1, None, 1.0),
+        lambda: cases.effective_asymmetry(1.0, 0.1, 0.5),  # c_phi divides by c^2 - 1
+        lambda: cases.effective_asymmetry(0.3, 0.1, 10**400),
+        lambda: cases.random_world_landscape(np.linspace(0, 1, 3), "c", 0.5),
+        lambda: cases.magic_circle_pi(np.linspace(0, 1, 3), 0.2, 0.1, 0.5, tau=0),
+        lambda: cases.magic_circle_optimum(0.5, grid=2.5),
+        lambda: cases.magic_circle_optimum(0.5, grid="x"),
+        lambda: cases.magic_circle_optimum(0.5, c=50.0, w=0.1),  # unstable for every phi
+        lambda: cases.normalized_operator("abc"),
+        lambda: cases.normalized_operator(np.eye(2) * 1j),
+        lambda: cases.isotropic_fixed_point_pi("2", 0.01, 0.002),
+        lambda: cases.isotropic_fixed_point_pi(float("nan"), 0.01, 0.002),
+        lambda: cases.landscape_maxima([0.0, 1.0, 2.0], [1.0, 2.0]),
+        lambda: cases.landscape_maxima(0.5, 0.5),
+        lambda: cases.landscape_maxima([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], f=3),
+        lambda: cases.oscillator_noise(0.5, sigma=1e300),
+    ],
+)
+def test_case_formulas_reject_bad_arguments(call) -> None:
+    with pytest.raises(pictl.PictlError):
+        call()
+
+
+def test_case_formulas_reject_overflowing_scalars() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="sigma must be at most"):
+        cases.random_world_det_sigma(0.3, 0.1, 0.5, 1e300)
+    with pytest.raises(pictl.InvalidParameterError, match="n must be at most"):
+        cases.isotropic_fixed_point_pi(10**400, 0.01, 0.002)

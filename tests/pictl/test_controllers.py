@@ -61,3 +61,25 @@ def test_full_matrix() -> None:
     assert fm.names == ("C[0,0]", "C[0,1]", "C[0,2]", "C[1,0]", "C[1,1]", "C[1,2]")
     assert isinstance(fm, pictl.Parameterization)
     assert repr(fm) == "FullMatrix(2, 3)"
+
+
+# -- fuzz review ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("phi", ["abc", 1j, [[0.1, 0.2], [0.3]], float("nan"), float("inf"), None, 10**400])
+def test_rotation_rejects_bad_angles(phi) -> None:
+    with pytest.raises(pictl.PictlError, match="phi"):
+        pictl.rotation(phi)
+
+
+@pytest.mark.parametrize("m", ["2", None, float("nan"), float("inf"), 1.5, [2], True])
+def test_full_matrix_sizes_must_be_integers(m) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="FullMatrix m"):
+        pictl.FullMatrix(m, 2)
+    assert pictl.FullMatrix(2.0, 3).m == 2
+
+
+@pytest.mark.parametrize("theta", [np.array([0.5, 0.1]) * (1 + 1j), ["0.5", "0.1"], [True, False]])
+def test_parameter_vectors_must_be_real(theta) -> None:
+    with pytest.raises(pictl.ShapeError, match="theta"):
+        pictl.Rotation().matrix(theta)

@@ -72,3 +72,35 @@ def test_check_gradient_keeps_steps_stable_near_the_boundary() -> None:
     res = pictl.check_gradient(pictl.PI(), loop, C, seed=3)
     assert res.steps.max() < 0.1
     assert res.ok
+
+
+# -- fuzz review ---------------------------------------------------------------------------
+
+_LOOP2 = pictl.LinearLoop(0.5 * np.eye(2), np.eye(2), np.eye(2))
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"seed": "abc"},
+        {"seed": float("nan")},
+        {"seed": -1},
+        {"h": 0.0},
+        {"h": "x"},
+        {"steps": [0.1]},
+        {"steps": [0.1, -0.01]},
+        {"steps": "abc"},
+        {"steps": np.zeros((2, 2))},
+    ],
+)
+def test_check_gradient_bad_options(kw) -> None:
+    with pytest.raises(pictl.PictlError):
+        pictl.check_gradient(pictl.PI(), _LOOP2, np.zeros((2, 2)), **kw)
+
+
+@pytest.mark.parametrize("objective, loop", [("PI", _LOOP2), (pictl.PI(), "loop"), (pictl.PI(), None)])
+def test_finite_difference_gradient_bad_types(objective, loop) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="must be a pictl"):
+        pictl.finite_difference_gradient(objective, loop, np.zeros((2, 2)))
+    with pytest.raises(pictl.InvalidParameterError, match="must be a pictl"):
+        pictl.check_gradient(objective, loop, np.zeros((2, 2)))

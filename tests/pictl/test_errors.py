@@ -318,3 +318,84 @@ def test_continuous_time_statespace() -> None:
     sys = control.ss([[-1.0, 0.0], [0.0, -2.0]], [[1.0], [1.0]], np.eye(2), np.zeros((2, 1)))
     with pytest.raises(pictl.PictlError, match=r"discrete-time StateSpace \(dt > 0 or True\), got dt=0"):
         pictl.LinearLoop.from_statespace(sys, I2)
+
+
+# -- fuzz review: the shared validators reject non-numeric, boolean, complex, huge input --------
+
+
+@pytest.mark.parametrize(
+    "bad, fragment",
+    [
+        ([["1", "0"], ["0", "1"]], "real numeric array"),
+        ("abc", "real numeric array"),
+        (np.eye(2, dtype=bool), "booleans"),
+        (np.eye(2) * (1 + 1j), "complex"),
+        ([[None, None], [None, None]], "real numeric array"),
+        ([[1.0, 2.0], [3.0]], "real numeric array"),
+        ({"a": 1}, "real numeric array"),
+    ],
+    ids=["strings", "str", "bool", "complex", "None", "ragged", "dict"],
+)
+@pytest.mark.parametrize("arg", ["T", "V", "sensor_noise", "motor_noise"])
+def test_loop_rejects_non_real_matrices(arg: str, bad: object, fragment: str) -> None:
+    kw: dict[str, Any] = {"T": 0.5 * I2, "V": I2, "sensor_noise": I2, "motor_noise": I2}
+    kw[arg] = bad
+    with pytest.raises(pictl.ShapeError, match=f"{arg}.*{fragment}"):
+        pictl.LinearLoop(**kw)
+
+
+@pytest.mark.parametrize("value", [1e300, 1e200])
+def test_huge_entries_rejected_before_overflow(value: float) -> None:
+    with pytest.raises(pictl.NonFiniteError, match=r"V has an entry of magnitude .* > 1e\+100"):
+        pictl.LinearLoop(0.5 * I2, value * I2, I2, I2)
+    with pytest.raises(pictl.NonFiniteError, match="R has an entry of magnitude"):
+        pictl.predictive_information(value * I2, I2)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: pictl.spectral_radius(np.zeros((0, 0))),
+        lambda: pictl.stationary_covariance(np.zeros((0, 0)), np.zeros((0, 0))),
+        lambda: pictl.isotropic_pi(np.zeros((0, 0))),
+        lambda: pictl.logdet_spd(np.zeros((0, 0))),
+    ],
+)
+def test_zero_sized_matrices_rejected(call: Callable[[], object]) -> None:
+    with pytest.raises(pictl.ShapeError, match="at least 1 x 1|n >= 1"):
+        call()
+
+
+@pytest.mark.parametrize("tau", [10**6, 10**400, 1e300])
+def test_huge_tau_rejected_not_looped(tau: object) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="tau must be at most 100000"):
+        pictl.conditional_covariance(0.5 * I2, I2, tau)
+    with pytest.raises(pictl.InvalidParameterError, match="tau must be at most"):
+        pictl.PI(tau)
+
+
+def test_huge_int_parameters_are_invalid_not_overflow() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="sigma2 must be finite"):
+        pictl.isotropic_state_power(0.5 * I2, 10**400)
+    with pytest.raises(pictl.InvalidParameterError, match="objective weights"):
+        10**400 * pictl.PI()
+    with pytest.raises(pictl.InvalidParameterError, match="budget"):
+        pictl.StatePower() <= 10**400
+
+
+@pytest.mark.parametrize("loop", ["abc", None, 3.0, np.eye(2)])
+def test_loop_argument_must_be_a_loop(loop: object) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="loop must be a pictl.LinearLoop"):
+        pictl.analyze(loop, np.zeros((2, 2)))  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="loop must be a pictl.LinearLoop"):
+        pictl.PI().value(loop, np.zeros((2, 2)))  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="loop must be a pictl.LinearLoop"):
+        pictl.evaluate(loop, np.zeros((2, 2)))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("mode", [np.array(["raise", "nan"]), None, 1])
+def test_on_unstable_must_be_a_string(mode: object) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="on_unstable"):
+        pictl.stationary_covariance(0.5 * I2, I2, on_unstable=mode)  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="on_unstable"):
+        pictl.predictive_information(0.5 * I2, I2, on_unstable=mode)  # type: ignore[arg-type]

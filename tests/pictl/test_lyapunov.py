@@ -264,3 +264,25 @@ def test_near_boundary_complex_pair_and_normal_closed_form() -> None:
     assert pictl.predictive_information(Rn, np.eye(4)) == pytest.approx(2 * expected, rel=1e-10)
     S = pictl.stationary_covariance(Rn, np.eye(4))
     np.testing.assert_allclose(S, np.eye(4) / (1 - 0.999**2), rtol=1e-10, atol=1e-10 * S[0, 0])
+
+
+# -- fuzz review -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", ["abc", [[1.0, 2.0], [3.0]], {"a": 1}, np.full((3, 3), np.nan)])
+def test_spectral_radius_bad_input_is_a_pictl_error(bad: object) -> None:
+    with pytest.raises(pictl.PictlError, match="R "):
+        pictl.spectral_radius(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", ["abc", None, np.ones(3), np.eye(4), np.full((3, 3), np.inf)])
+@pytest.mark.parametrize("method", ["solve", "solve_adjoint", "to_schur", "from_schur"])
+def test_schur_lyapunov_right_hand_side_checked(method: str, bad: object) -> None:
+    lyap = pictl.SchurLyapunov(0.2 * np.eye(3))
+    with pytest.raises(pictl.PictlError):
+        getattr(lyap, method)(bad)
+
+
+def test_schur_lyapunov_rejects_strings() -> None:
+    with pytest.raises(pictl.ShapeError, match="R must be a real numeric array"):
+        pictl.SchurLyapunov("abc")  # type: ignore[arg-type]

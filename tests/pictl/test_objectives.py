@@ -215,3 +215,20 @@ def test_parameter_gradient_full_matrix_is_flattened_gradient() -> None:
     val, g = K.parameter_gradient(loop, pictl.FullMatrix(2, 3), C.ravel())
     assert val == pytest.approx(K.value(loop, C))
     np.testing.assert_allclose(g, K.gradient(loop, C).ravel(), rtol=1e-14)
+
+
+# -- fuzz review ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("terms", [None, 3.0, "ab", ((1.0,),), ((1.0, "PI"),), [[1.0, pictl.PI(), 2]]])
+def test_combination_rejects_malformed_terms(terms) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="Combination needs"):
+        pictl.Combination(terms)
+
+
+@pytest.mark.parametrize("term, limit", [(float("nan"), 1.0), ("x", 1.0), (pictl.StatePower(), float("nan")),
+                                         (pictl.StatePower(), float("inf")), (pictl.StatePower(), -1.0)])
+def test_budget_constructor_checks_term_and_limit(term, limit) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="budget"):
+        pictl.Budget(term, limit)
+    assert pictl.Budget(pictl.StatePower(), 2).limit == 2.0

@@ -304,3 +304,18 @@ def test_learn_online_model_on_the_example(capsys: pytest.CaptureFixture[str], t
     assert "recursive least squares" in out and "model error: final" in out
     with np.load(tmp_path / "trajectory.npz") as z:
         assert float(np.max(z["model_error"])) > 0  # a learned model has an error
+
+
+def test_ensemble_beyond_memory_is_bad_input_not_a_traceback(
+    capsys: pytest.CaptureFixture[str], small: Path, tmp_path: Path
+) -> None:
+    code, _, err = run(capsys, ["learn", str(small), "--steps", "1", "--ensemble", str(10**14), "--quiet",
+                                "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "pictl learn: error: the request does not fit in memory" in err and "--ensemble" in err
+
+
+def test_reproduce_negative_seed_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, ["reproduce", "multistep", "--seed", "-1", "--json"])
+    assert code == 2 and err.count("\n") == 1 and "seed must be an integer >= 0" in err

@@ -178,3 +178,11 @@ def test_crosscheck_case_and_figures(tmp_path: Path) -> None:
     assert full in ("global optimum", "local optimum") and under == "not stationary" and wd == "local optimum"
     row = results[1].data["crosscheck"][1]
     assert row["optimum_value"] > row["rule_value"] + 0.05 and row["optimum_certified"]
+
+
+@pytest.mark.parametrize("seed", [-1, "x", 1.5])
+def test_bad_seed_is_invalid_parameter(seed) -> None:
+    from solvers.reproduce import run_cases
+
+    with pytest.raises(pictl.InvalidParameterError, match="seed"):
+        run_cases(["multistep"], None, seed=seed)
