@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pictl.loop import LinearLoop
 
 from pictl._errors import (
     InvalidParameterError,
@@ -314,9 +318,10 @@ def check_nonnegative(name: str, value: object) -> float:
     return v
 
 
-def check_loop(loop: object, name: str = "loop") -> None:
-    """Raise :class:`InvalidParameterError` unless ``loop`` is a :class:`pictl.LinearLoop`."""
+def check_loop(loop: object, name: str = "loop") -> "LinearLoop":
+    """Return ``loop`` if it is a :class:`pictl.LinearLoop`, else raise :class:`InvalidParameterError`."""
     from pictl.loop import LinearLoop  # lazy: pictl.loop imports this module
 
     if not isinstance(loop, LinearLoop):
         raise InvalidParameterError(f"{name} must be a pictl.LinearLoop, got {type(loop).__name__}")
+    return loop

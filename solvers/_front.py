@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from pictl import Budget, InvalidParameterError, LinearLoop, Objective, PictlError
+from pictl import Budget, InvalidParameterError, LinearLoop, Objective
+from solvers._checks import check_problem
 from solvers._registry import backend_module
 from solvers._result import Result
 
@@ -58,14 +59,7 @@ def maximize(
     PictlError
         Bad arguments (wrong types, non-finite options), before any solve.
     """
-    if not isinstance(loop, LinearLoop):
-        raise PictlError(f"loop must be a pictl.LinearLoop, got {type(loop).__name__}")
-    if not isinstance(objective, Objective):
-        raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
-    constraints = tuple(constraints)
-    for c in constraints:
-        if not isinstance(c, Budget):
-            raise PictlError(f"constraints must be pictl.Budget objects (term <= P), got {type(c).__name__}")
+    constraints = check_problem(loop, objective, constraints)
     check_options(options)
     if backend == "auto":
         cv = backend_module("cvxpy")

@@ -90,6 +90,7 @@ from solvers._casadi_problem import (
     unsupported_budget,
     unsupported_term,
 )
+from solvers._checks import check_problem
 from solvers._result import LocalOptimum, Result, Status
 
 __all__ = ["DEFAULTS", "KNOWN_OPTIONS", "cache_info", "can_pose", "clear_cache", "solve"]
@@ -366,8 +367,8 @@ def solve(
         weight, a mis-shaped or unstable start, bad bounds.
     """
     t0 = time.perf_counter()
+    constraints = check_problem(loop, objective, constraints)
     opts = _parse_options(options)
-    constraints = tuple(constraints)
 
     def early(status: Status, message: str, **kw: Any) -> Result:
         return Result(status, message, BACKEND, solve_time=time.perf_counter() - t0, **kw)

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError, UnstableLoopError
-from pictl._validation import check_positive
+from pictl._validation import check_loop, check_positive
 from pictl.learning import FixedPoint, Rule, Verdict, find_fixed_point, judge
 from pictl.lyapunov import spectral_radius, stationary_covariance
 from solvers._front import maximize
@@ -220,8 +220,7 @@ def crosscheck(
         Bad arguments, a rule without a paired objective and none given, or an
         unstable start.
     """
-    if not isinstance(loop, LinearLoop):
-        raise PictlError(f"loop must be a pictl.LinearLoop, got {type(loop).__name__}")
+    check_loop(loop)
     tol = check_positive("tol", tol)
     for b in backends:
         if b not in ("casadi", "cvxpy"):

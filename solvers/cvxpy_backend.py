@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
 from solvers._blas_threads import single_blas_thread
+from solvers._checks import check_problem
 from solvers._cvx_conic import ConicOutcome, solve_exact, solve_motor_relaxation
 from solvers._cvx_newton import newton_solve
 from solvers._cvx_problem import (
@@ -108,18 +109,6 @@ def can_pose(loop: LinearLoop, objective: Objective, constraints: Sequence[Budge
     return analyse(loop, objective, tuple(constraints)).reason
 
 
-def _check_inputs(loop: object, objective: object, constraints: Sequence[object]) -> tuple[Budget, ...]:
-    if not isinstance(loop, LinearLoop):
-        raise PictlError(f"loop must be a pictl.LinearLoop, got {type(loop).__name__}")
-    if not isinstance(objective, Objective):
-        raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
-    out = tuple(constraints)
-    for c in out:
-        if not isinstance(c, Budget):
-            raise PictlError(f"constraints must be pictl.Budget objects (term <= P), got {type(c).__name__}")
-    return out  # type: ignore[return-value]
-
-
 def solve(
     loop: LinearLoop,
     objective: Objective,
@@ -152,7 +141,7 @@ def solve(
         Arguments of the wrong type.
     """
     t0 = time.perf_counter()
-    cons = _check_inputs(loop, objective, constraints)
+    cons = check_problem(loop, objective, constraints)
     options = dict(options)
     par = options.pop("parameterization", None)
     opts = parse_options(options)

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import check_int, check_nonnegative, check_positive
-from pictl.loop import LinearLoop
+from pictl._errors import InvalidParameterError
+from pictl._validation import check_int, check_loop, check_nonnegative, check_positive
 
 __all__ = [
     "check_int",
@@ -43,8 +42,3 @@ def check_probability(name: str, value: object) -> float:
     return v
 
 
-def check_loop(loop: object) -> LinearLoop:
-    """Return ``loop`` if it is a :class:`pictl.LinearLoop`."""
-    if not isinstance(loop, LinearLoop):
-        raise PictlError(f"loop must be a pictl.LinearLoop, got {type(loop).__name__}")
-    return loop

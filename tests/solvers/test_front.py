@@ -85,3 +85,16 @@ def test_auto_picks_the_convex_route_when_it_can_pose_the_problem(loop: pictl.Li
 def test_cvxpy_reports_a_parameterisation_as_not_supported(loop: pictl.LinearLoop) -> None:
     r = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy", parameterization=pictl.Rotation())
     assert r.status is Status.NOT_SUPPORTED and "full controller C" in r.message and r.value is None
+
+
+@pytest.mark.parametrize("backend", ["casadi", "cvxpy"])
+def test_backends_called_directly_check_their_arguments(backend: str, loop: pictl.LinearLoop) -> None:
+    from solvers._registry import backend_module
+
+    mod = backend_module(backend)
+    with pytest.raises(pictl.PictlError, match="loop must be a pictl.LinearLoop, got str"):
+        mod.solve("loop.toml", pictl.PI())
+    with pytest.raises(pictl.PictlError, match="objective must be a pictl.Objective"):
+        mod.solve(loop, None)
+    with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
+        mod.solve(loop, pictl.PI(), [2.0])
