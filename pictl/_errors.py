@@ -64,6 +64,10 @@ class InvalidParameterError(PictlError):
     """A scalar parameter (tau, learning rate, weight, budget, ...) is out of its range."""
 
 
+class AllocationError(InvalidParameterError):
+    """Sizes or counts so large that an array built from them would not fit in memory."""
+
+
 class LoopFileError(PictlError):
     """A loop file (TOML) cannot be read or has a missing or malformed key."""
 

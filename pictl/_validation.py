@@ -13,6 +13,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from pictl.loop import LinearLoop
 
 from pictl._errors import (
+    AllocationError,
     InvalidParameterError,
     NoiseCovarianceError,
     NonFiniteError,
@@ -33,6 +34,9 @@ __all__ = [
     "SYMMETRY_RTOL",
     "MAX_ABS",
     "MAX_TAU",
+    "MAX_ELEMENTS",
+    "check_allocation",
+    "check_real",
 ]
 
 #: Relative tolerance under which an asymmetric covariance is symmetrised silently.
@@ -44,6 +48,10 @@ MAX_ABS = 1e100
 
 #: Largest lead time ``tau``: the tau-step sums (Eq. 34) take ``tau`` matrix products.
 MAX_TAU = 100_000
+
+#: Largest number of float entries one array built from the arguments' sizes and counts may have
+#: (10^8 entries, 800 MB): beyond it numpy raises MemoryError or "maximum dimension exceeded".
+MAX_ELEMENTS = 100_000_000
 
 
 def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -290,6 +298,16 @@ def check_int(name: str, value: object, minimum: int | None) -> int:
     return int(value)
 
 
+def check_allocation(what: str, entries: int, limit: int = MAX_ELEMENTS) -> None:
+    """Raise :class:`AllocationError` (an :class:`InvalidParameterError`) if an array of ``entries``
+    floats for ``what`` would exceed ``limit``."""
+    if entries > limit:
+        size = f"{float(entries):.3g}" if entries < 1e300 else f"about 10^{len(str(int(entries))) - 1}"
+        raise AllocationError(
+            f"{what} would need an array of {size} entries (more than {limit:.3g}); reduce the sizes or counts"
+        )
+
+
 def _check_real(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise InvalidParameterError(f"{name} must be a real number, got {value!r}")
@@ -300,6 +318,11 @@ def _check_real(name: str, value: object) -> float:
     if not np.isfinite(v):
         raise InvalidParameterError(f"{name} must be finite, got {value!r}")
     return v
+
+
+def check_real(name: str, value: object) -> float:
+    """Return ``value`` as a finite float, or raise :class:`InvalidParameterError`."""
+    return _check_real(name, value)
 
 
 def check_positive(name: str, value: object) -> float:

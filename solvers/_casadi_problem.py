@@ -31,7 +31,7 @@ from pictl import (
     StatePower,
     WeightDecay,
 )
-from pictl._validation import as_matrix
+from pictl._validation import as_matrix, as_real_array
 
 __all__ = [
     "Controller",
@@ -205,13 +205,13 @@ class Controller:
         ShapeError, NonFiniteError
         """
         if self.kind == "full":
-            arr = np.asarray(start, dtype=float)
+            arr = as_real_array(label, start)
             if arr.ndim == 1 and arr.size == self.m * self.n:
                 arr = arr.reshape(self.m, self.n)
             C = as_matrix(label, arr, self.m, self.n)
             return C.reshape(-1, order="F")
         try:
-            th = np.asarray(start, dtype=float).reshape(-1)
+            th = as_real_array(label, start).reshape(-1)
         except (TypeError, ValueError) as exc:
             raise ShapeError(f"{label} must be a parameter vector of length {self.n_theta}: {exc}") from None
         if th.size != self.n_theta:

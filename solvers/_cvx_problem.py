@@ -82,6 +82,10 @@ def _flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
+#: Largest ``max_iter`` (Clarabel and SCS take it as a C integer).
+MAX_ITER = 2**31 - 1
+
+
 def parse_options(options: dict[str, Any]) -> Options:
     """Validate backend options.
 
@@ -95,8 +99,13 @@ def parse_options(options: dict[str, Any]) -> Options:
         known = "; ".join(f"{k}: {v}" for k, v in KNOWN_OPTIONS.items())
         raise InvalidParameterError(f"unknown option(s) {unknown} for the cvxpy backend; known options are {known}")
     for key, val in options.items():
-        if isinstance(val, numbers.Real) and not isinstance(val, bool) and not np.isfinite(float(val)):
-            raise InvalidParameterError(f"option {key!r} must be finite, got {val!r}")
+        if isinstance(val, numbers.Real) and not isinstance(val, bool):
+            try:
+                finite = bool(np.isfinite(float(val)))
+            except OverflowError:  # an int beyond the float range
+                finite = False
+            if not finite:
+                raise InvalidParameterError(f"option {key!r} must be finite, got {val!r:.40}")
     out: dict[str, Any] = {}
     if "method" in options:
         out["method"] = _choice("method", options["method"], ("auto", "newton", "conic"))
@@ -106,8 +115,8 @@ def parse_options(options: dict[str, Any]) -> Options:
         out["tol"] = _positive("tol", options["tol"])
     if options.get("max_iter") is not None:
         mi = options["max_iter"]
-        if isinstance(mi, bool) or not isinstance(mi, numbers.Integral) or int(mi) < 1:
-            raise InvalidParameterError(f"option 'max_iter' must be an integer >= 1, got {mi!r}")
+        if isinstance(mi, bool) or not isinstance(mi, numbers.Integral) or not 1 <= int(mi) <= MAX_ITER:
+            raise InvalidParameterError(f"option 'max_iter' must be an integer in [1, {MAX_ITER}], got {mi!r:.40}")
         out["max_iter"] = int(mi)
     if "verify_tol" in options:
         out["verify_tol"] = _positive("verify_tol", options["verify_tol"])

@@ -21,8 +21,13 @@ def check_options(options: dict[str, Any]) -> None:
     for key, val in options.items():
         if isinstance(val, bool) or val is None or isinstance(val, str):
             continue
-        if isinstance(val, numbers.Real) and not np.isfinite(float(val)):
-            raise InvalidParameterError(f"option {key!r} must be finite, got {val!r}")
+        if isinstance(val, numbers.Real):
+            try:
+                finite = bool(np.isfinite(float(val)))
+            except OverflowError:  # an int beyond the float range
+                finite = False
+            if not finite:
+                raise InvalidParameterError(f"option {key!r} must be finite, got {val!r:.40}")
 
 
 def maximize(
@@ -61,7 +66,7 @@ def maximize(
     """
     constraints = check_problem(loop, objective, constraints)
     check_options(options)
-    if backend == "auto":
+    if isinstance(backend, str) and backend == "auto":
         cv = backend_module("cvxpy")
         convex_options = set(cv.KNOWN_OPTIONS)
         if set(options) <= convex_options and cv.can_pose(loop, objective, constraints) is None:

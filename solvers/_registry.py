@@ -32,8 +32,8 @@ def backend_module(name: str) -> ModuleType:
     InvalidParameterError
         Unknown backend, or its packages are not installed.
     """
-    if name not in BACKENDS:
-        raise InvalidParameterError(f"backend must be one of {sorted(BACKENDS)} or 'auto', got {name!r}")
+    if not isinstance(name, str) or name not in BACKENDS:
+        raise InvalidParameterError(f"backend must be one of {sorted(BACKENDS)} or 'auto', got {name!r:.40}")
     if not available()[name]:
         raise InvalidParameterError(f"backend {name!r} needs {BACKENDS[name][1]}, which are not installed")
     return importlib.import_module(BACKENDS[name][0])

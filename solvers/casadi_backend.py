@@ -191,14 +191,26 @@ class _Options:
         return tuple(sorted({**dict(self.ipopt), "warm_start_init_point": "yes", "mu_init": 1e-9}.items()))
 
 
-def _int_option(name: str, v: object, lo: int) -> int:
-    """``v`` as an int >= ``lo`` (an integral float such as ``8.0`` is accepted)."""
+#: Largest ``starts`` (each start is one IPOPT solve) and ``max_iter`` (IPOPT's option is a C int).
+MAX_STARTS = 10_000
+MAX_ITER = 2**31 - 1
+
+
+def _int_option(name: str, v: object, lo: int, hi: int | None = None) -> int:
+    """``v`` as an int in ``[lo, hi]`` (an integral float such as ``8.0`` is accepted)."""
+    want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
     if isinstance(v, bool) or not isinstance(v, (numbers.Integral, numbers.Real)):
-        raise InvalidParameterError(f"option {name!r} must be an integer >= {lo}, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f) or not f.is_integer() or f < lo:
-        raise InvalidParameterError(f"option {name!r} must be an integer >= {lo}, got {v!r}")
-    return int(f)
+        raise InvalidParameterError(f"option {name!r} must be {want}, got {v!r:.40}")
+    if isinstance(v, numbers.Integral):
+        out = int(v)
+    else:
+        f = float(v)
+        if not math.isfinite(f) or not f.is_integer():
+            raise InvalidParameterError(f"option {name!r} must be {want}, got {v!r}")
+        out = int(f)
+    if out < lo or (hi is not None and out > hi):
+        raise InvalidParameterError(f"option {name!r} must be {want}, got {v!r:.40}")
+    return out
 
 
 def _parse_options(options: Mapping[str, Any]) -> _Options:
@@ -209,9 +221,9 @@ def _parse_options(options: Mapping[str, Any]) -> _Options:
             + ", ".join(KNOWN_OPTIONS)
         )
     o = {**DEFAULTS, **options}
-    starts = _int_option("starts", o["starts"], 1)
+    starts = _int_option("starts", o["starts"], 1, MAX_STARTS)
     seed = _int_option("seed", o["seed"], 0)
-    max_iter = _int_option("max_iter", o["max_iter"], 0)
+    max_iter = _int_option("max_iter", o["max_iter"], 0, MAX_ITER)
     tol = o["tol"]
     if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not math.isfinite(float(tol)) or float(tol) <= 0:
         raise InvalidParameterError(f"option 'tol' must be a finite number > 0, got {tol!r}")
@@ -255,8 +267,15 @@ def _parse_options(options: Mapping[str, Any]) -> _Options:
             key = k.removeprefix("ipopt.")
             if isinstance(v, bool) or not isinstance(v, (str, numbers.Real)):
                 raise InvalidParameterError(f"IPOPT option {k!r} must be a string or a number, got {v!r}")
-            if isinstance(v, numbers.Real) and not math.isfinite(float(v)):
-                raise InvalidParameterError(f"IPOPT option {k!r} must be finite, got {v!r}")
+            if isinstance(v, numbers.Real):
+                try:
+                    finite = math.isfinite(float(v))
+                except OverflowError:
+                    finite = False
+                if not finite:
+                    raise InvalidParameterError(f"IPOPT option {k!r} must be finite, got {v!r:.40}")
+            if key == "max_iter":
+                v = _int_option("ipopt max_iter", v, 0, MAX_ITER)
             ipopt[key] = v if isinstance(v, str) else (int(v) if isinstance(v, numbers.Integral) else float(v))
         if "max_iter" in ipopt:
             max_iter = int(ipopt["max_iter"])

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 from pictl import PictlError
+from pictl._errors import AllocationError
 
 if TYPE_CHECKING:  # pragma: no cover
     from pictl.loopfile import LoopSpec
@@ -239,6 +240,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     }[args.command]
     try:
         return handler(args)
+    except AllocationError as exc:  # a count checked before numpy tried to allocate it
+        sys.stderr.write(f"pictl {args.command}: error: the request does not fit in memory ({exc}); "
+                         "use a smaller --ensemble, --steps or --starts\n")
+        return EXIT_INPUT
     except PictlError as exc:
         sys.stderr.write(f"pictl {args.command}: error: {exc}\n")
         return EXIT_INPUT

@@ -222,6 +222,12 @@ def crosscheck(
     """
     check_loop(loop)
     tol = check_positive("tol", tol)
+    if not isinstance(rule, Rule):
+        raise InvalidParameterError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
+    if isinstance(backends, (str, bytes)) or not isinstance(backends, Sequence):
+        raise InvalidParameterError(
+            f"backends must be a sequence naming 'casadi' and/or 'cvxpy' (e.g. ['casadi']), got {backends!r:.40}"
+        )
     for b in backends:
         if b not in ("casadi", "cvxpy"):
             raise InvalidParameterError(f"backends must name 'casadi' and/or 'cvxpy', got {b!r}")

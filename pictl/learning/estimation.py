@@ -19,8 +19,8 @@ from scipy.special import digamma
 from scipy.stats import norm
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
-from pictl._validation import check_tau
-from pictl.learning._checks import check_int, check_probability
+from pictl._validation import as_real_array, check_allocation, check_real, check_tau
+from pictl.learning._checks import check_int, check_positive, check_probability
 
 __all__ = ["PIEstimate", "estimate_pi", "wishart_logdet_bias"]
 
@@ -73,7 +73,7 @@ class PIEstimate:
 
     def contains(self, x: float) -> bool:
         """Whether ``x`` lies in the confidence interval."""
-        return bool(self.ci_low <= x <= self.ci_high)
+        return bool(self.ci_low <= check_real("x", x) <= self.ci_high)
 
 
 def wishart_logdet_bias(d: int, nu: float) -> float:
@@ -82,12 +82,17 @@ def wishart_logdet_bias(d: int, nu: float) -> float:
     ``nu S ~ Wishart_d(Sigma, nu)``, so ``E ln det S = ln det Sigma + d ln(2/nu) +
     sum_{i=1}^{d} psi((nu - i + 1)/2)`` (about ``-d(d+1)/(2 nu)``).
     """
+    d = check_int("d", d, 1)
+    check_allocation("d", d)
+    nu = check_positive("nu", nu)
+    if nu <= d - 1:
+        raise InvalidParameterError(f"nu must be > d - 1 = {d - 1} (the Wishart degrees of freedom), got {nu!r}")
     i = np.arange(1, d + 1)
     return float(d * np.log(2.0 / nu) + np.sum(digamma((nu - i + 1) / 2.0)))
 
 
 def _states(states: ArrayLike) -> Array:
-    arr = np.asarray(states, dtype=float)
+    arr = as_real_array("states", states)
     if arr.ndim == 1:
         arr = arr[:, None, None]
     elif arr.ndim == 2:
@@ -291,8 +296,12 @@ def estimate_pi(
         raise InvalidParameterError(f"method must be 'asymptotic' or 'bootstrap', got {method!r}")
     seed = check_int("seed", seed, 0)
     n_boot = check_int("n_boot", n_boot, 20)
+    if block_length is not None:
+        block_length = check_int("block_length", block_length, 1)
     arr = _states(states)
     N, K, n = arr.shape
+    if method == "bootstrap":
+        check_allocation("the bootstrap (n_boot x samples)", n_boot * N * K)
     Np = N - tau
     if Np < 2 or Np * K < 2 * n + 2:
         raise InvalidParameterError(

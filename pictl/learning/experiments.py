@@ -30,6 +30,7 @@ import scipy.optimize as sopt
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
+from pictl._validation import check_allocation, check_real
 from pictl.cases import isotropic_fixed_point_pi, oscillator_noise
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
@@ -174,6 +175,7 @@ def sec41_frequency_sweep(
     tol, record_every
         Convergence threshold on the step and record period.
     """
+    m, c0, phi0 = check_real("m", m), check_real("c0", c0), check_real("phi0", phi0)
     lam = check_nonnegative("lam", lam)
     c_max = check_positive("c_max", c_max)
     loop = LinearLoop(np.zeros((2, 2)), np.eye(2), oscillator_noise(m))
@@ -252,6 +254,8 @@ class ResonanceRecord(_Record):
 
     def gap(self, name: str) -> float:
         """``|phi_final - omega|`` of a variant."""
+        if name not in self.paths:
+            raise InvalidParameterError(f"name must be one of the variants {sorted(self.paths)}, got {name!r:.40}")
         return abs(self.paths[name].phi_final - self.omega)
 
 
@@ -300,6 +304,8 @@ def sec63_resonance(
       for excitation); ``c``, ``phi`` and ``pi`` are ensemble means.
     """
     check_int("steps", steps, 1)
+    w, omega = check_real("w", w), check_real("omega", omega)
+    phi0, c0 = check_real("phi0", phi0), check_real("c0", c0)
     loop = LinearLoop(w * rotation(omega), np.eye(2), np.eye(2))
     C0 = c0 * rotation(phi0)
     rec = ResonanceRecord(float(w), float(omega), float(phi0))
@@ -421,6 +427,8 @@ def sec6_learning(
         Convergence threshold (expected mode).
     """
     n = check_int("n", n, 1)
+    check_allocation("sec6_learning (n x n matrices)", n * n)
+    seed = check_int("seed", seed, 0)
     r = eq29(eps, lam)
     s2 = check_positive("sigma2", sigma2)
     if mode not in ("expected", "online"):

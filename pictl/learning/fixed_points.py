@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import PictlError, ShapeError, UnstableLoopError
+from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._validation import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.approximations import is_normal
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
@@ -130,6 +131,8 @@ def _iterate(
     window: int,
     on_step: Callable[[int, RuleState], str | None] | None = None,
 ) -> tuple[RuleState, Array, str, str, int | None]:
+    check_allocation("the step record (max_steps / steps)", max_steps)
+    check_allocation("the cycle window (cycle_window x C)", window * int(state.C.size))
     norms = np.empty(max_steps)
     ring = np.empty((window,) + state.C.shape)  # the last iterates, most recent at pos - 1
     ring[0] = state.C
@@ -143,7 +146,8 @@ def _iterate(
         except (PictlError, FloatingPointError, np.linalg.LinAlgError) as exc:
             reason, message = "diverged", f"step {k}: {exc}"
             break
-        nrm = float(np.linalg.norm(dC))
+        with np.errstate(over="ignore", invalid="ignore"):  # a finite but huge step: non-finite norm below
+            nrm = float(np.linalg.norm(dC))
         if not (np.isfinite(nrm) and np.all(np.isfinite(new.C))):
             reason, message = "diverged", f"step {k}: the update became non-finite"
             break
@@ -271,6 +275,9 @@ def expected_path(
     """
     steps = check_int("steps", steps, 0)
     every = check_int("record_every", record_every, 1)
+    tol = check_nonnegative("tol", tol)
+    if stop is not None and not callable(stop):
+        raise InvalidParameterError(f"stop must be a callable stop(state) -> str | None, got {type(stop).__name__}")
     state = _check_start(rule, loop, C0)
     times = [0]
     Cs = [state.C.copy()]
@@ -458,8 +465,16 @@ def judge(
     if hessian not in (True, False, "auto"):
         raise PictlError(f"hessian must be True, False or 'auto', got {hessian!r}")
     theta: Array | None = None
+    if parameterization is not None and not isinstance(parameterization, Parameterization):
+        raise InvalidParameterError(
+            f"parameterization must be a pictl.Parameterization, got {type(parameterization).__name__}"
+        )
+    if optimum_value is not None:
+        optimum_value = check_real("optimum_value", optimum_value)
+    if h is not None:
+        h = check_positive("h", h)
     if parameterization is not None:
-        arr = np.asarray(C, dtype=float)
+        arr = as_real_array("C", C)
         theta = parameterization.check_params(arr if arr.ndim <= 1 else params_from_matrix(parameterization, arr))
         Cm = loop.check_controller(parameterization.matrix(theta))
     else:
@@ -530,9 +545,7 @@ def judge(
     gap = None if optimum_value is None else float(optimum_value) - float(value)
     sgap = None
     if optimum_sigma is not None:
-        Sopt = np.asarray(optimum_sigma, dtype=float)
-        if Sopt.shape != (loop.n, loop.n):
-            raise ShapeError(f"optimum_sigma must have shape ({loop.n}, {loop.n}), got {Sopt.shape}")
+        Sopt = as_matrix("optimum_sigma", optimum_sigma, loop.n, loop.n)
         sgap = float(np.linalg.norm(ev.Sigma - Sopt) / max(float(np.linalg.norm(Sopt)), 1e-300))
     return Verdict(
         objective=repr(objective),

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import ShapeError
-from pictl._validation import as_matrix
+from pictl._validation import as_matrix, as_real_array, check_allocation, check_int, check_loop
 from pictl.loop import LinearLoop
 
 __all__ = ["Observation", "RuleState"]
@@ -80,13 +80,15 @@ class Observation:
             Defaults to zeros.
         step : int
         """
-        s_arr = np.asarray(s, dtype=float)
+        check_loop(loop)
+        step = check_int("step", step, 0)
+        s_arr = as_real_array("s", s)
         if s_arr.ndim < 1 or s_arr.shape[-1] != loop.n:
             raise ShapeError(f"s must have shape (..., {loop.n}), got {s_arr.shape}")
-        sn = np.zeros_like(s_arr) if s_next is None else np.asarray(s_next, dtype=float)
+        sn = np.zeros_like(s_arr) if s_next is None else as_real_array("s_next", s_next)
         if sn.shape != s_arr.shape:
             raise ShapeError(f"s_next must have the shape of s {s_arr.shape}, got {sn.shape}")
-        aa = np.zeros(s_arr.shape[:-1] + (loop.m,)) if a is None else np.asarray(a, dtype=float)
+        aa = np.zeros(s_arr.shape[:-1] + (loop.m,)) if a is None else as_real_array("a", a)
         if aa.shape != s_arr.shape[:-1] + (loop.m,):
             raise ShapeError(f"a must have shape {s_arr.shape[:-1] + (loop.m,)}, got {aa.shape}")
         return cls(s_arr, sn, aa, loop.T, loop.V, loop.noise_covariance, int(step))
@@ -129,6 +131,8 @@ class RuleState:
 
     def broadcast(self, ensemble: int) -> "RuleState":
         """Copy a single-robot state to ``ensemble`` robots (arrays get a leading axis)."""
+        ensemble = check_int("ensemble", ensemble, 1)
+        check_allocation("broadcast (ensemble x C)", ensemble * int(np.prod(self.C.shape[-2:])))
         C = np.array(np.broadcast_to(self.C, (ensemble,) + self.C.shape[-2:]))
         theta = None
         if self.theta is not None:
@@ -142,7 +146,9 @@ class RuleState:
     @classmethod
     def of(cls, C0: ArrayLike, m: int | None = None, n: int | None = None) -> "RuleState":
         """Initial state for a matrix ``C0`` of shape (m, n) or a stack (K, m, n)."""
-        arr = np.asarray(C0, dtype=float)
+        m = None if m is None else check_int("m", m, 1)
+        n = None if n is None else check_int("n", n, 1)
+        arr = as_real_array("C0", C0)
         if arr.ndim == 2:
             arr = as_matrix("C0", arr, m, n).copy()
         elif arr.ndim == 3:

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, NonFiniteError, ShapeError
-from pictl._validation import as_matrix, check_nonnegative
+from pictl._validation import as_matrix, as_real_array, check_nonnegative
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 
 __all__ = ["FixedGainRotation", "params_from_matrix", "rotation_params"]
@@ -36,7 +36,7 @@ class FixedGainRotation:
 
     def check_params(self, theta: ArrayLike) -> Array:
         """Validate ``theta = (phi,)`` and return it as a float vector."""
-        arr = np.asarray(theta, dtype=float).reshape(-1)
+        arr = as_real_array("theta (phi,)", theta).reshape(-1)
         if arr.size != 1:
             raise ShapeError(f"theta (phi,) must have 1 entry, got {arr.size}")
         if not np.all(np.isfinite(arr)):

@@ -58,7 +58,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import DivergenceError, InvalidParameterError, PictlError
-from pictl._validation import check_nonnegative, check_positive
+from pictl._validation import as_real_array, check_nonnegative, check_positive
 from pictl.controllers import Parameterization
 from pictl.learning._checks import check_loop, check_rate
 from pictl.learning.observation import Observation, RuleState
@@ -122,8 +122,25 @@ class Rule(Protocol):
         ...
 
 
+def _check_state(state: object) -> RuleState:
+    if not isinstance(state, RuleState):
+        raise InvalidParameterError(
+            f"state must be a pictl.learning.RuleState (from rule.init(C0)), got {type(state).__name__}"
+        )
+    return state
+
+
+def _check_obs(obs: object) -> Observation:
+    if not isinstance(obs, Observation):
+        raise InvalidParameterError(
+            f"obs must be a pictl.learning.Observation (see Observation.from_loop), got {type(obs).__name__}"
+        )
+    return obs
+
+
 def noise_scale(loop: LinearLoop) -> float:
     """``sigma^2 = Tr D / n``: the isotropic noise level the paper's rules assume (``D = sigma^2 I``)."""
+    check_loop(loop)
     return float(np.trace(loop.noise_covariance)) / loop.n
 
 
@@ -156,6 +173,8 @@ class LearningRule(ABC):
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
         """One online update from the observation ``obs``; see the module docstring for the formulas."""
+        _check_state(state)
+        _check_obs(obs)
         dC, skipped = self._direction(state.C, obs)
         return dC, state.advance(state.C + dC, skipped=skipped)
 
@@ -174,6 +193,7 @@ class LearningRule(ABC):
 
     def expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
         """Apply :meth:`expected_update` to ``state`` (used by :func:`find_fixed_point`)."""
+        _check_state(state)
         dC = self.expected_update(loop, state.C)
         return dC, state.advance(state.C + dC)
 
@@ -436,7 +456,7 @@ class GradientAscent(LearningRule):
         p = self.parameterization
         if p is None:
             return RuleState.of(C0)
-        arr = np.asarray(C0, dtype=float)
+        arr = as_real_array("C0", C0)
         theta = p.check_params(arr) if arr.ndim <= 1 else p.check_params(params_from_matrix(p, arr))
         return RuleState(np.asarray(p.matrix(theta), dtype=float), 0, theta.copy())
 
@@ -450,6 +470,8 @@ class GradientAscent(LearningRule):
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
         """One exact gradient step per robot on its world model ``(obs.T, obs.V, obs.D)``."""
+        _check_state(state)
+        _check_obs(obs)
         C = state.C
         batch = C.shape[:-2]
         newC = C.copy()
@@ -477,6 +499,7 @@ class GradientAscent(LearningRule):
     def expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
         """One exact gradient step on ``loop`` (keeps ``theta`` of a parameterised rule)."""
         check_loop(loop)
+        _check_state(state)
         C = loop.check_controller(state.C)
         Cn, th = self._step_one(loop, C, state.theta)
         return Cn - C, RuleState(Cn, state.step + 1, th if th is not None else state.theta, state.skipped)
@@ -560,12 +583,15 @@ class Normalized:
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
         """The inner rule's step, then the rescaling of every robot's ``C``."""
+        _check_state(state)
+        _check_obs(obs)
         _, st = self.rule.update(state, obs)
         C = self._rescale(st.C, strict=False)
         return C - state.C, dataclasses.replace(st, C=C)
 
     def expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
         """The inner rule's mean step, then the rescaling."""
+        _check_state(state)
         _, st = self.rule.expected_step(loop, state)
         C = self._rescale(st.C, strict=False)
         return C - state.C, dataclasses.replace(st, C=C)

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._validation import as_matrix, as_square_stack, check_allocation, check_covariance
 from pictl.information import predictive_information
 from pictl.learning._checks import check_forgetting, check_int, check_loop, check_positive
 from pictl.learning._progress import RunProgress
@@ -164,7 +165,7 @@ class Trajectory:
 
     def save(self, path: str | Path) -> Path:
         """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""
-        path = Path(path)
+        path = _check_path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
         arrays: dict[str, Any] = {
@@ -204,13 +205,26 @@ class Trajectory:
             arrays["diverged_last_state"] = d.last_state
             arrays["diverged_last_C"] = d.last_C
         arrays["meta"] = np.array(json.dumps(meta))
-        np.savez(path, **arrays)
+        try:
+            np.savez(path, **arrays)
+        except OSError as exc:
+            raise InvalidParameterError(f"path: cannot write the trajectory to {str(path)!r}: {exc}") from None
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> "Trajectory":
         """Read a record written by :meth:`save`."""
-        with np.load(Path(path), allow_pickle=False) as z:
+        path = _check_path(path)
+        try:
+            return cls._load(path)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InvalidParameterError(
+                f"path: {str(path)!r} is not a trajectory file written by Trajectory.save ({type(exc).__name__}: {exc})"
+            ) from None
+
+    @classmethod
+    def _load(cls, path: Path) -> Trajectory:
+        with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             get = {k: z[k] for k in z.files if k != "meta"}
         div = None
@@ -259,12 +273,35 @@ def noise_factor(S: Array) -> Array:
     return U * np.sqrt(np.maximum(w, 0.0))[None, :]
 
 
+#: Largest ``steps * ensemble`` of one :func:`simulate` call (at ~10^7 robot-steps/s, about 20 minutes).
+MAX_ROBOT_STEPS = 10**10
+
+
+def _check_path(path: object) -> Path:
+    import os
+
+    if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
+        raise InvalidParameterError(f"path must be a file name (str or os.PathLike), got {path!r:.60}")
+    p = Path(path)
+    if p.is_dir():
+        raise InvalidParameterError(f"path must be a file name, but {str(p)!r} is a directory")
+    return p
+
+
+def _as_stack(name: str, R: object) -> Array:
+    arr = as_square_stack(name, R)
+    if arr.ndim != 3 or arr.shape[0] == 0:
+        raise ShapeError(f"{name} must be a stack of square matrices of shape (K, n, n) with K >= 1, got {arr.shape}")
+    return arr
+
+
 def stable_mask(R: Array) -> Array:
     """Which matrices of a stack ``(K, n, n)`` have spectral radius < 1.
 
     1 x 1: ``|r| < 1``; 2 x 2: the Jury conditions ``|det| < 1``, ``|tr| < 1 + det``;
     larger: ``|R|_F < 1`` suffices, the eigenvalues are computed only for the rest.
     """
+    R = _as_stack("R", R)
     n = R.shape[-1]
     if n == 1:
         return np.abs(R[:, 0, 0]) < 1.0
@@ -309,7 +346,9 @@ def batched_pi(R: Array, D: Array) -> Array:
     sums Eq. 12 by doubling, ``Sigma <- Sigma + A Sigma A^T``, ``A <- A^2``, until
     ``A`` has decayed below round-off, all robots at once.
     """
+    R = _as_stack("R", R)
     n = R.shape[-1]
+    D = check_covariance("D", as_matrix("D", D, n, n), definite=True, singular_error=True)
     if n <= 2:
         return np.atleast_1d(np.asarray(predictive_information(R, D)))
     Sigma = np.broadcast_to(D, R.shape).copy()
@@ -450,6 +489,12 @@ def simulate(
         raise PictlError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
     steps = check_int("steps", steps, 0)
     K = check_int("ensemble size", ensemble, 1)
+    check_allocation("simulate (ensemble x (n + m)^2)", K * (loop.n + loop.m) ** 2)
+    if steps * K > MAX_ROBOT_STEPS:
+        raise InvalidParameterError(
+            f"steps x ensemble = {float(steps) * K:.3g} robot-steps exceeds {MAX_ROBOT_STEPS:.0e} "
+            "(days of computing); reduce steps or ensemble"
+        )
     seed = check_int("seed", seed, 0)
     f = check_forgetting(forgetting)
     check_every = check_int("check_every", check_every, 1)

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import NonFiniteError, ShapeError
-from pictl._validation import as_matrix
+from pictl._errors import ShapeError
+from pictl._validation import as_matrix, as_real_array, as_square_stack, check_allocation, check_nonnegative
 from pictl.learning._checks import check_forgetting, check_int, check_positive
 
 __all__ = ["RecursiveLeastSquares", "WorldModelFit", "fit_world_model", "condition_numbers"]
@@ -34,6 +34,7 @@ def condition_numbers(M: Array) -> Array:
 
     Capped at ``1/eps_machine`` (about 4.5e15), which marks a rank-deficient matrix.
     """
+    M = as_square_stack("M", M)
     w = np.linalg.eigvalsh(0.5 * (M + np.swapaxes(M, -1, -2)))
     top = w[..., -1]
     low = np.maximum(w[..., 0], top / _COND_CAP)
@@ -106,6 +107,7 @@ class RecursiveLeastSquares:
         self.ensemble = check_int("ensemble size", ensemble, 1)
         self.clip_every = check_int("clip_every", clip_every, 1)
         K, p = self.ensemble, self.n + self.m
+        check_allocation("RecursiveLeastSquares (ensemble x (n + m)^2)", K * p * p)
         # storage is "robot axis last" (n, p, K) and (p, p, K): every update is a few
         # operations on contiguous length-K vectors; theta and P are views (K, ., .)
         self._th: Array = np.zeros((self.n, p, K))
@@ -171,7 +173,10 @@ class RecursiveLeastSquares:
 
     def closed_loop(self, C: ArrayLike) -> Array:
         """Model closed loop ``T^ + V^ C``, shape (K, n, n)."""
-        return self.T + self.V @ np.asarray(C, dtype=float)
+        Cm = as_real_array("C", C)
+        if Cm.ndim not in (2, 3) or Cm.shape[-2:] != (self.m, self.n) or (Cm.ndim == 3 and Cm.shape[0] != self.ensemble):
+            raise ShapeError(f"C must have shape ({self.m}, {self.n}) or ({self.ensemble}, {self.m}, {self.n}), got {Cm.shape}")
+        return self.T + self.V @ Cm
 
     # -- learning ---------------------------------------------------------------------------
     def update(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> Array:
@@ -187,7 +192,7 @@ class RecursiveLeastSquares:
         ndarray, shape (K, n)
             The a-priori prediction error ``s' - [T V] [s; a]``.
         """
-        s, a, s_next = np.asarray(s, dtype=float), np.asarray(a, dtype=float), np.asarray(s_next, dtype=float)
+        s, a, s_next = as_real_array("s", s), as_real_array("a", a), as_real_array("s_next", s_next)
         K = self.ensemble
         if s.shape != (K, self.n) or a.shape != (K, self.m) or s_next.shape != (K, self.n):
             raise ShapeError(
@@ -249,9 +254,9 @@ class RecursiveLeastSquares:
 
     def fit(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> "RecursiveLeastSquares":
         """Run :meth:`update` over a sequence, arrays of shape (N, K, n) / (N, K, m)."""
-        S = np.asarray(s, dtype=float)
-        A = np.asarray(a, dtype=float)
-        S1 = np.asarray(s_next, dtype=float)
+        S = as_real_array("s", s)
+        A = as_real_array("a", a)
+        S1 = as_real_array("s_next", s_next)
         if S.ndim != 3 or S.shape[1:] != (self.ensemble, self.n) or A.shape != S.shape[:2] + (self.m,) or S1.shape != S.shape:
             raise ShapeError(
                 f"fit needs s, s_next of shape (N, {self.ensemble}, {self.n}) and a of shape (N, {self.ensemble}, {self.m}); "
@@ -318,17 +323,16 @@ class WorldModelFit:
 
     def error(self, T: ArrayLike, V: ArrayLike) -> float:
         """Relative Frobenius error against the true ``[T V]``."""
-        truth = np.concatenate((np.asarray(T, dtype=float), np.asarray(V, dtype=float)), axis=1)
+        n, m = self.T.shape[0], self.V.shape[1]
+        truth = np.concatenate((as_matrix("T", T, n, n), as_matrix("V", V, n, m)), axis=1)
         est = np.concatenate((self.T, self.V), axis=1)
         return float(np.linalg.norm(est - truth) / max(float(np.linalg.norm(truth)), 1e-300))
 
 
 def _as_samples(name: str, x: ArrayLike) -> Array:
-    arr = np.asarray(x, dtype=float)
-    if arr.ndim < 2:
-        raise ShapeError(f"{name} must have shape (N, dim) or (N, K, dim), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    arr = as_real_array(name, x)
+    if arr.ndim not in (2, 3) or arr.size == 0:
+        raise ShapeError(f"{name} must have shape (N, dim) or (N, K, dim) with N, K, dim >= 1, got {arr.shape}")
     return arr.reshape(-1, arr.shape[-1])
 
 
@@ -358,6 +362,8 @@ def fit_world_model(s: ArrayLike, a: ArrayLike, s_next: ArrayLike, *, rcond: flo
     if N < n + m:
         raise ShapeError(f"need at least n + m = {n + m} samples to fit [T V], got {N}")
     Phi = np.concatenate((S, A), axis=1)
+    if rcond is not None:
+        rcond = check_nonnegative("rcond", rcond)
     cut = rcond if rcond is not None else max(N, n + m) * np.finfo(float).eps
     sol, _, rank, sv = np.linalg.lstsq(Phi, S1, rcond=cut)
     theta = sol.T

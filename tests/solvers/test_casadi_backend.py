@@ -483,3 +483,21 @@ def test_bad_starts_raise() -> None:
     sq = random_loop(2, 2, seed=29)
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(sq, K, "casadi", parameterization=pictl.Rotation(), initial=[[0.1, 0.2, 0.3]])
+
+
+def test_casadi_options_huge_counts_and_bad_starts_are_pictl_errors() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    for kw, msg in (
+        ({"starts": 10**12}, "option 'starts' must be an integer in"),
+        ({"starts": 1e300}, "option 'starts' must be an integer in"),
+        ({"max_iter": 2**40}, "option 'max_iter' must be an integer in"),
+        ({"ipopt": {"max_iter": "x"}}, "ipopt max_iter"),
+        ({"ipopt": {"max_iter": 10**400}}, "IPOPT option 'max_iter' must be finite"),
+        ({"initial": [["a", "b"], ["c", "d"]]}, "initial"),
+        ({"initial": [np.array([[1 + 2j, 0], [0, 0]])]}, "initial"),
+    ):
+        with pytest.raises(pictl.PictlError, match=msg):
+            solvers.maximize(loop, K, "casadi", **kw)
+    with pytest.raises(pictl.PictlError, match="option 'seed' must be an integer >= 0"):
+        casadi_backend.solve(loop, K, seed=-(10**400))

@@ -85,3 +85,17 @@ def test_parameterized_rule_reaching_the_global_optimum() -> None:
     cc = crosscheck(loop, rule, C0=[0.1, 0.0], starts=3)
     assert cc.conclusion == "global optimum", str(cc)
     assert cc.sigma_distance is not None and cc.sigma_distance < 1e-6
+
+
+@pytest.mark.parametrize("rule", ["eq29", None, 3, pictl.PI()])
+def test_crosscheck_rejects_a_rule_that_is_not_a_rule(rule: object) -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="rule must be a pictl.learning rule"):
+        crosscheck(loop, rule)
+
+
+@pytest.mark.parametrize("backends", [None, 3, "casadi", object()])
+def test_crosscheck_rejects_backends_that_are_not_a_sequence(backends: object) -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="backends must be a sequence"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), backends=backends)

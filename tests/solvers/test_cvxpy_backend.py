@@ -439,3 +439,14 @@ def test_known_options_are_exactly_the_options_dataclass() -> None:
 
     assert set(BACKEND_OPTIONS["cvxpy"]) <= set(KNOWN_OPTIONS)
     assert set(BACKEND_OPTIONS["casadi"]) <= set(casadi_backend.KNOWN_OPTIONS)
+
+
+def test_cvxpy_options_beyond_the_solvers_integer_and_float_range_are_pictl_errors() -> None:
+    from solvers import cvxpy_backend
+
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    with pytest.raises(pictl.PictlError, match=r"option 'max_iter' must be an integer in \[1, 2147483647\]"):
+        cvxpy_backend.solve(loop, K, max_iter=10**12, method="conic")
+    with pytest.raises(pictl.PictlError, match="option 'tol' must be finite"):
+        cvxpy_backend.solve(loop, K, tol=10**400)

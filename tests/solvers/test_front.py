@@ -98,3 +98,17 @@ def test_backends_called_directly_check_their_arguments(backend: str, loop: pict
         mod.solve(loop, None)
     with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
         mod.solve(loop, pictl.PI(), [2.0])
+
+
+@pytest.mark.parametrize("backend", [[1], {}, None, 3])
+def test_maximize_rejects_an_unhashable_or_non_string_backend(backend: object, loop: pictl.LinearLoop) -> None:
+    with pytest.raises(pictl.PictlError, match="backend must be one of"):
+        solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), backend)
+
+
+@pytest.mark.parametrize("key", ["method", "tol", "starts", "seed", "verbose"])
+def test_maximize_reports_an_int_beyond_the_float_range_as_a_non_finite_option(
+    key: str, loop: pictl.LinearLoop
+) -> None:
+    with pytest.raises(pictl.PictlError, match=f"option '{key}' must be finite"):
+        solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), **{key: 10**400})

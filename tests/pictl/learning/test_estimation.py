@@ -130,3 +130,21 @@ def test_nonstationary_data_falls_back_to_the_iid_correction() -> None:
         assert np.isfinite(v)
     boot = L.estimate_pi(x, method="bootstrap")
     assert np.isfinite(boot.std_error) and boot.std_error > 0
+
+
+def test_estimation_arguments_raise_pictl_errors() -> None:
+    for d, nu in (("3", 10), (2, "3"), (float("nan"), 10), (10**12, 10**13), (2, 0), (2, -0.0), (5, 3), (2, 10**400)):
+        with pytest.raises(pictl.PictlError, match="d|nu"):
+            L.wishart_logdet_bias(d, nu)
+    for bad in (1 + 2j, {}, [[1, 2], [3]], [["a"]], object()):
+        with pytest.raises(pictl.PictlError, match="states"):
+            L.estimate_pi(bad)
+    x = np.random.default_rng(0).standard_normal((200, 2))
+    with pytest.raises(pictl.PictlError, match="bootstrap"):
+        L.estimate_pi(x, method="bootstrap", n_boot=10**9)
+    with pytest.raises(pictl.PictlError, match="block_length"):
+        L.estimate_pi(x, block_length="3")
+    est = L.estimate_pi(x)
+    for bad in ("3", None, [1], float("nan")):
+        with pytest.raises(pictl.PictlError, match="x must"):
+            est.contains(bad)

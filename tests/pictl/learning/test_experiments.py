@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+import pictl
 from pictl import learning as L
 
 
@@ -84,3 +85,21 @@ def test_sec6_learning_online() -> None:
     assert rec.mode == "online" and rec.converged
     assert rec.pi_final == pytest.approx(rec.pi_predicted, abs=0.1)
     np.testing.assert_allclose(rec.rrt_eigenvalues, 0.8, atol=0.05)
+
+
+def test_experiment_arguments_raise_pictl_errors() -> None:
+    for bad in ("3", None, 1 + 2j, [1], {}, 10**400):
+        with pytest.raises(pictl.PictlError, match="c0|phi0"):
+            L.sec41_frequency_sweep(c0=bad, steps=5)
+        with pytest.raises(pictl.PictlError, match="w must"):
+            L.sec63_resonance(w=bad, steps=5)
+        with pytest.raises(pictl.PictlError, match="c0"):
+            L.sec63_resonance(c0=bad, steps=5)
+    with pytest.raises(pictl.PictlError, match="would need"):
+        L.sec6_learning(n=10**6, steps=5)
+    for bad in ("x", -1):
+        with pytest.raises(pictl.PictlError, match="seed"):
+            L.sec6_learning(seed=bad, steps=5)
+    rec = L.sec63_resonance(steps=20)
+    with pytest.raises(pictl.PictlError, match="name must be one of the variants"):
+        rec.gap("x")

@@ -149,3 +149,37 @@ def test_bad_fixed_point_input() -> None:
         L.judge(loop, pictl.PI(), 2 * np.eye(2))
     with pytest.raises(pictl.PictlError, match="objective"):
         L.judge(loop, "PI", 0.1 * np.eye(2))  # type: ignore[arg-type]
+
+
+def test_fixed_point_arguments_raise_pictl_errors() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    rule = L.eq29(0.01, 0.002)
+    K = rule.paired_objective(loop)
+    C = 0.1 * np.eye(2)
+    for bad in (1 + 2j, {}, [[1, 2], [3]], [["a"]], 10**400):
+        with pytest.raises(pictl.PictlError, match="C0"):
+            L.find_fixed_point(rule, loop, bad)
+        with pytest.raises(pictl.PictlError, match="optimum_sigma"):
+            L.judge(loop, K, C, optimum_sigma=bad)
+    for kw in ({"max_steps": 10**12}, {"cycle_window": 10**9}, {"max_steps": 10**400}):
+        with pytest.raises(pictl.PictlError, match="would need"):
+            L.find_fixed_point(rule, loop, C, **kw)
+    with pytest.raises(pictl.PictlError, match="would need"):
+        L.expected_path(rule, loop, C, 10**12)
+    for bad in ("3", None, 1 + 2j, [1], -1.0):
+        with pytest.raises(pictl.PictlError, match="tol"):
+            L.expected_path(rule, loop, C, 5, tol=bad)
+    with pytest.raises(pictl.PictlError, match="stop must be a callable"):
+        L.expected_path(rule, loop, C, 5, stop="x")
+    for bad in (1 + 2j, 10**400, [1], {}):
+        with pytest.raises(pictl.PictlError, match="optimum_value"):
+            L.judge(loop, K, C, optimum_value=bad)
+    for bad in ("x", 3):
+        with pytest.raises(pictl.PictlError, match="parameterization must be a pictl.Parameterization"):
+            L.judge(loop, K, C, parameterization=bad)
+
+
+def test_a_finite_but_overflowing_step_is_reported_as_divergence_without_a_warning() -> None:
+    loop = pictl.LinearLoop(0.5 * pictl.rotation(0.3), np.eye(2), np.eye(2))
+    fp = L.find_fixed_point(L.eq29(1e308, 0.002), loop, np.zeros((2, 2)))
+    assert fp.reason == "diverged" and not fp.converged

@@ -42,3 +42,30 @@ def test_rule_state_advance_and_of() -> None:
         L.RuleState.of(np.zeros(3))
     with pytest.raises(pictl.NonFiniteError):
         L.RuleState.of(np.full((2, 2, 2), np.nan))
+
+
+@pytest.mark.parametrize("C0", [1 + 2j, [[1, 2], [3]], {}, {"a": 1}, 10**400, [["a"]], object()])
+def test_rule_state_of_rejects_non_numeric_c0_with_a_pictl_error(C0: object) -> None:
+    with pytest.raises(pictl.PictlError, match="C0"):
+        L.RuleState.of(C0)
+
+
+def test_observation_from_loop_and_broadcast_check_their_arguments() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    for bad in (1 + 2j, 10**400, [["a", "b"]], {}):
+        with pytest.raises(pictl.PictlError, match="s must"):
+            L.Observation.from_loop(loop, bad)
+        with pytest.raises(pictl.PictlError, match="a must"):
+            L.Observation.from_loop(loop, np.ones(2), a=bad)
+    with pytest.raises(pictl.PictlError, match="loop must be a pictl.LinearLoop"):
+        L.Observation.from_loop("loop", np.ones(2))
+    with pytest.raises(pictl.PictlError, match="step must be an integer"):
+        L.Observation.from_loop(loop, np.ones(2), step="x")
+    st = L.RuleState.of(np.zeros((2, 2)))
+    for bad in ("3", None, 0, -1, 2.5, np.ones(3)):
+        with pytest.raises(pictl.PictlError, match="ensemble must be an integer"):
+            st.broadcast(bad)
+    with pytest.raises(pictl.PictlError, match="would need"):
+        st.broadcast(10**12)
+    with pytest.raises(pictl.PictlError, match="m must be an integer"):
+        L.RuleState.of(np.zeros((2, 2)), np.ones(3))

@@ -29,3 +29,12 @@ def test_rotation_params() -> None:
         L.rotation_params(np.diag([1.0, 2.0]))
     with pytest.raises(pictl.InvalidParameterError, match="theta0"):
         L.params_from_matrix(object(), np.eye(2))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("theta", [1 + 2j, {}, [["a"]], object(), 10**400])
+def test_fixed_gain_rotation_rejects_non_numeric_theta(theta: object) -> None:
+    p = L.FixedGainRotation(0.3)
+    with pytest.raises(pictl.PictlError, match="theta"):
+        p.matrix(theta)
+    with pytest.raises(pictl.PictlError, match="theta"):
+        p.jacobian(theta)

@@ -225,3 +225,22 @@ def test_eq27_outside_domain(normal_loop: pictl.LinearLoop) -> None:
         L.eq27(0.01).expected_update(normal_loop, C)
     dC, st = L.eq29(0.01, 0.002).update(L.RuleState(C), _obs(normal_loop, np.ones(2)))
     assert np.all(dC == 0) and st.skipped == 1
+
+
+def test_rule_methods_reject_wrong_state_and_observation_types() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    for rule in (L.eq29(0.01, 0.002), L.eq30(0.01), L.gradient_ascent(K, 0.01), L.normalized(L.eq30(0.01), 1.0)):
+        st = rule.init(0.1 * np.eye(2))
+        with pytest.raises(pictl.PictlError, match="state must be a pictl.learning.RuleState"):
+            rule.update("x", None)
+        with pytest.raises(pictl.PictlError, match="obs must be a pictl.learning.Observation"):
+            rule.update(st, "x")
+        with pytest.raises(pictl.PictlError, match="state must be a pictl.learning.RuleState"):
+            rule.expected_step(loop, 3)
+        with pytest.raises(pictl.PictlError, match="C0"):
+            rule.init([["a"]])
+    with pytest.raises(pictl.PictlError, match="loop must be a pictl.LinearLoop"):
+        L.noise_scale("x")
+    with pytest.raises(pictl.PictlError, match="C0"):
+        L.gradient_ascent(K, 0.01, L.FixedGainRotation(0.3)).init(1 + 2j)

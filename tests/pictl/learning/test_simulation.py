@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 
 import numpy as np
 import pytest
@@ -158,3 +159,39 @@ def test_batched_pi_and_stable_mask() -> None:
         D = np.eye(n) + 0.1 * np.ones((n, n))
         exact = np.array([pictl.predictive_information(r, D) for r in ok])
         np.testing.assert_allclose(L.batched_pi(ok, D), exact, rtol=1e-9)
+
+
+def test_simulation_helpers_and_trajectory_files_raise_pictl_errors(tmp_path: pathlib.Path) -> None:
+    for bad in ("3", None, np.eye(2), np.ones((2, 3)), np.zeros(0), [[["a"]]]):
+        with pytest.raises(pictl.PictlError, match="R must"):
+            L.stable_mask(bad)
+        with pytest.raises(pictl.PictlError, match="R must"):
+            L.batched_pi(bad, np.eye(2))
+    with pytest.raises(pictl.PictlError, match="D"):
+        L.batched_pi(np.zeros((1, 3, 3)), -np.eye(3))
+    with pytest.raises(pictl.PictlError, match="D must be a real numeric array"):
+        L.batched_pi(np.zeros((1, 2, 2)), "x")
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="ensemble"):
+        L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 1, ensemble=10**9)
+    tr = L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 5)
+    for bad in (None, 3, "", tmp_path):
+        with pytest.raises(pictl.PictlError, match="path"):
+            tr.save(bad)
+        with pytest.raises(pictl.PictlError, match="path"):
+            L.Trajectory.load(bad)
+    with pytest.raises(pictl.PictlError, match="cannot write"):
+        tr.save(tmp_path / "missing" / "x.npz")
+    (tmp_path / "junk.npz").write_text("junk")
+    np.savez(tmp_path / "other.npz", a=np.ones(3))
+    for name in ("junk.npz", "other.npz", "absent.npz"):
+        with pytest.raises(pictl.PictlError, match="not a trajectory file"):
+            L.Trajectory.load(tmp_path / name)
+
+
+def test_simulate_rejects_a_huge_number_of_robot_steps() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="robot-steps exceeds"):
+        L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 10**12)
+    with pytest.raises(pictl.PictlError, match="robot-steps exceeds"):
+        L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 10**6, ensemble=10**5)

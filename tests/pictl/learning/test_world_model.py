@@ -104,3 +104,35 @@ def test_bad_world_model_input() -> None:
         L.RecursiveLeastSquares(2, 2).update(np.zeros(2), np.zeros(2), np.zeros(2))
     with pytest.raises(pictl.ShapeError, match="fit needs"):
         L.RecursiveLeastSquares(2, 2).fit(np.zeros((5, 2)), np.zeros((5, 2)), np.zeros((5, 2)))
+
+
+def test_world_model_arguments_are_checked_with_pictl_errors(tmp_path: object) -> None:
+    rls = L.RecursiveLeastSquares(2, 2)
+    for bad in ([["a", "b"]], 1 + 2j, {}, [[1, 2], [3]]):
+        with pytest.raises(pictl.PictlError, match="s"):
+            rls.update(bad, np.ones((1, 2)), np.ones((1, 2)))
+        with pytest.raises(pictl.PictlError, match="C"):
+            rls.closed_loop(bad)
+        with pytest.raises(pictl.PictlError, match="s"):
+            L.RecursiveLeastSquares(2, 2).fit(bad, np.ones((5, 1, 2)), np.ones((5, 1, 2)))
+        with pytest.raises(pictl.PictlError, match="s_next"):
+            L.fit_world_model(np.ones((9, 2)), np.ones((9, 2)), bad)
+    with pytest.raises(pictl.PictlError, match=r"C must have shape \(2, 2\)"):
+        rls.closed_loop(np.ones(3))
+    with pytest.raises(pictl.PictlError, match="does not fit|would need"):
+        L.RecursiveLeastSquares(2, 10**6)
+    with pytest.raises(pictl.PictlError, match="would need an array of about 10"):
+        L.RecursiveLeastSquares(2, 2, ensemble=10**400)
+    with pytest.raises(pictl.PictlError, match="s must have shape"):
+        L.fit_world_model(np.zeros((0, 0)), np.ones((9, 2)), np.ones((9, 2)))
+    rng = np.random.default_rng(0)
+    fit = L.fit_world_model(rng.standard_normal((20, 2)), rng.standard_normal((20, 2)), rng.standard_normal((20, 2)))
+    with pytest.raises(pictl.PictlError, match="rcond"):
+        L.fit_world_model(np.ones((9, 2)), np.ones((9, 2)), np.ones((9, 2)), rcond="3")
+    with pytest.raises(pictl.PictlError, match="T must be a real numeric array"):
+        fit.error("3", np.eye(2))
+    with pytest.raises(pictl.PictlError, match=r"V must have shape"):
+        fit.error(np.eye(2), np.eye(3))
+    for bad in ("3", [[1, 2], [3]], np.ones((2, 3)), np.zeros(0)):
+        with pytest.raises(pictl.PictlError, match="M"):
+            L.condition_numbers(bad)
