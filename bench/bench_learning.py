@@ -1,7 +1,7 @@
 """Learning benchmark of pictl: the self-referential loop at ensemble scale, rule costs, PI estimation.
 
 Every speed-up is a ratio against a baseline measured in the same run (absolute times
-drift on shared machines); each number is the median of several repeats.
+drift on shared machines); rates are medians of several repeats, per-step costs minima (load only adds time).
 
 (a) ``pictl.learning.simulate`` with rule Eq. 30 and the RLS world model, n = m = 2,
     K = 1000 robots, 2000 steps recorded every 100 steps, against a plain per-step
@@ -122,7 +122,7 @@ def per_call(f: Callable[[], object], number: int) -> float:
 
 
 def rule_costs() -> dict[str, dict[int, float]]:
-    """Median seconds per single-robot ``update`` for each rule and size (n = 2 is the overhead probe)."""
+    """Minimum seconds per single-robot ``update`` for each rule and size (n = 2 is the overhead probe)."""
     rules: dict[str, L.Rule] = {
         "eq30": L.eq30(1e-3),
         "eq31": L.eq31(1e-3),
@@ -138,10 +138,9 @@ def rule_costs() -> dict[str, dict[int, float]]:
         state = L.RuleState(0.01 * rng.standard_normal((n, n)))
         obs = L.Observation.from_loop(loop, rng.standard_normal(n))
         for name, rule in rules.items():
-            number = 400 if name in ("eq30", "eq31") else max(3, 4000 // (n * n) + 3)
-            out[name][n] = statistics.median(
-                per_call(lambda r=rule: r.update(state, obs), number) for _ in range(5)
-            )
+            number = 400 if name in ("eq30", "eq31") else max(20, 40000 // (n * n))
+            # minimum over repeats (timeit's convention): load on a shared machine only adds time
+            out[name][n] = min(per_call(lambda r=rule: r.update(state, obs), number) for _ in range(5))
     return out
 
 
