@@ -108,11 +108,9 @@ def _res_dict(r: Any) -> dict[str, Any]:
 def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray) -> dict[str, Any]:
     """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
 
-    Matrix rules go through :func:`solvers.crosscheck`. A rule that ascends the parameters of
-    ``C = C(theta)`` (``"gradient"`` with ``parameterization = "rotation"``) is judged in those
-    parameters instead (:func:`pictl.learning.judge` with the parameterisation, CasADi over
-    ``theta``, cvxpy over the full ``C`` as the global reference), since a fixed point of the
-    parameter dynamics need not be stationary over the full ``C``.
+    A thin wrapper of :func:`solvers.crosscheck`, which also judges a rule that ascends the
+    parameters of ``C = C(theta)`` (``"gradient"`` with ``parameterization = "rotation"``) in those
+    parameters (CasADi over ``theta``, cvxpy over the full ``C`` as the global reference).
 
     Returns
     -------
