@@ -25,6 +25,7 @@ from pictl.approximations import (
     isotropic_state_power,
     trace_pi,
 )
+from pictl.controllability import controllable, stabilizable, stabilizing_controller, uncontrollable_modes
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
 from pictl.evaluation import LoopEvaluation, evaluate
@@ -57,6 +58,10 @@ __all__ = [
     "LoopFileError",
     "DivergenceError",
     "LinearLoop",
+    "controllable",
+    "stabilizable",
+    "stabilizing_controller",
+    "uncontrollable_modes",
     "SchurLyapunov",
     "spectral_radius",
     "stationary_covariance",
