@@ -41,6 +41,7 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
+from pictl.random_loops import random_loop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
@@ -58,6 +59,7 @@ __all__ = [
     "LoopFileError",
     "DivergenceError",
     "LinearLoop",
+    "random_loop",
     "controllable",
     "stabilizable",
     "stabilizing_controller",
