@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
+import threading
 import tempfile
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
-__all__ = ["NativeFailure", "captured_output", "run_native"]
+__all__ = ["Interrupts", "NativeFailure", "captured_output", "interrupts_noted", "run_native"]
 
 R = TypeVar("R")
 
@@ -84,3 +86,43 @@ def run_native(fn: Callable[[], R], *, verbose: bool = False, what: str = "solve
     out = box[0][-_KEEP:] if box else ""
     kind = type(err).__name__
     raise NativeFailure(f"{what} failed ({kind}: {str(err)[:300]})", out) from err
+
+
+class Interrupts:
+    """Whether Ctrl-C (SIGINT) arrived while native code ran (see :func:`interrupts_noted`)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def check(self) -> None:
+        """Raise :class:`KeyboardInterrupt` if an interrupt arrived."""
+        if self.count:
+            raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interrupts_noted() -> Iterator[Interrupts]:
+    """Note every SIGINT while the block runs, then behave as Python would.
+
+    Native solvers (IPOPT inside CasADi) catch the ``KeyboardInterrupt`` that Python's
+    handler raises and report a failed iteration instead, so a multistart would go on.
+    Inside this block the handler records the interrupt before raising; callers call
+    ``check()`` after each native call so that Ctrl-C stops the whole solve at once.
+    Outside the main thread (where signal handlers cannot be set) it only yields.
+    """
+    note = Interrupts()
+    if threading.current_thread() is not threading.main_thread():
+        yield note
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum: int, frame: object) -> None:
+        note.count += 1
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield note
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    note.check()
