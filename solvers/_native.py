@@ -13,8 +13,8 @@ import contextlib
 import os
 import signal
 import sys
-import threading
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
