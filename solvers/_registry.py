@@ -1,31 +1,36 @@
-"""Backend registry: which optimisation backends are installed, found without importing them."""
+"""Backend registry: the backend objects, which are installed, and the ``auto`` choice.
+
+Listing and choosing backends imports neither casadi nor cvxpy (``find_spec`` tells
+whether their packages are installed).
+"""
 
 from __future__ import annotations
 
-import importlib
 import importlib.util
-from types import ModuleType
+from collections.abc import Mapping
+from typing import Any
 
-from pictl import InvalidParameterError
+from pictl import Budget, InvalidParameterError, LinearLoop, Objective
+from solvers._backend import Backend
+from solvers._options import parse_options
+from solvers.casadi.backend import CASADI
+from solvers.convex.backend import CONVEX
 
-__all__ = ["BACKENDS", "available", "backend_module"]
+__all__ = ["BACKENDS", "available", "choose", "get_backend"]
 
-#: backend name -> (python module implementing it, third-party packages it needs)
-BACKENDS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "casadi": ("solvers.casadi_backend", ("casadi",)),
-    "cvxpy": ("solvers.cvxpy_backend", ("cvxpy", "clarabel")),
-}
+#: name -> backend object, in the order ``auto`` tries them.
+BACKENDS: dict[str, Backend] = {CONVEX.name: CONVEX, CASADI.name: CASADI}
 
 
 def available() -> dict[str, bool]:
     """Installed state of every backend, checked with ``find_spec`` (nothing is imported)."""
     return {
-        name: all(importlib.util.find_spec(pkg) is not None for pkg in pkgs) for name, (_, pkgs) in BACKENDS.items()
+        name: all(importlib.util.find_spec(pkg) is not None for pkg in be.packages) for name, be in BACKENDS.items()
     }
 
 
-def backend_module(name: str) -> ModuleType:
-    """Import and return the module of backend ``name``.
+def get_backend(name: str) -> Backend:
+    """The backend object called ``name``.
 
     Raises
     ------
@@ -35,5 +40,31 @@ def backend_module(name: str) -> ModuleType:
     if not isinstance(name, str) or name not in BACKENDS:
         raise InvalidParameterError(f"backend must be one of {sorted(BACKENDS)} or 'auto', got {name!r:.40}")
     if not available()[name]:
-        raise InvalidParameterError(f"backend {name!r} needs {BACKENDS[name][1]}, which are not installed")
-    return importlib.import_module(BACKENDS[name][0])
+        raise InvalidParameterError(f"backend {name!r} needs {BACKENDS[name].packages}, which are not installed")
+    return BACKENDS[name]
+
+
+def choose(
+    backend: str, loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], options: Mapping[str, Any]
+) -> tuple[Backend, Any]:
+    """The backend that runs and its parsed options (the one place ``auto`` is decided).
+
+    ``auto`` takes the certified convex route (cvxpy) when every option given is one of
+    its options and it can pose the problem with them, else CasADi + IPOPT (so options
+    only CasADi takes, such as ``starts`` or ``parameterization``, select CasADi).
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown backend, or an option the chosen backend does not take or rejects.
+    """
+    if isinstance(backend, str) and backend == "auto":
+        convex = BACKENDS["cvxpy"]
+        names = {f for f in convex.Options.__dataclass_fields__}
+        if set(options) <= names and available()["cvxpy"]:
+            opts = parse_options(convex.name, convex.Options, options)
+            if convex.can_pose(loop, objective, constraints, opts) is None:
+                return convex, opts
+        backend = "casadi"
+    be = get_backend(backend)
+    return be, parse_options(be.name, be.Options, options)

@@ -14,8 +14,8 @@ __all__ = ["Status", "Result", "LocalOptimum"]
 Array = NDArray[np.float64]
 
 
-class Status(enum.Enum):
-    """Outcome of a solve."""
+class Status(enum.StrEnum):
+    """Outcome of a solve (a string enum: ``Status.OPTIMAL == "optimal"``)."""
 
     OPTIMAL = "optimal"
     OPTIMAL_INACCURATE = "optimal_inaccurate"
@@ -24,6 +24,8 @@ class Status(enum.Enum):
     INFEASIBLE = "infeasible"
     NOT_SUPPORTED = "not_supported"
     FAILED = "failed"
+    #: The backend's packages are not installed (the command line's rows for such backends).
+    NOT_AVAILABLE = "not_available"
 
     @property
     def ok(self) -> bool:
@@ -56,6 +58,11 @@ class Result:
     bound : float or None
         Certified upper bound on the objective, where the backend gives one.
     backend : str
+    route : str
+        What actually ran: ``"newton"``, ``"clarabel"``, ``"scs"``, ``"newton->clarabel"``
+        (Newton could not certify, the conic fallback gave the answer), ``"lifted+clarabel"``
+        (motor-power relaxation, optionally ``+ipopt`` or ``+scipy`` when a local polish gave
+        the controller), ``"ipopt"`` (CasADi multistart), or ``"none"`` (decided without a solve).
     iterations : int or None
     solve_time : float
         Wall time in seconds.
@@ -69,6 +76,7 @@ class Result:
     message: str
     backend: str
     value: float | None = None
+    route: str = "none"
     C: Array | None = None
     R: Array | None = None
     Sigma: Array | None = None
@@ -93,6 +101,7 @@ class Result:
             "status": self.status.value,
             "message": self.message,
             "backend": self.backend,
+            "route": self.route,
             "value": self.value,
             "bound": self.bound,
             "C": arr(self.C),
@@ -106,4 +115,4 @@ class Result:
     def __str__(self) -> str:
         v = "-" if self.value is None else f"{self.value:.6g}"
         b = "-" if self.bound is None else f"{self.bound:.6g}"
-        return f"[{self.backend}] {self.status.value}: value={v} bound={b} ({self.message})"
+        return f"[{self.backend}/{self.route}] {self.status.value}: value={v} bound={b} ({self.message})"

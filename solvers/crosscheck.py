@@ -13,6 +13,7 @@ never on ``C``.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,12 +28,23 @@ from pictl.lyapunov import spectral_radius, stationary_covariance
 from solvers._front import maximize
 from solvers._result import Result, Status
 
-__all__ = ["CrossCheck", "crosscheck", "CONCLUSIONS"]
+__all__ = ["Conclusion", "CrossCheck", "crosscheck"]
 
 Array = NDArray[np.float64]
 
-#: The possible conclusions, best first.
-CONCLUSIONS = ("global optimum", "local optimum", "stationary but not optimal", "not stationary", "not converged")
+class Conclusion(enum.StrEnum):
+    """What a learning rule's fixed point is, best first (a string enum: ``== "global optimum"`` works)."""
+
+    GLOBAL_OPTIMUM = "global optimum"
+    LOCAL_OPTIMUM = "local optimum"
+    STATIONARY = "stationary but not optimal"
+    NOT_STATIONARY = "not stationary"
+    NOT_CONVERGED = "not converged"
+
+    @property
+    def good(self) -> bool:
+        """The fixed point is an optimum (global, or the best local one found)."""
+        return self in (Conclusion.GLOBAL_OPTIMUM, Conclusion.LOCAL_OPTIMUM)
 
 
 @dataclass(frozen=True)
@@ -60,8 +72,7 @@ class CrossCheck:
         Exact ``|dK/dC|`` at the fixed point.
     sigma_distance, rrt_distance : float or None
         ``|X_fp - X_opt|_F / |X_opt|_F`` for ``X = Sigma`` and ``X = R R^T``.
-    conclusion : str
-        One of :data:`CONCLUSIONS`.
+    conclusion : Conclusion
     message : str
         Why.
     parameterization : str or None
@@ -82,14 +93,14 @@ class CrossCheck:
     gradient_norm: float | None
     sigma_distance: float | None
     rrt_distance: float | None
-    conclusion: str
+    conclusion: Conclusion
     message: str
     parameterization: str | None = None
 
     @property
     def ok(self) -> bool:
         """The fixed point is the global optimum."""
-        return self.conclusion == "global optimum"
+        return self.conclusion is Conclusion.GLOBAL_OPTIMUM
 
     def rows(self) -> list[tuple[str, str]]:
         """The table as ``(quantity, value)`` rows."""
@@ -273,10 +284,10 @@ def crosscheck(
 
     scale = max(1.0, abs(opt_value)) if opt_value is not None else 1.0
     if not fp.converged or verdict is None:
-        conclusion = "not converged"
+        conclusion = Conclusion.NOT_CONVERGED
         message = f"the rule did not reach a fixed point ({fp.reason}: {fp.message})"
     elif not verdict.stationary:
-        conclusion = "not stationary"
+        conclusion = Conclusion.NOT_STATIONARY
         where = "" if par is None else f" over {par!r}"
         message = (
             f"the rule's fixed point is not a stationary point of {objective!r}{where}: relative gradient "
@@ -284,14 +295,14 @@ def crosscheck(
             "exact only for normal R"
         )
     elif opt_value is not None and rule_value is not None and rule_value >= opt_value - tol * scale:
-        conclusion = "global optimum" if certified else "local optimum"
+        conclusion = Conclusion.GLOBAL_OPTIMUM if certified else Conclusion.LOCAL_OPTIMUM
         message = (
             "the fixed point attains the certified global optimum"
             if certified
             else "the fixed point matches the best local optimum found (no certified bound available)"
         )
     elif verdict.kind == "maximum":
-        conclusion = "local optimum"
+        conclusion = Conclusion.LOCAL_OPTIMUM
         where = "" if par is None else f" over {par!r}"
         message = (
             f"a local maximum{where}, {opt_value - rule_value:.3g} below the optimum"
@@ -299,7 +310,7 @@ def crosscheck(
             else f"a local maximum{where}"
         )
     else:
-        conclusion = "stationary but not optimal"
+        conclusion = Conclusion.STATIONARY
         message = f"stationary ({verdict.kind}) but below the optimum"
     return CrossCheck(
         rule=rule.name,

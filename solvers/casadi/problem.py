@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 import pictl
@@ -41,8 +40,8 @@ __all__ = [
     "objective_weights",
     "parse_bounds",
     "random_start",
-    "stabilizable",
-    "stabilizing_gain",
+    "base_gain",
+    "start_radius",
     "unsupported_budget",
     "unsupported_term",
 ]
@@ -334,31 +333,32 @@ def parse_bounds(ctrl: Controller, bounds: Any, fixed: Any) -> tuple[Array, Arra
 # ---- starts -------------------------------------------------------------------------------------
 
 
-def stabilizable(T: Array, V: Array) -> bool:
-    """PBH test: ``rank [T - lam I, V] = n`` for every eigenvalue ``|lam| >= 1`` of ``T``."""
-    n = T.shape[0]
-    for lam in np.linalg.eigvals(T):
-        if abs(lam) >= 1.0 - 1e-12:
-            M = np.hstack([T - lam * np.eye(n), V.astype(complex)])
-            s = np.linalg.svd(M, compute_uv=False)
-            if s[-1] <= 1e-10 * max(1.0, float(s[0])):
-                return False
-    return True
+def start_radius(loop: LinearLoop) -> float:
+    """Largest spectral radius a start may have: 0.98, or halfway from the slowest fixed mode to 1.
+
+    Modes of ``T`` that ``V`` cannot reach (PBH test, :func:`pictl.uncontrollable_modes`) stay
+    eigenvalues of every ``R = T + V C``; a stable loop with such a mode at 0.99 has no start
+    below 0.98, so the threshold moves halfway between that mode and the unit circle.
+    """
+    fixed = pictl.uncontrollable_modes(loop)
+    slowest = float(np.max(np.abs(fixed))) if fixed.size else 0.0
+    return min(max(0.98, 0.5 * (1.0 + slowest)), 0.999)
 
 
-def stabilizing_gain(T: Array, V: Array) -> Array | None:
-    """A ``C`` with ``rho(T + V C) < 1`` (zero if ``T`` is stable, else an LQR gain), or ``None``."""
-    n, m = V.shape
-    if pictl.spectral_radius(T) < 0.98:
-        return np.zeros((m, n))
-    try:
-        X = sla.solve_discrete_are(T, V, np.eye(n), np.eye(m))
-        K = np.linalg.solve(np.eye(m) + V.T @ X @ V, V.T @ X @ T)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    C = -K
-    if not np.all(np.isfinite(C)) or pictl.spectral_radius(T + V @ C) >= 1.0:
-        return None
+def base_gain(loop: LinearLoop, rho_max: float) -> Array | None:
+    """A controller with ``rho(T + V C) < rho_max`` to perturb for random starts, or None.
+
+    :func:`pictl.stabilizing_controller` (``C = 0`` for a stable ``T``, else an LQR gain);
+    when that closed loop is slower than ``rho_max``, the stabilising controller of the loop
+    scaled by ``1 / rho_max`` (``rho((T + V C) / a) < 1`` means ``rho(T + V C) < a``).
+    """
+    C = pictl.stabilizing_controller(loop)
+    if C is not None and pictl.spectral_radius(loop.T + loop.V @ C) < rho_max:
+        return C
+    scaled = LinearLoop(loop.T / rho_max, loop.V / rho_max, loop.noise_covariance)
+    C2 = pictl.stabilizing_controller(scaled)
+    if C2 is not None and pictl.spectral_radius(loop.T + loop.V @ C2) < rho_max:
+        return C2
     return C
 
 
@@ -376,11 +376,12 @@ def random_start(
     base: Array | None,
     aim: bool = False,
     tries: int = 60,
+    rho_max: float = 0.98,
 ) -> Array | None:
-    """A random NLP controller vector with a stable closed loop (``rho(T + V C) < 0.98``), or ``None``.
+    """A random NLP controller vector with a stable closed loop (``rho(T + V C) < rho_max``), or ``None``.
 
     Full ``C``, ``aim=False``: ``C = C0 + a G`` with ``C0`` stabilising
-    (:func:`stabilizing_gain`), ``G`` Gaussian normalised to ``||V G||_2 = 1`` and
+    (:func:`base_gain`), ``G`` Gaussian normalised to ``||V G||_2 = 1`` and
     ``a ~ U(0.2, 0.95)``, halved until stable. ``aim=True``: the least-squares ``C`` for
     ``T + V C = r Q`` with ``Q`` Haar-orthogonal and ``r ~ U(0.3, 0.95)``, a closed loop with
     every singular value excited (such starts avoid the optima that switch a direction off,
@@ -396,7 +397,7 @@ def random_start(
                 target = rng.uniform(0.3, 0.95) * _haar_orthogonal(ctrl.n, rng)
                 C = np.linalg.lstsq(V, target - T, rcond=None)[0]
                 x = np.clip(C.reshape(-1, order="F"), lb, ub)
-                if pictl.spectral_radius(T + V @ ctrl.matrix(x)) < 0.98:
+                if pictl.spectral_radius(T + V @ ctrl.matrix(x)) < rho_max:
                     return x
                 continue
             if base is None:
@@ -407,7 +408,7 @@ def random_start(
             a = float(rng.uniform(0.2, 0.95))
             for _ in range(30):
                 x = np.clip((base + a * G).reshape(-1, order="F"), lb, ub)
-                if pictl.spectral_radius(T + V @ ctrl.matrix(x)) < 0.98:
+                if pictl.spectral_radius(T + V @ ctrl.matrix(x)) < rho_max:
                     return x
                 a *= 0.5
             continue
@@ -428,6 +429,6 @@ def random_start(
             C = ctrl.matrix(x)
         except pictl.PictlError:
             continue
-        if pictl.spectral_radius(T + V @ C) < 0.98:
+        if pictl.spectral_radius(T + V @ C) < rho_max:
             return x
     return None

@@ -17,23 +17,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from solvers._cvx_problem import ConvexSpec, Options, VCoordinates
+from solvers._result import Status
+from solvers.convex.options import ConvexOptions
+from solvers.convex.problem import ConvexSpec, VCoordinates
 
 __all__ = ["STATUS_MAP", "ConicOutcome", "solve_exact", "solve_motor_relaxation"]
 
 Array = NDArray[np.float64]
 
-#: cvxpy status -> solvers.Status value
-STATUS_MAP: dict[str, str] = {
-    "optimal": "optimal",
-    "optimal_inaccurate": "optimal_inaccurate",
-    "infeasible": "infeasible",
-    "infeasible_inaccurate": "infeasible",
-    "unbounded": "unbounded",
-    "unbounded_inaccurate": "unbounded",
-    "user_limit": "failed",
-    "solver_error": "failed",
-    "infeasible_or_unbounded": "failed",
+#: cvxpy status -> solvers.Status
+STATUS_MAP: dict[str, Status] = {
+    "optimal": Status.OPTIMAL,
+    "optimal_inaccurate": Status.OPTIMAL_INACCURATE,
+    "infeasible": Status.INFEASIBLE,
+    "infeasible_inaccurate": Status.INFEASIBLE,
+    "unbounded": Status.UNBOUNDED,
+    "unbounded_inaccurate": Status.UNBOUNDED,
+    "user_limit": Status.FAILED,
+    "solver_error": Status.FAILED,
+    "infeasible_or_unbounded": Status.FAILED,
 }
 
 
@@ -43,9 +45,8 @@ class ConicOutcome:
 
     Attributes
     ----------
-    status : str
-        A :class:`solvers.Status` value ("optimal", "optimal_inaccurate", "infeasible",
-        "unbounded", "failed").
+    status : Status
+        ``OPTIMAL``, ``OPTIMAL_INACCURATE``, ``INFEASIBLE``, ``UNBOUNDED`` or ``FAILED``.
     cvxpy_status : str or None
     message : str
     value : float or None
@@ -57,7 +58,7 @@ class ConicOutcome:
     stats : dict
     """
 
-    status: str
+    status: Status
     cvxpy_status: str | None
     message: str
     value: float | None = None
@@ -67,7 +68,7 @@ class ConicOutcome:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def _solver_kwargs(opts: Options) -> tuple[str, dict[str, Any]]:
+def _solver_kwargs(opts: ConvexOptions) -> tuple[str, dict[str, Any]]:
     kw: dict[str, Any] = {"verbose": opts.verbose}
     if opts.solver == "clarabel":
         if opts.max_iter is not None:
@@ -90,7 +91,7 @@ def _sym_equal_zero(cp: Any, E: Any) -> list[Any]:
     return cons
 
 
-def _run(cp: Any, prob: Any, opts: Options) -> tuple[str | None, str, dict[str, Any], float]:
+def _run(cp: Any, prob: Any, opts: ConvexOptions) -> tuple[str | None, str, dict[str, Any], float]:
     """Solve ``prob``; every exception becomes a failed status with its message."""
     name, kw = _solver_kwargs(opts)
     t0 = time.perf_counter()
@@ -116,7 +117,7 @@ def _run(cp: Any, prob: Any, opts: Options) -> tuple[str | None, str, dict[str, 
     return prob.status, f"{name} via cvxpy: {prob.status}", stats, elapsed
 
 
-def solve_exact(coords: VCoordinates, spec: ConvexSpec, opts: Options) -> ConicOutcome:
+def solve_exact(coords: VCoordinates, spec: ConvexSpec, opts: ConvexOptions) -> ConicOutcome:
     """The exact convex program (no motor terms) with cvxpy.
 
     maximise ``w/2 log det S - lam Tr S`` over symmetric S with ``S - D >= 0``,
@@ -147,7 +148,7 @@ def _scale(coords: VCoordinates) -> float:
     return float(np.trace(coords.D)) / coords.n
 
 
-def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: Options) -> ConicOutcome:
+def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: ConvexOptions) -> ConicOutcome:
     """Convex relaxation (upper bound) of a problem with motor-power terms.
 
     With ``Y = C~ Sigma~`` (``C~ = C Q``, V-coordinates) the motor power is
@@ -202,17 +203,17 @@ def _outcome(
 ) -> ConicOutcome:
     """Map a solved problem back: ``Sigma = scale * S``, ``Y = scale * Y'``, value + ``offset``."""
     if status is None:
-        return ConicOutcome("failed", None, msg, stats=stats)
-    mapped = STATUS_MAP.get(status, "failed")
+        return ConicOutcome(Status.FAILED, None, msg, stats=stats)
+    mapped = STATUS_MAP.get(status, Status.FAILED)
     if status == "user_limit":
         msg += " (the solver stopped at its iteration or time limit; raise max_iter)"
     it = stats.get("num_iters")
     out = ConicOutcome(mapped, status, msg, iterations=None if it is None else int(it), stats=stats)
-    if mapped in ("optimal", "optimal_inaccurate"):
+    if mapped in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
         val = prob.value
         Sv = S.value
         if val is None or Sv is None or not np.isfinite(val) or not np.all(np.isfinite(Sv)):
-            out.status = "failed"
+            out.status = Status.FAILED
             out.message = msg + " but returned no finite solution"
             return out
         out.value = float(val) + offset

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from solvers._cvx_problem import VCoordinates
+from solvers.convex.problem import VCoordinates
 
 __all__ = ["Completion", "complete"]
 

@@ -19,6 +19,7 @@ optimum (weak duality), whatever the accuracy of the centring.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,15 +27,28 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import SchurLyapunov
-from solvers._cvx_problem import VCoordinates
+from solvers.convex.problem import VCoordinates
 
-__all__ = ["NewtonOutcome", "interior_start", "newton_solve"]
+__all__ = ["NewtonOutcome", "NewtonStop", "interior_start", "newton_solve"]
 
 _T0 = 1.0
 _MU = 20.0
 _CENTER = 1e-3
 
 Array = NDArray[np.float64]
+
+
+class NewtonStop(enum.StrEnum):
+    """Why :func:`newton_solve` stopped."""
+
+    #: The duality gap reached the requested tolerance.
+    CONVERGED = "converged"
+    #: No strictly feasible start was found.
+    NO_INTERIOR = "no_interior"
+    #: The Newton-step limit was reached first.
+    MAX_ITER = "max_iter"
+    #: The line search could make no more progress in floating point.
+    NUMERICAL = "numerical"
 
 
 @dataclass(frozen=True)
@@ -45,8 +59,8 @@ class NewtonOutcome:
     ----------
     ok : bool
         Converged to the requested duality gap.
-    reason : str
-        Why not, when not ok ("no_interior", "max_iter", "numerical").
+    reason : NewtonStop
+        Why it stopped (``CONVERGED`` when ok).
     message : str
     Sigma_t : ndarray or None
         Optimal covariance in V-coordinates.
@@ -59,7 +73,7 @@ class NewtonOutcome:
     """
 
     ok: bool
-    reason: str
+    reason: NewtonStop
     message: str
     Sigma_t: Array | None
     primal: float
@@ -137,6 +151,7 @@ def newton_solve(
     *,
     tol: float = 1e-9,
     max_iter: int = 300,
+    verbose: bool = False,
 ) -> NewtonOutcome:
     """Barrier Newton method for the exact convex program (see the module docstring).
 
@@ -153,6 +168,8 @@ def newton_solve(
         Target relative duality gap ``(bound - primal) / max(1, |primal|)``.
     max_iter : int
         Total Newton-step limit.
+    verbose : bool
+        Print one line per barrier weight (steps so far, ``t``, primal value, gap ``nu/t``).
     """
     n, r = coords.n, coords.r
     k = n - r
@@ -170,7 +187,7 @@ def newton_solve(
     S = interior_start(coords, budget)
     if S is None:
         return NewtonOutcome(
-            False, "no_interior", "no strictly feasible start found (Sigma - D may be singular on the whole "
+            False, NewtonStop.NO_INTERIOR, "no strictly feasible start found (Sigma - D may be singular on the whole "
             "feasible set, or the budget is too tight for the LQR starts)", None, np.nan, np.inf, 0
         )
 
@@ -289,7 +306,7 @@ def newton_solve(
     else:
         fact = factor(S)
     if fact is None:  # pragma: no cover - interior_start checked the same conditions
-        return NewtonOutcome(False, "no_interior", "start point left the domain", None, np.nan, np.inf, 0)
+        return NewtonOutcome(False, NewtonStop.NO_INTERIOR, "start point left the domain", None, np.nan, np.inf, 0)
     Ls, Lx = fact
     # barrier weight: t * |f| about the barrier parameter, so the first centring is short
     t = float(_T0) * nu_bar / max(1.0, abs(f_val(Ls, float(np.trace(S)))))
@@ -341,6 +358,8 @@ def newton_solve(
             break
         primal = f_val(Ls, float(np.trace(S)))
         gap = nu_bar / t
+        if verbose:
+            print(f"newton: {iters:4d} steps  t = {t:.3e}  f = {primal:.10g}  gap bound nu/t = {gap:.3e}")
         if gap <= tol * max(1.0, abs(primal)) and inner_ok:
             converged = True
             break
@@ -370,10 +389,10 @@ def newton_solve(
     gap_rel = (bound - primal) / max(1.0, abs(primal))
     if converged:
         return NewtonOutcome(
-            True, "", f"barrier Newton method: {iters} steps, duality gap {bound - primal:.3g} (relative "
+            True, NewtonStop.CONVERGED, f"barrier Newton method: {iters} steps, duality gap {bound - primal:.3g} (relative "
             f"{gap_rel:.3g})", S, primal, bound, iters
         )
-    reason = "max_iter" if iters >= max_iter else "numerical"
+    reason = NewtonStop.MAX_ITER if iters >= max_iter else NewtonStop.NUMERICAL
     return NewtonOutcome(
         False,
         reason,

@@ -1,4 +1,4 @@
-"""What the convex (cvxpy) backend can pose, its options, and the coordinates it works in.
+"""What the convex (cvxpy) backend can pose, and the coordinates it works in.
 
 The backend handles objectives of the form
 
@@ -6,128 +6,23 @@ The backend handles objectives of the form
 
 with optional budgets ``StatePower() <= P_s`` and ``MotorPower() <= P_m``. With
 ``mu = 0`` and no motor budget the problem is the EXACT convex log-det program of
-``notes/math.md``; with a motor-power term it is a convex relaxation (an upper bound).
+``docs/math.md``; with a motor-power term it is a convex relaxation (an upper bound).
 :func:`analyse` turns an objective and its constraints into a :class:`ConvexSpec`, or
 explains why the convex route cannot pose them.
 """
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import PI, Budget, InvalidParameterError, LinearLoop, MotorPower, Objective, StatePower, WeightDecay
+from pictl import PI, Budget, LinearLoop, MotorPower, Objective, StatePower, WeightDecay
 
-__all__ = [
-    "KNOWN_OPTIONS",
-    "ConvexSpec",
-    "Options",
-    "VCoordinates",
-    "analyse",
-    "parse_options",
-    "stabilizable",
-    "v_coordinates",
-]
+__all__ = ["ConvexSpec", "VCoordinates", "analyse", "v_coordinates"]
 
 Array = NDArray[np.float64]
-
-#: option name -> short description (used in error messages and docs).
-KNOWN_OPTIONS: dict[str, str] = {
-    "method": "'auto' (default: certified interior-point Newton solver, cvxpy conic fallback), 'newton' or 'conic'",
-    "solver": "conic solver used by cvxpy: 'clarabel' (default) or 'scs'",
-    "tol": "convergence tolerance (> 0); default: 1e-9 relative duality gap for Newton, the solver's own defaults",
-    "max_iter": "iteration limit (int >= 1) for the Newton solver and the conic solver",
-    "verify_tol": "relative tolerance (> 0, default 1e-6) between the exact value at the recovered C and the bound",
-    "relaxation": "motor-power relaxation: 'lifted' (default, tighter) or 'lmi'",
-    "polish": "bool (default True): polish motor-power problems locally from the recovered C",
-    "verbose": "bool (default False): solver output",
-}
-
-
-@dataclass(frozen=True)
-class Options:
-    """Validated options of :func:`solvers.cvxpy_backend.solve`."""
-
-    method: str = "auto"
-    solver: str = "clarabel"
-    tol: float | None = None
-    max_iter: int | None = None
-    verify_tol: float = 1e-6
-    relaxation: str = "lifted"
-    polish: bool = True
-    verbose: bool = False
-
-
-def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value.lower() not in allowed:
-        raise InvalidParameterError(f"option {name!r} must be one of {list(allowed)}, got {value!r}")
-    return value.lower()
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
-        raise InvalidParameterError(f"option {name!r} must be a finite real number, got {value!r}")
-    if float(value) <= 0:
-        raise InvalidParameterError(f"option {name!r} must be > 0, got {value!r}")
-    return float(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise InvalidParameterError(f"option {name!r} must be True or False, got {value!r}")
-    return bool(value)
-
-
-#: Largest ``max_iter`` (Clarabel and SCS take it as a C integer).
-MAX_ITER = 2**31 - 1
-
-
-def parse_options(options: dict[str, Any]) -> Options:
-    """Validate backend options.
-
-    Raises
-    ------
-    InvalidParameterError
-        Unknown option (the message lists the known ones), non-finite or out-of-range value.
-    """
-    unknown = sorted(set(options) - set(KNOWN_OPTIONS))
-    if unknown:
-        known = "; ".join(f"{k}: {v}" for k, v in KNOWN_OPTIONS.items())
-        raise InvalidParameterError(f"unknown option(s) {unknown} for the cvxpy backend; known options are {known}")
-    for key, val in options.items():
-        if isinstance(val, numbers.Real) and not isinstance(val, bool):
-            try:
-                finite = bool(np.isfinite(float(val)))
-            except OverflowError:  # an int beyond the float range
-                finite = False
-            if not finite:
-                raise InvalidParameterError(f"option {key!r} must be finite, got {val!r:.40}")
-    out: dict[str, Any] = {}
-    if "method" in options:
-        out["method"] = _choice("method", options["method"], ("auto", "newton", "conic"))
-    if "solver" in options:
-        out["solver"] = _choice("solver", options["solver"], ("clarabel", "scs"))
-    if options.get("tol") is not None:
-        out["tol"] = _positive("tol", options["tol"])
-    if options.get("max_iter") is not None:
-        mi = options["max_iter"]
-        if isinstance(mi, bool) or not isinstance(mi, numbers.Integral) or not 1 <= int(mi) <= MAX_ITER:
-            raise InvalidParameterError(f"option 'max_iter' must be an integer in [1, {MAX_ITER}], got {mi!r:.40}")
-        out["max_iter"] = int(mi)
-    if "verify_tol" in options:
-        out["verify_tol"] = _positive("verify_tol", options["verify_tol"])
-    if "relaxation" in options:
-        out["relaxation"] = _choice("relaxation", options["relaxation"], ("lifted", "lmi"))
-    if "polish" in options:
-        out["polish"] = _flag("polish", options["polish"])
-    if "verbose" in options:
-        out["verbose"] = _flag("verbose", options["verbose"])
-    return Options(**out)
-
 
 @dataclass(frozen=True)
 class ConvexSpec:
@@ -289,28 +184,3 @@ def v_coordinates(loop: LinearLoop) -> VCoordinates:
     Dt = Q.T @ loop.noise_covariance @ Q
     Dt = 0.5 * (Dt + Dt.T)
     return VCoordinates(Q=Q, r=r, V1=V1, C_from=C_from, motor_metric=metric, T=Tt, D=Dt)
-
-
-def stabilizable(loop: LinearLoop) -> tuple[bool, str]:
-    """PBH test: every eigenvalue of T on or outside the unit circle is controllable.
-
-    Returns
-    -------
-    (bool, str)
-        Whether some C makes ``T + V C`` stable, and a message naming an uncontrollable
-        unstable eigenvalue otherwise.
-    """
-    T, V = loop.T, loop.V
-    n = T.shape[0]
-    scale = max(1.0, float(np.linalg.norm(T, 2)), float(np.linalg.norm(V, 2)))
-    for lam in np.linalg.eigvals(T):
-        if abs(lam) < 1.0 - 1e-12:
-            continue
-        M = np.hstack([T - lam * np.eye(n), V])
-        smin = np.linalg.svd(M, compute_uv=False)[-1] if n else 1.0
-        if smin <= 1e-10 * scale:
-            return False, (
-                f"T has the eigenvalue {complex(lam):.6g} (|.| = {abs(lam):.6g} >= 1) that V cannot reach: "
-                "no controller makes the loop stable, so there is no stationary distribution"
-            )
-    return True, ""

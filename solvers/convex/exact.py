@@ -1,0 +1,137 @@
+"""The exact convex program: solve it (barrier Newton or cvxpy), recover C, verify.
+
+Routes (``Result.route``): ``"newton"`` (the default), ``"clarabel"`` / ``"scs"``
+(``method="conic"``), ``"newton->clarabel"`` (Newton could not certify its answer and the
+conic fallback gave it).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pictl import Budget, LinearLoop, Objective
+from solvers._result import Result, Status
+from solvers.convex.conic import solve_exact
+from solvers.convex.gram import complete
+from solvers.convex.newton import newton_solve
+from solvers.convex.options import ConvexOptions
+from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
+from solvers.convex.problem import ConvexSpec, VCoordinates
+
+__all__ = ["solve_state"]
+
+Array = NDArray[np.float64]
+
+
+def solve_state(
+    loop: LinearLoop,
+    objective: Objective,
+    cons: tuple[Budget, ...],
+    spec: ConvexSpec,
+    coords: VCoordinates,
+    opts: ConvexOptions,
+    t0: float,
+) -> Result:
+    const = constant(loop, spec)
+    stats: dict[str, Any] = {"spec": spec_stats(spec), "formulation": "exact convex program", "rank_V": coords.r}
+    notes: list[str] = []
+    Sigma_t: Array | None = None
+    bound: float | None = None
+    iterations: int | None = None
+    solver_ok = True
+    route = opts.solver
+    if opts.method in ("auto", "newton") and spec.w > 0:
+        nw = newton_solve(
+            coords,
+            spec.w,
+            spec.lam,
+            spec.state_budget,
+            tol=opts.tol if opts.tol is not None else 1e-9,
+            max_iter=opts.max_iter if opts.max_iter is not None else 500,
+            verbose=opts.verbose,
+        )
+        stats["newton"] = {"ok": nw.ok, "reason": nw.reason, "message": nw.message, "iterations": nw.iterations}
+        if nw.ok and nw.Sigma_t is not None:
+            Sigma_t, bound, iterations, route = nw.Sigma_t, nw.bound + const, nw.iterations, "newton"
+            stats.update(method="newton", solver="newton (barrier interior point)")
+            notes.append(nw.message)
+        elif opts.method == "newton":
+            return result(Status.FAILED, f"{nw.message}; method='newton' has no fallback (try method='conic')",
+                          loop, None, None, None, nw.iterations, t0, stats, "newton")
+        else:
+            notes.append(f"Newton solver could not certify ({nw.message}); fell back to cvxpy")
+            route = f"newton->{opts.solver}"
+    elif opts.method == "newton":
+        return result(Status.NOT_SUPPORTED, "method='newton' needs a PI term with positive weight; use "
+                       "method='conic'", loop, None, None, None, None, t0, stats, "none")
+    if Sigma_t is None:
+        out = solve_exact(coords, spec, opts)
+        stats.update(method="conic", solver=opts.solver, cvxpy_status=out.cvxpy_status, solver_stats=out.stats)
+        iterations = out.iterations
+        prefix = "; ".join(notes) + "; " if notes else ""
+        if not out.status.ok or out.Sigma_t is None or out.value is None:
+            status, msg = conic_failure(out, "the convex program", prefix)
+            return result(status, msg, loop, None, None, None, iterations, t0, stats, route)
+        Sigma_t, bound = out.Sigma_t, out.value + const
+        solver_ok = out.status is Status.OPTIMAL
+        notes.append(out.message)
+    if bound is None:  # pragma: no cover - both routes set Sigma_t and bound together
+        return result(Status.FAILED, "no bound", loop, None, None, None, iterations, t0, stats, route)
+    return _verify(loop, objective, cons, coords, Sigma_t, bound, solver_ok, iterations, notes, stats, opts, t0, route)
+
+
+def _verify(
+    loop: LinearLoop,
+    objective: Objective,
+    cons: tuple[Budget, ...],
+    coords: VCoordinates,
+    Sigma_t: Array,
+    bound: float,
+    solver_ok: bool,
+    iterations: int | None,
+    notes: list[str],
+    stats: dict[str, Any],
+    opts: ConvexOptions,
+    t0: float,
+    route: str,
+) -> Result:
+    stats["program_value"] = bound
+    try:
+        comp = complete(coords, Sigma_t)
+    except np.linalg.LinAlgError as exc:
+        return result(Status.FAILED, "; ".join(notes) + f"; Gram completion failed ({exc}): the solver's Sigma is "
+                       "not positive definite", loop, None, None, None, iterations, t0, stats, route)
+    stats.update(completion_residual=comp.residual, completion_psd_clip=comp.psd_clip)
+    C = comp.C
+    value = evaluate_exact(loop, objective, C)
+    if value is None:
+        return result(Status.FAILED, "; ".join(notes) + "; the recovered controller does not give a stable loop",
+                       loop, C, None, None, iterations, t0, stats, route)
+    gap = bound - value
+    scale = max(1.0, abs(bound))
+    viol = budget_violation(loop, cons, C)
+    stats.update(gap=gap, relative_gap=gap / scale, budget_violation=viol)
+    what = (f"verified: the exact objective at the recovered C is {value:.10g}, the convex optimum {bound:.10g} "
+            f"(gap {gap:.3g}, relative {gap / scale:.3g})")
+    tight = abs(gap) <= opts.verify_tol * scale and viol <= opts.verify_tol
+    loose = abs(gap) <= max(1e-3, np.sqrt(opts.verify_tol)) * scale and viol <= 1e-3
+    msg = "; ".join(notes + [what])
+    if tight and solver_ok:
+        status = Status.OPTIMAL
+    elif tight or loose:
+        status = Status.OPTIMAL_INACCURATE
+        if not tight:
+            msg += f"; the match is looser than verify_tol={opts.verify_tol:g}"
+        if viol > opts.verify_tol:
+            msg += f"; a budget is exceeded by {viol:.3g} (relative)"
+        if not solver_ok:
+            msg += "; the solver reported an inaccurate solution"
+    else:
+        msg += ("; the recovered controller does NOT attain the convex optimum within tolerance (solver "
+                "inaccurate or stopped early)" if gap > 0 else "; the exact value EXCEEDS the bound: inconsistent")
+        # the program value is not trustworthy here: keep it in stats["program_value"], not as a bound
+        return result(Status.FAILED, msg, loop, C, value, None, iterations, t0, stats, route)
+    return result(status, msg, loop, C, value, bound, iterations, t0, stats, route)

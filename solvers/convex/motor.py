@@ -1,0 +1,192 @@
+"""Motor-power problems: a convex relaxation (an upper bound), controller recovery, local polish.
+
+The relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`) gives a bound and a
+relaxed covariance; candidate controllers (``Y Sigma^-1``, the Gram completion of the
+relaxed ``Sigma``) are evaluated exactly and the best is polished locally (CasADi + IPOPT
+when installed, else scipy with pictl's exact gradient). The status is ``optimal`` only
+where the bound-to-value gap closes. Routes: ``"lifted+clarabel"`` (or ``lmi``/``scs``),
+with ``+ipopt`` or ``+scipy`` when the polished controller is the answer.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
+from solvers._options import parse_options
+from solvers._result import Result, Status
+from solvers.casadi.backend import CASADI
+from solvers.convex.conic import solve_motor_relaxation
+from solvers.convex.gram import complete
+from solvers.convex.options import ConvexOptions
+from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
+from solvers.convex.problem import ConvexSpec, VCoordinates
+
+__all__ = ["solve_motor"]
+
+Array = NDArray[np.float64]
+
+
+def solve_motor(
+    loop: LinearLoop,
+    objective: Objective,
+    cons: tuple[Budget, ...],
+    spec: ConvexSpec,
+    coords: VCoordinates,
+    opts: ConvexOptions,
+    t0: float,
+) -> Result:
+    const = constant(loop, spec)
+    stats: dict[str, Any] = {
+        "spec": spec_stats(spec),
+        "formulation": f"motor-power relaxation ({opts.relaxation})",
+        "method": "conic",
+        "solver": opts.solver,
+    }
+    out = solve_motor_relaxation(coords, spec, float(np.trace(loop.motor_noise)), opts)
+    stats.update(cvxpy_status=out.cvxpy_status, solver_stats=out.stats)
+    candidates: list[tuple[str, Array]] = []
+    bound: float | None = None
+    notes: list[str] = []
+    relax = f"{opts.relaxation}+{opts.solver}"
+    if out.status.ok and out.Sigma_t is not None and out.value is not None:
+        bound = out.value + const
+        notes.append(f"relaxation bound {bound:.10g} ({out.message})")
+        S = out.Sigma_t
+        if out.Y is not None:
+            try:
+                Ct = sla.solve(S, out.Y.T, assume_a="pos").T  # Y Sigma^-1
+                candidates.append(("C = Y Sigma^-1", Ct @ coords.Q.T))
+            except (np.linalg.LinAlgError, ValueError):
+                pass
+        try:
+            candidates.append(("Gram completion of the relaxed Sigma", complete(coords, S).C))
+        except np.linalg.LinAlgError:
+            pass
+    elif out.status is Status.UNBOUNDED:
+        notes.append(f"the relaxation is unbounded ({out.message}) and gives no bound; the exact problem may be "
+                     "unbounded too")
+        C0 = stabilizing_controller(loop)
+        if C0 is not None:
+            candidates.append(("stabilising start (pictl.stabilizing_controller)", C0))
+    else:
+        status, msg = conic_failure(out, "the motor-power relaxation", "")
+        return result(status, msg, loop, None, None, None, out.iterations, t0, stats, relax)
+    best_C: Array | None = None
+    best_v = -np.inf
+    best_name = ""
+    polisher = ""
+    tried: dict[str, float | None] = {}
+    for name, C in candidates:
+        v = evaluate_exact(loop, objective, C)
+        tried[name] = v
+        if v is not None and budget_violation(loop, cons, C) <= opts.verify_tol and v > best_v:
+            best_C, best_v, best_name = C, v, name
+    closed = bound is not None and best_C is not None and bound - best_v <= opts.verify_tol * max(1.0, abs(bound))
+    if closed:
+        notes.append(f"{best_name} already attains the bound: no polish needed")
+    elif best_C is not None and opts.polish:
+        Cp, pmsg, used = _polish(loop, objective, cons, best_C)
+        notes.append(pmsg)
+        if Cp is not None:
+            v = evaluate_exact(loop, objective, Cp)
+            tried["polished"] = v
+            if v is not None and v > best_v and budget_violation(loop, cons, Cp) <= opts.verify_tol:
+                best_C, best_v, best_name, polisher = Cp, v, "polished", used
+    stats["candidates"] = tried
+    route = relax + (f"+{polisher}" if polisher else "")
+    if best_C is None:
+        return result(Status.FAILED, "; ".join(notes + ["no recovered controller is stable and within budget"]),
+                       loop, None, None, bound, out.iterations, t0, stats, route)
+    if bound is None:
+        stats["gap"] = None
+        return result(Status.LOCAL_OPTIMUM, "; ".join(notes + [f"best exact value {best_v:.10g} ({best_name})"]),
+                       loop, best_C, best_v, None, out.iterations, t0, stats, route)
+    gap = bound - best_v
+    scale = max(1.0, abs(bound))
+    stats.update(gap=gap, relative_gap=gap / scale)
+    summary = f"best exact value {best_v:.10g} ({best_name}), gap to the bound {gap:.3g} (relative {gap / scale:.3g})"
+    msg = "; ".join([*notes, summary])
+    if gap < -opts.verify_tol * scale:
+        return result(Status.FAILED, msg + "; the exact value EXCEEDS the relaxation bound: inconsistent", loop,
+                       best_C, best_v, bound, out.iterations, t0, stats, route)
+    if gap <= opts.verify_tol * scale:
+        status = Status.OPTIMAL if out.status is Status.OPTIMAL else Status.OPTIMAL_INACCURATE
+        msg += "; the relaxation is tight here: global optimum"
+    else:
+        status = Status.LOCAL_OPTIMUM
+        msg += "; the relaxation is not tight here: the value is a local optimum, the bound an upper bound"
+    return result(status, msg, loop, best_C, best_v, bound, out.iterations, t0, stats, route)
+
+
+def _polish(
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array
+) -> tuple[Array | None, str, str]:
+    """Local polish from C0: CasADi + IPOPT when it is installed and works, else scipy.
+
+    Returns the polished controller (or None), a note, and the polisher that produced it
+    (``"ipopt"`` or ``"scipy"``).
+    """
+    note = ""
+    if available()["casadi"]:
+        try:
+            opts = parse_options(CASADI.name, CASADI.Options, {"initial": [C0], "starts": 1})
+            res = CASADI.solve(loop, objective, cons, opts)
+            if res.ok and res.C is not None:
+                return np.asarray(res.C, dtype=float), f"polished with CasADi ({res.status.value})", "ipopt"
+            note = f"CasADi polish returned {res.status.value}: {res.message}"
+        except Exception as exc:  # noqa: BLE001 - a failing polish must not lose the certified bound
+            note = f"CasADi polish failed ({type(exc).__name__}: {exc})"
+    else:
+        note = "CasADi backend unavailable"
+    Cp, smsg = _scipy_polish(loop, objective, cons, C0)
+    return Cp, f"{note}; {smsg}", "scipy"
+
+
+def _scipy_polish(
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, maxiter: int = 300
+) -> tuple[Array | None, str]:
+    """scipy.optimize (L-BFGS-B, or SLSQP with budgets) on the exact objective and gradient."""
+    m, n = loop.m, loop.n
+    big = 1e12
+
+    def fun(x: Array) -> tuple[float, Array]:
+        try:
+            v, g = objective.value_and_gradient(loop, x.reshape(m, n))
+        except (PictlError, np.linalg.LinAlgError, ValueError):
+            return big, np.zeros_like(x)
+        return -v, -g.ravel()
+
+    def slack(c: Budget) -> Any:
+        def f(x: Array) -> float:
+            try:
+                return float(c.slack(loop, x.reshape(m, n)))
+            except (PictlError, np.linalg.LinAlgError, ValueError):
+                return -big
+
+        return f
+
+    def slack_jac(c: Budget) -> Any:
+        def f(x: Array) -> Array:
+            try:
+                return -c.term.gradient(loop, x.reshape(m, n)).ravel()
+            except (PictlError, np.linalg.LinAlgError, ValueError):
+                return np.zeros_like(x)
+
+        return f
+
+    try:
+        if cons:
+            res = minimize(fun, C0.ravel(), jac=True, method="SLSQP", options={"maxiter": maxiter, "ftol": 1e-12},
+                           constraints=[{"type": "ineq", "fun": slack(c), "jac": slack_jac(c)} for c in cons])
+        else:
+            res = minimize(fun, C0.ravel(), jac=True, method="L-BFGS-B",
+                           options={"maxiter": maxiter, "ftol": 1e-15, "gtol": 1e-10})
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        return None, f"scipy polish failed ({type(exc).__name__}: {exc})"
+    return np.asarray(res.x).reshape(m, n), f"polished with scipy {'SLSQP' if cons else 'L-BFGS-B'} ({res.message})"

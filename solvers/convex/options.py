@@ -1,0 +1,70 @@
+"""Options of the convex (``"cvxpy"``) backend."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option
+
+__all__ = ["ConvexOptions"]
+
+
+def _no_parameterization(name: str, value: Any) -> Any:
+    """Any value passes here; :meth:`ConvexBackend.can_pose` explains why it cannot be used."""
+    return value
+
+
+@dataclass(frozen=True)
+class ConvexOptions:
+    """Options of the convex backend (``solvers.maximize(..., backend="cvxpy", **options)``).
+
+    Attributes
+    ----------
+    method : {"auto", "newton", "conic"}
+        ``auto`` (default): the barrier Newton method on the exact program, then cvxpy if
+        Newton cannot certify its answer. Motor-power problems always use cvxpy.
+    solver : {"clarabel", "scs"}
+        Conic solver used through cvxpy (default Clarabel).
+    tol : float or None
+        Convergence tolerance: relative duality gap for Newton (default 1e-9); passed to
+        Clarabel as ``tol_gap_abs/tol_gap_rel/tol_feas`` and to SCS as ``eps_abs/eps_rel``.
+    max_iter : int or None
+        Iteration limit (Newton steps, default 500; Clarabel ``max_iter``; SCS ``max_iters``).
+    verify_tol : float
+        Relative tolerance between the exact value at the recovered C and the bound (1e-6).
+    relaxation : {"lifted", "lmi"}
+        Motor-power relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`).
+    polish : bool
+        Polish motor-power problems locally from the recovered C (default True).
+    verbose : bool
+        Solver output: Newton's outer iterations, or the conic solver's log.
+    parameterization : None
+        Only None: the convex route optimises over the full C (``can_pose`` says so otherwise).
+    """
+
+    method: str = option(
+        "auto",
+        "'auto' (default: certified barrier Newton method, cvxpy conic fallback), 'newton' or 'conic'",
+        Choice(("auto", "newton", "conic")),
+    )
+    solver: str = option("clarabel", "conic solver used by cvxpy: 'clarabel' (default) or 'scs'",
+                         Choice(("clarabel", "scs")))
+    tol: float | None = option(
+        None, "convergence tolerance (> 0); default: 1e-9 relative duality gap for Newton, the solver's own defaults",
+        Real(positive=True, optional=True),
+    )
+    max_iter: int | None = option(None, "iteration limit (int >= 1) for the Newton solver and the conic solver",
+                                  Integer(1, C_INT_MAX, optional=True))
+    verify_tol: float = option(
+        1e-6, "relative tolerance (> 0, default 1e-6) between the exact value at the recovered C and the bound",
+        Real(positive=True),
+    )
+    relaxation: str = option("lifted", "motor-power relaxation: 'lifted' (default, tighter) or 'lmi'",
+                             Choice(("lifted", "lmi")))
+    polish: bool = option(True, "bool (default True): polish motor-power problems locally from the recovered C", Flag())
+    verbose: bool = option(False, "bool (default False): solver output (Newton iterations or the conic log)", Flag())
+    parameterization: Any = option(
+        None, "None only: the convex route optimises over the full C (use backend='casadi' for C(theta))",
+        Custom(_no_parameterization, "None"),
+    )

@@ -1,0 +1,98 @@
+"""Shared pieces of the convex backend's routes: exact evaluation, budget checks, the Result."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
+from solvers._result import Result, Status
+from solvers.convex.conic import ConicOutcome
+from solvers.convex.problem import ConvexSpec
+
+__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "result", "spec_stats"]
+
+Array = NDArray[np.float64]
+
+BACKEND = "cvxpy"
+
+
+def spec_stats(spec: ConvexSpec) -> dict[str, Any]:
+    return {
+        "pi_weight": spec.w,
+        "state_penalty": spec.lam,
+        "motor_penalty": spec.mu,
+        "state_budget": spec.state_budget,
+        "motor_budget": spec.motor_budget,
+    }
+
+
+def constant(loop: LinearLoop, spec: ConvexSpec) -> float:
+    """``-w/2 log det D``: the part of the objective the programs leave out."""
+    return -0.5 * spec.w * float(np.linalg.slogdet(loop.noise_covariance)[1])
+
+
+def evaluate_exact(loop: LinearLoop, objective: Objective, C: Array) -> float | None:
+    try:
+        v = objective.value(loop, C)
+    except (PictlError, np.linalg.LinAlgError, ValueError):
+        return None
+    return v if np.isfinite(v) else None
+
+
+def budget_violation(loop: LinearLoop, cons: tuple[Budget, ...], C: Array) -> float:
+    """Largest relative budget violation at C (0 when every budget holds)."""
+    worst = 0.0
+    for c in cons:
+        try:
+            slack = c.slack(loop, C)
+        except (PictlError, np.linalg.LinAlgError, ValueError):
+            return np.inf
+        worst = max(worst, -slack / max(1.0, abs(c.limit)))
+    return worst
+
+
+def result(
+    status: Status,
+    message: str,
+    loop: LinearLoop,
+    C: Array | None,
+    value: float | None,
+    bound: float | None,
+    iterations: int | None,
+    t0: float,
+    stats: dict[str, Any],
+    route: str,
+) -> Result:
+    R = Sigma = None
+    if C is not None:
+        R = loop.closed_loop(C)
+        try:
+            Sigma = evaluate(loop, C).Sigma
+        except (PictlError, np.linalg.LinAlgError, ValueError):
+            Sigma = None
+    return Result(
+        status=status,
+        message=message,
+        backend=BACKEND,
+        route=route,
+        value=value,
+        C=C,
+        R=R,
+        Sigma=Sigma,
+        bound=bound,
+        iterations=iterations,
+        solve_time=time.perf_counter() - t0,
+        stats=stats,
+    )
+
+
+def conic_failure(out: ConicOutcome, what: str, prefix: str) -> tuple[Status, str]:
+    if out.status is Status.INFEASIBLE:
+        return Status.INFEASIBLE, f"{prefix}{what} is infeasible ({out.message}): no stabilising controller meets the budgets"
+    if out.status is Status.UNBOUNDED:
+        return Status.UNBOUNDED, f"{prefix}{what} is unbounded ({out.message})"
+    return Status.FAILED, f"{prefix}{out.message}"

@@ -1,0 +1,95 @@
+"""Certified global optima of one-step PI with state-power terms (the exact convex program).
+
+For ``K = w PI() - lam StatePower()`` (``w > 0``, ``lam >= 0``), optionally with a budget
+``StatePower() <= P``, the maximum over controllers C equals the maximum of the concave
+program (``docs/math.md``, "Exact convex reformulation")
+
+    maximise   w/2 log det Sigma - w/2 log det D - lam Tr Sigma
+    subject to Sigma - D >= 0,   W (Sigma - D - T Sigma T^T) W^T = 0,   [Tr Sigma <= P]
+
+where the rows of W span the orthogonal complement of range(V). The backend
+
+1. solves it, by default with a barrier Newton method that treats ``log det`` natively
+   and certifies its answer with a duality gap (route ``"newton"``; about 0.7 s at n = 50
+   where Clarabel through cvxpy needs the 2n x 2n PSD cone of ``log_det`` and takes 15 s),
+   falling back to cvxpy with Clarabel or SCS (route ``"newton->clarabel"``; ``method="conic"``
+   runs only the conic route, ``"clarabel"`` or ``"scs"``) when Newton cannot certify;
+2. recovers a controller C attaining the optimal Sigma by Gram completion
+   (:mod:`solvers.convex.gram`; among all such C the one with the least motor power);
+3. verifies: the exact pictl objective at C, ``objective.value(loop, C)``, must equal the
+   convex optimum (``Result.bound``) within ``verify_tol``.
+
+A motor-power penalty or budget is handled by a convex relaxation (an upper bound), see
+:mod:`solvers.convex.motor`. Options: :class:`solvers.convex.options.ConvexOptions`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
+from solvers._blas_threads import single_blas_thread
+from solvers._result import Result, Status
+from solvers.convex.exact import solve_state
+from solvers.convex.motor import solve_motor
+from solvers.convex.options import ConvexOptions
+from solvers.convex.outcome import BACKEND, spec_stats
+from solvers.convex.problem import analyse, v_coordinates
+
+__all__ = ["PARAMETERIZATION_MESSAGE", "UNBOUNDED_MESSAGE", "solve"]
+
+UNBOUNDED_MESSAGE = (
+    "PI without a state-power penalty or budget is unbounded: as the spectral radius of R = T + V C "
+    "approaches 1 the stationary covariance Sigma grows without limit and so does 1/2 log det Sigma. "
+    "Add a penalty (pictl.PI() - lam * pictl.StatePower(), lam > 0) or a budget (pictl.StatePower() <= P)."
+)
+
+#: Why the convex route does not take ``parameterization=`` (the front door's ``auto`` then picks CasADi).
+PARAMETERIZATION_MESSAGE = (
+    "the convex route optimises over the full controller C (its optimum is a certified upper bound "
+    "for any parameterisation); it cannot restrict C to {par!r}: use backend='casadi'"
+)
+
+
+def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], opts: ConvexOptions) -> Result:
+    """Globally maximise ``objective`` over controllers C (see the module docstring).
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        ``w PI() - lam StatePower() - mu MotorPower()`` with ``w, lam, mu >= 0``.
+    constraints : tuple of pictl.Budget
+        ``StatePower() <= P`` and/or ``MotorPower() <= P``.
+    opts : ConvexOptions
+
+    Returns
+    -------
+    Result
+        ``value`` is the exact pictl objective at ``C``; ``bound`` the convex optimum
+        (exact program) or the relaxation's optimum (motor power); ``route`` what ran.
+    """
+    t0 = time.perf_counter()
+    if opts.parameterization is not None:
+        return Result(Status.NOT_SUPPORTED, PARAMETERIZATION_MESSAGE.format(par=opts.parameterization), BACKEND,
+                      solve_time=time.perf_counter() - t0)
+    spec = analyse(loop, objective, constraints)
+    if spec.reason is not None:
+        return Result(Status.NOT_SUPPORTED, f"the convex route cannot pose this problem: {spec.reason}", BACKEND,
+                      solve_time=time.perf_counter() - t0)
+    bad = uncontrollable_modes(loop, unstable_only=True)
+    if bad.size:
+        lam = complex(bad[0])
+        why = (f"T has the eigenvalue {lam:.6g} (|.| = {abs(lam):.6g} >= 1) that V cannot reach: "
+               "no controller makes the loop stable, so there is no stationary distribution")
+        return Result(Status.INFEASIBLE, why, BACKEND, solve_time=time.perf_counter() - t0)
+    if spec.unbounded and np.any(loop.V != 0):  # with V = 0 the loop is fixed and so is its PI
+        return Result(Status.UNBOUNDED, UNBOUNDED_MESSAGE, BACKEND, solve_time=time.perf_counter() - t0,
+                      stats={"spec": spec_stats(spec)})
+    coords = v_coordinates(loop)
+    with single_blas_thread():
+        if spec.motor:
+            return solve_motor(loop, objective, constraints, spec, coords, opts, t0)
+        return solve_state(loop, objective, constraints, spec, coords, opts, t0)
