@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test demo bench clean
+.PHONY: test lint demo bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -15,6 +15,10 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider
 
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy pictl solvers
+
 demo: $(STAMP)
 	$(VENV)/bin/pictl reproduce --out report
 	@echo "report written to report/report.md"
@@ -23,4 +27,4 @@ bench: $(STAMP)
 	$(PY) bench/run.py
 
 clean:
-	rm -rf $(VENV) report .pytest_cache build *.egg-info
+	rm -rf $(VENV) report .pytest_cache .mypy_cache .ruff_cache build *.egg-info

@@ -12,7 +12,8 @@ drift on shared machines); rates are medians of several repeats, per-step costs 
     Eq. 27/29 (solves with I - R R^T) at n = 10, 50, 200 (V = I, m = n), with the
     log-log exponent fitted over the three sizes (raw) and the marginal exponent
     from n = 50 to 200 after subtracting the fixed per-call cost measured at n = 2
-    (numpy dispatch, which flattens the small-n end of the raw fit). Targets: the marginal exponent over n = 50 -> 200 is <= 2.4 for
+    (numpy dispatch, which flattens the small-n end of the raw fit). Targets: the marginal exponent over
+n = 50 -> 200 is <= 2.4 for
     Eq. 30/31 (quadratic) and >= 2.3 for Eq. 27/29 (cubic; LAPACK is not yet fully
     in its n^3 regime at n = 200), and Eq. 29 costs >= 10x Eq. 30 at n = 200.
 (c) ``pictl.learning.estimate_pi`` on 10^6 samples of n = 10. Target: under 1 s.
@@ -140,7 +141,7 @@ def rule_costs() -> dict[str, dict[int, float]]:
         for name, rule in rules.items():
             number = 400 if name in ("eq30", "eq31") else max(20, 40000 // (n * n))
             # minimum over repeats (timeit's convention): load on a shared machine only adds time
-            out[name][n] = min(per_call(lambda r=rule: r.update(state, obs), number) for _ in range(5))
+            out[name][n] = min(per_call(lambda r=rule, s=state, o=obs: r.update(s, o), number) for _ in range(5))
     return out
 
 
@@ -161,13 +162,23 @@ def main() -> int:
     rate, completed = ensemble_rate(loop)
     base = plain_loop_rate(loop)
     print(f"(a) simulate, Eq. 30 + RLS, n = 2, K = {K_ROBOTS}, {SIM_STEPS} steps (median of 3)")
-    print(f"    ensemble        : {rate:12.4g} robot-steps/s   target >= {RATE_TARGET:.0e}  {verdict(rate >= RATE_TARGET and completed)}")
+    print(
+        f"    ensemble        : {rate:12.4g} robot-steps/s   target >= {RATE_TARGET:.0e}  "
+        f"{verdict(rate >= RATE_TARGET and completed)}"
+    )
     print(f"    plain loop      : {base:12.4g} robot-steps/s   ({BASE_ROBOTS} robots x {BASE_STEPS} steps)")
-    print(f"    speed-up        : {rate / base:12.1f} x              target >= {SPEEDUP_TARGET:g}x  {verdict(rate / base >= SPEEDUP_TARGET)}")
+    print(
+        f"    speed-up        : {rate / base:12.1f} x              target >= {SPEEDUP_TARGET:g}x  "
+        f"{verdict(rate / base >= SPEEDUP_TARGET)}"
+    )
 
     costs = rule_costs()
     print("(b) per-step cost of one robot's update [microseconds]; n = 2 is the per-call overhead")
-    print("    rule     " + "".join(f"{'n=' + str(n):>10}" for n in (2,) + SIZES) + "   exp(raw, 10-200)  exp(marginal, 50-200)")
+    print(
+        "    rule     "
+        + "".join(f"{'n=' + str(n):>10}" for n in (2,) + SIZES)
+        + "   exp(raw, 10-200)  exp(marginal, 50-200)"
+    )
     marg: dict[str, float] = {}
     for name, c in costs.items():
         raw = [c[n] for n in SIZES]
@@ -183,13 +194,19 @@ def main() -> int:
     ratio200 = costs["eq29"][200] / costs["eq30"][200]
     print(f"    Eq. 30/31 marginal exponent (50-200) <= {EXP_QUADRATIC_MAX}: {verdict(ok_quad)}")
     print(f"    Eq. 27/29 marginal exponent (50-200) >= {EXP_CUBIC_MIN}: {verdict(ok_cub)}")
-    print(f"    Eq. 29 / Eq. 30 cost at n = 200 : {ratio200:8.1f} x   target >= {COST_RATIO_MIN:g}x  {verdict(ratio200 >= COST_RATIO_MIN)}")
+    print(
+        f"    Eq. 29 / Eq. 30 cost at n = 200 : {ratio200:8.1f} x   target >= {COST_RATIO_MIN:g}x  "
+        f"{verdict(ratio200 >= COST_RATIO_MIN)}"
+    )
 
     S = np.random.default_rng(0).standard_normal((EST_N, EST_DIM))
     L.estimate_pi(S[:1000])
     t_est = statistics.median(per_call(lambda: L.estimate_pi(S), 1) for _ in range(3))
     t_small = statistics.median(per_call(lambda: L.estimate_pi(S[: EST_N // 10]), 3) for _ in range(3))
-    print(f"(c) estimate_pi, N = {EST_N:.0e}, n = {EST_DIM}: {t_est:.3f} s   target < {EST_LIMIT_S:g} s  {verdict(t_est < EST_LIMIT_S)}")
+    print(
+        f"(c) estimate_pi, N = {EST_N:.0e}, n = {EST_DIM}: {t_est:.3f} s   target < {EST_LIMIT_S:g} s  "
+        f"{verdict(t_est < EST_LIMIT_S)}"
+    )
     print(f"    N = {EST_N // 10:.0e}: {t_small:.4f} s (time ratio for 10x the samples: {t_est / t_small:.1f})")
     return 1 if failed else 0
 

@@ -42,11 +42,13 @@ def sweep(loop: pictl.LinearLoop) -> list[tuple[float, float, float, float]]:
 
 def main(out: Path | None) -> None:
     sigma2 = 1.0
-    full = pictl.LinearLoop(np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.1], [0.1, 0.0, 0.1]]), np.eye(3), sigma2 * np.eye(3))
+    full = pictl.LinearLoop(
+        np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.1], [0.1, 0.0, 0.1]]), np.eye(3), sigma2 * np.eye(3)
+    )
     under = learning.under_actuated_loop()
     print("lam      K_full     PI_full    closed_form  TrSigma_full  K_under    PI_under   TrSigma_under")
     res_full, res_under = sweep(full), sweep(under)
-    for (lam, kf, pf, tf), (_, ku, pu, tu) in zip(res_full, res_under):
+    for (lam, kf, pf, tf), (_, ku, pu, tu) in zip(res_full, res_under, strict=False):
         closed = 1.5 * np.log(1.0 / (2.0 * lam * sigma2))  # (n/2) ln(1/(2 lam sigma^2)), n = 3
         print(f"{lam:<8.3f} {kf:<10.6f} {pf:<10.6f} {closed:<12.6f} {tf:<13.6f} {ku:<10.6f} {pu:<10.6f} {tu:.6f}")
     if out is not None:

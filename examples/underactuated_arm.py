@@ -15,9 +15,9 @@ Run:  python examples/underactuated_arm.py
 
 from __future__ import annotations
 
+import control
 import numpy as np
 
-import control
 import pictl
 import solvers
 

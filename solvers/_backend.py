@@ -12,12 +12,13 @@ class satisfying :class:`Backend`, and add its instance to ``solvers._registry.B
 
 from __future__ import annotations
 
+import importlib.util
 from typing import Any, Protocol, runtime_checkable
 
 from pictl import Budget, LinearLoop, Objective
 from solvers._result import Result
 
-__all__ = ["Backend"]
+__all__ = ["Backend", "installed"]
 
 
 @runtime_checkable
@@ -62,3 +63,8 @@ class Backend(Protocol):
             Always a result with a status and ``route``; failures carry a message.
         """
         ...
+
+
+def installed(backend: Backend) -> bool:
+    """Whether every package ``backend`` needs is installed (``find_spec``: nothing is imported)."""
+    return all(importlib.util.find_spec(pkg) is not None for pkg in backend.packages)

@@ -6,27 +6,24 @@ whether their packages are installed).
 
 from __future__ import annotations
 
-import importlib.util
 from collections.abc import Mapping
 from typing import Any
 
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective
-from solvers._backend import Backend
+from solvers._backend import Backend, installed
 from solvers._options import parse_options
 from solvers.casadi.backend import CASADI
 from solvers.convex.backend import CONVEX
 
 __all__ = ["BACKENDS", "available", "choose", "get_backend"]
 
-#: name -> backend object, in the order ``auto`` tries them.
-BACKENDS: dict[str, Backend] = {CONVEX.name: CONVEX, CASADI.name: CASADI}
+#: name -> backend object (``auto`` tries cvxpy first, see :func:`choose`).
+BACKENDS: dict[str, Backend] = {CASADI.name: CASADI, CONVEX.name: CONVEX}
 
 
 def available() -> dict[str, bool]:
     """Installed state of every backend, checked with ``find_spec`` (nothing is imported)."""
-    return {
-        name: all(importlib.util.find_spec(pkg) is not None for pkg in be.packages) for name, be in BACKENDS.items()
-    }
+    return {name: installed(be) for name, be in BACKENDS.items()}
 
 
 def get_backend(name: str) -> Backend:

@@ -1,164 +1,21 @@
-"""``pictl learn`` and ``pictl check``: the learning-rule commands (built on :mod:`pictl.learning`).
-
-``learn`` simulates the loop while the file's rule adapts the controller and (when the loop
-has motor noise) the robot learns its world model online; ``check`` runs the rule to its fixed
-point and cross-checks it against both optimisation backends (:func:`solvers.crosscheck`).
-Also the reproduction cases that need :mod:`pictl.learning`: ``learning`` and ``crosscheck``.
-"""
+"""The reproduction cases built on :mod:`pictl.learning`: ``learning`` and ``crosscheck``."""
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pictl import LinearLoop, Objective, PictlError
-from solvers._report_types import CaseContext, CaseResult, text_table
+import pictl
+from pictl import LinearLoop
+from pictl import learning as L
+from solvers import Conclusion
+from solvers.app import figures
+from solvers.app._report_types import CaseContext, CaseResult, Comparison
+from solvers.app.checks import cross_check
+from solvers.app.formatting import fmt, md_cell
 
-__all__ = ["run_learn_command", "run_check_command", "choose_model"]
-
-
-def _learning() -> Any:
-    """The :mod:`pictl.learning` package, or a clean :class:`PictlError` if it is not there yet."""
-    try:
-        import pictl.learning.simulation as sim
-    except ImportError as exc:  # pragma: no cover - only while pictl.learning is missing
-        raise PictlError(f"pictl.learning is not available ({exc}); 'pictl learn' needs it") from None
-    return sim
-
-
-def choose_model(loop: LinearLoop, requested: str) -> tuple[str, str]:
-    """Which world model a ``learn`` run uses, and why.
-
-    ``auto`` learns ``T`` and ``V`` online (recursive least squares) when the loop has motor
-    noise, which excites the motors so that ``T`` and ``V`` are identifiable; without it only
-    ``R = T + V C`` can be identified, so the true model is used.
-    """
-    if requested == "rls":
-        return "rls", "world model learned online (recursive least squares)"
-    if requested == "true":
-        return "true", "true T, V, D given to the rule"
-    if float(np.trace(loop.motor_noise)) > 0.0:
-        return "rls", "world model learned online (recursive least squares; motor noise makes T, V identifiable)"
-    return "true", "true T, V, D given to the rule (no motor noise: T and V are not identifiable online)"
-
-
-def run_learn_command(args: argparse.Namespace) -> int:
-    """Run ``pictl learn`` (see :func:`solvers.cli.build_parser`); returns the exit code."""
-    from pictl.loopfile import build_rule, load_loop
-    from solvers import figures
-
-    sim = _learning()
-    spec = load_loop(args.file)
-    rule = build_rule(spec)
-    loop = spec.loop
-    C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
-    kind, why = choose_model(loop, args.model)
-    out = Path(args.out) if args.out is not None else Path(f"learn-{Path(args.file).stem}")
-    show = (not args.quiet) and sys.stderr.isatty()
-    model: Any = kind
-    if kind == "rls" and args.warmup > 0:
-        from pictl.learning.rules import frozen
-        from pictl.learning.world_model import RecursiveLeastSquares
-
-        model = RecursiveLeastSquares(loop.n, loop.m, 0.999, 100.0, ensemble=args.ensemble)
-        sim.simulate(loop, frozen(), C0, args.warmup, ensemble=args.ensemble, seed=args.seed + 1, model=model,
-                     progress=False)
-    traj = sim.simulate(loop, rule, C0, args.steps, ensemble=args.ensemble, seed=args.seed, model=model,
-                        progress=show)
-    out.mkdir(parents=True, exist_ok=True)
-    npz = traj.save(out / "trajectory.npz")
-    png = figures.trajectory_figure(
-        traj.times, traj.C, traj.pi, traj.model_error if kind == "rls" else None, out / "learning.png",
-        f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}",
-    )
-    pi0, pi1 = traj.pi[0], traj.pi[-1]
-    print(f"{spec.path}: rule {rule!r} on {loop!r}")
-    print(f"  model: {why}" + (f", warm-up {args.warmup} steps" if kind == "rls" and args.warmup > 0 else ""))
-    print(f"  steps: {traj.steps_done} of {traj.steps} x {traj.ensemble} robot(s), {traj.elapsed:.2f} s")
-    print(f"  PI: start {float(np.mean(pi0)):.6f} -> final {float(np.mean(pi1)):.6f} nats (mean over robots)")
-    if kind == "rls":
-        print(f"  model error: final {float(np.mean(traj.model_error[-1])):.3e} (relative, mean over robots)")
-        if float(np.trace(loop.motor_noise)) == 0.0:
-            print("  warning: without motor noise T and V are not identifiable online (a = C s exactly); the rule "
-                  "sees a wrong model. Add motor_noise to [loop] or use --model true.")
-    if traj.skipped:
-        print(f"  skipped updates: {traj.skipped} (model outside the rule's domain)")
-    print("  final C (robot 0) =\n" + np.array2string(traj.final_C[0], precision=6, suppress_small=True))
-    print(f"  wrote {npz} and {png}")
-    if traj.diverged is not None:
-        sys.stderr.write(f"pictl learn: the run {traj.diverged}\n")
-        return 1
-    return 0
-
-
-# -- check ---------------------------------------------------------------------------------
-
-GOOD_VERDICTS = ("global optimum", "local optimum")
-
-
-def _res_dict(r: Any) -> dict[str, Any]:
-    """The stable per-backend keys of a :class:`solvers.Result`."""
-    return {"status": r.status.value, "value": r.value, "bound": r.bound, "C": r.C, "message": r.message}
-
-
-def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray) -> dict[str, Any]:
-    """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
-
-    A thin wrapper of :func:`solvers.crosscheck`, which also judges a rule that ascends the
-    parameters of ``C = C(theta)`` (``"gradient"`` with ``parameterization = "rotation"``) in those
-    parameters (CasADi over ``theta``, cvxpy over the full ``C`` as the global reference).
-
-    Returns
-    -------
-    dict
-        ``verdict`` (one of :data:`solvers.CONCLUSIONS`), ``rows`` (quantity, value), ``message``,
-        ``rule_value``, ``optimum_value``, ``optimum_certified``, ``gradient_norm``, ``hessian``,
-        ``sigma_distance``, ``fixed_point`` and ``backends`` (per backend: status, value, bound, C, message).
-    """
-    import solvers
-
-    cc = solvers.crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0)
-    d = cc.to_dict()
-    d["rows"] = [list(r) for r in cc.rows()]
-    d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}
-    del d["casadi"], d["cvxpy"]
-    return d
-
-
-def run_check_command(args: argparse.Namespace) -> int:
-    """Run ``pictl check``: exit 0 when the rule's fixed point is an optimum, 1 otherwise."""
-    from pictl.loopfile import build_rule, load_loop
-    from solvers.cli import _emit_json
-
-    spec = load_loop(args.file)
-    rule = build_rule(spec)
-    loop = spec.loop
-    objective = spec.objective if spec.objective is not None else rule.paired_objective(loop)
-    if objective is None:
-        raise PictlError(f"{spec.path}: [objective]: missing table; rule {rule!r} has no paired objective, "
-                         "so the file must give one to check against")
-    C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
-    rep = cross_check(loop, rule, objective, C0)
-    notes = []
-    paired = rule.paired_objective(loop)
-    if spec.objective is not None and paired is not None and repr(paired) != repr(spec.objective):
-        notes.append(f"note: the file's objective differs from the rule's paired objective {paired!r}")
-    if spec.budgets:
-        notes.append("note: the budgets of [objective] are not part of a rule's fixed point and were not used "
-                     "(pictl solve uses them)")
-    if args.json:
-        _emit_json({"file": str(spec.path), **rep, "notes": notes}, sys.stdout)
-    else:
-        print(f"{spec.path}: cross-check of {rule!r} on {loop!r}")
-        print(text_table(["quantity", "value"], rep["rows"]))
-        print(rep["message"])
-        for n in notes:
-            print(n)
-    return 0 if rep["verdict"] in GOOD_VERDICTS else 1
+__all__ = ["crosscheck_case", "crosscheck_loops", "learning_case"]
 
 
 # -- reproduce: the learning case ----------------------------------------------------------
@@ -170,11 +27,6 @@ def learning_case(ctx: CaseContext) -> CaseResult:
     Runs the deterministic (mean) learning dynamics with the true world model
     (:mod:`pictl.learning.experiments`), so every number is exact and reproducible.
     """
-    import pictl
-    from pictl import learning as L
-    from solvers import figures
-    from solvers._report_types import Comparison, fmt
-
     sweep = L.sec41_frequency_sweep(m=0.5)
     sweep0 = L.sec41_frequency_sweep(m=0.0)
     res = L.sec63_resonance()
@@ -293,18 +145,38 @@ def learning_case(ctx: CaseContext) -> CaseResult:
         sweep_col = {
             "title": "Sec 4.1/4.2.2 frequency sweep (T = 0)",
             "panels": [
-                {"ylabel": "controller angle φ (rad)", "series": [sw(sweep, "phi", "m = 0.5"), sw(sweep0, "phi", m0, "--")],
-                 "hlines": [{"y": np.pi / 2, "label": "π/2 (period 4)"}], "legend_loc": "center right"},
-                {"ylabel": "controller strength c", "series": [sw(sweep, "c", "m = 0.5"), sw(sweep0, "c", "m = 0", "--")],
-                 "legend_loc": "lower right"},
-                {"ylabel": "PI (nats)", "series": [sw(sweep, "pi", "m = 0.5"), sw(sweep0, "pi", "m = 0", "--")],
-                 "legend_loc": "lower right"},
+                {
+                    "ylabel": "controller angle φ (rad)",
+                    "series": [sw(sweep, "phi", "m = 0.5"), sw(sweep0, "phi", m0, "--")],
+                    "hlines": [{"y": np.pi / 2, "label": "π/2 (period 4)"}],
+                    "legend_loc": "center right",
+                },
+                {
+                    "ylabel": "controller strength c",
+                    "series": [sw(sweep, "c", "m = 0.5"), sw(sweep0, "c", "m = 0", "--")],
+                    "legend_loc": "lower right",
+                },
+                {
+                    "ylabel": "PI (nats)",
+                    "series": [sw(sweep, "pi", "m = 0.5"), sw(sweep0, "pi", "m = 0", "--")],
+                    "legend_loc": "lower right",
+                },
             ],
         }
         labels = {"fixed_gain": "c fixed", "state_power": "Eq. 29 (state power)", "weight_decay": "Eq. 32, large λ",
                   "weight_decay_small": "Eq. 32, small λ (diverges)", "normalized": "Eq. 30 + normalisation"}
-        ser = {q: [dict(zip(("t", "y"), ext(P[k].times, getattr(P[k], q), P[k].reason, t_res)), label=labels[k],
-                        end_marker=P[k].reason == "diverged", style="--" if k == "fixed_gain" else "-") for k in labels] for q in ("phi", "c", "pi")}
+        ser = {
+            q: [
+                dict(
+                    zip(("t", "y"), ext(P[k].times, getattr(P[k], q), P[k].reason, t_res), strict=False),
+                    label=labels[k],
+                    end_marker=P[k].reason == "diverged",
+                    style="--" if k == "fixed_gain" else "-",
+                )
+                for k in labels
+            ]
+            for q in ("phi", "c", "pi")
+        }
         res_col = {
             "title": f"Sec 4.2.1/6.3 resonance, T = {res.w:g} U(ω), ω = {om:g}",
             "panels": [
@@ -372,9 +244,6 @@ def learning_case(ctx: CaseContext) -> CaseResult:
 
 def crosscheck_loops() -> list[tuple[str, LinearLoop, Any, np.ndarray]]:
     """The cross-check problems: (label, loop, rule, C0)."""
-    import pictl
-    from pictl import learning as L
-
     full = pictl.LinearLoop(np.array([[0.2, -0.1], [0.1, 0.2]]), np.eye(2), np.eye(2))
     res = pictl.LinearLoop(0.5 * pictl.rotation(1.0), np.eye(2), np.eye(2))
     return [
@@ -386,10 +255,6 @@ def crosscheck_loops() -> list[tuple[str, LinearLoop, Any, np.ndarray]]:
 
 def crosscheck_case(ctx: CaseContext) -> CaseResult:
     """Rule fixed points against the optimisation backends (the toolbox's fixed-point verification)."""
-    from solvers import figures
-    from solvers._report_md import md_cell
-    from solvers._report_types import Comparison
-
     reports = []
     for label, loop, rule, C0 in crosscheck_loops():
         rep = cross_check(loop, rule, rule.paired_objective(loop), C0)
@@ -405,8 +270,16 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
 
     headers = ["loop", "rule", "K at fixed point", "CasADi best", "cvxpy optimum", "|grad K|", "Σ distance", "verdict"]
     rows = [
-        [r["label"], r["rule"], f"{r['rule_value']:.6f}", backend_val(r, "casadi"), backend_val(r, "cvxpy"),
-         f"{r['gradient_norm']:.2e}", "-" if r["sigma_distance"] is None else f"{r['sigma_distance']:.2e}", r["verdict"]]
+        [
+            r["label"],
+            r["rule"],
+            f"{r['rule_value']:.6f}",
+            backend_val(r, "casadi"),
+            backend_val(r, "cvxpy"),
+            f"{r['gradient_norm']:.2e}",
+            "-" if r["sigma_distance"] is None else f"{r['sigma_distance']:.2e}",
+            r["verdict"],
+        ]
         for r in reports
     ]
     full, under, wd = reports
@@ -415,15 +288,17 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
             "Eq. 29 fixed point, full actuation (Sec 6.1)",
             "Eq. 29 is gradient ascent on K = I - lambda Tr Sigma (Eq. 28)",
             f"{full['verdict']}: K = {full['rule_value']:.6f}, optimum {full['optimum_value']:.6f}",
-            full["verdict"] == "global optimum" or full["verdict"] == "local optimum",
-            "Paired exact objective PI - lam/(2 eps sigma^2) Tr Sigma (notes/math.md).",
+            Conclusion(full["verdict"]).good,
+            "Paired exact objective PI - lam/(2 eps sigma^2) Tr Sigma (docs/math.md).",
         ),
         Comparison(
             "Eq. 29 fixed point, under-actuated (n = 3, m = 1)",
             "(implied) the rule maximises Eq. 28 for isotropic noise, for any V",
             f"{under['verdict']}: |grad K| = {under['gradient_norm']:.3f}, K = {under['rule_value']:.6f} "
-            f"below the optimum {under['optimum_value']:.6f}" if under["optimum_value"] is not None else under["verdict"],
-            under["verdict"] in ("global optimum", "local optimum"),
+            f"below the optimum {under['optimum_value']:.6f}"
+            if under["optimum_value"] is not None
+            else under["verdict"],
+            Conclusion(under["verdict"]).good,
             "Eq. 29 is the gradient of Eq. 20, which is exact only for normal R (erratum 1). With one motor the "
             "fixed point has a non-normal R, so the rule converges to a point that is not even stationary for "
             "the exact objective.",
@@ -433,7 +308,7 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
             "weight decay drives phi to omega, a maximum of K = I - lambda Tr(C^T C)",
             f"{wd['verdict']}: K = {wd['rule_value']:.6f} (stationary, Hessian: {wd['hessian']}); "
             f"CasADi: {backend_val(wd, 'casadi')}; cvxpy: {backend_val(wd, 'cvxpy')}",
-            wd["verdict"] in ("global optimum", "local optimum"),
+            Conclusion(wd["verdict"]).good,
             "The fixed point is a local maximum only: K is unbounded above, because a finite C can push "
             "the spectral radius of R = T + C to 1, where the PI diverges while Tr(C^T C) stays finite (the "
             "'logarithmic singularity' of Sec 6.3). cvxpy's convex route cannot pose weight decay.",
@@ -442,7 +317,7 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
     path = ctx.figure_path("crosscheck.png")
     if path is not None:
         figures.table_figure(headers, rows, path, "Cross-check: learning-rule fixed points against the optimisers",
-                             highlight=[r["verdict"] not in GOOD_VERDICTS for r in reports])
+                             highlight=[not Conclusion(r["verdict"]).good for r in reports])
     data = {"crosscheck": [{k: r[k] for k in ("label", "rule", "objective", "verdict", "message", "rule_value",
                                                "optimum_value", "optimum_certified", "gradient_norm", "hessian",
                                                "sigma_distance", "rrt_distance", "backends")}
@@ -451,8 +326,13 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
         "solvers.crosscheck iterates each rule to its fixed point (mean update, true model), maximises its "
         "paired exact objective with CasADi + IPOPT (multistart, also started at the fixed point) and with cvxpy "
         "(certified global optimum where the convex route applies), and judges the fixed point by its exact "
-        "gradient and Hessian (pictl.learning.judge). The distance is measured on Sigma, since the PI is invariant under "
-        "orthogonal changes of C.\n\n| " + " | ".join(md_cell(h) for h in headers) + " |\n|" + "---|" * len(headers)
-        + "\n" + "\n".join("| " + " | ".join(md_cell(c) for c in row) + " |" for row in rows)
+        "gradient and Hessian (pictl.learning.judge). The distance is measured on Sigma, since the PI is invariant "
+        "under "
+        "orthogonal changes of C.\n\n| "
+        + " | ".join(md_cell(h) for h in headers)
+        + " |\n|"
+        + "---|" * len(headers)
+        + "\n"
+        + "\n".join("| " + " | ".join(md_cell(c) for c in row) + " |" for row in rows)
     )
     return CaseResult("crosscheck", "Cross-check of learning-rule fixed points", data, comps, summary, path)

@@ -9,19 +9,15 @@ from pathlib import Path
 import numpy as np
 
 import pictl
-from solvers._report_types import CaseResult
+from solvers.app._report_types import CaseResult
+from solvers.app.formatting import md_cell
 
-__all__ = ["render_report", "errata_items", "md_cell"]
+__all__ = ["errata_items", "render_report"]
 
 PAPER = (
     "N. Ay, H. Bernigau, R. Der, M. Prokopenko, *Information driven self-organization: the dynamical "
     "system approach to autonomous robot behavior*, Theory in Biosciences 131 (2012)"
 )
-
-
-def md_cell(text: object) -> str:
-    """Text safe inside a markdown table cell (pipes escaped, newlines removed)."""
-    return str(text).replace("|", "\\|").replace("*", "\\*").replace("\n", " ")
 
 
 def errata_items() -> list[str]:
@@ -73,11 +69,15 @@ def _case_section(r: CaseResult, out: Path) -> list[str]:
         rel = Path(r.figure).name if Path(r.figure).parent == out else str(r.figure)
         lines += [f"![{r.name}]({rel})", ""]
     if r.comparisons:
-        lines += ["| quantity | paper (printed) | computed | verdict | explanation / how checked |", "|---|---|---|---|---|"]
+        lines += [
+            "| quantity | paper (printed) | computed | verdict | explanation / how checked |",
+            "|---|---|---|---|---|",
+        ]
         for c in r.comparisons:
             verdict = "agrees" if c.agrees else "**DIFFERS**"
             lines.append(
-                f"| {md_cell(c.quantity)} | {md_cell(c.paper)} | {md_cell(c.computed)} | {verdict} | {md_cell(c.note)} |"
+                f"| {md_cell(c.quantity)} | {md_cell(c.paper)} | {md_cell(c.computed)} | {verdict} "
+                f"| {md_cell(c.note)} |"
             )
         lines.append("")
     lines += [f"_Computed in {r.seconds:.1f} s._", ""]

@@ -14,8 +14,9 @@ import numpy as np
 
 import pictl
 from pictl import cases
-from solvers import figures
-from solvers._report_types import CaseContext, CaseResult, Comparison, fmt, fmt_pm
+from solvers.app import figures
+from solvers.app._report_types import CaseContext, CaseResult, Comparison
+from solvers.app.formatting import fmt, fmt_pm
 
 __all__ = [
     "oscillator_case",
@@ -68,7 +69,7 @@ def oscillator_case(ctx: CaseContext) -> CaseResult:
             f = lambda p, c=c, m=m: float(cases.random_world_landscape(p, c, m))  # noqa: E731
             y = cases.random_world_landscape(phi_ext, c, m)
             maxima = _maxima(phi_ext, y, f)
-            minima = [(p, -v) for p, v in _maxima(phi_ext, -y, lambda p: -f(p))]
+            minima = [(p, -v) for p, v in _maxima(phi_ext, -y, lambda p, f=f: -f(p))]
             closed = np.asarray(cases.random_world_pi(c, phi_ext, m).total)
             closed_err = max(closed_err, float(np.max(np.abs(closed - y))))
             Sig = pictl.stationary_covariance(c * pictl.rotation(phi_ext), cases.oscillator_noise(m))
@@ -89,8 +90,10 @@ def oscillator_case(ctx: CaseContext) -> CaseResult:
         for phi in (0.3, np.pi / 2, 1.0):
             vals = np.array([float(cases.random_world_landscape(phi, c_, m)) for c_ in cs])
             monotone &= bool(np.all(np.diff(vals) > 0))
-    max_dev = max(abs(mx["phi"] - t) for r in rows for mx, t in zip(r["maxima"], (np.pi / 2, 3 * np.pi / 2)))
-    min_dev = max(abs(mn["phi"] - t) for r in rows for mn, t in zip(r["minima"], (0.0, np.pi)))
+    max_dev = max(
+        abs(mx["phi"] - t) for r in rows for mx, t in zip(r["maxima"], (np.pi / 2, 3 * np.pi / 2), strict=False)
+    )
+    min_dev = max(abs(mn["phi"] - t) for r in rows for mn, t in zip(r["minima"], (0.0, np.pi), strict=False))
     n_ok = all(len(r["maxima"]) == 2 and len(r["minima"]) == 2 for r in rows)
     comps = [
         Comparison(
@@ -98,7 +101,8 @@ def oscillator_case(ctx: CaseContext) -> CaseResult:
             "phi = pi/2, 3pi/2 (period-4 oscillation) for any m, c",
             f"phi = pi/2, 3pi/2 within {max_dev:.1e} rad for all {len(rows)} (m, c)",
             n_ok and max_dev < 1e-4,
-            f"m in {list(OSC_M)}, c in {list(OSC_C)}; exact PI on a 2001-point grid over [-pi/4, 7pi/4], Brent refinement",
+            f"m in {list(OSC_M)}, c in {list(OSC_C)}; exact PI on a 2001-point grid over [-pi/4, 7pi/4], "
+            "Brent refinement",
         ),
         Comparison(
             "minima of PI over phi",
@@ -244,7 +248,9 @@ def magic_circle_case(ctx: CaseContext) -> CaseResult:
         p["paper_eig_M"] = list(paper["eig_M"])
         p["paper_eig_P"] = list(paper["eig_P"])
         p["pi_at_paper_phi"] = float(cases.magic_circle_pi(-paper["phi_star"], MAGIC_C, MAGIC_W, omega))
-        P = cases.normalized_operator(MAGIC_C * pictl.rotation(-paper["phi_star"]) + MAGIC_W * cases.magic_circle(omega))
+        P = cases.normalized_operator(
+            MAGIC_C * pictl.rotation(-paper["phi_star"]) + MAGIC_W * cases.magic_circle(omega)
+        )
         ev = np.linalg.eigvals(P)
         k = int(np.argmax(ev.imag))
         p["eig_P_at_paper_phi"] = [float(ev[k].real), float(abs(ev[k].imag))]

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+__all__ = ["CASE_TITLES", "CaseContext", "CaseResult", "Comparison"]
 
-__all__ = ["Comparison", "CaseResult", "CaseContext", "fmt", "fmt_pm", "jsonable", "text_table"]
+#: Case name (command line) -> report title, in report order.
+CASE_TITLES: dict[str, str] = {
+    "oscillator": "Sec 4.1 Controlling a random world",
+    "resonance": "Sec 4.2 Resonance",
+    "magic-circle": "Sec 4.3 The magic circle world",
+    "multistep": "Sec 5 PI over several time steps (Fig. 2)",
+    "learning": "Sec 4.2.2 and 6 Learning rules",
+    "crosscheck": "Cross-check of learning-rule fixed points",
+}
 
 #: Verdicts a comparison row can carry.
 AGREES, DIFFERS, CHECK = "agrees", "differs", "check"
@@ -116,49 +122,3 @@ class CaseContext:
             return None
         self.out.mkdir(parents=True, exist_ok=True)
         return self.out / name
-
-
-def fmt(x: float | None, digits: int = 4) -> str:
-    """Fixed-point text of a float with ``digits`` decimals (``"-"`` for None, ``"nan"``)."""
-    if x is None:
-        return "-"
-    if isinstance(x, float) and math.isnan(x):
-        return "nan"
-    return f"{x:.{digits}f}"
-
-
-def fmt_pm(re: float, im: float, digits: int = 3) -> str:
-    """``"re ± im i"`` for a conjugate eigenvalue pair."""
-    return f"{re:.{digits}f} ± {abs(im):.{digits}f}i"
-
-
-def jsonable(x: Any) -> Any:
-    """Convert numpy scalars / arrays / tuples / paths inside ``x`` to plain JSON types."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.bool_, bool)):
-        return bool(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, Path):
-        return str(x)
-    if isinstance(x, Sequence) and not isinstance(x, str):
-        return [jsonable(v) for v in x]
-    return x
-
-
-def text_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A plain-text table with aligned columns (for the terminal)."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[j]) for r in cells) for j in range(len(headers))]
-    def line(r: list[str]) -> str:
-        return "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip()
-    sep = "  ".join("-" * w for w in widths)
-    return "\n".join([line(cells[0]), sep] + [line(r) for r in cells[1:]])

@@ -16,6 +16,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from pictl import cases
+
 __all__ = [
     "STYLE",
     "oscillator_figure",
@@ -64,7 +66,7 @@ def oscillator_figure(rows: Sequence[Mapping[str, Any]], cs: Sequence[float], ms
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(12, 3.8), layout="constrained")
         axes = fig.subplots(1, len(cs))
-        for ax, c in zip(np.atleast_1d(axes), cs):
+        for ax, c in zip(np.atleast_1d(axes), cs, strict=False):
             for k, m in enumerate(ms):
                 r = next(r for r in rows if r["c"] == c and r["m"] == m)
                 ax.plot(r["phi"], r["landscape"], color=_COLORS[k], label=f"m = {m}")
@@ -140,15 +142,13 @@ def magic_circle_figure(
     path: Path,
 ) -> Path:
     """Sec 4.3: eigenvalues of M and P in the complex plane (with zooms), frequency deviation, PI over phi."""
-    from pictl import cases
-
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(14, 8.6), layout="constrained")
         top, bottom = fig.subfigures(2, 1, height_ratios=[1.1, 1])
         axs = top.subplots(1, 3)
         _eig_panel(axs[0], sweep, points, None)
         axs[0].set_title("eigenvalues over −π/3 < ω < π/3")
-        for ax, p in zip(axs[1:], points):
+        for ax, p in zip(axs[1:], points, strict=False):
             pts = np.array([p["eig_M"], p["eig_P"], p["paper_eig_P"]])
             (x0, y0), h = pts.mean(axis=0), 0.5 * float(np.ptp(pts, axis=0).max()) + 0.025
             _eig_panel(ax, sweep, [p], (x0 - h, x0 + h, y0 - h, y0 + h))
@@ -203,7 +203,7 @@ def multistep_figure(
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(11, 7), layout="constrained")
         axes = fig.subplots(2, 2).ravel()
-        for ax, e in zip(axes, entries):
+        for ax, e in zip(axes, entries, strict=False):
             tau = e["tau"]
             ax.plot(phi, curves[tau], color=_COLORS[0])
             for x in e["maxima"]:
@@ -339,7 +339,13 @@ def trajectory_figure(
         flat = C[:, 0].reshape(len(t), m * n)
         styles = ("-", "--", ":", "-.")
         for k in range(m * n):
-            ax0.plot(t, flat[:, k], label=f"C[{k // n},{k % n}]", lw=1.6, ls=styles[(k // len(_COLORS)) % 4 if m * n > 6 else k % 4])
+            ax0.plot(
+                t,
+                flat[:, k],
+                label=f"C[{k // n},{k % n}]",
+                lw=1.6,
+                ls=styles[(k // len(_COLORS)) % 4 if m * n > 6 else k % 4],
+            )
         if m * n <= 8:
             ax0.legend(loc="best", fontsize=8, ncol=2)
         ax0.set_xlabel("learning step t")

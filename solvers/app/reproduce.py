@@ -25,9 +25,11 @@ from typing import Any
 
 from pictl import InvalidParameterError
 from pictl._validation import check_int
-from solvers._report_md import render_report
-from solvers._report_paper import magic_circle_case, multistep_case, oscillator_case, resonance_case
-from solvers._report_types import CaseContext, CaseResult, jsonable
+from solvers.app._report_learning import crosscheck_case, learning_case
+from solvers.app._report_md import render_report
+from solvers.app._report_paper import magic_circle_case, multistep_case, oscillator_case, resonance_case
+from solvers.app._report_types import CASE_TITLES, CaseContext, CaseResult
+from solvers.app.jsonio import jsonable
 
 __all__ = ["CASES", "CaseUnavailable", "run_cases", "results_json", "write_report", "reproduce"]
 
@@ -36,26 +38,17 @@ class CaseUnavailable(RuntimeError):
     """A case needs a module that is not installed or not written yet."""
 
 
-def _learning(ctx: CaseContext) -> CaseResult:
-    from solvers._report_learning import learning_case
-
-    return learning_case(ctx)
-
-
-def _crosscheck(ctx: CaseContext) -> CaseResult:
-    from solvers._report_learning import crosscheck_case
-
-    return crosscheck_case(ctx)
-
-
 #: name -> (title, function) in report order.
+_FUNCTIONS: dict[str, Callable[[CaseContext], CaseResult]] = {
+    "oscillator": oscillator_case,
+    "resonance": resonance_case,
+    "magic-circle": magic_circle_case,
+    "multistep": multistep_case,
+    "learning": learning_case,
+    "crosscheck": crosscheck_case,
+}
 CASES: dict[str, tuple[str, Callable[[CaseContext], CaseResult]]] = {
-    "oscillator": ("Sec 4.1 Controlling a random world", oscillator_case),
-    "resonance": ("Sec 4.2 Resonance", resonance_case),
-    "magic-circle": ("Sec 4.3 The magic circle world", magic_circle_case),
-    "multistep": ("Sec 5 PI over several time steps (Fig. 2)", multistep_case),
-    "learning": ("Sec 4.2.2 and 6 Learning rules", _learning),
-    "crosscheck": ("Cross-check of learning-rule fixed points", _crosscheck),
+    name: (title, _FUNCTIONS[name]) for name, title in CASE_TITLES.items()
 }
 
 
@@ -123,7 +116,9 @@ def results_json(results: Sequence[CaseResult]) -> dict[str, Any]:
     return jsonable(payload)
 
 
-def write_report(results: Sequence[CaseResult], out: str | Path, seconds: float, command: str = "pictl reproduce") -> Path:
+def write_report(
+    results: Sequence[CaseResult], out: str | Path, seconds: float, command: str = "pictl reproduce"
+) -> Path:
     """Write ``out/report.md`` (the figures are already in ``out``) and return its path."""
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,7 @@ solved by IPOPT from several stable starts. casadi is imported only when a solve
 from __future__ import annotations
 
 from pictl import Budget, LinearLoop, Objective
+from solvers._checks import check_problem
 from solvers._result import Result
 from solvers.casadi.options import CasadiOptions
 from solvers.casadi.problem import unsupported_budget, unsupported_term
@@ -35,7 +36,7 @@ class CasadiBackend:
         """See :func:`solvers.casadi.solve.solve` (imported here: it imports casadi)."""
         from solvers.casadi.solve import solve  # lazy: it imports casadi
 
-        return solve(loop, objective, constraints, options)
+        return solve(loop, objective, check_problem(loop, objective, constraints), options)
 
 
 #: The registered instance.

@@ -184,7 +184,7 @@ class CasadiOptions:
     """
 
     starts: int = option(8, "total number of starts (int >= 1, default 8)", Integer(1, MAX_STARTS))
-    seed: int = option(0, "seed of the random starts (int >= 0, default 0)", Integer(0, None))
+    seed: int = option(0, "seed of the random starts (int >= 0, default 0)", Integer(0, 2**63 - 1))
     initial: tuple[Any, ...] = option((), "starting controllers C (or parameter vectors), default none",
                                       Custom(_check_initial, "a list of starting controllers"))
     return_all: bool = option(False, "bool: list every distinct local optimum in Result.local_optima", Flag())

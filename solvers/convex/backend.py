@@ -8,6 +8,7 @@ the tests cross-check it against. cvxpy is imported only when a conic route runs
 from __future__ import annotations
 
 from pictl import Budget, LinearLoop, Objective
+from solvers._checks import check_problem
 from solvers._result import Result
 from solvers.convex.options import ConvexOptions
 from solvers.convex.problem import analyse
@@ -35,7 +36,7 @@ class ConvexBackend:
         self, loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], options: ConvexOptions
     ) -> Result:
         """See :func:`solvers.convex.solve.solve`."""
-        return solve(loop, objective, constraints, options)
+        return solve(loop, objective, check_problem(loop, objective, constraints), options)
 
 
 #: The registered instance.

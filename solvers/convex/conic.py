@@ -148,7 +148,9 @@ def _scale(coords: VCoordinates) -> float:
     return float(np.trace(coords.D)) / coords.n
 
 
-def solve_motor_relaxation(coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: ConvexOptions) -> ConicOutcome:
+def solve_motor_relaxation(
+    coords: VCoordinates, spec: ConvexSpec, Sk_trace: float, opts: ConvexOptions
+) -> ConicOutcome:
     """Convex relaxation (upper bound) of a problem with motor-power terms.
 
     With ``Y = C~ Sigma~`` (``C~ = C Q``, V-coordinates) the motor power is

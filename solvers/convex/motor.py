@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
+from solvers._backend import installed
 from solvers._options import parse_options
 from solvers._result import Result, Status
 from solvers.casadi.backend import CASADI
@@ -133,7 +134,7 @@ def _polish(
     (``"ipopt"`` or ``"scipy"``).
     """
     note = ""
-    if available()["casadi"]:
+    if installed(CASADI):
         try:
             opts = parse_options(CASADI.name, CASADI.Options, {"initial": [C0], "starts": 1})
             res = CASADI.solve(loop, objective, cons, opts)

@@ -210,7 +210,7 @@ def newton_solve(
     if k:
         # minimum-norm correction onto the affine set A(S) = D_bb (Gram matrix of A A^T, independent of t)
         Psi0 = np.zeros((q, n, n))
-        for a_, (i_, j_) in enumerate(zip(*iu)):
+        for a_, (i_, j_) in enumerate(zip(*iu, strict=False)):
             E = np.zeros((k, k))
             E[i_, j_] = 1.0
             E[j_, i_] = 1.0
@@ -389,8 +389,13 @@ def newton_solve(
     gap_rel = (bound - primal) / max(1.0, abs(primal))
     if converged:
         return NewtonOutcome(
-            True, NewtonStop.CONVERGED, f"barrier Newton method: {iters} steps, duality gap {bound - primal:.3g} (relative "
-            f"{gap_rel:.3g})", S, primal, bound, iters
+            True,
+            NewtonStop.CONVERGED,
+            f"barrier Newton method: {iters} steps, duality gap {bound - primal:.3g} (relative {gap_rel:.3g})",
+            S,
+            primal,
+            bound,
+            iters,
         )
     reason = NewtonStop.MAX_ITER if iters >= max_iter else NewtonStop.NUMERICAL
     return NewtonOutcome(

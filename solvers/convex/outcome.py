@@ -92,7 +92,10 @@ def result(
 
 def conic_failure(out: ConicOutcome, what: str, prefix: str) -> tuple[Status, str]:
     if out.status is Status.INFEASIBLE:
-        return Status.INFEASIBLE, f"{prefix}{what} is infeasible ({out.message}): no stabilising controller meets the budgets"
+        return (
+            Status.INFEASIBLE,
+            f"{prefix}{what} is infeasible ({out.message}): no stabilising controller meets the budgets",
+        )
     if out.status is Status.UNBOUNDED:
         return Status.UNBOUNDED, f"{prefix}{what} is unbounded ({out.message})"
     return Status.FAILED, f"{prefix}{out.message}"

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import pictl
+from solvers._registry import get_backend
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -21,10 +22,8 @@ NUM = r"(-?\d+(?:\.\d+)?(?:e[+-]?\d+)?)"
 
 def _backends_ready() -> bool:
     try:
-        from solvers._registry import backend_module
-
-        backend_module("cvxpy")
-        backend_module("casadi")
+        get_backend("cvxpy")
+        get_backend("casadi")
         return True
     except Exception:
         return False

@@ -16,8 +16,11 @@ import pytest
 
 import pictl
 import solvers
-from solvers import Status, casadi_backend
-from solvers._casadi_model import ModelSpec, TriIndex, build_model
+import solvers.casadi
+import solvers.casadi.run
+from solvers import Status
+from solvers.casadi import CASADI, CasadiOptions
+from solvers.casadi.model import ModelSpec, TriIndex, build_model
 
 # -- helpers -----------------------------------------------------------------------------------------
 
@@ -295,21 +298,21 @@ def test_seeded_multistart_is_reproducible() -> None:
 
 
 def test_resolve_with_new_model_reuses_the_cached_solver() -> None:
-    casadi_backend.clear_cache()
+    solvers.casadi.clear_cache()
     K = pictl.PI() - 0.1 * pictl.StatePower()
     r1 = solvers.maximize(random_loop(4, 2, seed=18), K, "casadi", starts=2)
-    info = casadi_backend.cache_info()
+    info = solvers.casadi.cache_info()
     assert (info["misses"], info["hits"], info["size"]) == (1, 0, 1)
     assert not r1.stats["cache_hit"] and r1.stats["build_time"] > 0
     loop2 = random_loop(4, 2, seed=19)  # new T, V, D, same shape
     r2 = solvers.maximize(loop2, pictl.PI() - 0.3 * pictl.StatePower(), "casadi", starts=2)  # new weight too
-    info = casadi_backend.cache_info()
+    info = solvers.casadi.cache_info()
     assert (info["misses"], info["hits"], info["size"]) == (1, 1, 1)
     assert r2.stats["cache_hit"] and r2.stats["build_time"] == 0.0
     assert r2.status is Status.LOCAL_OPTIMUM
     # a budget changes the structure: a new model
     solvers.maximize(loop2, pictl.PI(), "casadi", constraints=[pictl.StatePower() <= 20.0], starts=1)
-    assert casadi_backend.cache_info()["misses"] == 2
+    assert solvers.casadi.cache_info()["misses"] == 2
 
 
 def test_warm_resolve_after_a_small_model_change() -> None:
@@ -366,7 +369,7 @@ def test_exceptions_inside_casadi_become_failed(monkeypatch: pytest.MonkeyPatch)
     def boom(*args: object, **kwargs: object) -> None:
         raise RuntimeError("simulated IPOPT crash")
 
-    monkeypatch.setattr(casadi_backend, "_ipopt_once", boom)
+    monkeypatch.setattr(solvers.casadi.run, "_ipopt_once", boom)
     r = solvers.maximize(random_loop(2, 1, seed=22), pictl.PI() - pictl.StatePower(), "casadi", starts=2)
     assert r.status is Status.FAILED
     assert "simulated IPOPT crash" in r.message
@@ -374,8 +377,8 @@ def test_exceptions_inside_casadi_become_failed(monkeypatch: pytest.MonkeyPatch)
 
 def test_not_supported() -> None:
     loop = random_loop(2, 2, seed=23)
-    assert casadi_backend.can_pose(loop, pictl.PI() - pictl.StatePower(), ()) is None
-    reason = casadi_backend.can_pose(loop, pictl.PI(), (pictl.PI() <= 1.0,))
+    assert CASADI.can_pose(loop, pictl.PI() - pictl.StatePower(), (), CasadiOptions()) is None
+    reason = CASADI.can_pose(loop, pictl.PI(), (pictl.PI() <= 1.0,), CasadiOptions())
     assert reason is not None and "budget" in reason
     r = solvers.maximize(loop, pictl.PI(), "casadi", constraints=[pictl.PI() <= 1.0])
     assert r.status is Status.NOT_SUPPORTED
@@ -433,7 +436,7 @@ def test_ipopt_is_silent(capfd: pytest.CaptureFixture[str]) -> None:
         ({"tol": 0.0}, "tol"),
         ({"tol": float("nan")}, "tol"),
         ({"return_all": "yes"}, "return_all"),
-        ({"solver": "ipopt"}, "known options: starts"),
+        ({"solver": "ipopt"}, "valid options are starts"),
         ({"ipopt": {"mu_init": float("inf")}}, "finite"),
         ({"ipopt": ["tol"]}, "dict"),
         ({"ipopt": {"no_such_option": 1}}, "no_such_option"),
@@ -492,12 +495,12 @@ def test_casadi_options_huge_counts_and_bad_starts_are_pictl_errors() -> None:
         ({"starts": 10**12}, "option 'starts' must be an integer in"),
         ({"starts": 1e300}, "option 'starts' must be an integer in"),
         ({"max_iter": 2**40}, "option 'max_iter' must be an integer in"),
-        ({"ipopt": {"max_iter": "x"}}, "ipopt max_iter"),
-        ({"ipopt": {"max_iter": 10**400}}, "IPOPT option 'max_iter' must be finite"),
+        ({"ipopt": {"max_iter": "x"}}, "option 'ipopt.max_iter' must be an integer"),
+        ({"ipopt": {"max_iter": 10**400}}, "option 'ipopt.max_iter' must be an integer"),
         ({"initial": [["a", "b"], ["c", "d"]]}, "initial"),
         ({"initial": [np.array([[1 + 2j, 0], [0, 0]])]}, "initial"),
     ):
         with pytest.raises(pictl.PictlError, match=msg):
             solvers.maximize(loop, K, "casadi", **kw)
-    with pytest.raises(pictl.PictlError, match="option 'seed' must be an integer >= 0"):
-        casadi_backend.solve(loop, K, seed=-(10**400))
+    with pytest.raises(pictl.PictlError, match=r"option 'seed' must be an integer in \[0, "):
+        solvers.maximize(loop, K, "casadi", seed=-(10**400))

@@ -9,22 +9,25 @@ checked against multistart local search on pictl's exact gradient.
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_info
 
 import pictl
 import solvers
+import solvers.convex.motor
 from solvers import Status
+from solvers._blas_threads import single_blas_thread
 
 pytest.importorskip("cvxpy")
 pytest.importorskip("clarabel")
 
-from solvers import cvxpy_backend  # noqa: E402
-from solvers._cvx_problem import KNOWN_OPTIONS, Options  # noqa: E402
+from solvers.convex import CONVEX, ConvexOptions  # noqa: E402
+
+KNOWN_OPTIONS = tuple(ConvexOptions.__dataclass_fields__)
 
 UNDER_ACTUATED = [(2, 1), (3, 1), (4, 2), (5, 3), (6, 2)]
 
@@ -84,7 +87,9 @@ def check_contract(loop: pictl.LinearLoop, objective: pictl.Objective, r: solver
     assert r.C is not None and r.C.shape == (loop.m, loop.n)
     assert r.value == pytest.approx(objective.value(loop, r.C), abs=1e-12)
     np.testing.assert_allclose(r.R, loop.T + loop.V @ r.C, atol=1e-12)
-    np.testing.assert_allclose(r.Sigma, r.R @ r.Sigma @ r.R.T + loop.noise_covariance, atol=1e-8 * np.abs(r.Sigma).max())
+    np.testing.assert_allclose(
+        r.Sigma, r.R @ r.Sigma @ r.R.T + loop.noise_covariance, atol=1e-8 * np.abs(r.Sigma).max()
+    )
     assert r.solve_time > 0 and isinstance(r.iterations, int)
     json.dumps(r.to_dict())
 
@@ -251,8 +256,7 @@ def test_motor_budget_relaxation() -> None:
 def test_motor_polish_falls_back_to_scipy_without_casadi(monkeypatch: pytest.MonkeyPatch) -> None:
     loop = random_loop(4, 2, seed=21)  # the "lmi" relaxation is not tight here, so the polish runs
     obj = pictl.PI() - 0.1 * pictl.StatePower() - 0.3 * pictl.MotorPower()
-    monkeypatch.setitem(sys.modules, "solvers.casadi_backend", None)  # import now raises ImportError
-    monkeypatch.delattr(solvers, "casadi_backend", raising=False)
+    monkeypatch.setattr(solvers.convex.motor, "installed", lambda backend: False)  # as if casadi were missing
     r = solvers.maximize(loop, obj, "cvxpy", relaxation="lmi")
     assert r.status in (Status.OPTIMAL, Status.LOCAL_OPTIMUM), r.message
     assert "CasADi backend unavailable" in r.message and "scipy" in r.message
@@ -314,16 +318,16 @@ def test_no_penalty_is_unbounded() -> None:
 )
 def test_not_supported(objective: pictl.Objective, constraints: tuple[pictl.Budget, ...], needle: str) -> None:
     loop = random_loop(3, 1, seed=2)
-    reason = cvxpy_backend.can_pose(loop, objective, constraints)
+    reason = CONVEX.can_pose(loop, objective, constraints, ConvexOptions())
     assert reason is not None and needle in reason
-    r = cvxpy_backend.solve(loop, objective, constraints)
+    r = CONVEX.solve(loop, objective, constraints, ConvexOptions())
     assert r.status is Status.NOT_SUPPORTED and needle in r.message
     assert r.value is None
 
 
 def test_auto_picks_cvxpy_when_it_can_pose() -> None:
     loop = random_loop(3, 1, seed=2)
-    assert cvxpy_backend.can_pose(loop, pictl.PI() - pictl.StatePower()) is None
+    assert CONVEX.can_pose(loop, pictl.PI() - pictl.StatePower(), (), ConvexOptions()) is None
     r = solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "auto")
     assert r.backend == "cvxpy" and r.status is Status.OPTIMAL
 
@@ -381,7 +385,7 @@ def test_rank_deficient_V_is_reduced() -> None:
 @pytest.mark.parametrize(
     ("options", "needle"),
     [
-        ({"foo": 1}, "known options"),
+        ({"foo": 1}, "valid options are method"),
         ({"tol": float("nan")}, "finite"),
         ({"tol": float("inf")}, "finite"),
         ({"verify_tol": -1.0}, "> 0"),
@@ -399,15 +403,13 @@ def test_bad_options_raise_before_solving(options: dict[str, object], needle: st
     loop = random_loop(2, 1, seed=0)
     obj = pictl.PI() - 0.1 * pictl.StatePower()
     with pytest.raises(pictl.InvalidParameterError, match=needle):
-        cvxpy_backend.solve(loop, obj, **options)
-    with pytest.raises(pictl.InvalidParameterError):
         solvers.maximize(loop, obj, "cvxpy", **options)
 
 
 def test_unknown_option_names_the_known_ones() -> None:
     loop = random_loop(2, 1, seed=0)
     with pytest.raises(pictl.InvalidParameterError) as info:
-        cvxpy_backend.solve(loop, pictl.PI() - pictl.StatePower(), seed=1)
+        solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "cvxpy", seed=1)
     for name in KNOWN_OPTIONS:
         assert name in str(info.value)
 
@@ -415,38 +417,25 @@ def test_unknown_option_names_the_known_ones() -> None:
 def test_bad_arguments() -> None:
     loop = random_loop(2, 1, seed=0)
     with pytest.raises(pictl.PictlError):
-        cvxpy_backend.solve("loop", pictl.PI())  # type: ignore[arg-type]
+        solvers.maximize("loop", pictl.PI(), "cvxpy")  # type: ignore[arg-type]
     with pytest.raises(pictl.PictlError):
-        cvxpy_backend.solve(loop, pictl.PI(), [1.0])  # type: ignore[list-item]
+        solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=[1.0])  # type: ignore[list-item]
     with pytest.raises(pictl.InvalidParameterError):
         _ = pictl.StatePower() <= -1.0  # budgets must be > 0
 
 
 def test_blas_thread_limit_is_restored() -> None:
-    from solvers._blas_threads import _openblas_setters, single_blas_thread
-
-    before = [get() for _, get in _openblas_setters()]
+    blas = [p for p in threadpool_info() if p["user_api"] == "blas"]
+    before = [p["num_threads"] for p in blas]
     with single_blas_thread():
-        assert all(get() == 1 for _, get in _openblas_setters())
-    assert [get() for _, get in _openblas_setters()] == before
-
-
-def test_known_options_are_exactly_the_options_dataclass() -> None:
-    assert set(KNOWN_OPTIONS) == set(Options.__dataclass_fields__)
-    # what the CLI forwards to each backend is an option that backend knows
-    from solvers import casadi_backend
-    from solvers.cli import BACKEND_OPTIONS
-
-    assert set(BACKEND_OPTIONS["cvxpy"]) <= set(KNOWN_OPTIONS)
-    assert set(BACKEND_OPTIONS["casadi"]) <= set(casadi_backend.KNOWN_OPTIONS)
+        assert all(p["num_threads"] == 1 for p in threadpool_info() if p["user_api"] == "blas")
+    assert [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"] == before
 
 
 def test_cvxpy_options_beyond_the_solvers_integer_and_float_range_are_pictl_errors() -> None:
-    from solvers import cvxpy_backend
-
     loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
     K = pictl.PI() - 0.1 * pictl.StatePower()
     with pytest.raises(pictl.PictlError, match=r"option 'max_iter' must be an integer in \[1, 2147483647\]"):
-        cvxpy_backend.solve(loop, K, max_iter=10**12, method="conic")
-    with pytest.raises(pictl.PictlError, match="option 'tol' must be finite"):
-        cvxpy_backend.solve(loop, K, tol=10**400)
+        solvers.maximize(loop, K, "cvxpy", max_iter=10**12, method="conic")
+    with pytest.raises(pictl.PictlError, match="option 'tol' must be a finite real number"):
+        solvers.maximize(loop, K, "cvxpy", tol=10**400)

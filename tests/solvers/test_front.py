@@ -12,6 +12,7 @@ import pytest
 import pictl
 import solvers
 from solvers import Result, Status
+from solvers._registry import get_backend
 
 
 @pytest.fixture()
@@ -40,8 +41,8 @@ def test_pictl_never_imports_solvers_or_backends() -> None:
     "kwargs, fragment",
     [
         ({"backend": "gurobi"}, "backend must be one of"),
-        ({"starts": float("nan")}, "option 'starts' must be finite"),
-        ({"tol": float("inf")}, "option 'tol' must be finite"),
+        ({"starts": float("nan")}, "option 'starts' must be an integer"),
+        ({"tol": float("inf")}, "option 'tol' must be a finite real number"),
     ],
 )
 def test_bad_options_raise_before_solving(loop: pictl.LinearLoop, kwargs: dict, fragment: str) -> None:
@@ -57,7 +58,7 @@ def test_bad_arguments(loop: pictl.LinearLoop) -> None:
     with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
         solvers.maximize(loop, pictl.PI(), constraints=[3.0])  # type: ignore[list-item]
     with pytest.raises(pictl.PictlError, match="must be > 0"):
-        pictl.StatePower() <= 0.0
+        pictl.StatePower() <= 0.0  # noqa: B015 - the comparison builds a Budget, which raises
 
 
 def test_status_ok_flags() -> None:
@@ -89,15 +90,14 @@ def test_cvxpy_reports_a_parameterisation_as_not_supported(loop: pictl.LinearLoo
 
 @pytest.mark.parametrize("backend", ["casadi", "cvxpy"])
 def test_backends_called_directly_check_their_arguments(backend: str, loop: pictl.LinearLoop) -> None:
-    from solvers._registry import backend_module
-
-    mod = backend_module(backend)
+    be = get_backend(backend)
+    opts = be.Options()
     with pytest.raises(pictl.PictlError, match="loop must be a pictl.LinearLoop, got str"):
-        mod.solve("loop.toml", pictl.PI())
+        be.solve("loop.toml", pictl.PI(), (), opts)  # type: ignore[arg-type]
     with pytest.raises(pictl.PictlError, match="objective must be a pictl.Objective"):
-        mod.solve(loop, None)
+        be.solve(loop, None, (), opts)  # type: ignore[arg-type]
     with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
-        mod.solve(loop, pictl.PI(), [2.0])
+        be.solve(loop, pictl.PI(), (2.0,), opts)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("backend", [[1], {}, None, 3])
@@ -107,8 +107,6 @@ def test_maximize_rejects_an_unhashable_or_non_string_backend(backend: object, l
 
 
 @pytest.mark.parametrize("key", ["method", "tol", "starts", "seed", "verbose"])
-def test_maximize_reports_an_int_beyond_the_float_range_as_a_non_finite_option(
-    key: str, loop: pictl.LinearLoop
-) -> None:
-    with pytest.raises(pictl.PictlError, match=f"option '{key}' must be finite"):
+def test_maximize_names_an_option_given_an_int_beyond_the_float_range(key: str, loop: pictl.LinearLoop) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match=f"option '{key}' must be .*, got 1000000"):
         solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), **{key: 10**400})

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +15,10 @@ import pytest
 import pictl
 import solvers
 from pictl.loopfile import load_loop
-from solvers.cli import main
+from solvers.app.cli import main
+from solvers.app.commands import BACKEND_OPTIONS
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 SMALL = """\
@@ -103,9 +105,7 @@ def test_pi_text_and_tau(capsys: pytest.CaptureFixture[str], small: Path) -> Non
 
 def _have(backend: str) -> bool:
     try:
-        from solvers._registry import backend_module
-
-        backend_module(backend)
+        solvers._registry.get_backend(backend)
         return True
     except Exception:
         return False
@@ -207,7 +207,9 @@ BAD_CASES = [(cmd, case) for case in sorted(BAD_FILES) for cmd in ("pi", "solve"
 
 
 @pytest.mark.parametrize("cmd, case", BAD_CASES)
-def test_bad_files_exit_2_naming_the_key(capsys: pytest.CaptureFixture[str], tmp_path: Path, cmd: str, case: str) -> None:
+def test_bad_files_exit_2_naming_the_key(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, cmd: str, case: str
+) -> None:
     text, key = BAD_FILES[case]
     p = tmp_path / f"{case}.toml"
     p.write_text(text)
@@ -285,9 +287,12 @@ def test_reproduce_json_alone_writes_nothing(capsys: pytest.CaptureFixture[str],
 
 
 def test_subprocess_entry_point(small: Path) -> None:
+    """The console script declared in pyproject.toml, run the way the installed ``pictl`` runs it."""
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    exe = Path(sys.executable).with_name("pictl")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "solvers.cli"]
+    target = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]["pictl"]
+    assert target == "solvers.app.cli:main"
+    module, func = target.split(":")
+    cmd = [sys.executable, "-c", f"import sys; from {module} import {func}; sys.exit({func}())"]
     res = subprocess.run([*cmd, "pi", str(small), "--json"], capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["pi"] > 0
@@ -319,3 +324,8 @@ def test_ensemble_beyond_memory_is_bad_input_not_a_traceback(
 def test_reproduce_negative_seed_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, ["reproduce", "multistep", "--seed", "-1", "--json"])
     assert code == 2 and err.count("\n") == 1 and "seed must be an integer >= 0" in err
+
+
+def test_what_the_cli_forwards_is_an_option_of_that_backend() -> None:
+    for name, fields in BACKEND_OPTIONS.items():
+        assert set(fields) <= set(solvers.BACKENDS[name].Options.__dataclass_fields__)

@@ -10,9 +10,9 @@ import pytest
 
 import pictl
 from pictl import cases
-from solvers import reproduce
-from solvers._report_paper import multistep_maxima
-from solvers.cli import main
+from solvers.app import reproduce
+from solvers.app._report_paper import multistep_maxima
+from solvers.app.cli import main
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -56,7 +56,9 @@ def test_magic_circle_json_matches_library(capsys: pytest.CaptureFixture[str]) -
     devs = [p["frequency_deviation"] for p in sweep["points"]]
     assert sweep["max_deviation"] == pytest.approx(max(devs)) and max(devs) < 0.05
     p = sweep["points"][3]
-    assert p["frequency_deviation"] == pytest.approx(cases.magic_circle_optimum(p["omega"]).frequency_deviation, abs=1e-8)
+    assert p["frequency_deviation"] == pytest.approx(
+        cases.magic_circle_optimum(p["omega"]).frequency_deviation, abs=1e-8
+    )
 
 
 def test_multistep_json_maxima(capsys: pytest.CaptureFixture[str]) -> None:
@@ -73,7 +75,9 @@ def test_multistep_json_maxima(capsys: pytest.CaptureFixture[str]) -> None:
             fine = np.linspace(x["phi"] - 2e-3, x["phi"] + 2e-3, 4001)
             vals = cases.random_world_landscape(fine, 0.8, 0.05, e["tau"])
             assert abs(fine[int(np.argmax(vals))] - x["phi"]) < 1e-4
-            assert x["pi"] == pytest.approx(float(cases.random_world_landscape(x["phi"], 0.8, 0.05, e["tau"])), abs=1e-14)
+            assert x["pi"] == pytest.approx(
+                float(cases.random_world_landscape(x["phi"], 0.8, 0.05, e["tau"])), abs=1e-14
+            )
     globals_ = [min(x["phi"] for x in e["maxima"] if x["global"]) for e in ms]
     assert globals_ == sorted(globals_, reverse=True)  # frequency of the global maxima decreases with tau
     assert ms[0]["maxima"][0]["phi"] == pytest.approx(np.pi / 2, abs=1e-6)
@@ -182,7 +186,6 @@ def test_crosscheck_case_and_figures(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("seed", [-1, "x", 1.5])
 def test_bad_seed_is_invalid_parameter(seed) -> None:
-    from solvers.reproduce import run_cases
 
     with pytest.raises(pictl.InvalidParameterError, match="seed"):
-        run_cases(["multistep"], None, seed=seed)
+        reproduce.run_cases(["multistep"], None, seed=seed)
