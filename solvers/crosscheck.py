@@ -166,7 +166,7 @@ class CrossCheck:
 
 
 def _rel(a: Array, b: Array) -> float:
-    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+    return float(np.linalg.norm(a - b)) / max(float(np.linalg.norm(b)), 1e-300)
 
 
 def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None, bool]:
@@ -261,7 +261,7 @@ def crosscheck(
 
     casadi_res = None
     if "casadi" in backends:
-        extra = {} if par is None else {"parameterization": par}
+        extra: dict[str, Any] = {} if par is None else {"parameterization": par}
         casadi_res = maximize(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_fp], **extra)
     cvx_res = maximize(loop, objective, "cvxpy") if "cvxpy" in backends else None
     ref, certified = _reference(casadi_res, cvx_res)

@@ -9,6 +9,7 @@ beside the computed one. All values are exact (Lyapunov route of
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -37,13 +38,13 @@ RES_OMEGAS = (0.3, 0.8, 1.5, 2.5)
 #: Sec 4.3: the paper's c, w and its two printed frequencies with their printed values.
 MAGIC_C, MAGIC_W = 0.2, 0.1
 MAGIC_OMEGAS = (0.5, 1.0)
-MAGIC_PAPER = {
+MAGIC_PAPER: dict[float, dict[str, Any]] = {
     0.5: {"phi_star": 0.52, "eig_M": (0.875, 0.48), "eig_P": (0.87, 0.49)},
     1.0: {"phi_star": 1.15, "eig_M": (0.5, 0.87), "eig_P": (0.43, 0.90)},
 }
 MAGIC_SWEEP_POINTS = 48
 #: Sec 5 / Fig. 2: c, m, the lead times and the grid over [0, pi].
-MULTISTEP = {"c": 0.8, "m": 0.05, "taus": (1, 2, 3, 4), "grid": 2001}
+MULTISTEP: dict[str, Any] = {"c": 0.8, "m": 0.05, "taus": (1, 2, 3, 4), "grid": 2001}
 #: Two maxima whose PI differ by less than this (relative) are both global.
 GLOBAL_RTOL = 1e-9
 
@@ -59,17 +60,22 @@ def oscillator_case(ctx: CaseContext) -> CaseResult:
     """Sec 4.1 random world: ``R = c U(phi)``, ``D = diag(1 - m, 1 + m)`` (Eq. 22-24)."""
     phi_ext = np.linspace(-np.pi / 4, 7 * np.pi / 4, 2001)  # 0, pi/2, pi, 3pi/2 are interior
     phi_fig = np.linspace(0.0, np.pi, 721)
-    rows = []
+    rows: list[dict[str, Any]] = []
     closed_err = 0.0
     det_err = 0.0
     monotone = True
     cs = np.linspace(0.05, 0.95, 91)
     for m in OSC_M:
         for c in OSC_C:
-            f = lambda p, c=c, m=m: float(cases.random_world_landscape(p, c, m))  # noqa: E731
+            def f(p: float, c: float = c, m: float = m) -> float:
+                return float(cases.random_world_landscape(p, c, m))
+
             y = cases.random_world_landscape(phi_ext, c, m)
             maxima = _maxima(phi_ext, y, f)
-            minima = [(p, -v) for p, v in _maxima(phi_ext, -y, lambda p, f=f: -f(p))]
+            def neg_f(p: float, f: Callable[[float], float] = f) -> float:
+                return -f(p)
+
+            minima = [(p, -v) for p, v in _maxima(phi_ext, -y, neg_f)]
             closed = np.asarray(cases.random_world_pi(c, phi_ext, m).total)
             closed_err = max(closed_err, float(np.max(np.abs(closed - y))))
             Sig = pictl.stationary_covariance(c * pictl.rotation(phi_ext), cases.oscillator_noise(m))
@@ -226,7 +232,7 @@ def resonance_case(ctx: CaseContext) -> CaseResult:
 # -- Sec 4.3 --------------------------------------------------------------------------------
 
 
-def _magic_point(omega: float) -> dict[str, object]:
+def _magic_point(omega: float) -> dict[str, Any]:
     o = cases.magic_circle_optimum(omega, MAGIC_C, MAGIC_W)
     return {
         "omega": o.omega,
@@ -326,7 +332,7 @@ def magic_circle_case(ctx: CaseContext) -> CaseResult:
 # -- Sec 5 / Fig. 2 ---------------------------------------------------------------------------
 
 
-def multistep_maxima(tau: int, c: float, m: float, grid: int = 2001) -> list[dict[str, object]]:
+def multistep_maxima(tau: int, c: float, m: float, grid: int = 2001) -> list[dict[str, Any]]:
     """Local maxima of ``I_tau`` over ``phi in [0, pi]`` for ``R = c U(phi)``, flagged global or not.
 
     Grid maxima are refined by bounded Brent search (tolerance 1e-10 rad); maxima whose PI is
@@ -439,5 +445,5 @@ def _span(y: np.ndarray) -> float:
     return float((np.max(y) - np.min(y)) / np.mean(y))
 
 
-def _phis(entries: list[dict[str, object]], tau: int, glob: bool) -> list[float]:
-    return [x["phi"] for e in entries if e["tau"] == tau for x in e["maxima"] if x["global"] == glob]  # type: ignore[index, union-attr]
+def _phis(entries: list[dict[str, Any]], tau: int, glob: bool) -> list[float]:
+    return [x["phi"] for e in entries if e["tau"] == tau for x in e["maxima"] if x["global"] == glob]

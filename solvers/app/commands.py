@@ -58,7 +58,9 @@ def cmd_pi(args: argparse.Namespace) -> int:
     tau = args.tau if args.tau is not None else spec.tau
     a = pictl.analyze(spec.loop, spec.C, tau)
     obj_val = None if spec.objective is None else spec.objective.value(spec.loop, spec.C)
-    budgets = [{"budget": repr(b), "value": b.value(spec.loop, spec.C), "limit": b.limit} for b in spec.budgets]
+    budgets: list[dict[str, Any]] = [
+        {"budget": repr(b), "value": b.value(spec.loop, spec.C), "limit": b.limit} for b in spec.budgets
+    ]
     out = {
         "file": str(spec.path),
         "n": spec.loop.n,

@@ -30,7 +30,7 @@ __all__ = [
 ]
 
 #: rc settings of every figure: sizes chosen to stay readable at the written size.
-STYLE: dict[str, Any] = {
+STYLE: Any = {  # matplotlib types rc keys as literals; this is a plain rc dict
     "font.size": 10,
     "axes.titlesize": 11,
     "axes.labelsize": 10,
@@ -144,7 +144,7 @@ def magic_circle_figure(
     """Sec 4.3: eigenvalues of M and P in the complex plane (with zooms), frequency deviation, PI over phi."""
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(14, 8.6), layout="constrained")
-        top, bottom = fig.subfigures(2, 1, height_ratios=[1.1, 1])
+        top, bottom = fig.subfigures(2, 1, height_ratios=[1.1, 1])  # type: ignore[misc]  # an array of two
         axs = top.subplots(1, 3)
         _eig_panel(axs[0], sweep, points, None)
         axs[0].set_title("eigenvalues over −π/3 < ω < π/3")

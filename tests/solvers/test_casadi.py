@@ -8,6 +8,7 @@ against CasADi's own AD.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import casadi as ca
@@ -16,6 +17,7 @@ import pytest
 
 import pictl
 import solvers
+import solvers._options
 import solvers.casadi
 import solvers.casadi.run
 from solvers import Status
@@ -504,3 +506,75 @@ def test_casadi_options_huge_counts_and_bad_starts_are_pictl_errors() -> None:
             solvers.maximize(loop, K, "casadi", **kw)
     with pytest.raises(pictl.PictlError, match=r"option 'seed' must be an integer in \[0, "):
         solvers.maximize(loop, K, "casadi", seed=-(10**400))
+
+
+# -- starts near a slow uncontrollable mode (issue 10, item 3) ------------------------------------------------
+
+
+def test_stable_loop_with_a_slow_uncontrollable_mode_gets_starts() -> None:
+    """T = diag(0.99, 0.2), V = e2: the mode 0.99 is fixed, so no C has rho(T + V C) < 0.98 and
+    pictl.stabilizing_controller returns C = 0. The starts must still be found, and the local
+    optimum must be the certified one."""
+    loop = pictl.LinearLoop(np.diag([0.99, 0.2]), np.array([[0.0], [1.0]]), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    assert np.array_equal(pictl.stabilizing_controller(loop), np.zeros((1, 2)))
+    r = solvers.maximize(loop, K, "casadi", starts=4)
+    assert r.status is Status.LOCAL_OPTIMUM, r.message
+    assert r.route == "ipopt"
+    ref = solvers.maximize(loop, K, "cvxpy")
+    assert ref.status is Status.OPTIMAL
+    assert r.value == pytest.approx(ref.value, abs=1e-7)
+
+
+# -- IPOPT options: checked before any model is built, IPOPT's output captured --------------------------------
+
+
+@pytest.mark.parametrize(
+    "ipopt, match",
+    [
+        ({"mu_strategy": "bogus"}, r"option 'ipopt.mu_strategy' must be one of 'monotone', 'adaptive'"),
+        ({"hessian_approximation": 3}, "option 'ipopt.hessian_approximation' must be one of"),
+        ({"print_level": 20}, r"option 'ipopt.print_level' must be an integer in \[0, 12\]"),
+        ({"acceptable_tol": "small"}, "option 'ipopt.acceptable_tol' must be a finite real number > 0"),
+        ({"linear_solver": "ma999"}, "option 'ipopt.linear_solver' must be one of 'mumps'"),
+        ({"no_such_option": 1}, "valid IPOPT options are .*mu_strategy"),
+    ],
+)
+def test_bad_ipopt_options_raise_and_print_nothing(
+    ipopt: dict, match: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    loop = pictl.random_loop(2, 1, seed=3)
+    with pytest.raises(pictl.InvalidParameterError, match=match):
+        solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", ipopt=ipopt, starts=1)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_good_ipopt_options_are_passed_through(capfd: pytest.CaptureFixture[str]) -> None:
+    loop = pictl.random_loop(3, 2, seed=4)
+    K = pictl.PI() - 0.2 * pictl.StatePower()
+    base = solvers.maximize(loop, K, "casadi", starts=2)
+    r = solvers.maximize(loop, K, "casadi", starts=2,
+                         ipopt={"mu_strategy": "adaptive", "ipopt.acceptable_tol": 1e-6, "max_iter": 300})
+    assert r.status is Status.LOCAL_OPTIMUM and r.value == pytest.approx(base.value, abs=1e-7)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_what_ipopt_prints_is_captured_into_stats(capfd: pytest.CaptureFixture[str]) -> None:
+    """print_level given through ipopt= (verbose off): the iterations go to stats, not to stdout."""
+    loop = pictl.random_loop(2, 1, seed=5)
+    r = solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", starts=1, ipopt={"print_level": 5})
+    out, _ = capfd.readouterr()
+    assert out == ""
+    assert r.ok and "iter" in r.stats.get("ipopt_output", "")
+
+
+def test_casadi_options_are_a_typed_dataclass() -> None:
+    opts = CasadiOptions()
+    assert (opts.starts, opts.seed, opts.max_iter, opts.tol) == (8, 0, 500, 1e-8)
+    parsed = solvers._options.parse_options("casadi", CasadiOptions, {"starts": 3.0, "ipopt": {"ipopt.tol": 1}})
+    assert parsed.starts == 3 and isinstance(parsed.starts, int)
+    assert parsed.ipopt == (("tol", 1.0),)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.starts = 2  # type: ignore[misc]

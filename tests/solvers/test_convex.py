@@ -18,6 +18,7 @@ from threadpoolctl import threadpool_info
 
 import pictl
 import solvers
+import solvers.convex.exact
 import solvers.convex.motor
 from solvers import Status
 from solvers._blas_threads import single_blas_thread
@@ -26,6 +27,8 @@ pytest.importorskip("cvxpy")
 pytest.importorskip("clarabel")
 
 from solvers.convex import CONVEX, ConvexOptions  # noqa: E402
+from solvers.convex.conic import STATUS_MAP  # noqa: E402
+from solvers.convex.newton import NewtonOutcome, NewtonStop  # noqa: E402
 
 KNOWN_OPTIONS = tuple(ConvexOptions.__dataclass_fields__)
 
@@ -439,3 +442,48 @@ def test_cvxpy_options_beyond_the_solvers_integer_and_float_range_are_pictl_erro
         solvers.maximize(loop, K, "cvxpy", max_iter=10**12, method="conic")
     with pytest.raises(pictl.PictlError, match="option 'tol' must be a finite real number"):
         solvers.maximize(loop, K, "cvxpy", tol=10**400)
+
+
+# -- routes, verbose, outcome enums ------------------------------------------------------------------------
+
+
+def test_result_names_the_route_that_ran() -> None:
+    loop = pictl.random_loop(3, 1, seed=6)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    newton = solvers.maximize(loop, K, "cvxpy")
+    clarabel = solvers.maximize(loop, K, "cvxpy", method="conic")
+    scs = solvers.maximize(loop, K, "cvxpy", method="conic", solver="scs", tol=1e-8, max_iter=100000)
+    motor = solvers.maximize(loop, K - 0.1 * pictl.MotorPower(), "cvxpy")
+    assert (newton.route, clarabel.route, scs.route) == ("newton", "clarabel", "scs")
+    assert motor.route.startswith("lifted+clarabel")
+    assert newton.status is Status.OPTIMAL and clarabel.value == pytest.approx(newton.value, abs=1e-6)
+    assert newton.to_dict()["route"] == "newton" and "[cvxpy/newton]" in str(newton)
+    unbounded = solvers.maximize(loop, pictl.PI(), "cvxpy")
+    assert unbounded.status is Status.UNBOUNDED and unbounded.route == "none"
+
+
+def test_fallback_route_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_interior(*args: object, **kwargs: object) -> NewtonOutcome:
+        return NewtonOutcome(False, NewtonStop.NO_INTERIOR, "simulated", None, np.nan, np.inf, 0)
+
+    monkeypatch.setattr(solvers.convex.exact, "newton_solve", no_interior)
+    r = solvers.maximize(pictl.random_loop(3, 1, seed=7), pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
+    assert r.status is Status.OPTIMAL and r.route == "newton->clarabel"
+    assert r.stats["newton"]["reason"] == "no_interior" and "fell back" in r.message
+
+
+def test_verbose_reaches_the_newton_route(capsys: pytest.CaptureFixture[str]) -> None:
+    loop = pictl.random_loop(3, 1, seed=8)
+    r = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy", verbose=True)
+    out = capsys.readouterr().out
+    assert r.route == "newton" and out.count("newton:") >= 2 and "gap bound" in out
+    solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
+    assert capsys.readouterr().out == ""
+
+
+def test_outcomes_are_string_enums() -> None:
+    assert Status.OPTIMAL == "optimal" and json.dumps(Status.LOCAL_OPTIMUM) == '"local_optimum"'
+    assert all(isinstance(v, Status) for v in STATUS_MAP.values())
+    assert NewtonStop.MAX_ITER == "max_iter"
+    r = solvers.maximize(pictl.random_loop(3, 1, seed=9), pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
+    assert r.stats["newton"]["reason"] is NewtonStop.CONVERGED
