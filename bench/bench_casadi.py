@@ -43,7 +43,8 @@ import scipy.optimize as sopt  # noqa: E402
 
 import pictl  # noqa: E402
 import solvers  # noqa: E402
-from solvers import casadi_backend  # noqa: E402
+from solvers import casadi as casadi_backend  # noqa: E402
+from solvers.casadi.problem import base_gain, make_controller, random_start, start_radius  # noqa: E402
 
 LAM = 0.1
 SEED = 7
@@ -179,7 +180,7 @@ def main() -> int:
     t_ms, r_ms = timed(lambda: solvers.maximize(loop20, pictl.PI() - LAM * pictl.StatePower(), "casadi", seed=SEED))
     report(
         None,
-        f"default multistart n=20 (starts={casadi_backend.DEFAULTS['starts']}): {t_ms:.2f} s, "
+        f"default multistart n=20 (starts={casadi_backend.CasadiOptions().starts}): {t_ms:.2f} s, "
         f"{r_ms.stats['total_iterations']} iterations, value {r_ms.value:.8f}",
     )
     return 1 if failed else 0
@@ -187,13 +188,13 @@ def main() -> int:
 
 def _start_of(loop: pictl.LinearLoop) -> np.ndarray:
     """The controller of the backend's first random start for ``SEED`` (the same start for BFGS)."""
-    from solvers._casadi_problem import make_controller, random_start, stabilizing_gain
-
     ctrl = make_controller(loop, None)
     if isinstance(ctrl, str):  # pragma: no cover - full C is always supported
         raise SystemExit(ctrl)
     lb = np.full(ctrl.n_theta, -np.inf)
-    x = random_start(ctrl, loop, lb, -lb, np.random.default_rng(SEED), stabilizing_gain(loop.T, loop.V), aim=True)
+    rho_max = start_radius(loop)
+    x = random_start(ctrl, loop, lb, -lb, np.random.default_rng(SEED), base_gain(loop, rho_max), aim=True,
+                     rho_max=rho_max)
     if x is None:  # pragma: no cover
         raise SystemExit("no start")
     return ctrl.matrix(x)

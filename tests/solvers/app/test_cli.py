@@ -14,6 +14,7 @@ import pytest
 
 import pictl
 import solvers
+import solvers.app.commands
 from pictl.loopfile import load_loop
 from solvers.app.cli import main
 from solvers.app.commands import BACKEND_OPTIONS
@@ -329,3 +330,27 @@ def test_reproduce_negative_seed_exits_2(capsys: pytest.CaptureFixture[str]) -> 
 def test_what_the_cli_forwards_is_an_option_of_that_backend() -> None:
     for name, fields in BACKEND_OPTIONS.items():
         assert set(fields) <= set(solvers.BACKENDS[name].Options.__dataclass_fields__)
+
+
+def test_solve_method_and_solver_reach_the_cvxpy_backend(capsys: pytest.CaptureFixture[str], small: Path) -> None:
+    runs = {}
+    for extra in ([], ["--method", "conic"], ["--method", "conic", "--solver", "scs"]):
+        code, out, err = run(capsys, ["solve", str(small), "--backend", "cvxpy", "--json", *extra])
+        assert code == 0, err
+        runs[" ".join(extra)] = json.loads(out)["backends"]["cvxpy"]
+    assert [r["route"] for r in runs.values()] == ["newton", "clarabel", "scs"]
+    assert runs["--method conic"]["value"] == pytest.approx(runs[""]["value"], abs=1e-6)
+    code, out, _ = run(capsys, ["solve", str(small), "--method", "conic"])  # auto picks cvxpy here
+    assert code == 0 and "clarabel" in out and "route" in out
+    code, _, err = run(capsys, ["solve", str(small), "--method", "simplex"])
+    assert code == 2 and "--method" in err
+
+
+def test_solve_reports_a_backend_that_is_not_installed(
+    capsys: pytest.CaptureFixture[str], small: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(solvers.app.commands, "available", lambda: {"casadi": False, "cvxpy": True})
+    code, out, _ = run(capsys, ["solve", str(small), "--backend", "casadi", "--json"])
+    row = json.loads(out)["backends"]["casadi"]
+    assert code == 1 and row["status"] == solvers.Status.NOT_AVAILABLE == "not_available"
+    assert "casadi" in row["message"] and row["value"] is None
