@@ -1,4 +1,4 @@
-"""The CasADi model behind :mod:`solvers.casadi_backend`: NLP functions with hand-derived derivatives.
+"""The CasADi model behind :mod:`solvers.casadi.solve`: NLP functions with hand-derived derivatives.
 
 The NLP (maximise ``K``, i.e. minimise ``f = -K``) has the decision variables
 
@@ -28,7 +28,7 @@ Why hand-derived derivatives: CasADi's AD on this graph is exact but slow to bui
 MX Hessian at n = 20 took ~2 s, an SX one ~10 s). The structure is simple enough to write
 the gradient, the constraint Jacobian and the Hessian of the Lagrangian in matrix form
 with Kronecker products (:func:`_lagrangian_hessian`, :func:`_om_terms`); they are
-checked against CasADi's own AD in ``tests/solvers/test_casadi_backend.py``. Building a
+checked against CasADi's own AD in ``tests/solvers/test_casadi.py``. Building a
 model takes milliseconds. ``ln det`` and ``inv`` are evaluated by a small numeric
 callback (Cholesky): an iterate whose ``Sigma`` is not positive definite gets a NaN
 objective, which IPOPT answers by shortening the step, so accepted iterates keep

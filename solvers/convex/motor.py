@@ -92,7 +92,7 @@ def solve_motor(
     if closed:
         notes.append(f"{best_name} already attains the bound: no polish needed")
     elif best_C is not None and opts.polish:
-        Cp, pmsg, used = _polish(loop, objective, cons, best_C)
+        Cp, pmsg, used = _polish(loop, objective, cons, best_C, opts.verbose)
         notes.append(pmsg)
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
@@ -126,7 +126,7 @@ def solve_motor(
 
 
 def _polish(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, verbose: bool = False
 ) -> tuple[Array | None, str, str]:
     """Local polish from C0: CasADi + IPOPT when it is installed and works, else scipy.
 
@@ -136,7 +136,7 @@ def _polish(
     note = ""
     if installed(CASADI):
         try:
-            opts = parse_options(CASADI.name, CASADI.Options, {"initial": [C0], "starts": 1})
+            opts = parse_options(CASADI.name, CASADI.Options, {"initial": [C0], "starts": 1, "verbose": verbose})
             res = CASADI.solve(loop, objective, cons, opts)
             if res.ok and res.C is not None:
                 return np.asarray(res.C, dtype=float), f"polished with CasADi ({res.status.value})", "ipopt"

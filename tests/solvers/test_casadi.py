@@ -372,7 +372,7 @@ def test_exceptions_inside_casadi_become_failed(monkeypatch: pytest.MonkeyPatch)
         raise RuntimeError("simulated IPOPT crash")
 
     monkeypatch.setattr(solvers.casadi.run, "_ipopt_once", boom)
-    r = solvers.maximize(random_loop(2, 1, seed=22), pictl.PI() - pictl.StatePower(), "casadi", starts=2)
+    r = solvers.maximize(pictl.random_loop(2, 1, seed=22), pictl.PI() - pictl.StatePower(), "casadi", starts=2)
     assert r.status is Status.FAILED
     assert "simulated IPOPT crash" in r.message
 
@@ -452,19 +452,19 @@ def test_ipopt_is_silent(capfd: pytest.CaptureFixture[str]) -> None:
     ],
 )
 def test_bad_options_raise_before_solving(options: dict, match: str) -> None:
-    loop = random_loop(2, 1, seed=26)
+    loop = pictl.random_loop(2, 1, seed=26)
     with pytest.raises(pictl.InvalidParameterError, match=match):
         solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", **options)
 
 
 def test_non_finite_top_level_option_raises() -> None:
     with pytest.raises(pictl.PictlError, match="finite"):
-        solvers.maximize(random_loop(2, 1, seed=27), pictl.PI() - pictl.StatePower(), "casadi", tol=float("inf"))
+        solvers.maximize(pictl.random_loop(2, 1, seed=27), pictl.PI() - pictl.StatePower(), "casadi", tol=float("inf"))
 
 
 @pytest.mark.parametrize("penalty", [pictl.StatePower(), pictl.MotorPower(), pictl.WeightDecay()])
 def test_negative_penalty_coefficient_raises(penalty: pictl.Term) -> None:
-    loop = random_loop(2, 1, seed=28)
+    loop = pictl.random_loop(2, 1, seed=28)
     with pytest.raises(pictl.InvalidParameterError, match="lam"):
         solvers.maximize(loop, pictl.PI() + 0.1 * penalty, "casadi")
 
@@ -475,7 +475,7 @@ def test_non_positive_budget_is_rejected_by_pictl() -> None:
 
 
 def test_bad_starts_raise() -> None:
-    loop = random_loop(2, 1, seed=29)
+    loop = pictl.random_loop(2, 1, seed=29)
     K = pictl.PI() - pictl.StatePower()
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(loop, K, "casadi", initial=[np.zeros((2, 2))])
@@ -485,7 +485,7 @@ def test_bad_starts_raise() -> None:
         solvers.maximize(loop, K, "casadi", initial=[np.full((1, 2), 50.0)])
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(loop, K, "casadi", parameterization=pictl.Rotation())
-    sq = random_loop(2, 2, seed=29)
+    sq = pictl.random_loop(2, 2, seed=29)
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(sq, K, "casadi", parameterization=pictl.Rotation(), initial=[[0.1, 0.2, 0.3]])
 

@@ -403,14 +403,14 @@ def test_rank_deficient_V_is_reduced() -> None:
     ],
 )
 def test_bad_options_raise_before_solving(options: dict[str, object], needle: str) -> None:
-    loop = random_loop(2, 1, seed=0)
+    loop = pictl.random_loop(2, 1, seed=0)
     obj = pictl.PI() - 0.1 * pictl.StatePower()
     with pytest.raises(pictl.InvalidParameterError, match=needle):
         solvers.maximize(loop, obj, "cvxpy", **options)
 
 
 def test_unknown_option_names_the_known_ones() -> None:
-    loop = random_loop(2, 1, seed=0)
+    loop = pictl.random_loop(2, 1, seed=0)
     with pytest.raises(pictl.InvalidParameterError) as info:
         solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "cvxpy", seed=1)
     for name in KNOWN_OPTIONS:
@@ -418,7 +418,7 @@ def test_unknown_option_names_the_known_ones() -> None:
 
 
 def test_bad_arguments() -> None:
-    loop = random_loop(2, 1, seed=0)
+    loop = pictl.random_loop(2, 1, seed=0)
     with pytest.raises(pictl.PictlError):
         solvers.maximize("loop", pictl.PI(), "cvxpy")  # type: ignore[arg-type]
     with pytest.raises(pictl.PictlError):
