@@ -8,6 +8,7 @@ against CasADi's own AD.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import casadi as ca
@@ -16,8 +17,12 @@ import pytest
 
 import pictl
 import solvers
-from solvers import Status, casadi_backend
-from solvers._casadi_model import ModelSpec, TriIndex, build_model
+import solvers._options
+import solvers.casadi
+import solvers.casadi.run
+from solvers import Status
+from solvers.casadi import CASADI, CasadiOptions
+from solvers.casadi.model import ModelSpec, TriIndex, build_model
 
 # -- helpers -----------------------------------------------------------------------------------------
 
@@ -295,21 +300,21 @@ def test_seeded_multistart_is_reproducible() -> None:
 
 
 def test_resolve_with_new_model_reuses_the_cached_solver() -> None:
-    casadi_backend.clear_cache()
+    solvers.casadi.clear_cache()
     K = pictl.PI() - 0.1 * pictl.StatePower()
     r1 = solvers.maximize(random_loop(4, 2, seed=18), K, "casadi", starts=2)
-    info = casadi_backend.cache_info()
+    info = solvers.casadi.cache_info()
     assert (info["misses"], info["hits"], info["size"]) == (1, 0, 1)
     assert not r1.stats["cache_hit"] and r1.stats["build_time"] > 0
     loop2 = random_loop(4, 2, seed=19)  # new T, V, D, same shape
     r2 = solvers.maximize(loop2, pictl.PI() - 0.3 * pictl.StatePower(), "casadi", starts=2)  # new weight too
-    info = casadi_backend.cache_info()
+    info = solvers.casadi.cache_info()
     assert (info["misses"], info["hits"], info["size"]) == (1, 1, 1)
     assert r2.stats["cache_hit"] and r2.stats["build_time"] == 0.0
     assert r2.status is Status.LOCAL_OPTIMUM
     # a budget changes the structure: a new model
     solvers.maximize(loop2, pictl.PI(), "casadi", constraints=[pictl.StatePower() <= 20.0], starts=1)
-    assert casadi_backend.cache_info()["misses"] == 2
+    assert solvers.casadi.cache_info()["misses"] == 2
 
 
 def test_warm_resolve_after_a_small_model_change() -> None:
@@ -366,16 +371,16 @@ def test_exceptions_inside_casadi_become_failed(monkeypatch: pytest.MonkeyPatch)
     def boom(*args: object, **kwargs: object) -> None:
         raise RuntimeError("simulated IPOPT crash")
 
-    monkeypatch.setattr(casadi_backend, "_ipopt_once", boom)
-    r = solvers.maximize(random_loop(2, 1, seed=22), pictl.PI() - pictl.StatePower(), "casadi", starts=2)
+    monkeypatch.setattr(solvers.casadi.run, "_ipopt_once", boom)
+    r = solvers.maximize(pictl.random_loop(2, 1, seed=22), pictl.PI() - pictl.StatePower(), "casadi", starts=2)
     assert r.status is Status.FAILED
     assert "simulated IPOPT crash" in r.message
 
 
 def test_not_supported() -> None:
     loop = random_loop(2, 2, seed=23)
-    assert casadi_backend.can_pose(loop, pictl.PI() - pictl.StatePower(), ()) is None
-    reason = casadi_backend.can_pose(loop, pictl.PI(), (pictl.PI() <= 1.0,))
+    assert CASADI.can_pose(loop, pictl.PI() - pictl.StatePower(), (), CasadiOptions()) is None
+    reason = CASADI.can_pose(loop, pictl.PI(), (pictl.PI() <= 1.0,), CasadiOptions())
     assert reason is not None and "budget" in reason
     r = solvers.maximize(loop, pictl.PI(), "casadi", constraints=[pictl.PI() <= 1.0])
     assert r.status is Status.NOT_SUPPORTED
@@ -433,7 +438,7 @@ def test_ipopt_is_silent(capfd: pytest.CaptureFixture[str]) -> None:
         ({"tol": 0.0}, "tol"),
         ({"tol": float("nan")}, "tol"),
         ({"return_all": "yes"}, "return_all"),
-        ({"solver": "ipopt"}, "known options: starts"),
+        ({"solver": "ipopt"}, "valid options are starts"),
         ({"ipopt": {"mu_init": float("inf")}}, "finite"),
         ({"ipopt": ["tol"]}, "dict"),
         ({"ipopt": {"no_such_option": 1}}, "no_such_option"),
@@ -447,19 +452,19 @@ def test_ipopt_is_silent(capfd: pytest.CaptureFixture[str]) -> None:
     ],
 )
 def test_bad_options_raise_before_solving(options: dict, match: str) -> None:
-    loop = random_loop(2, 1, seed=26)
+    loop = pictl.random_loop(2, 1, seed=26)
     with pytest.raises(pictl.InvalidParameterError, match=match):
         solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", **options)
 
 
 def test_non_finite_top_level_option_raises() -> None:
     with pytest.raises(pictl.PictlError, match="finite"):
-        solvers.maximize(random_loop(2, 1, seed=27), pictl.PI() - pictl.StatePower(), "casadi", tol=float("inf"))
+        solvers.maximize(pictl.random_loop(2, 1, seed=27), pictl.PI() - pictl.StatePower(), "casadi", tol=float("inf"))
 
 
 @pytest.mark.parametrize("penalty", [pictl.StatePower(), pictl.MotorPower(), pictl.WeightDecay()])
 def test_negative_penalty_coefficient_raises(penalty: pictl.Term) -> None:
-    loop = random_loop(2, 1, seed=28)
+    loop = pictl.random_loop(2, 1, seed=28)
     with pytest.raises(pictl.InvalidParameterError, match="lam"):
         solvers.maximize(loop, pictl.PI() + 0.1 * penalty, "casadi")
 
@@ -470,7 +475,7 @@ def test_non_positive_budget_is_rejected_by_pictl() -> None:
 
 
 def test_bad_starts_raise() -> None:
-    loop = random_loop(2, 1, seed=29)
+    loop = pictl.random_loop(2, 1, seed=29)
     K = pictl.PI() - pictl.StatePower()
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(loop, K, "casadi", initial=[np.zeros((2, 2))])
@@ -480,7 +485,7 @@ def test_bad_starts_raise() -> None:
         solvers.maximize(loop, K, "casadi", initial=[np.full((1, 2), 50.0)])
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(loop, K, "casadi", parameterization=pictl.Rotation())
-    sq = random_loop(2, 2, seed=29)
+    sq = pictl.random_loop(2, 2, seed=29)
     with pytest.raises(pictl.ShapeError):
         solvers.maximize(sq, K, "casadi", parameterization=pictl.Rotation(), initial=[[0.1, 0.2, 0.3]])
 
@@ -492,12 +497,84 @@ def test_casadi_options_huge_counts_and_bad_starts_are_pictl_errors() -> None:
         ({"starts": 10**12}, "option 'starts' must be an integer in"),
         ({"starts": 1e300}, "option 'starts' must be an integer in"),
         ({"max_iter": 2**40}, "option 'max_iter' must be an integer in"),
-        ({"ipopt": {"max_iter": "x"}}, "ipopt max_iter"),
-        ({"ipopt": {"max_iter": 10**400}}, "IPOPT option 'max_iter' must be finite"),
+        ({"ipopt": {"max_iter": "x"}}, "option 'ipopt.max_iter' must be an integer"),
+        ({"ipopt": {"max_iter": 10**400}}, "option 'ipopt.max_iter' must be an integer"),
         ({"initial": [["a", "b"], ["c", "d"]]}, "initial"),
         ({"initial": [np.array([[1 + 2j, 0], [0, 0]])]}, "initial"),
     ):
         with pytest.raises(pictl.PictlError, match=msg):
             solvers.maximize(loop, K, "casadi", **kw)
-    with pytest.raises(pictl.PictlError, match="option 'seed' must be an integer >= 0"):
-        casadi_backend.solve(loop, K, seed=-(10**400))
+    with pytest.raises(pictl.PictlError, match=r"option 'seed' must be an integer in \[0, "):
+        solvers.maximize(loop, K, "casadi", seed=-(10**400))
+
+
+# -- starts near a slow uncontrollable mode (issue 10, item 3) ------------------------------------------------
+
+
+def test_stable_loop_with_a_slow_uncontrollable_mode_gets_starts() -> None:
+    """T = diag(0.99, 0.2), V = e2: the mode 0.99 is fixed, so no C has rho(T + V C) < 0.98 and
+    pictl.stabilizing_controller returns C = 0. The starts must still be found, and the local
+    optimum must be the certified one."""
+    loop = pictl.LinearLoop(np.diag([0.99, 0.2]), np.array([[0.0], [1.0]]), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    assert np.array_equal(pictl.stabilizing_controller(loop), np.zeros((1, 2)))
+    r = solvers.maximize(loop, K, "casadi", starts=4)
+    assert r.status is Status.LOCAL_OPTIMUM, r.message
+    assert r.route == "ipopt"
+    ref = solvers.maximize(loop, K, "cvxpy")
+    assert ref.status is Status.OPTIMAL
+    assert r.value == pytest.approx(ref.value, abs=1e-7)
+
+
+# -- IPOPT options: checked before any model is built, IPOPT's output captured --------------------------------
+
+
+@pytest.mark.parametrize(
+    "ipopt, match",
+    [
+        ({"mu_strategy": "bogus"}, r"option 'ipopt.mu_strategy' must be one of 'monotone', 'adaptive'"),
+        ({"hessian_approximation": 3}, "option 'ipopt.hessian_approximation' must be one of"),
+        ({"print_level": 20}, r"option 'ipopt.print_level' must be an integer in \[0, 12\]"),
+        ({"acceptable_tol": "small"}, "option 'ipopt.acceptable_tol' must be a finite real number > 0"),
+        ({"linear_solver": "ma999"}, "option 'ipopt.linear_solver' must be one of 'mumps'"),
+        ({"no_such_option": 1}, "valid IPOPT options are .*mu_strategy"),
+    ],
+)
+def test_bad_ipopt_options_raise_and_print_nothing(
+    ipopt: dict, match: str, capfd: pytest.CaptureFixture[str]
+) -> None:
+    loop = pictl.random_loop(2, 1, seed=3)
+    with pytest.raises(pictl.InvalidParameterError, match=match):
+        solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", ipopt=ipopt, starts=1)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_good_ipopt_options_are_passed_through(capfd: pytest.CaptureFixture[str]) -> None:
+    loop = pictl.random_loop(3, 2, seed=4)
+    K = pictl.PI() - 0.2 * pictl.StatePower()
+    base = solvers.maximize(loop, K, "casadi", starts=2)
+    r = solvers.maximize(loop, K, "casadi", starts=2,
+                         ipopt={"mu_strategy": "adaptive", "ipopt.acceptable_tol": 1e-6, "max_iter": 300})
+    assert r.status is Status.LOCAL_OPTIMUM and r.value == pytest.approx(base.value, abs=1e-7)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_what_ipopt_prints_is_captured_into_stats(capfd: pytest.CaptureFixture[str]) -> None:
+    """print_level given through ipopt= (verbose off): the iterations go to stats, not to stdout."""
+    loop = pictl.random_loop(2, 1, seed=5)
+    r = solvers.maximize(loop, pictl.PI() - pictl.StatePower(), "casadi", starts=1, ipopt={"print_level": 5})
+    out, _ = capfd.readouterr()
+    assert out == ""
+    assert r.ok and "iter" in r.stats.get("ipopt_output", "")
+
+
+def test_casadi_options_are_a_typed_dataclass() -> None:
+    opts = CasadiOptions()
+    assert (opts.starts, opts.seed, opts.max_iter, opts.tol) == (8, 0, 500, 1e-8)
+    parsed = solvers._options.parse_options("casadi", CasadiOptions, {"starts": 3.0, "ipopt": {"ipopt.tol": 1}})
+    assert parsed.starts == 3 and isinstance(parsed.starts, int)
+    assert parsed.ipopt == (("tol", 1.0),)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        opts.starts = 2  # type: ignore[misc]
