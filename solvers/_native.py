@@ -10,6 +10,7 @@ carrying the captured text, so a backend can report it as a failed status.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import signal
 import sys
@@ -18,7 +19,7 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
-__all__ = ["Interrupts", "NativeFailure", "captured_output", "interrupts_noted", "run_native"]
+__all__ = ["Captured", "Interrupts", "NativeFailure", "captured_output", "interrupts_noted", "run_native"]
 
 R = TypeVar("R")
 
@@ -34,35 +35,45 @@ class NativeFailure(RuntimeError):
         self.output = output
 
 
-@contextlib.contextmanager
-def captured_output(enabled: bool = True) -> Iterator[list[str]]:
-    """Redirect file descriptors 1 and 2 to a temporary file; yields a list that receives the text.
+class Captured:
+    """What native code wrote to fds 1 and 2 inside :func:`captured_output` (``text``, filled on exit)."""
 
-    With ``enabled=False`` (a ``verbose`` solve) nothing is redirected.
+    def __init__(self) -> None:
+        self.text = ""
+
+
+@contextlib.contextmanager
+def captured_output(enabled: bool = True) -> Iterator[Captured]:
+    """Point standard output and error (at the descriptor level) at a temporary file.
+
+    Native libraries write past ``sys.stdout``/``sys.stderr``; this catches them too. With
+    ``enabled=False`` (a ``verbose`` solve) nothing is redirected.
     """
-    box: list[str] = []
+    box = Captured()
     if not enabled:
         yield box
         return
+    fds = [1, 2]  # native code writes to these descriptors, whatever sys.stdout is now
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
-    saved = [os.dup(1), os.dup(2)]
+    saved = [os.dup(fd) for fd in fds]
+    py_text = io.StringIO()  # CasADi's bindings print through sys.stdout, not the descriptors
     with tempfile.TemporaryFile(mode="w+b") as tmp:
         try:
-            os.dup2(tmp.fileno(), 1)
-            os.dup2(tmp.fileno(), 2)
-            yield box
+            for fd in fds:
+                os.dup2(tmp.fileno(), fd)
+            with contextlib.redirect_stdout(py_text), contextlib.redirect_stderr(py_text):
+                yield box
         finally:
             for stream in (sys.stdout, sys.stderr):
                 with contextlib.suppress(Exception):
                     stream.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            for fd in saved:
-                os.close(fd)
+            for fd, copy in zip(fds, saved, strict=True):
+                os.dup2(copy, fd)
+                os.close(copy)
             tmp.seek(0)
-            box.append(tmp.read().decode("utf-8", errors="replace"))
+            box.text = py_text.getvalue() + tmp.read().decode("utf-8", errors="replace")
 
 
 def run_native(fn: Callable[[], R], *, verbose: bool = False, what: str = "solver") -> R:
@@ -76,14 +87,14 @@ def run_native(fn: Callable[[], R], *, verbose: bool = False, what: str = "solve
         Any other exception, including a Rust panic; its message names ``what`` and the
         original error, ``output`` holds the last of the captured text.
     """
-    with captured_output(not verbose) as box:
+    with captured_output(not verbose) as printed:
         try:
             return fn()
         except (KeyboardInterrupt, SystemExit):
             raise
         except BaseException as exc:  # noqa: BLE001 - a Rust panic is a BaseException
             err = exc
-    out = box[0][-_KEEP:] if box else ""
+    out = printed.text[-_KEEP:]
     kind = type(err).__name__
     raise NativeFailure(f"{what} failed ({kind}: {str(err)[:300]})", out) from err
 

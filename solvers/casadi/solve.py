@@ -77,7 +77,7 @@ from numpy.typing import NDArray
 import pictl
 from pictl import Budget, LinearLoop, Objective, UnstableLoopError
 from solvers._blas_threads import single_blas_thread
-from solvers._capture import captured_stdout
+from solvers._native import captured_output, interrupts_noted
 from solvers._result import Result, Status
 from solvers.casadi.cache import CACHE_STATS, get_model
 from solvers.casadi.model import ModelSpec, build_model
@@ -201,7 +201,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
 
     spec = ModelSpec(loop.n, loop.m, ctrl.key, ctrl.n_theta, weights.tau_max, kinds, ipopt_settings(opts))
     built_before = CACHE_STATS["build_time"]
-    with captured_stdout(not opts.verbose) as printed:
+    with captured_output(not opts.verbose) as printed:
         try:
             model, hit = get_model(spec, ctrl, build_model)
             warm_model = None
@@ -213,9 +213,11 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
             model = None
             error = exc
         if model is not None:
-            with single_blas_thread():  # MUMPS's dense kernels: thread wake-ups cost more than they save here
+            # IPOPT swallows Ctrl-C as a failed start; interrupts_noted re-raises it after each start
+            with single_blas_thread(), interrupts_noted() as interrupts:  # MUMPS: thread wake-ups cost more here
                 outcomes = []
                 for k, (origin, x) in enumerate(starts):
+                    interrupts.check()
                     args = (loop, objective, constraints, ctrl, weights, lb, ub, ub_budget, k, origin, x, opts,
                             bounded)
                     out = None
@@ -224,6 +226,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
                         if out.status is not Status.LOCAL_OPTIMUM:  # warm mode is fragile far from an optimum
                             out = None
                     outcomes.append(out if out is not None else run_start(model, *args))
+                    interrupts.check()
     output = {"ipopt_output": printed.text[-4000:]} if printed.text else {}
     if model is None:
         return early(Status.FAILED, f"building the CasADi model failed: {first_line(error)}", stats=output)
