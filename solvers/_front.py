@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from typing import Any
 
 from pictl import Budget, LinearLoop, Objective
 from solvers._checks import check_problem
 from solvers._registry import choose
-from solvers._result import Result
+from solvers._result import Result, Status
+from solvers._scaling import check_ranges, normalised, rescaled
 
-__all__ = ["maximize"]
+__all__ = ["certified_or_demoted", "maximize"]
 
 
 def maximize(
@@ -53,5 +56,17 @@ def maximize(
         or ill-typed option (the message lists the valid ones).
     """
     cons = check_problem(loop, objective, constraints)
+    check_ranges(loop, objective, cons)
     be, opts = choose(backend, loop, objective, cons, options)
-    return be.solve(loop, objective, cons, opts)
+    scaled, k = normalised(objective)
+    return certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
+
+
+def certified_or_demoted(result: Result) -> Result:
+    """``optimal`` only with a finite certificate: otherwise the status says what is known."""
+    if result.status is Status.OPTIMAL and (result.bound is None or not math.isfinite(result.bound)):
+        return dataclasses.replace(
+            result, status=Status.LOCAL_OPTIMUM,
+            message=result.message + "; no finite bound certifies it, so it is reported as a local optimum",
+        )
+    return result

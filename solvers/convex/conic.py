@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from solvers._native import NativeFailure, run_native
 from solvers._result import Status
 from solvers.convex.options import ConvexOptions
 from solvers.convex.problem import ConvexSpec, VCoordinates
@@ -95,18 +96,21 @@ def _run(cp: Any, prob: Any, opts: ConvexOptions) -> tuple[str | None, str, dict
     """Solve ``prob``; every exception becomes a failed status with its message."""
     name, kw = _solver_kwargs(opts)
     t0 = time.perf_counter()
-    try:
+
+    def call() -> None:
         with warnings.catch_warnings():
             # cvxpy warns when a solver reports an inaccurate solution; the status says so already
             warnings.filterwarnings("ignore", message=".*[Ss]olution may be inaccurate.*", category=UserWarning)
             prob.solve(solver=name, **kw)
-    except Exception as exc:  # noqa: BLE001 - any cvxpy or solver failure becomes a status, never an exception
-        return None, f"{name} failed inside cvxpy: {type(exc).__name__}: {exc}", {"solver": name}, (
-            time.perf_counter() - t0
-        )
+
+    try:  # Clarabel's Rust panics and cvxpy's errors become a status; its output stays off the terminal
+        run_native(call, verbose=opts.verbose, what=f"{name} inside cvxpy")
+    except NativeFailure as exc:
+        stats: dict[str, Any] = {"solver": name, "native_output": exc.output}
+        return None, str(exc), stats, time.perf_counter() - t0
     elapsed = time.perf_counter() - t0
     st = prob.solver_stats
-    stats: dict[str, Any] = {
+    stats = {
         "solver": name,
         "cvxpy_status": prob.status,
         "solve_time": getattr(st, "solve_time", None),

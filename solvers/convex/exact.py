@@ -16,7 +16,7 @@ from pictl import Budget, LinearLoop, Objective
 from solvers._result import Result, Status
 from solvers.convex.conic import solve_exact
 from solvers.convex.gram import complete
-from solvers.convex.newton import newton_solve
+from solvers.convex.newton import NewtonOutcome, NewtonStop, newton_solve
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
 from solvers.convex.problem import ConvexSpec, VCoordinates
@@ -44,17 +44,21 @@ def solve_state(
     solver_ok = True
     route = opts.solver
     if opts.method in ("auto", "newton") and spec.w > 0:
-        nw = newton_solve(
-            coords,
-            spec.w,
-            spec.lam,
-            spec.state_budget,
-            tol=opts.tol if opts.tol is not None else 1e-9,
-            max_iter=opts.max_iter if opts.max_iter is not None else 500,
-            verbose=opts.verbose,
-        )
+        try:
+            nw = newton_solve(
+                coords,
+                spec.w,
+                spec.lam,
+                spec.state_budget,
+                tol=opts.tol if opts.tol is not None else 1e-9,
+                max_iter=opts.max_iter if opts.max_iter is not None else 500,
+                verbose=opts.verbose,
+            )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # overflow deep inside: a failed start
+            nw = NewtonOutcome(False, NewtonStop.NUMERICAL, f"Newton solver failed ({type(exc).__name__}: {exc})",
+                               None, float("nan"), float("inf"), 0)
         stats["newton"] = {"ok": nw.ok, "reason": nw.reason, "message": nw.message, "iterations": nw.iterations}
-        if nw.ok and nw.Sigma_t is not None:
+        if nw.ok and nw.Sigma_t is not None and np.isfinite(nw.bound):
             Sigma_t, bound, iterations, route = nw.Sigma_t, nw.bound + const, nw.iterations, "newton"
             stats.update(method="newton", solver="newton (barrier interior point)")
             notes.append(nw.message)
@@ -110,6 +114,9 @@ def _verify(
     if value is None:
         return result(Status.FAILED, "; ".join(notes) + "; the recovered controller does not give a stable loop",
                        loop, C, None, None, iterations, t0, stats, route)
+    if not np.isfinite(bound):
+        return result(Status.FAILED, "; ".join(notes) + f"; the solver gave no finite bound ({bound}), so the "
+                      "controller cannot be certified", loop, C, value, None, iterations, t0, stats, route)
     gap = bound - value
     scale = max(1.0, abs(bound))
     viol = budget_violation(loop, cons, C)
