@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import ShapeError
+from pictl._errors import NonFiniteError, ShapeError
 from pictl._validation import as_matrix, as_real_array, check_int
 
 __all__ = ["Parameterization", "Rotation", "FullMatrix", "rotation"]
@@ -60,8 +60,6 @@ def _vector(name: str, theta: ArrayLike, size: int) -> Array:
     if arr.size != size:
         raise ShapeError(f"{name} must have {size} entries, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        from pictl._errors import NonFiniteError
-
         raise NonFiniteError(f"{name} contains NaN or infinite entries")
     return arr
 

@@ -7,13 +7,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import PictlError, ShapeError, SingularNoiseError
-from pictl._validation import as_matrix, check_covariance
+from pictl._arguments import as_matrix, check_covariance
+from pictl._errors import InvalidParameterError, PictlError, ShapeError, SingularNoiseError
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
 
-__all__ = ["LinearLoop"]
+__all__ = ["LinearLoop", "check_loop"]
 
 Array = NDArray[np.float64]
 
@@ -201,3 +201,10 @@ class LinearLoop:
 
     def __repr__(self) -> str:
         return f"LinearLoop(n={self.n}, m={self.m})"
+
+
+def check_loop(loop: object, name: str = "loop") -> LinearLoop:
+    """Return ``loop`` if it is a :class:`LinearLoop`, else raise :class:`InvalidParameterError`."""
+    if not isinstance(loop, LinearLoop):
+        raise InvalidParameterError(f"{name} must be a pictl.LinearLoop, got {type(loop).__name__}")
+    return loop

@@ -31,6 +31,7 @@ whose message names the file, the key and what was expected.
 
 from __future__ import annotations
 
+import inspect
 import numbers
 import os
 import tomllib
@@ -43,7 +44,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import LoopFileError, PictlError
-from pictl.controllers import rotation
+from pictl.controllers import Rotation, rotation
+from pictl.learning.parameterizations import FixedGainRotation
+from pictl.learning.rules import RULES, make_rule
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Budget, MotorPower, Objective, StatePower, WeightDecay
 
@@ -51,30 +54,29 @@ __all__ = ["LoopSpec", "RuleSpec", "load_loop", "loads_loop", "build_rule", "RUL
 
 Array = NDArray[np.float64]
 
-#: Rule names a ``[rule]`` table may give (the paper's equations, plus exact gradient ascent).
-RULE_NAMES: tuple[str, ...] = ("eq27", "eq29", "eq30", "eq31", "eq32", "gradient", "normalized", "frozen")
+#: Rule names a ``[rule]`` table may give: the keys of :data:`pictl.learning.rules.RULES`.
+RULE_NAMES: tuple[str, ...] = tuple(RULES)
 #: Controller parameterisations a ``"gradient"`` rule may ascend on.
 PARAMETERIZATIONS: tuple[str, ...] = ("full", "rotation", "fixed_gain")
-_RULE_KEYS: dict[str, tuple[str, ...]] = {
-    "eq27": ("eps",),
-    "eq29": ("eps", "lam"),
-    "eq30": ("eps",),
-    "eq31": ("eps",),
-    "eq32": ("eps", "lam"),
-    "gradient": ("eps", "parameterization", "gain"),
-    "normalized": ("rule", "norm"),
-    "frozen": (),
-}
-_RULE_REQUIRED: dict[str, tuple[str, ...]] = {
-    "eq27": ("eps",),
-    "eq29": ("eps", "lam"),
-    "eq30": ("eps",),
-    "eq31": ("eps",),
-    "eq32": ("eps", "lam"),
-    "gradient": ("eps",),
-    "normalized": ("rule", "norm"),
-    "frozen": (),
-}
+#: Keys of a ``[rule]`` table the file adds to a rule's own arguments (they choose the parameterisation).
+_PARAMETERIZATION_KEYS: tuple[str, ...] = ("parameterization", "gain")
+
+
+def _rule_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(allowed, required)`` keys of a ``[rule]`` table, read off the constructor ``RULES[name]``.
+
+    ``objective`` comes from the file's ``[objective]`` and ``parameterization`` is
+    given by name (with ``gain`` for ``"fixed_gain"``), so neither is a plain key.
+    """
+    params = inspect.signature(RULES[name]).parameters
+    own = tuple(p for p in params if p not in ("objective", "parameterization"))
+    required = tuple(p for p in own if params[p].default is inspect.Parameter.empty)
+    extra = _PARAMETERIZATION_KEYS if "parameterization" in params else ()
+    return own + extra, required
+
+
+_RULE_KEYS: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[0] for name in RULES}
+_RULE_REQUIRED: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[1] for name in RULES}
 
 _TOP = {"loop", "controller", "objective", "rule", "title", "description"}
 _LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise")
@@ -423,10 +425,6 @@ def build_rule(spec: LoopSpec) -> Any:
     if spec.rule is None:
         raise LoopFileError(f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002")
     try:
-        from pictl.learning import make_rule  # type: ignore[attr-defined]
-    except ImportError:
-        from pictl.learning.rules import make_rule
-    try:
         return make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
     except LoopFileError:
         raise
@@ -447,12 +445,8 @@ def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
         out["objective"] = spec.objective
         par = rule.params.get("parameterization", "full")
         if par == "rotation":
-            from pictl.controllers import Rotation
-
             out["parameterization"] = Rotation()
         elif par == "fixed_gain":
-            from pictl.learning.parameterizations import FixedGainRotation
-
             out["parameterization"] = FixedGainRotation(rule.params["gain"])
         if par != "full" and (spec.loop.m, spec.loop.n) != (2, 2):
             raise LoopFileError(f"{spec.path}: {where} parameterization: {par!r} is C = c U(phi), 2 x 2, "

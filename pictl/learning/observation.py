@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import ShapeError
+from pictl._errors import NonFiniteError, ShapeError
 from pictl._validation import as_matrix, as_real_array, check_allocation, check_int, check_loop
 from pictl.loop import LinearLoop
 
@@ -155,9 +155,7 @@ class RuleState:
             if (m is not None and arr.shape[1] != m) or (n is not None and arr.shape[2] != n):
                 raise ShapeError(f"C0 must have shape (K, {m}, {n}), got {arr.shape}")
             if not np.all(np.isfinite(arr)):
-                from pictl._errors import NonFiniteError
-
-                raise NonFiniteError("C0 contains NaN or infinite entries")
+                        raise NonFiniteError("C0 contains NaN or infinite entries")
             arr = arr.copy()
         else:
             raise ShapeError(f"C0 must be a matrix (m, n) or a stack (K, m, n), got shape {arr.shape}")

@@ -655,12 +655,12 @@ def frozen() -> Frozen:
 
 #: Rule constructors by name, as used by loop files (``[rule] name = "eq29", eps = 0.01, lam = 0.002``).
 RULES: dict[str, Callable[..., Any]] = {
-    "gradient": gradient_ascent,
     "eq27": eq27,
     "eq29": eq29,
     "eq30": eq30,
     "eq31": eq31,
     "eq32": eq32,
+    "gradient": gradient_ascent,
     "normalized": normalized,
     "frozen": frozen,
 }

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -278,8 +279,6 @@ MAX_ROBOT_STEPS = 10**10
 
 
 def _check_path(path: object) -> Path:
-    import os
-
     if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
         raise InvalidParameterError(f"path must be a file name (str or os.PathLike), got {path!r:.60}")
     p = Path(path)

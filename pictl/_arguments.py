@@ -1,0 +1,339 @@
+"""Argument checks for arrays and numbers shared by the pictl modules (shape, finiteness, covariance tests).
+
+The loop check, :func:`pictl.loop.check_loop`, lives with :class:`~pictl.loop.LinearLoop`.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl._errors import (
+    AllocationError,
+    InvalidParameterError,
+    NoiseCovarianceError,
+    NonFiniteError,
+    ShapeError,
+    SingularNoiseError,
+)
+
+__all__ = [
+    "as_matrix",
+    "as_square_stack",
+    "check_covariance",
+    "check_tau",
+    "check_positive",
+    "check_nonnegative",
+    "check_int",
+    "as_real_array",
+    "SYMMETRY_RTOL",
+    "MAX_ABS",
+    "MAX_TAU",
+    "MAX_ELEMENTS",
+    "check_allocation",
+    "check_real",
+]
+
+#: Relative tolerance under which an asymmetric covariance is symmetrised silently.
+SYMMETRY_RTOL = 1e-8
+
+#: Largest entry magnitude accepted in a matrix argument: beyond it, the products of the
+#: Lyapunov equation and the log-determinants overflow double precision.
+MAX_ABS = 1e100
+
+#: Largest lead time ``tau``: the tau-step sums (Eq. 34) take ``tau`` matrix products.
+MAX_TAU = 100_000
+
+#: Largest number of float entries one array built from the arguments' sizes and counts may have
+#: (10^8 entries, 800 MB): beyond it numpy raises MemoryError or "maximum dimension exceeded".
+MAX_ELEMENTS = 100_000_000
+
+
+def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``value`` as a float array; strings, booleans, complex and ragged input are rejected.
+
+    ``np.asarray(..., dtype=float)`` alone would parse ``"1.5"``, turn ``True`` into 1,
+    drop imaginary parts (with only a warning) and make ``None`` a NaN.
+    """
+    if isinstance(value, (str, bytes)):
+        raise ShapeError(f"{name} must be a real numeric array, got a {type(value).__name__}: {value!r:.40}")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged rows
+        raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
+    kind = raw.dtype.kind
+    if kind == "c":
+        raise ShapeError(f"{name} must be real, got a complex array (dtype {raw.dtype})")
+    if kind == "b":
+        raise ShapeError(f"{name} must be a real numeric array, got booleans")
+    if kind == "O":
+        for x in raw.flat:
+            if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+                raise ShapeError(f"{name} must be a real numeric array, but it holds {type(x).__name__} {x!r:.40}")
+    elif kind not in "iuf":
+        raise ShapeError(f"{name} must be a real numeric array, got dtype {raw.dtype}")
+    try:
+        arr = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
+    return arr
+
+
+def _check_entries(name: str, arr: NDArray[np.float64]) -> None:
+    """Finite entries of magnitude at most :data:`MAX_ABS`, else :class:`NonFiniteError`."""
+    if arr.size == 0:
+        return
+    amax = float(np.max(np.abs(arr)))
+    if amax <= MAX_ABS:
+        return
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    raise NonFiniteError(
+        f"{name} has an entry of magnitude {amax:.3g} > {MAX_ABS:g}: products of such entries overflow; "
+        "rescale the problem"
+    )
+
+
+def as_real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float array of any shape (rejecting strings, bools, complex)."""
+    arr = _to_float_array(name, value)
+    _check_entries(name, arr)
+    return arr
+
+
+def as_matrix(
+    name: str,
+    value: ArrayLike,
+    rows: int | None = None,
+    cols: int | None = None,
+) -> NDArray[np.float64]:
+    """Return ``value`` as a finite 2-D float array, checking its shape.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : array_like
+        The matrix.
+    rows, cols : int, optional
+        Required number of rows / columns.
+
+    Raises
+    ------
+    ShapeError
+        Not 2-D, or the wrong size.
+    NonFiniteError
+        Contains NaN or infinity.
+    """
+    arr = _to_float_array(name, value)
+    if arr.ndim != 2:
+        raise ShapeError(f"{name} must be a 2-D matrix, got an array of shape {arr.shape}")
+    want_r = "any" if rows is None else rows
+    want_c = "any" if cols is None else cols
+    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        raise ShapeError(f"{name} must have shape ({want_r}, {want_c}), got {arr.shape}")
+    _check_entries(name, arr)
+    return arr
+
+
+def as_square_stack(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float array of shape ``(..., n, n)``."""
+    arr = _to_float_array(name, value)
+    if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2]:
+        raise ShapeError(f"{name} must be a square matrix or a stack (..., n, n), got shape {arr.shape}")
+    if arr.shape[-1] == 0:
+        raise ShapeError(f"{name} must be at least 1 x 1, got shape {arr.shape}")
+    _check_entries(name, arr)
+    return arr
+
+
+def check_covariance(
+    name: str,
+    value: NDArray[np.float64],
+    *,
+    definite: bool = False,
+    singular_error: bool = False,
+) -> NDArray[np.float64]:
+    """Check that ``value`` is a symmetric positive (semi)definite matrix (or stack).
+
+    Asymmetry up to :data:`SYMMETRY_RTOL` relative to the largest entry (of each
+    matrix of a stack) is removed by symmetrisation; more raises. 1 x 1 and 2 x 2
+    stacks use closed-form eigenvalues, larger ones ``eigvalsh``.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : ndarray, shape (..., n, n)
+        The matrix or stack.
+    definite : bool, default False
+        Require positive definiteness (smallest eigenvalue above ``1e-12`` times the
+        largest entry).
+    singular_error : bool, default False
+        With ``definite``, report a positive semidefinite but singular matrix as
+        :class:`SingularNoiseError` (the predictive information is infinite).
+
+    Returns
+    -------
+    ndarray
+        The symmetrised matrix.
+
+    Raises
+    ------
+    NoiseCovarianceError
+        Asymmetric beyond tolerance, or with a negative eigenvalue (or a non-positive
+        one when ``definite``).
+    SingularNoiseError
+        Singular, when ``definite`` and ``singular_error``.
+    """
+    if value.size == 0:
+        return value.copy()
+    n = value.shape[-1]
+    if value.ndim == 2 and n == 2:  # one 2 x 2 matrix: plain floats, no array overhead
+        return _check_covariance_2x2(name, value, definite, singular_error)
+    scale = np.max(np.abs(value), axis=(-2, -1))  # per matrix
+    if n == 1:
+        asym = np.zeros_like(scale)
+        sym = value.copy()
+    else:
+        asym = np.max(np.abs(value - np.swapaxes(value, -1, -2)), axis=(-2, -1))
+    safe = np.maximum(scale, 1e-300)
+    rel = asym / safe
+    if np.any(rel > SYMMETRY_RTOL):
+        k = int(np.argmax(rel))
+        _raise_asymmetric(name, float(np.ravel(asym)[k]), float(np.ravel(rel)[k]))
+    if n == 1:
+        lo = value[..., 0, 0]
+    elif n == 2:
+        sym = 0.5 * (value + np.swapaxes(value, -1, -2))
+        d11, d12, d22 = sym[..., 0, 0], sym[..., 0, 1], sym[..., 1, 1]
+        half = 0.5 * (d11 + d22)
+        det = d11 * d22 - d12 * d12
+        hi = half + np.sqrt(np.maximum(half * half - det, 0.0))
+        # smallest eigenvalue det / hi avoids the cancellation of half - sqrt(...)
+        lo = np.where(hi > 0, det / np.where(hi > 0, hi, 1.0), half - np.sqrt(np.maximum(half * half - det, 0.0)))
+    else:
+        sym = 0.5 * (value + np.swapaxes(value, -1, -2))
+        lo = np.linalg.eigvalsh(sym)[..., 0]
+    tol = 1e-12 * safe
+    if np.any(lo < -tol) or (definite and np.any(lo <= tol)):
+        k = int(np.argmin(np.ravel(lo / safe)))
+        _raise_not_definite(name, float(np.ravel(lo)[k]), float(np.ravel(tol)[k]), definite, singular_error)
+    return sym
+
+
+def _raise_asymmetric(name: str, asym: float, rel: float) -> None:
+    raise NoiseCovarianceError(
+        f"{name} must be symmetric: largest |{name} - {name}^T| entry is {asym:.3g} "
+        f"(relative {rel:.3g}, tolerance {SYMMETRY_RTOL:g})"
+    )
+
+
+def _raise_not_definite(name: str, lo: float, tol: float, definite: bool, singular_error: bool) -> None:
+    if lo < -tol:
+        raise NoiseCovarianceError(
+            f"{name} must be positive {'definite' if definite else 'semidefinite'}, but it is indefinite: "
+            f"its smallest eigenvalue is {lo:.3g}"
+        )
+    if singular_error:
+        raise SingularNoiseError(
+            f"{name} is singular (smallest eigenvalue {lo:.3g}): the predictive information is infinite (Eq. 16)"
+        )
+    raise NoiseCovarianceError(f"{name} must be positive definite, but its smallest eigenvalue is {lo:.3g}")
+
+
+def _check_covariance_2x2(
+    name: str, value: NDArray[np.float64], definite: bool, singular_error: bool
+) -> NDArray[np.float64]:
+    (a, b), (c, d) = value.tolist()
+    scale = max(abs(a), abs(b), abs(c), abs(d))
+    safe = max(scale, 1e-300)
+    if abs(b - c) > SYMMETRY_RTOL * safe:
+        _raise_asymmetric(name, abs(b - c), abs(b - c) / safe)
+    off = 0.5 * (b + c)
+    half = 0.5 * (a + d)
+    det = a * d - off * off
+    root = math.sqrt(max(half * half - det, 0.0))
+    hi = half + root
+    lo = det / hi if hi > 0 else half - root
+    tol = 1e-12 * safe
+    if lo < -tol or (definite and lo <= tol):
+        _raise_not_definite(name, lo, tol, definite, singular_error)
+    return np.array([[a, off], [off, d]])
+
+
+def check_tau(tau: object) -> int:
+    """Return ``tau`` as an int >= 1, or raise :class:`InvalidParameterError`."""
+    if isinstance(tau, bool) or not isinstance(tau, numbers.Integral):
+        if isinstance(tau, numbers.Real) and float(tau).is_integer() and not isinstance(tau, bool):
+            tau = int(tau)  # 2.0 is accepted as 2
+        else:
+            raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
+    if int(tau) < 1:
+        raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
+    if int(tau) > MAX_TAU:
+        raise InvalidParameterError(f"tau must be at most {MAX_TAU}, got {tau!r}")
+    return int(tau)
+
+
+def check_int(name: str, value: object, minimum: int | None) -> int:
+    """Return ``value`` as an int >= ``minimum`` (any int if None) or raise :class:`InvalidParameterError`.
+
+    Integral floats (``3.0``) and numpy integers are accepted; bools, strings, NaN and
+    fractions are not.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value).is_integer():
+            value = int(value)
+        else:
+            want = "an integer" if minimum is None else f"an integer >= {minimum}"
+            raise InvalidParameterError(f"{name} must be {want}, got {value!r:.40}")
+    if minimum is not None and int(value) < minimum:
+        raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_allocation(what: str, entries: int, limit: int = MAX_ELEMENTS) -> None:
+    """Raise :class:`AllocationError` (an :class:`InvalidParameterError`) if an array of ``entries``
+    floats for ``what`` would exceed ``limit``."""
+    if entries > limit:
+        size = f"{float(entries):.3g}" if entries < 1e300 else f"about 10^{len(str(int(entries))) - 1}"
+        raise AllocationError(
+            f"{what} would need an array of {size} entries (more than {limit:.3g}); reduce the sizes or counts"
+        )
+
+
+def _check_real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidParameterError(f"{name} must be a real number, got {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond the float range
+        raise InvalidParameterError(f"{name} must be finite, got {value!r:.40}") from None
+    if not np.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_real(name: str, value: object) -> float:
+    """Return ``value`` as a finite float, or raise :class:`InvalidParameterError`."""
+    return _check_real(name, value)
+
+
+def check_positive(name: str, value: object) -> float:
+    """Return ``value`` as a finite float > 0, or raise :class:`InvalidParameterError`."""
+    v = _check_real(name, value)
+    if v <= 0:
+        raise InvalidParameterError(f"{name} must be > 0, got {value!r}")
+    return v
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """Return ``value`` as a finite float >= 0, or raise :class:`InvalidParameterError`."""
+    v = _check_real(name, value)
+    if v < 0:
+        raise InvalidParameterError(f"{name} must be >= 0, got {value!r}")
+    return v
