@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from pictl._errors import InvalidParameterError, ShapeError
 from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
 from pictl.loop import LinearLoop
-from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stationary_covariance
+from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stable_2x2, stationary_covariance
 
 __all__ = [
     "predictive_information",
@@ -129,7 +129,7 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
 # Cayley-Hamilton on the Lyapunov operator gives
 #     det Sigma / det D = (1 + g2 / h) / (1 - p)^2,
 # so  I_1 = -ln(1 - p) + 1/2 ln(1 + g2 / h)   (Eq. 16; reduces to Eq. 20 when g2 = 0).
-# Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0.
+# Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0 (lyapunov.stable_2x2).
 
 _CHUNK = 8192  # stack entries per block: keeps every temporary in cache
 
@@ -165,14 +165,11 @@ def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stab
             t = a + d
             p = a * d
             p -= b * c
+            stable[s:e] = stable_2x2(t, p)
             q = 1.0 - p
             p += 1.0
             hp = p + t
             p -= t  # p now holds 1 + det - tr
-            ok = stable[s:e]
-            np.greater(p, 0.0, out=ok)
-            ok &= hp > 0.0
-            ok &= q > 0.0
             p *= hp  # h
             x *= x
             y *= y
@@ -219,8 +216,8 @@ def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
     if N == 1 and tau == 1:  # a single loop: plain floats, no array overhead
         (a, b, c, d), (k1, k2, k3, k4) = R4[0].tolist(), (float(k) for k in coeffs)
         t, p = a + d, a * d - b * c
-        hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
-        if hm > 0.0 and hp > 0.0 and q > 0.0:
+        if stable_2x2(t, p):
+            hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
             x, y = (a - d) + k1 * b, k2 * (a - d) + k3 * b + k4 * c
             h = hm * hp
             val = 0.5 * math.log((h + x * x + y * y) / (h * q * q))

@@ -18,6 +18,7 @@ Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "stationary_covariance",
     "stein_2x2",
     "stable_2x2",
+    "stable_mask",
     "check_stable",
 ]
 
@@ -77,7 +79,7 @@ def spectral_radius(R: ArrayLike) -> Array | float:
     return float(out) if np.ndim(out) == 0 else out
 
 
-def stable_2x2(t: Array, p: Array) -> Array:
+def stable_2x2(t: Array | float, p: Array | float) -> Array | bool:
     """Jury test: both roots of ``z^2 - t z + p`` lie strictly inside the unit circle.
 
     For a 2 x 2 matrix with trace ``t`` and determinant ``p`` this is
@@ -85,6 +87,38 @@ def stable_2x2(t: Array, p: Array) -> Array:
     """
     e = 1.0 + p
     return (e - t > 0.0) & (e + t > 0.0) & (1.0 - p > 0.0)
+
+
+def stable_mask(R: ArrayLike) -> NDArray[np.bool_]:
+    """Which matrices of ``R`` (one ``(n, n)`` or a stack ``(..., n, n)``) have spectral radius < 1.
+
+    Parameters
+    ----------
+    R : array_like, shape (..., n, n)
+        Closed-loop operator(s).
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+
+    Notes
+    -----
+    1 x 1: ``|r| < 1``; 2 x 2: the Jury test :func:`stable_2x2` (no square roots);
+    larger: ``|R|_F < 1`` suffices, :func:`spectral_radius` is computed only for the rest.
+    """
+    R = as_square_stack("R", R)
+    n = R.shape[-1]
+    if n == 1:
+        return np.asarray(np.abs(R[..., 0, 0]) < 1.0)
+    if n == 2:
+        tr = R[..., 0, 0] + R[..., 1, 1]
+        det = R[..., 0, 0] * R[..., 1, 1] - R[..., 0, 1] * R[..., 1, 0]
+        return np.asarray(stable_2x2(tr, det))
+    ok = np.asarray(np.sum(R * R, axis=(-2, -1)) < 1.0)
+    if not np.all(ok):
+        rest = ~ok
+        ok[rest] = np.asarray(spectral_radius(R[rest])) < 1.0
+    return ok
 
 
 def check_stable(rho: Array | float, what: str = "closed loop R") -> None:
@@ -406,6 +440,27 @@ def stein_2x2(R: Array, D: Array) -> Array:
     return out
 
 
+#: Stacks of n x n loops (n > 2) with at least this many entries are summed by doubling, all at once.
+_DOUBLING_STACK = 8
+
+
+def _stein_doubling(R: Array, D: Array) -> Array:
+    """Eq. 12 for a stack of stable loops by doubling, ``Sigma <- Sigma + A Sigma A^T``, ``A <- A^2``.
+
+    Vectorised over the stack (one batched product per doubling), until ``A = R^(2^k)``
+    has decayed below round-off; much faster than one Schur factorisation per loop
+    for stacks of small loops.
+    """
+    Sigma = np.array(D, dtype=float)
+    A = np.array(R, dtype=float)
+    for _ in range(80):
+        Sigma = Sigma + A @ Sigma @ np.swapaxes(A, -1, -2)
+        A = A @ A
+        if float(np.max(np.abs(A))) < 1e-17:
+            break
+    return 0.5 * (Sigma + np.swapaxes(Sigma, -1, -2))
+
+
 def _stationary_stack(R: Array, D: Array) -> Array:
     shape = np.broadcast_shapes(R.shape, D.shape)
     n = shape[-1]
@@ -416,6 +471,8 @@ def _stationary_stack(R: Array, D: Array) -> Array:
         return stein_2x2(R, D)
     Rb = np.broadcast_to(R, shape)
     Db = np.broadcast_to(D, shape)
+    if len(shape) > 2 and math.prod(shape[:-2]) >= _DOUBLING_STACK:
+        return _stein_doubling(Rb, Db)
     out = np.empty(shape)
     for idx in np.ndindex(*shape[:-2]):
         out[idx] = SchurLyapunov(Rb[idx]).solve(Db[idx])

@@ -63,7 +63,8 @@ from pictl.learning.rules import (
     noise_scale,
     normalized,
 )
-from pictl.learning.simulation import DivergenceInfo, Trajectory, batched_pi, simulate, stable_mask
+from pictl.learning.simulation import SimulationOptions, simulate
+from pictl.learning.trajectory import DivergenceInfo, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, condition_numbers, fit_world_model
 
 __all__ = [
@@ -98,8 +99,7 @@ __all__ = [
     "simulate",
     "Trajectory",
     "DivergenceInfo",
-    "stable_mask",
-    "batched_pi",
+    "SimulationOptions",
     # world model
     "RecursiveLeastSquares",
     "WorldModelFit",

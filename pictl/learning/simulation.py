@@ -10,259 +10,30 @@ controller.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import as_matrix, as_square_stack, check_allocation, check_covariance
+from pictl._validation import check_allocation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_forgetting, check_int, check_loop, check_positive
 from pictl.learning._progress import RunProgress
 from pictl.learning.observation import Observation, RuleState
 from pictl.learning.rules import Rule
+from pictl.learning.trajectory import DivergenceInfo, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares
 from pictl.loop import LinearLoop
-from pictl.lyapunov import stationary_covariance
+from pictl.lyapunov import spectral_radius, stable_mask, stationary_covariance
 
-__all__ = ["DivergenceInfo", "Trajectory", "simulate", "stable_mask", "batched_pi", "noise_factor"]
+__all__ = ["DivergenceInfo", "Trajectory", "SimulationOptions", "simulate", "noise_factor"]
 
 Array = NDArray[np.float64]
 _CHUNK = 256  # noise is drawn in blocks of this many steps (fixed, so runs are reproducible)
-
-
-@dataclass(frozen=True)
-class DivergenceInfo:
-    """Why and where a run stopped early.
-
-    Attributes
-    ----------
-    step : int
-        The update of step ``step`` (from ``s[step]``, ``C[step]``) produced an
-        unstable closed loop or a non-finite value; nothing of it was kept.
-    reason : str
-        Human readable cause.
-    robots : tuple of int
-        Indices of the robots that failed.
-    last_state : ndarray, shape (K, n)
-        The last finite states ``s[step]``.
-    last_C : ndarray, shape (K, m, n)
-        The last finite controllers ``C[step]``.
-    spectral_radius : float or None
-        Largest spectral radius of the true closed loop ``T + V C`` among the failed
-        robots (``None`` if the failure was a non-finite value).
-    """
-
-    step: int
-    reason: str
-    robots: tuple[int, ...]
-    last_state: Array
-    last_C: Array
-    spectral_radius: float | None = None
-
-    def __str__(self) -> str:
-        return f"diverged at step {self.step} (robots {list(self.robots)[:8]}): {self.reason}"
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Record of a simulation run (:func:`simulate`).
-
-    Records are taken at ``times`` (step 0, every ``record_every`` steps, and the
-    last step reached).
-
-    Attributes
-    ----------
-    times : ndarray of int, shape (R,)
-    C : ndarray, shape (R, K, m, n)
-        Controllers.
-    pi : ndarray, shape (R, K)
-        Exact one-step PI (Eq. 16) of the true loop ``T + V C`` under the current
-        ``C`` (nats).
-    model_error : ndarray, shape (R, K)
-        Relative error ``|[T^ V^] - [T V]|_F / |[T V]|_F`` of the world model
-        (zeros when the true model is used).
-    model_condition : ndarray, shape (R, K), or None
-        Condition number of the RLS excitation matrix (``None`` for the true model);
-        about 1e15 means ``T`` and ``V`` are not identifiable.
-    states : ndarray, shape (R, K, n)
-        Sampled states ``s[t]`` at the record times.
-    diverged : DivergenceInfo or None
-    final_C : ndarray, shape (K, m, n)
-    final_state : ndarray, shape (K, n)
-    steps : int
-        Steps requested.
-    steps_done : int
-        Steps completed (``< steps`` if the run diverged).
-    rule : str
-        Name of the rule.
-    model : str
-        ``"rls"`` or ``"true"``.
-    seed : int
-    record_every : int
-    saturate : bool
-    elapsed : float
-        Wall time in seconds.
-    skipped : int
-        Robot-updates the rule skipped (model outside its domain).
-    warmup : int
-        Initial steps in which only the world model learned.
-    model_T, model_V, model_D : ndarray or None
-        Final learned model, shapes (K, n, n), (K, n, m), (K, n, n).
-    rule_state : RuleState or None
-        Final state of the rule (not saved to disk).
-    """
-
-    times: Array
-    C: Array
-    pi: Array
-    model_error: Array
-    model_condition: Array | None
-    states: Array
-    diverged: DivergenceInfo | None
-    final_C: Array
-    final_state: Array
-    steps: int
-    steps_done: int
-    rule: str
-    model: str
-    seed: int
-    record_every: int
-    saturate: bool
-    elapsed: float
-    skipped: int = 0
-    warmup: int = 0
-    model_T: Array | None = None
-    model_V: Array | None = None
-    model_D: Array | None = None
-    rule_state: RuleState | None = field(default=None, compare=False, repr=False)
-
-    @property
-    def ok(self) -> bool:
-        """``True`` if the run completed without divergence."""
-        return self.diverged is None
-
-    @property
-    def ensemble(self) -> int:
-        """Number of robots ``K``."""
-        return int(self.final_C.shape[0])
-
-    @property
-    def pi_final(self) -> Array:
-        """PI at the last record, shape (K,)."""
-        return self.pi[-1]
-
-    @property
-    def robot_steps_per_second(self) -> float:
-        """Throughput ``K * steps_done / elapsed``."""
-        return self.ensemble * self.steps_done / max(self.elapsed, 1e-12)
-
-    def save(self, path: str | Path) -> Path:
-        """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""
-        path = _check_path(path)
-        if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
-        arrays: dict[str, Any] = {
-            "times": self.times,
-            "C": self.C,
-            "pi": self.pi,
-            "model_error": self.model_error,
-            "states": self.states,
-            "final_C": self.final_C,
-            "final_state": self.final_state,
-        }
-        for key in ("model_condition", "model_T", "model_V", "model_D"):
-            val = getattr(self, key)
-            if val is not None:
-                arrays[key] = val
-        meta: dict[str, Any] = {
-            "steps": self.steps,
-            "steps_done": self.steps_done,
-            "rule": self.rule,
-            "model": self.model,
-            "seed": self.seed,
-            "record_every": self.record_every,
-            "saturate": self.saturate,
-            "elapsed": self.elapsed,
-            "skipped": self.skipped,
-            "warmup": self.warmup,
-            "diverged": None,
-        }
-        if self.diverged is not None:
-            d = self.diverged
-            meta["diverged"] = {
-                "step": d.step,
-                "reason": d.reason,
-                "robots": list(d.robots),
-                "spectral_radius": d.spectral_radius,
-            }
-            arrays["diverged_last_state"] = d.last_state
-            arrays["diverged_last_C"] = d.last_C
-        arrays["meta"] = np.array(json.dumps(meta))
-        try:
-            np.savez(path, **arrays)
-        except OSError as exc:
-            raise InvalidParameterError(f"path: cannot write the trajectory to {str(path)!r}: {exc}") from None
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "Trajectory":
-        """Read a record written by :meth:`save`."""
-        path = _check_path(path)
-        try:
-            return cls._load(path)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise InvalidParameterError(
-                f"path: {str(path)!r} is not a trajectory file written by Trajectory.save ({type(exc).__name__}: {exc})"
-            ) from None
-
-    @classmethod
-    def _load(cls, path: Path) -> Trajectory:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            get = {k: z[k] for k in z.files if k != "meta"}
-        div = None
-        if meta["diverged"] is not None:
-            d = meta["diverged"]
-            div = DivergenceInfo(
-                int(d["step"]),
-                str(d["reason"]),
-                tuple(int(i) for i in d["robots"]),
-                get["diverged_last_state"],
-                get["diverged_last_C"],
-                d["spectral_radius"],
-            )
-        return cls(
-            times=get["times"],
-            C=get["C"],
-            pi=get["pi"],
-            model_error=get["model_error"],
-            model_condition=get.get("model_condition"),
-            states=get["states"],
-            diverged=div,
-            final_C=get["final_C"],
-            final_state=get["final_state"],
-            steps=int(meta["steps"]),
-            steps_done=int(meta["steps_done"]),
-            rule=str(meta["rule"]),
-            model=str(meta["model"]),
-            seed=int(meta["seed"]),
-            record_every=int(meta["record_every"]),
-            saturate=bool(meta["saturate"]),
-            elapsed=float(meta["elapsed"]),
-            skipped=int(meta["skipped"]),
-            warmup=int(meta["warmup"]),
-            model_T=get.get("model_T"),
-            model_V=get.get("model_V"),
-            model_D=get.get("model_D"),
-        )
 
 
 # -- helpers ------------------------------------------------------------------------------------
@@ -276,43 +47,6 @@ def noise_factor(S: Array) -> Array:
 
 #: Largest ``steps * ensemble`` of one :func:`simulate` call (at ~10^7 robot-steps/s, about 20 minutes).
 MAX_ROBOT_STEPS = 10**10
-
-
-def _check_path(path: object) -> Path:
-    if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
-        raise InvalidParameterError(f"path must be a file name (str or os.PathLike), got {path!r:.60}")
-    p = Path(path)
-    if p.is_dir():
-        raise InvalidParameterError(f"path must be a file name, but {str(p)!r} is a directory")
-    return p
-
-
-def _as_stack(name: str, R: object) -> Array:
-    arr = as_square_stack(name, R)
-    if arr.ndim != 3 or arr.shape[0] == 0:
-        raise ShapeError(f"{name} must be a stack of square matrices of shape (K, n, n) with K >= 1, got {arr.shape}")
-    return arr
-
-
-def stable_mask(R: Array) -> Array:
-    """Which matrices of a stack ``(K, n, n)`` have spectral radius < 1.
-
-    1 x 1: ``|r| < 1``; 2 x 2: the Jury conditions ``|det| < 1``, ``|tr| < 1 + det``;
-    larger: ``|R|_F < 1`` suffices, the eigenvalues are computed only for the rest.
-    """
-    R = _as_stack("R", R)
-    n = R.shape[-1]
-    if n == 1:
-        return np.abs(R[:, 0, 0]) < 1.0
-    if n == 2:
-        det = R[:, 0, 0] * R[:, 1, 1] - R[:, 0, 1] * R[:, 1, 0]
-        tr = R[:, 0, 0] + R[:, 1, 1]
-        return (np.abs(det) < 1.0) & (np.abs(tr) < 1.0 + det)
-    ok = np.sum(R * R, axis=(-2, -1)) < 1.0
-    if not np.all(ok):
-        rest = np.flatnonzero(~ok)
-        ok[rest] = np.max(np.abs(np.linalg.eigvals(R[rest])), axis=-1) < 1.0
-    return ok
 
 
 def closed_loops(T: Array, V: Array, C: Array, kron: Array | None = None) -> Array:
@@ -332,35 +66,6 @@ def closed_loop_kron(V: Array) -> Array | None:
     """``(V kron I_n)^T`` for :func:`closed_loops` when ``m n <= 16``, else ``None``."""
     n, m = V.shape
     return np.kron(V, np.eye(n)).T.copy() if m * n <= 16 else None
-
-
-def _radius(R: Array) -> Array:
-    return np.max(np.abs(np.linalg.eigvals(R)), axis=-1)
-
-
-def batched_pi(R: Array, D: Array) -> Array:
-    """Exact one-step PI (Eq. 16) for a stack of stable loops ``R`` (K, n, n) with noise ``D`` (n, n).
-
-    ``n <= 2`` uses :func:`pictl.predictive_information` (closed forms); larger ``n``
-    sums Eq. 12 by doubling, ``Sigma <- Sigma + A Sigma A^T``, ``A <- A^2``, until
-    ``A`` has decayed below round-off, all robots at once.
-    """
-    R = _as_stack("R", R)
-    n = R.shape[-1]
-    D = check_covariance("D", as_matrix("D", D, n, n), definite=True, singular_error=True)
-    if n <= 2:
-        return np.atleast_1d(np.asarray(predictive_information(R, D)))
-    Sigma = np.broadcast_to(D, R.shape).copy()
-    A = R.copy()
-    for _ in range(80):
-        Sigma = Sigma + A @ Sigma @ np.swapaxes(A, -1, -2)
-        A = A @ A
-        if float(np.max(np.abs(A))) < 1e-17:
-            break
-    Sigma = 0.5 * (Sigma + np.swapaxes(Sigma, -1, -2))
-    L = np.linalg.cholesky(Sigma)
-    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
-    return 0.5 * (logdet - float(np.linalg.slogdet(D)[1]))
 
 
 def _initial_state(
@@ -390,6 +95,150 @@ def _initial_state(
     if not np.all(np.isfinite(arr)):
         raise InvalidParameterError("initial_state contains NaN or infinite entries")
     return arr
+
+
+def _unstable_robots(R: Array) -> tuple[NDArray[np.intp], float]:
+    """Indices of the unstable loops of a stack and their largest spectral radius (empty, 0.0 if all stable)."""
+    ok = stable_mask(R)
+    if bool(np.all(ok)):
+        return np.zeros(0, dtype=np.intp), 0.0
+    bad = np.flatnonzero(~ok)
+    return bad, float(np.max(spectral_radius(R[bad])))
+
+
+# -- run options and setup ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """The checked settings of one :func:`simulate` run (see its parameters).
+
+    Attributes
+    ----------
+    steps, ensemble, seed : int
+    forgetting, model_delta : float
+        RLS forgetting factor and initial parameter variance.
+    saturate : bool
+    record_every : int
+        Record period (resolved from ``None``).
+    check_every : int
+    warmup : int
+        Steps with the rule switched off (resolved from ``None``).
+    progress : bool or None
+    """
+
+    steps: int
+    ensemble: int
+    seed: int
+    forgetting: float
+    model_delta: float
+    saturate: bool
+    record_every: int
+    check_every: int
+    warmup: int
+    progress: bool | None
+
+    @classmethod
+    def check(
+        cls,
+        loop: LinearLoop,
+        steps: object,
+        ensemble: object,
+        seed: object,
+        model: object,
+        forgetting: object,
+        saturate: object,
+        record_every: object,
+        progress: bool | None,
+        check_every: object,
+        model_delta: object,
+        warmup: object,
+    ) -> SimulationOptions:
+        """Validate the arguments of :func:`simulate` (raises :class:`InvalidParameterError`)."""
+        steps_ = check_int("steps", steps, 0)
+        K = check_int("ensemble size", ensemble, 1)
+        check_allocation("simulate (ensemble x (n + m)^2)", K * (loop.n + loop.m) ** 2)
+        if steps_ * K > MAX_ROBOT_STEPS:
+            raise InvalidParameterError(
+                f"steps x ensemble = {float(steps_) * K:.3g} robot-steps exceeds {MAX_ROBOT_STEPS:.0e} "
+                "(days of computing); reduce steps or ensemble"
+            )
+        seed_ = check_int("seed", seed, 0)
+        f = check_forgetting(forgetting)
+        every = check_int("check_every", check_every, 1)
+        delta = check_positive("model_delta", model_delta)
+        rec = max(1, math.ceil(steps_ / 100)) if record_every is None else check_int("record_every", record_every, 1)
+        if not isinstance(saturate, bool):
+            raise InvalidParameterError(f"saturate must be True or False, got {saturate!r}")
+        if warmup is None:
+            warm = 100 * (loop.n + loop.m) if (isinstance(model, str) and model == "rls") else 0
+        else:
+            warm = check_int("warmup", warmup, 0)
+        return cls(steps_, K, seed_, f, delta, saturate, rec, every, warm, progress)
+
+
+def _initial_rule_state(rule: Rule, loop: LinearLoop, C0: ArrayLike, K: int) -> RuleState:
+    """``rule.init(C0)`` broadcast to the ensemble; raises if ``T + V C0`` is unstable for some robot."""
+    n, m = loop.n, loop.m
+    state = rule.init(C0)
+    if state.C.ndim == 2:
+        state = state.broadcast(K)
+    if state.C.shape != (K, m, n):
+        raise ShapeError(f"C0 must have shape ({m}, {n}) or ({K}, {m}, {n}) for this loop and ensemble, got {state.C.shape}")
+    bad, rad = _unstable_robots(closed_loops(loop.T, loop.V, state.C, closed_loop_kron(loop.V)))
+    if bad.size:
+        raise UnstableLoopError(
+            f"C0 makes the closed loop T + V C0 unstable (spectral radius {rad:.6g} >= 1"
+            + (f" for robots {bad[:8].tolist()}" if K > 1 else "")
+            + "): choose a C0 with a stable loop before learning",
+            rad,
+        )
+    return state
+
+
+def _world_model(
+    model: str | RecursiveLeastSquares, loop: LinearLoop, opts: SimulationOptions
+) -> tuple[RecursiveLeastSquares | None, str]:
+    """The online world model (``None`` for the true one) and its kind, ``"rls"`` or ``"true"``."""
+    n, m, K = loop.n, loop.m, opts.ensemble
+    if isinstance(model, RecursiveLeastSquares):
+        if (model.n, model.m, model.ensemble) != (n, m, K):
+            raise ShapeError(
+                f"model is for (n, m, K) = ({model.n}, {model.m}, {model.ensemble}), but the run has ({n}, {m}, {K})"
+            )
+        return model, "rls"
+    if isinstance(model, str) and model == "rls":
+        return RecursiveLeastSquares(n, m, opts.forgetting, opts.model_delta, ensemble=K), "rls"
+    if isinstance(model, str) and model == "true":
+        return None, "true"
+    raise InvalidParameterError(f"model must be 'rls', 'true' or a RecursiveLeastSquares, got {model!r}")
+
+
+class _Recorder:
+    """The records of a run, taken at step 0, every ``record_every`` steps and at the end."""
+
+    def __init__(self, loop: LinearLoop, rls: RecursiveLeastSquares | None) -> None:
+        self.T, self.V, self.D = loop.T, loop.V, loop.noise_covariance
+        self.kron = closed_loop_kron(loop.V)
+        self.rls = rls
+        self.times: list[int] = []
+        self.C: list[Array] = []
+        self.pi: list[Array] = []
+        self.err: list[Array] = []
+        self.cond: list[Array] = []
+        self.states: list[Array] = []
+
+    def __call__(self, t: int, s: Array, C: Array) -> None:
+        self.times.append(t)
+        self.C.append(C.copy())
+        self.states.append(s.copy())
+        R = closed_loops(self.T, self.V, C, self.kron)
+        self.pi.append(np.atleast_1d(np.asarray(predictive_information(R, self.D, on_unstable="nan"))))
+        if self.rls is None:
+            self.err.append(np.zeros(C.shape[0]))
+        else:
+            self.err.append(self.rls.error(self.T, self.V))
+            self.cond.append(self.rls.condition_number())
 
 
 # -- the simulation --------------------------------------------------------------------------------
@@ -486,183 +335,112 @@ def simulate(
     check_loop(loop)
     if not isinstance(rule, Rule):
         raise PictlError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
-    steps = check_int("steps", steps, 0)
-    K = check_int("ensemble size", ensemble, 1)
-    check_allocation("simulate (ensemble x (n + m)^2)", K * (loop.n + loop.m) ** 2)
-    if steps * K > MAX_ROBOT_STEPS:
-        raise InvalidParameterError(
-            f"steps x ensemble = {float(steps) * K:.3g} robot-steps exceeds {MAX_ROBOT_STEPS:.0e} "
-            "(days of computing); reduce steps or ensemble"
-        )
-    seed = check_int("seed", seed, 0)
-    f = check_forgetting(forgetting)
-    check_every = check_int("check_every", check_every, 1)
-    delta = check_positive("model_delta", model_delta)
-    rec = max(1, math.ceil(steps / 100)) if record_every is None else check_int("record_every", record_every, 1)
-    if not isinstance(saturate, bool):
-        raise InvalidParameterError(f"saturate must be True or False, got {saturate!r}")
-    n, m = loop.n, loop.m
-    if warmup is None:
-        warm = 100 * (n + m) if (isinstance(model, str) and model == "rls") else 0
-    else:
-        warm = check_int("warmup", warmup, 0)
-
-    state = rule.init(C0)
-    if state.C.ndim == 2:
-        state = state.broadcast(K)
-    if state.C.shape != (K, m, n):
-        raise ShapeError(f"C0 must have shape ({m}, {n}) or ({K}, {m}, {n}) for this loop and ensemble, got {state.C.shape}")
-    C = state.C
-    T, V = loop.T, loop.V
-    kron = closed_loop_kron(V)
-    R0 = closed_loops(T, V, C, kron)
-    ok0 = stable_mask(R0)
-    if not np.all(ok0):
-        bad = np.flatnonzero(~ok0)
-        rad = float(np.max(_radius(R0[bad])))
-        raise UnstableLoopError(
-            f"C0 makes the closed loop T + V C0 unstable (spectral radius {rad:.6g} >= 1"
-            + (f" for robots {bad[:8].tolist()}" if K > 1 else "")
-            + "): choose a C0 with a stable loop before learning",
-            rad,
-        )
-
-    if isinstance(model, RecursiveLeastSquares):
-        rls: RecursiveLeastSquares | None = model
-        if (model.n, model.m, model.ensemble) != (n, m, K):
-            raise ShapeError(
-                f"model is for (n, m, K) = ({model.n}, {model.m}, {model.ensemble}), but the run has ({n}, {m}, {K})"
-            )
-        model_kind = "rls"
-    elif model == "rls":
-        rls = RecursiveLeastSquares(n, m, f, delta, ensemble=K)
-        model_kind = "rls"
-    elif model == "true":
-        rls = None
-        model_kind = "true"
-    else:
-        raise InvalidParameterError(f"model must be 'rls', 'true' or a RecursiveLeastSquares, got {model!r}")
-
-    rng = np.random.default_rng(seed)
-    s = _initial_state(loop, C, initial_state, rng, K)
-    D = loop.noise_covariance
-    LrT = noise_factor(np.asarray(loop.sensor_noise)).T
-    LkT = noise_factor(np.asarray(loop.motor_noise)).T
-    motor = bool(np.any(LkT != 0.0))
-    TT, VT = T.T, V.T
-
-    times: list[int] = []
-    recC: list[Array] = []
-    recPI: list[Array] = []
-    recErr: list[Array] = []
-    recCond: list[Array] = []
-    recS: list[Array] = []
-
-    def record(t: int, s_now: Array, C_now: Array, R_now: Array | None = None) -> None:
-        times.append(t)
-        recC.append(C_now.copy())
-        recS.append(s_now.copy())
-        Rn = closed_loops(T, V, C_now, kron) if R_now is None else R_now
-        recPI.append(batched_pi(Rn, D))
-        if rls is None:
-            recErr.append(np.zeros(K))
-        else:
-            recErr.append(rls.error(T, V))
-            recCond.append(rls.condition_number())
-
-    record(0, s, C, R0)
-    diverged: DivergenceInfo | None = None
-    bar = RunProgress(steps, progress, f"simulate {getattr(rule, 'name', 'rule')}")
+    opts = SimulationOptions.check(
+        loop, steps, ensemble, seed, model, forgetting, saturate, record_every, progress, check_every, model_delta, warmup
+    )
+    state = _initial_rule_state(rule, loop, C0, opts.ensemble)
+    rls, model_kind = _world_model(model, loop, opts)
+    rng = np.random.default_rng(opts.seed)
+    s = _initial_state(loop, state.C, initial_state, rng, opts.ensemble)
+    recorder = _Recorder(loop, rls)
+    recorder(0, s, state.C)
+    bar = RunProgress(opts.steps, progress, f"simulate {getattr(rule, 'name', 'rule')}")
     t0 = time.perf_counter()
-    done = 0
-    if rls is None:
-        Tm, Vm, Dm = T, V, D
-    rho, kap = np.zeros((0, K, n)), np.zeros((0, K, m))
     try:
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
-            for t in range(steps):
-                j = t % _CHUNK
-                if j == 0:
-                    B = min(_CHUNK, steps - t)
-                    rho = rng.standard_normal((B, K, n)) @ LrT
-                    kap = rng.standard_normal((B, K, m)) @ LkT if motor else np.zeros((B, K, m))
-                Cs = np.einsum("kmn,kn->km", C, s)
-                a = (np.tanh(Cs) if saturate else Cs) + kap[j]
-                s_next = s @ TT + a @ VT + rho[j]
-                if not math.isfinite(float(np.sum(s_next))):
-                    bad = np.flatnonzero(~np.all(np.isfinite(s_next), axis=-1))
-                    diverged = DivergenceInfo(
-                        t, "the state became non-finite", tuple(int(i) for i in bad), s.copy(), C.copy()
-                    )
-                    break
-                if rls is not None:
-                    rls.update(s, a, s_next)
-                    Tm, Vm, Dm = rls.T, rls.V, rls.noise_covariance
-                if t < warm:
-                    s = s_next
-                    done = t + 1
-                    if done % rec == 0 and done != steps:
-                        record(done, s, C)
-                    if done % 64 == 0:
-                        bar.update(done)
-                    continue
-                obs = Observation(s, s_next, a, Tm, Vm, Dm, t)
-                _, new_state = rule.update(state, obs)
-                Cn = new_state.C
-                if not math.isfinite(float(np.sum(Cn))):
-                    bad = np.flatnonzero(~np.all(np.isfinite(Cn), axis=(-2, -1)))
-                    diverged = DivergenceInfo(
-                        t, "the controller became non-finite", tuple(int(i) for i in bad), s.copy(), C.copy()
-                    )
-                    break
-                if (t + 1) % check_every == 0:
-                    Rn = closed_loops(T, V, Cn, kron)
-                    okm = stable_mask(Rn)
-                    if not np.all(okm):
-                        bad = np.flatnonzero(~okm)
-                        rad = float(np.max(_radius(Rn[bad])))
-                        diverged = DivergenceInfo(
-                            t,
-                            f"the closed loop T + V C became unstable (spectral radius {rad:.6g} >= 1)",
-                            tuple(int(i) for i in bad),
-                            s.copy(),
-                            C.copy(),
-                            rad,
-                        )
-                        break
-                state, s, C = new_state, s_next, Cn
-                done = t + 1
-                if done % rec == 0 and done != steps:
-                    record(done, s, C)
-                if done % 64 == 0:
-                    bar.update(done)
+        state, s, done, diverged = _run(loop, rule, state, s, rls, rng, opts, recorder, bar.update)
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    if not times or times[-1] != done:
-        record(done, s, C)
+    C = state.C
+    if not recorder.times or recorder.times[-1] != done:
+        recorder(done, s, C)
     return Trajectory(
-        times=np.asarray(times, dtype=np.int64),
-        C=np.stack(recC),
-        pi=np.stack(recPI),
-        model_error=np.stack(recErr),
-        model_condition=None if rls is None else np.stack(recCond),
-        states=np.stack(recS),
+        times=np.asarray(recorder.times, dtype=np.int64),
+        C=np.stack(recorder.C),
+        pi=np.stack(recorder.pi),
+        model_error=np.stack(recorder.err),
+        model_condition=None if rls is None else np.stack(recorder.cond),
+        states=np.stack(recorder.states),
         diverged=diverged,
         final_C=C.copy(),
         final_state=s.copy(),
-        steps=steps,
+        steps=opts.steps,
         steps_done=done,
         rule=str(getattr(rule, "name", type(rule).__name__)),
         model=model_kind,
-        seed=seed,
-        record_every=rec,
-        saturate=saturate,
+        seed=opts.seed,
+        record_every=opts.record_every,
+        saturate=opts.saturate,
         elapsed=elapsed,
         skipped=int(state.skipped),
-        warmup=min(warm, done),
+        warmup=min(opts.warmup, done),
         model_T=None if rls is None else rls.T.copy(),
         model_V=None if rls is None else rls.V.copy(),
         model_D=None if rls is None else rls.noise_covariance.copy(),
         rule_state=state,
     )
+
+
+def _run(
+    loop: LinearLoop,
+    rule: Rule,
+    state: RuleState,
+    s: Array,
+    rls: RecursiveLeastSquares | None,
+    rng: np.random.Generator,
+    opts: SimulationOptions,
+    record: Callable[[int, Array, Array], None],
+    tick: Callable[[int], None],
+) -> tuple[RuleState, Array, int, DivergenceInfo | None]:
+    """The step loop of :func:`simulate`: returns the last good rule state and state, the steps done and
+    why the run stopped early (``None`` if it did not)."""
+    T, V, D = loop.T, loop.V, loop.noise_covariance
+    K, n, m = opts.ensemble, loop.n, loop.m
+    steps, rec, warm = opts.steps, opts.record_every, opts.warmup
+    kron = closed_loop_kron(V)
+    LrT = noise_factor(np.asarray(loop.sensor_noise)).T
+    LkT = noise_factor(np.asarray(loop.motor_noise)).T
+    motor = bool(np.any(LkT != 0.0))
+    TT, VT = T.T, V.T
+    C = state.C
+    Tm, Vm, Dm = T, V, D
+    rho, kap = np.zeros((0, K, n)), np.zeros((0, K, m))
+    done = 0
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        for t in range(steps):
+            j = t % _CHUNK
+            if j == 0:
+                B = min(_CHUNK, steps - t)
+                rho = rng.standard_normal((B, K, n)) @ LrT
+                kap = rng.standard_normal((B, K, m)) @ LkT if motor else np.zeros((B, K, m))
+            Cs = np.einsum("kmn,kn->km", C, s)
+            a = (np.tanh(Cs) if opts.saturate else Cs) + kap[j]
+            s_next = s @ TT + a @ VT + rho[j]
+            if not math.isfinite(float(np.sum(s_next))):
+                bad = np.flatnonzero(~np.all(np.isfinite(s_next), axis=-1))
+                why = "the state became non-finite"
+                return state, s, done, DivergenceInfo(t, why, tuple(int(i) for i in bad), s.copy(), C.copy())
+            if rls is not None:
+                rls.update(s, a, s_next)
+                Tm, Vm, Dm = rls.T, rls.V, rls.noise_covariance
+            if t >= warm:
+                _, new_state = rule.update(state, Observation(s, s_next, a, Tm, Vm, Dm, t))
+                Cn = new_state.C
+                if not math.isfinite(float(np.sum(Cn))):
+                    bad = np.flatnonzero(~np.all(np.isfinite(Cn), axis=(-2, -1)))
+                    why = "the controller became non-finite"
+                    return state, s, done, DivergenceInfo(t, why, tuple(int(i) for i in bad), s.copy(), C.copy())
+                if (t + 1) % opts.check_every == 0:
+                    bad, rad = _unstable_robots(closed_loops(T, V, Cn, kron))
+                    if bad.size:
+                        why = f"the closed loop T + V C became unstable (spectral radius {rad:.6g} >= 1)"
+                        info = DivergenceInfo(t, why, tuple(int(i) for i in bad), s.copy(), C.copy(), rad)
+                        return state, s, done, info
+                state, C = new_state, Cn
+            s = s_next
+            done = t + 1
+            if done % rec == 0 and done != steps:
+                record(done, s, C)
+            if done % 64 == 0:
+                tick(done)
+    return state, s, done, None

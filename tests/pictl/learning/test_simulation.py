@@ -11,6 +11,7 @@ import pytest
 import pictl
 from pictl import learning as L
 from pictl.learning.simulation import noise_factor
+from pictl.lyapunov import stable_mask
 
 
 @pytest.fixture
@@ -149,28 +150,29 @@ def test_gradient_rule_with_rotation_parameters_in_an_ensemble() -> None:
     assert tr.rule_state.theta[0, 0] > 0.3
 
 
-def test_batched_pi_and_stable_mask() -> None:
+def test_stacked_pi_and_stable_mask() -> None:
+    # the simulation records use pictl.lyapunov.stable_mask and the stacked predictive_information
     rng = np.random.default_rng(4)
     for n in (1, 2, 3, 5):
         R = 0.5 * rng.standard_normal((60, n, n))
         rad = np.max(np.abs(np.linalg.eigvals(R)), axis=-1)
-        np.testing.assert_array_equal(L.stable_mask(R), rad < 1.0)
+        np.testing.assert_array_equal(stable_mask(R), rad < 1.0)
         ok = R[rad < 0.97]
         D = np.eye(n) + 0.1 * np.ones((n, n))
         exact = np.array([pictl.predictive_information(r, D) for r in ok])
-        np.testing.assert_allclose(L.batched_pi(ok, D), exact, rtol=1e-9)
+        np.testing.assert_allclose(pictl.predictive_information(ok, D), exact, rtol=1e-9)
 
 
 def test_simulation_helpers_and_trajectory_files_raise_pictl_errors(tmp_path: pathlib.Path) -> None:
-    for bad in ("3", None, np.eye(2), np.ones((2, 3)), np.zeros(0), [[["a"]]]):
+    for bad in ("3", None, np.ones((2, 3)), np.zeros(0), [[["a"]]]):
         with pytest.raises(pictl.PictlError, match="R must"):
-            L.stable_mask(bad)
+            stable_mask(bad)
         with pytest.raises(pictl.PictlError, match="R must"):
-            L.batched_pi(bad, np.eye(2))
+            pictl.predictive_information(bad, np.eye(2))
     with pytest.raises(pictl.PictlError, match="D"):
-        L.batched_pi(np.zeros((1, 3, 3)), -np.eye(3))
+        pictl.predictive_information(np.zeros((1, 3, 3)), -np.eye(3))
     with pytest.raises(pictl.PictlError, match="D must be a real numeric array"):
-        L.batched_pi(np.zeros((1, 2, 2)), "x")
+        pictl.predictive_information(np.zeros((1, 2, 2)), "x")
     loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
     with pytest.raises(pictl.PictlError, match="ensemble"):
         L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 1, ensemble=10**9)

@@ -1,0 +1,255 @@
+"""The record of a simulation run: :class:`Trajectory` and, for a run that stopped early, :class:`DivergenceInfo`."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pictl._errors import InvalidParameterError
+from pictl.learning.observation import RuleState
+
+__all__ = ["DivergenceInfo", "Trajectory"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DivergenceInfo:
+    """Why and where a run stopped early.
+
+    Attributes
+    ----------
+    step : int
+        The update of step ``step`` (from ``s[step]``, ``C[step]``) produced an
+        unstable closed loop or a non-finite value; nothing of it was kept.
+    reason : str
+        Human readable cause.
+    robots : tuple of int
+        Indices of the robots that failed.
+    last_state : ndarray, shape (K, n)
+        The last finite states ``s[step]``.
+    last_C : ndarray, shape (K, m, n)
+        The last finite controllers ``C[step]``.
+    spectral_radius : float or None
+        Largest spectral radius of the true closed loop ``T + V C`` among the failed
+        robots (``None`` if the failure was a non-finite value).
+    """
+
+    step: int
+    reason: str
+    robots: tuple[int, ...]
+    last_state: Array
+    last_C: Array
+    spectral_radius: float | None = None
+
+    def __str__(self) -> str:
+        return f"diverged at step {self.step} (robots {list(self.robots)[:8]}): {self.reason}"
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Record of a simulation run (:func:`simulate`).
+
+    Records are taken at ``times`` (step 0, every ``record_every`` steps, and the
+    last step reached).
+
+    Attributes
+    ----------
+    times : ndarray of int, shape (R,)
+    C : ndarray, shape (R, K, m, n)
+        Controllers.
+    pi : ndarray, shape (R, K)
+        Exact one-step PI (Eq. 16) of the true loop ``T + V C`` under the current
+        ``C`` (nats).
+    model_error : ndarray, shape (R, K)
+        Relative error ``|[T^ V^] - [T V]|_F / |[T V]|_F`` of the world model
+        (zeros when the true model is used).
+    model_condition : ndarray, shape (R, K), or None
+        Condition number of the RLS excitation matrix (``None`` for the true model);
+        about 1e15 means ``T`` and ``V`` are not identifiable.
+    states : ndarray, shape (R, K, n)
+        Sampled states ``s[t]`` at the record times.
+    diverged : DivergenceInfo or None
+    final_C : ndarray, shape (K, m, n)
+    final_state : ndarray, shape (K, n)
+    steps : int
+        Steps requested.
+    steps_done : int
+        Steps completed (``< steps`` if the run diverged).
+    rule : str
+        Name of the rule.
+    model : str
+        ``"rls"`` or ``"true"``.
+    seed : int
+    record_every : int
+    saturate : bool
+    elapsed : float
+        Wall time in seconds.
+    skipped : int
+        Robot-updates the rule skipped (model outside its domain).
+    warmup : int
+        Initial steps in which only the world model learned.
+    model_T, model_V, model_D : ndarray or None
+        Final learned model, shapes (K, n, n), (K, n, m), (K, n, n).
+    rule_state : RuleState or None
+        Final state of the rule (not saved to disk).
+    """
+
+    times: Array
+    C: Array
+    pi: Array
+    model_error: Array
+    model_condition: Array | None
+    states: Array
+    diverged: DivergenceInfo | None
+    final_C: Array
+    final_state: Array
+    steps: int
+    steps_done: int
+    rule: str
+    model: str
+    seed: int
+    record_every: int
+    saturate: bool
+    elapsed: float
+    skipped: int = 0
+    warmup: int = 0
+    model_T: Array | None = None
+    model_V: Array | None = None
+    model_D: Array | None = None
+    rule_state: RuleState | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        """``True`` if the run completed without divergence."""
+        return self.diverged is None
+
+    @property
+    def ensemble(self) -> int:
+        """Number of robots ``K``."""
+        return int(self.final_C.shape[0])
+
+    @property
+    def pi_final(self) -> Array:
+        """PI at the last record, shape (K,)."""
+        return self.pi[-1]
+
+    @property
+    def robot_steps_per_second(self) -> float:
+        """Throughput ``K * steps_done / elapsed``."""
+        return self.ensemble * self.steps_done / max(self.elapsed, 1e-12)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""
+        path = _check_path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+        arrays: dict[str, Any] = {
+            "times": self.times,
+            "C": self.C,
+            "pi": self.pi,
+            "model_error": self.model_error,
+            "states": self.states,
+            "final_C": self.final_C,
+            "final_state": self.final_state,
+        }
+        for key in ("model_condition", "model_T", "model_V", "model_D"):
+            val = getattr(self, key)
+            if val is not None:
+                arrays[key] = val
+        meta: dict[str, Any] = {
+            "steps": self.steps,
+            "steps_done": self.steps_done,
+            "rule": self.rule,
+            "model": self.model,
+            "seed": self.seed,
+            "record_every": self.record_every,
+            "saturate": self.saturate,
+            "elapsed": self.elapsed,
+            "skipped": self.skipped,
+            "warmup": self.warmup,
+            "diverged": None,
+        }
+        if self.diverged is not None:
+            d = self.diverged
+            meta["diverged"] = {
+                "step": d.step,
+                "reason": d.reason,
+                "robots": list(d.robots),
+                "spectral_radius": d.spectral_radius,
+            }
+            arrays["diverged_last_state"] = d.last_state
+            arrays["diverged_last_C"] = d.last_C
+        arrays["meta"] = np.array(json.dumps(meta))
+        try:
+            np.savez(path, **arrays)
+        except OSError as exc:
+            raise InvalidParameterError(f"path: cannot write the trajectory to {str(path)!r}: {exc}") from None
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Trajectory":
+        """Read a record written by :meth:`save`."""
+        path = _check_path(path)
+        try:
+            return cls._load(path)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InvalidParameterError(
+                f"path: {str(path)!r} is not a trajectory file written by Trajectory.save ({type(exc).__name__}: {exc})"
+            ) from None
+
+    @classmethod
+    def _load(cls, path: Path) -> Trajectory:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            get = {k: z[k] for k in z.files if k != "meta"}
+        div = None
+        if meta["diverged"] is not None:
+            d = meta["diverged"]
+            div = DivergenceInfo(
+                int(d["step"]),
+                str(d["reason"]),
+                tuple(int(i) for i in d["robots"]),
+                get["diverged_last_state"],
+                get["diverged_last_C"],
+                d["spectral_radius"],
+            )
+        return cls(
+            times=get["times"],
+            C=get["C"],
+            pi=get["pi"],
+            model_error=get["model_error"],
+            model_condition=get.get("model_condition"),
+            states=get["states"],
+            diverged=div,
+            final_C=get["final_C"],
+            final_state=get["final_state"],
+            steps=int(meta["steps"]),
+            steps_done=int(meta["steps_done"]),
+            rule=str(meta["rule"]),
+            model=str(meta["model"]),
+            seed=int(meta["seed"]),
+            record_every=int(meta["record_every"]),
+            saturate=bool(meta["saturate"]),
+            elapsed=float(meta["elapsed"]),
+            skipped=int(meta["skipped"]),
+            warmup=int(meta["warmup"]),
+            model_T=get.get("model_T"),
+            model_V=get.get("model_V"),
+            model_D=get.get("model_D"),
+        )
+
+
+def _check_path(path: object) -> Path:
+    if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
+        raise InvalidParameterError(f"path must be a file name (str or os.PathLike), got {path!r:.60}")
+    p = Path(path)
+    if p.is_dir():
+        raise InvalidParameterError(f"path must be a file name, but {str(p)!r} is a directory")
+    return p
