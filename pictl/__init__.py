@@ -28,10 +28,8 @@ from pictl.approximations import (
 from pictl.controllability import controllable, stabilizable, stabilizing_controller, uncontrollable_modes
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
-from pictl.evaluation import LoopEvaluation, evaluate
+from pictl.evaluation import LoopAnalysis, LoopEvaluation, analyze, evaluate
 from pictl.information import (
-    LoopAnalysis,
-    analyze,
     conditional_covariance,
     conditional_entropy,
     logdet_spd,

@@ -1,10 +1,12 @@
-"""Shared evaluation of a loop under a controller: one Schur factorisation of ``R``.
+"""A loop under a controller, evaluated once: one Schur factorisation of ``R``.
 
-:class:`LoopEvaluation` is what every objective term reads: the closed loop
-``R = T + V C`` (Eq. 10), its Schur factorisation and the stationary covariance in
-Schur coordinates (Eq. 13). Objective terms return their value and cotangents; a
-single adjoint Lyapunov solve then turns the accumulated ``dF/dSigma`` into
-``dF/dR`` and ``dF/dC``.
+:class:`LoopEvaluation` is the one "loop under a controller" type: what every
+objective term reads (the closed loop ``R = T + V C`` (Eq. 10), its Schur
+factorisation and the stationary covariance in Schur coordinates, Eq. 13) and the
+information summary :func:`analyze` returns (PI over ``tau`` steps, entropies,
+stability margin). Objective terms return their value and cotangents; a single
+adjoint Lyapunov solve then turns the accumulated ``dF/dSigma`` into ``dF/dR`` and
+``dF/dC``.
 """
 
 from __future__ import annotations
@@ -16,11 +18,13 @@ import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import PictlError
-from pictl._validation import check_loop
-from pictl.loop import LinearLoop
+from pictl._validation import check_tau
+from pictl.information import _GAUSS, conditional_entropy
+from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import SchurLyapunov
 
-__all__ = ["LoopEvaluation", "evaluate"]
+__all__ = ["LoopEvaluation", "LoopAnalysis", "evaluate", "analyze"]
+
 
 Array = NDArray[np.float64]
 
@@ -34,15 +38,24 @@ class LoopEvaluation:
         The world and its noise.
     C : array_like, shape (m, n)
         Controller matrix.
+    tau : int, default 1
+        Lead time of :attr:`pi` and :attr:`conditional_entropy` (Eq. 36).
 
     Attributes
     ----------
     loop : LinearLoop
     C : ndarray, shape (m, n)
+    tau : int
     R : ndarray, shape (n, n)
         ``T + V C`` (Eq. 10).
     lyap : SchurLyapunov
         Factorisation of ``R`` (raises :class:`UnstableLoopError` if unstable).
+    Sigma : ndarray, shape (n, n)
+        Stationary covariance (Eq. 13).
+    pi, state_entropy, conditional_entropy : float
+        ``I(S_{t+tau}; S_t)``, ``H(S)`` and ``H(S_{t+tau} | S_t)`` in nats (Eq. 15/16, 35/36).
+    spectral_radius, stability_margin : float
+        Largest eigenvalue modulus of ``R`` and ``1 -`` it.
 
     Raises
     ------
@@ -50,9 +63,12 @@ class LoopEvaluation:
         ``C`` has the wrong shape or non-finite entries.
     UnstableLoopError
         ``R`` has spectral radius >= 1.
+    InvalidParameterError
+        ``loop`` is not a :class:`LinearLoop` or ``tau`` is not an integer >= 1.
     """
 
-    def __init__(self, loop: LinearLoop, C: ArrayLike) -> None:
+    def __init__(self, loop: LinearLoop, C: ArrayLike, tau: int = 1) -> None:
+        self.tau = check_tau(tau)
         check_loop(loop)
         self.loop = loop
         self.C: Array = loop.check_controller(C)
@@ -63,6 +79,28 @@ class LoopEvaluation:
     def spectral_radius(self) -> float:
         """Largest eigenvalue modulus of ``R``."""
         return self.lyap.spectral_radius
+
+    @property
+    def stability_margin(self) -> float:
+        """``1 - spectral_radius``: how far ``R`` is from the stability boundary."""
+        return 1.0 - self.lyap.spectral_radius
+
+    @cached_property
+    def state_entropy(self) -> float:
+        """``H(S) = 1/2 ln det Sigma + n/2 ln(2 pi e)`` in nats."""
+        return float(0.5 * self.logdet_Sigma + self.loop.n * _GAUSS)
+
+    @cached_property
+    def conditional_entropy(self) -> float:
+        """``H(S_{t+tau} | S_t)`` in nats (Eq. 15, 35); ``tau = 1`` gives the entropy of ``N(0, D)``."""
+        if self.tau == 1:
+            return float(0.5 * self.logdet_D + self.loop.n * _GAUSS)
+        return float(conditional_entropy(self.R, self.loop.noise_covariance, self.tau))
+
+    @cached_property
+    def pi(self) -> float:
+        """Exact predictive information ``I(S_{t+tau}; S_t) = H(S) - H(S_{t+tau} | S_t)`` in nats (Eq. 16, 36)."""
+        return self.state_entropy - self.conditional_entropy
 
     @cached_property
     def D_schur(self) -> Array:
@@ -161,6 +199,36 @@ class LoopEvaluation:
         return grad
 
 
-def evaluate(loop: LinearLoop, C: ArrayLike) -> LoopEvaluation:
+#: The information summary :func:`analyze` returns is a :class:`LoopEvaluation` (old name kept).
+LoopAnalysis = LoopEvaluation
+
+
+def evaluate(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopEvaluation:
     """Evaluate ``loop`` under ``C`` once, for several objectives or diagnostics."""
-    return LoopEvaluation(loop, C)
+    return LoopEvaluation(loop, C, tau)
+
+
+def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopEvaluation:
+    """PI, entropies and stability margin of ``loop`` under controller ``C``.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        World and noise.
+    C : array_like, shape (m, n)
+        Controller.
+    tau : int, default 1
+        Lead time of the PI (Eq. 36).
+
+    Returns
+    -------
+    LoopEvaluation
+        Read ``pi``, ``state_entropy``, ``conditional_entropy``, ``spectral_radius``,
+        ``stability_margin``, ``R`` and ``Sigma``.
+
+    Raises
+    ------
+    UnstableLoopError
+        If ``R = T + V C`` has spectral radius >= 1.
+    """
+    return LoopEvaluation(loop, C, tau)

@@ -8,14 +8,12 @@ Information is in nats.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
-from pictl.loop import LinearLoop
+from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_tau
 from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stable_2x2, stationary_covariance
 
 __all__ = [
@@ -26,8 +24,6 @@ __all__ = [
     "whitened_operator",
     "pi_from_whitened",
     "logdet_spd",
-    "LoopAnalysis",
-    "analyze",
 ]
 
 Array = NDArray[np.float64]
@@ -429,67 +425,3 @@ def pi_from_whitened(W: ArrayLike) -> Array | float:
     eye = np.eye(W.shape[-1])
     out = -0.5 * np.asarray(logdet_spd(eye - W @ np.swapaxes(W, -1, -2)))
     return float(out) if np.ndim(out) == 0 else out
-
-
-@dataclass(frozen=True)
-class LoopAnalysis:
-    """Information-theoretic summary of a loop under one controller.
-
-    Attributes
-    ----------
-    tau : int
-        Lead time of ``pi``.
-    pi : float
-        Exact ``I(S_{t+tau}; S_t)`` in nats (Eq. 16/36).
-    state_entropy : float
-        ``H(S)`` in nats.
-    conditional_entropy : float
-        ``H(S_{t+tau} | S_t)`` in nats (Eq. 15/35).
-    spectral_radius : float
-        Largest eigenvalue modulus of ``R``.
-    stability_margin : float
-        ``1 - spectral_radius``.
-    R, Sigma : ndarray
-        Closed loop and stationary covariance.
-    """
-
-    tau: int
-    pi: float
-    state_entropy: float
-    conditional_entropy: float
-    spectral_radius: float
-    stability_margin: float
-    R: Array
-    Sigma: Array
-
-
-def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
-    """PI, entropies and stability margin of ``loop`` under controller ``C``.
-
-    Parameters
-    ----------
-    loop : LinearLoop
-        World and noise.
-    C : array_like, shape (m, n)
-        Controller.
-    tau : int, default 1
-        Lead time of the PI (Eq. 36).
-
-    Returns
-    -------
-    LoopAnalysis
-
-    Raises
-    ------
-    UnstableLoopError
-        If ``R = T + V C`` has spectral radius >= 1.
-    """
-    tau = check_tau(tau)
-    check_loop(loop)
-    R = loop.closed_loop(C)
-    D = loop.noise_covariance
-    rho = float(spectral_radius(R))
-    Sigma = stationary_covariance(R, D)
-    h = float(state_entropy(Sigma))
-    hc = float(conditional_entropy(R, D, tau))
-    return LoopAnalysis(tau, h - hc, h, hc, rho, 1.0 - rho, R, Sigma)
