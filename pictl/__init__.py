@@ -1,9 +1,10 @@
 """pictl: predictive information (PI) of linear sensorimotor loops.
 
 Exact PI over one and ``tau`` steps (Ay, Bernigau, Der, Prokopenko 2012, Eq. 16, 36),
-its exact gradients, penalised objectives, the paper's case studies and learning
-rules. The numerical optimisation backends live in the separate package ``solvers``;
-``import pictl`` never imports casadi or cvxpy.
+its exact gradients, penalised objectives, learning rules (:mod:`pictl.learning`) and
+the paper's case studies and experiments (:mod:`pictl.paper`; ``pictl.cases`` is
+:mod:`pictl.paper.cases`). The numerical optimisation backends live in the separate
+package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 """
 
 from pictl._errors import (
@@ -17,7 +18,7 @@ from pictl._errors import (
     SingularNoiseError,
     UnstableLoopError,
 )
-from pictl import cases, learning
+from pictl import learning, paper
 from pictl.approximations import (
     is_normal,
     isotropic_pi,
@@ -43,6 +44,7 @@ from pictl.random_loops import random_loop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
+from pictl.paper import cases
 
 __version__ = "0.1.0"
 
@@ -98,6 +100,7 @@ __all__ = [
     "finite_difference_gradient",
     "cases",
     "learning",
+    "paper",
     "load_loop",
     "LoopSpec",
     "__version__",

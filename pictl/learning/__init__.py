@@ -10,7 +10,8 @@ whether that is really an optimum of the PI.
 - :mod:`~pictl.learning.world_model`: recursive and batch least squares for ``[T V]``.
 - :mod:`~pictl.learning.estimation`: :func:`estimate_pi` from samples (the sampling problem).
 - :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`.
-- :mod:`~pictl.learning.experiments`: the paper's learning experiments as functions.
+- The paper's learning experiments live in :mod:`pictl.paper.experiments`; their names
+  (``sec6_learning`` ...) stay reachable here as aliases.
 
 Example
 -------
@@ -24,19 +25,10 @@ Example
 (True, 1.609438)
 """
 
+import importlib
+from typing import Any
+
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
-from pictl.learning.experiments import (
-    FrequencySweep,
-    ResonancePath,
-    ResonanceRecord,
-    Sec6Record,
-    UnderActuatedRecord,
-    sec41_frequency_sweep,
-    sec63_resonance,
-    sec6_learning,
-    sec6_under_actuated,
-    under_actuated_loop,
-)
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
 from pictl.learning.parameterizations import FixedGainRotation, params_from_matrix, rotation_params
@@ -116,15 +108,33 @@ __all__ = [
     "LearningPath",
     "judge",
     "Verdict",
-    # experiments
-    "sec41_frequency_sweep",
-    "FrequencySweep",
-    "sec63_resonance",
-    "ResonanceRecord",
-    "ResonancePath",
-    "sec6_learning",
-    "Sec6Record",
-    "sec6_under_actuated",
-    "UnderActuatedRecord",
-    "under_actuated_loop",
 ]
+
+#: Names of :mod:`pictl.paper.experiments` still reachable as ``pictl.learning.<name>`` (compatibility aliases).
+_PAPER_ALIASES = frozenset(
+    {
+        "FrequencySweep",
+        "ResonancePath",
+        "ResonanceRecord",
+        "Sec6Record",
+        "UnderActuatedRecord",
+        "sec41_frequency_sweep",
+        "sec63_resonance",
+        "sec6_learning",
+        "sec6_under_actuated",
+        "under_actuated_loop",
+        "rotation_part",
+    }
+)
+
+
+def __getattr__(name: str) -> Any:
+    """Resolve the compatibility aliases of :data:`_PAPER_ALIASES` in :mod:`pictl.paper.experiments`.
+
+    ``pictl.paper.experiments`` builds on this package, so it cannot be imported here at
+    module level without an import cycle; ``import pictl`` has loaded it by the time an
+    alias is read.
+    """
+    if name in _PAPER_ALIASES:
+        return getattr(importlib.import_module("pictl.paper.experiments"), name)
+    raise AttributeError(f"module 'pictl.learning' has no attribute {name!r}")

@@ -9,11 +9,12 @@ import pytest
 
 import pictl
 from pictl import learning as L
+from pictl.paper import experiments as P
 
 
 def test_sec41_anisotropic_noise_sweeps_phi_to_period_four() -> None:
     """m > 0, T = 0: gradient ascent on (c, phi) moves phi from near 0 to pi/2 while c grows."""
-    rec = L.sec41_frequency_sweep(m=0.5, c0=0.3, phi0=0.1)
+    rec = P.sec41_frequency_sweep(m=0.5, c0=0.3, phi0=0.1)
     assert rec.reason == "converged"
     assert np.all(np.diff(rec.phi) >= 0)
     assert rec.phi_final == pytest.approx(np.pi / 2, abs=1e-4)
@@ -23,14 +24,14 @@ def test_sec41_anisotropic_noise_sweeps_phi_to_period_four() -> None:
 
 
 def test_sec41_isotropic_noise_leaves_phi_alone() -> None:
-    rec = L.sec41_frequency_sweep(m=0.0, c0=0.3, phi0=0.1)
+    rec = P.sec41_frequency_sweep(m=0.0, c0=0.3, phi0=0.1)
     assert np.max(np.abs(rec.phi - 0.1)) < 1e-12
     assert rec.c_final == pytest.approx(np.sqrt(1 - 2 * 0.3), abs=1e-6)  # Tr Sigma = Tr D / (1 - c^2)
 
 
 @pytest.mark.parametrize("m", [0.0, 0.5])
 def test_sec41_without_penalty_c_runs_to_the_stability_boundary(m: float) -> None:
-    rec = L.sec41_frequency_sweep(m=m, lam=0.0, eps=0.002, c0=0.3, phi0=0.1, record_every=1)
+    rec = P.sec41_frequency_sweep(m=m, lam=0.0, eps=0.002, c0=0.3, phi0=0.1, record_every=1)
     assert rec.reason in ("c_max", "diverged")
     assert np.all(np.diff(rec.c) > 0) and rec.c_final > 0.9
     if m == 0.0:
@@ -42,7 +43,7 @@ def test_sec41_without_penalty_c_runs_to_the_stability_boundary(m: float) -> Non
 def test_sec63_resonance_variants() -> None:
     """T = w U(omega): c fixed -> phi = omega; Eq. 29 stops short; Eq. 32 with large lambda and
     normalisation reach omega; Eq. 32 with small lambda diverges."""
-    rec = L.sec63_resonance(w=0.5, omega=1.0, phi0=0.0)
+    rec = P.sec63_resonance(w=0.5, omega=1.0, phi0=0.0)
     p = rec.paths
     assert p["fixed_gain"].converged and rec.gap("fixed_gain") < 1e-6
     sp = p["state_power"]
@@ -58,7 +59,7 @@ def test_sec63_resonance_variants() -> None:
 
 def test_sec63_online_self_referential_loop() -> None:
     """Stochastic Eq. 30 with normalisation and an RLS world model: the ensemble locks onto omega."""
-    rec = L.sec63_resonance(online=True, online_steps=3000, ensemble=10, steps=10)
+    rec = P.sec63_resonance(online=True, online_steps=3000, ensemble=10, steps=10)
     on = rec.paths["normalized_online"]
     assert on.reason == "steps"
     assert on.phi_final == pytest.approx(1.0, abs=0.05)
@@ -67,7 +68,7 @@ def test_sec63_online_self_referential_loop() -> None:
 
 @pytest.mark.parametrize("n", [2, 5])
 def test_sec6_learning_record(n: int) -> None:
-    rec = L.sec6_learning(n=n, eps=0.01, lam=0.002)
+    rec = P.sec6_learning(n=n, eps=0.01, lam=0.002)
     assert rec.gamma == pytest.approx(0.8)
     assert rec.pi_predicted == pytest.approx(0.5 * n * np.log(5.0))
     assert rec.pi_final == pytest.approx(rec.pi_predicted, abs=1e-8)
@@ -81,7 +82,7 @@ def test_sec6_learning_record(n: int) -> None:
 
 def test_sec6_learning_online() -> None:
     """The robot learns T and V by RLS while Eq. 29 runs on its model: it ends near the same fixed point."""
-    rec = L.sec6_learning(n=2, mode="online", steps=5000)
+    rec = P.sec6_learning(n=2, mode="online", steps=5000)
     assert rec.mode == "online" and rec.converged
     assert rec.pi_final == pytest.approx(rec.pi_predicted, abs=0.1)
     np.testing.assert_allclose(rec.rrt_eigenvalues, 0.8, atol=0.05)
@@ -90,16 +91,23 @@ def test_sec6_learning_online() -> None:
 def test_experiment_arguments_raise_pictl_errors() -> None:
     for bad in ("3", None, 1 + 2j, [1], {}, 10**400):
         with pytest.raises(pictl.PictlError, match="c0|phi0"):
-            L.sec41_frequency_sweep(c0=bad, steps=5)
+            P.sec41_frequency_sweep(c0=bad, steps=5)
         with pytest.raises(pictl.PictlError, match="w must"):
-            L.sec63_resonance(w=bad, steps=5)
+            P.sec63_resonance(w=bad, steps=5)
         with pytest.raises(pictl.PictlError, match="c0"):
-            L.sec63_resonance(c0=bad, steps=5)
+            P.sec63_resonance(c0=bad, steps=5)
     with pytest.raises(pictl.PictlError, match="would need"):
-        L.sec6_learning(n=10**6, steps=5)
+        P.sec6_learning(n=10**6, steps=5)
     for bad in ("x", -1):
         with pytest.raises(pictl.PictlError, match="seed"):
-            L.sec6_learning(seed=bad, steps=5)
-    rec = L.sec63_resonance(steps=20)
+            P.sec6_learning(seed=bad, steps=5)
+    rec = P.sec63_resonance(steps=20)
     with pytest.raises(pictl.PictlError, match="name must be one of the variants"):
         rec.gap("x")
+
+
+def test_old_names_are_aliases_of_the_paper_package() -> None:
+    assert pictl.cases is pictl.paper.cases
+    assert L.sec6_learning is P.sec6_learning and L.under_actuated_loop is P.under_actuated_loop
+    with pytest.raises(AttributeError):
+        L.no_such_experiment  # noqa: B018

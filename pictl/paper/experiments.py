@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import check_allocation, check_real
-from pictl.cases import isotropic_fixed_point_pi, oscillator_noise
+from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_nonnegative, check_positive
