@@ -34,15 +34,6 @@ from pictl.learning.observation import Observation, RuleState
 from pictl.learning.parameterizations import FixedGainRotation, params_from_matrix, rotation_params
 from pictl.learning.rules import (
     RULES,
-    Eq27,
-    Eq29,
-    Eq30,
-    Eq31,
-    Eq32,
-    Frozen,
-    GradientAscent,
-    LearningRule,
-    Normalized,
     Rule,
     eq27,
     eq29,
@@ -62,17 +53,8 @@ from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, con
 __all__ = [
     # rules
     "Rule",
-    "LearningRule",
     "Observation",
     "RuleState",
-    "GradientAscent",
-    "Eq27",
-    "Eq29",
-    "Eq30",
-    "Eq31",
-    "Eq32",
-    "Normalized",
-    "Frozen",
     "gradient_ascent",
     "eq27",
     "eq29",

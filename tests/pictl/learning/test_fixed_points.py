@@ -9,6 +9,7 @@ import pytest
 
 import pictl
 from pictl import learning as L
+from pictl.learning._other_rules import _Frozen  # a custom rule in the one private form
 
 
 @pytest.mark.parametrize("n", [2, 5])
@@ -68,7 +69,7 @@ def test_eq27_diverges() -> None:
     assert np.all(np.isfinite(fp.C)) and pictl.spectral_radius(loop.closed_loop(fp.C)) < 1
 
 
-class Flip(L.Frozen):
+class Flip(_Frozen):
     """A rule whose mean update jumps C between B - C and C (period 2)."""
 
     name = "flip"

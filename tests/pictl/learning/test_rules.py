@@ -194,7 +194,7 @@ def test_normalized_rescales_every_step(general_loop: pictl.LinearLoop, general_
 def test_registry_names_and_make_rule() -> None:
     assert {"gradient", "eq27", "eq29", "eq30", "eq31", "eq32"} <= set(L.RULES)
     rule = L.make_rule({"name": "eq29", "eps": 0.01, "lam": 0.002})
-    assert isinstance(rule, L.Eq29) and rule.gamma == pytest.approx(0.8)
+    assert isinstance(rule, L.Rule) and rule.name == "eq29" and rule.gamma == pytest.approx(0.8)  # type: ignore[attr-defined]
     nested = L.make_rule({"name": "normalized", "rule": {"name": "eq30", "eps": 0.01}, "norm": 1.0})
     assert nested.name == "normalized(eq30)"
     g = L.make_rule({"name": "gradient", "objective": pictl.PI(), "eps": 0.1})

@@ -10,6 +10,7 @@ import pytest
 
 import pictl
 from pictl import learning as L
+from pictl.learning._other_rules import _Frozen  # a custom rule in the one private form
 from pictl.learning.simulation import noise_factor
 from pictl.lyapunov import stable_mask
 
@@ -19,7 +20,7 @@ def loop() -> pictl.LinearLoop:
     return pictl.LinearLoop(0.5 * pictl.rotation(0.7), np.eye(2), 0.3 * np.eye(2), 0.2 * np.eye(2))
 
 
-class NaNRule(L.Frozen):
+class NaNRule(_Frozen):
     """A broken rule that returns NaN after a few steps (to test the divergence guard)."""
 
     name = "nan"
