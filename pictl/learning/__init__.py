@@ -31,6 +31,7 @@ from typing import Any
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
+from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.parameterizations import FixedGainRotation, params_from_matrix, rotation_params
 from pictl.learning.rules import (
     RULES,
@@ -90,6 +91,8 @@ __all__ = [
     "LearningPath",
     "judge",
     "Verdict",
+    "StopReason",
+    "StationaryKind",
 ]
 
 #: Names of :mod:`pictl.paper.experiments` still reachable as ``pictl.learning.<name>`` (compatibility aliases).

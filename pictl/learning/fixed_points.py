@@ -25,6 +25,7 @@ from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive
+from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.observation import RuleState
 from pictl.learning.parameterizations import params_from_matrix
 from pictl.learning.rules import Rule
@@ -49,8 +50,9 @@ class FixedPoint:
         Last controller (the last stable, finite one if the iteration diverged).
     steps : int
         Updates applied.
-    reason : str
-        ``"converged"``, ``"diverged"``, ``"cycling"`` or ``"max_steps"``.
+    reason : StopReason
+        ``"converged"``, ``"diverged"``, ``"cycling"`` or ``"steps"`` (``max_steps`` ran;
+        this reason was called ``"max_steps"`` before it became :class:`StopReason`).
     step_norm : float
         ``|dC|_F`` of the last applied update.
     history : ndarray, shape (steps,)
@@ -68,7 +70,7 @@ class FixedPoint:
     converged: bool
     C: Array
     steps: int
-    reason: str
+    reason: StopReason
     step_norm: float
     history: Array
     message: str = ""
@@ -88,9 +90,9 @@ class LearningPath:
     theta : ndarray, shape (R, p), or None
     pi : ndarray, shape (R,)
         Exact one-step PI of the loop at each recorded ``C``.
-    reason : str
+    reason : StopReason or str
         Why the iteration ended: ``"steps"`` (ran all), ``"converged"``,
-        ``"diverged"``, ``"cycling"``, or the reason returned by ``stop``.
+        ``"diverged"``, ``"cycling"`` (a :class:`StopReason`), or the string returned by ``stop``.
     message : str
     steps : int
         Updates applied.
@@ -100,7 +102,7 @@ class LearningPath:
     C: Array
     theta: Array | None
     pi: Array
-    reason: str
+    reason: StopReason | str
     message: str
     steps: int
 
@@ -130,35 +132,36 @@ def _iterate(
     tol: float,
     window: int,
     on_step: Callable[[int, RuleState], str | None] | None = None,
-) -> tuple[RuleState, Array, str, str, int | None]:
+) -> tuple[RuleState, Array, StopReason | str, str, int | None]:
     check_allocation("the step record (max_steps / steps)", max_steps)
     check_allocation("the cycle window (cycle_window x C)", window * int(state.C.size))
     norms = np.empty(max_steps)
     ring = np.empty((window,) + state.C.shape)  # the last iterates, most recent at pos - 1
     ring[0] = state.C
     pos, filled = 1 % window, 1
-    reason, message, period = "max_steps", "", None
+    reason: StopReason | str = StopReason.STEPS
+    message, period = "", None
     k = 0
     for k in range(max_steps):
         try:
             with np.errstate(over="raise", invalid="raise", divide="raise"):
                 dC, new = rule.expected_step(loop, state)
         except (PictlError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            reason, message = "diverged", f"step {k}: {exc}"
+            reason, message = StopReason.DIVERGED, f"step {k}: {exc}"
             break
         with np.errstate(over="ignore", invalid="ignore"):  # a finite but huge step: non-finite norm below
             nrm = float(np.linalg.norm(dC))
         if not (np.isfinite(nrm) and np.all(np.isfinite(new.C))):
-            reason, message = "diverged", f"step {k}: the update became non-finite"
+            reason, message = StopReason.DIVERGED, f"step {k}: the update became non-finite"
             break
         rho = float(spectral_radius(loop.closed_loop(new.C)))
         if not rho < 1.0:
-            reason, message = "diverged", f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
+            reason, message = StopReason.DIVERGED, f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
             break
         state = new
         norms[k] = nrm
         if nrm < tol:
-            reason = "converged"
+            reason = StopReason.CONVERGED
             k += 1
             break
         C = new.C
@@ -169,7 +172,7 @@ def _iterate(
             hit = np.flatnonzero(dist <= 1e-6 * nrm)
             if hit.size:
                 period = int(lags[hit[0]])
-                reason = "cycling"
+                reason = StopReason.CYCLING
                 message = f"the iterates repeat with period {period} while |dC| = {nrm:.3g} stays above tol"
                 k += 1
                 break
@@ -219,7 +222,8 @@ def find_fixed_point(
     FixedPoint
         ``reason`` is ``"converged"``, ``"diverged"`` (the loop left the stable
         region, a value became non-finite, or the rule's domain was left; ``C`` is
-        then the last good point), ``"cycling"`` or ``"max_steps"``.
+        then the last good point), ``"cycling"`` or ``"steps"`` (``max_steps`` ran),
+        a :class:`StopReason`.
 
     Raises
     ------
@@ -231,8 +235,9 @@ def find_fixed_point(
     window = check_int("cycle_window", cycle_window, 2)
     state = _check_start(rule, loop, C0)
     state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window)
+    reason = StopReason(reason)  # no stop callback here: always one of the enum's reasons
     return FixedPoint(
-        reason == "converged",
+        reason == StopReason.CONVERGED,
         state.C.copy(),
         int(norms.size),
         reason,
@@ -291,12 +296,10 @@ def expected_path(
         return None if stop is None else stop(st)
 
     if steps == 0:
-        final, reason, message, done = state, "steps", "", 0
+        final, reason, message, done = state, StopReason.STEPS, "", 0
     else:
         final, norms, reason, message, _ = _iterate(rule, loop, state, steps, tol if tol > 0 else -1.0, 2, on_step)
         done = int(norms.size)
-        if reason == "max_steps":
-            reason = "steps"
     if times[-1] != done:
         times.append(done)
         Cs.append(final.C.copy())
@@ -343,7 +346,7 @@ class Verdict:
     flat_directions : int
         Hessian eigenvalues within tolerance of zero (for example the orthogonal
         invariance of the PI, Sec 6.3).
-    kind : str
+    kind : StationaryKind
         ``"maximum"``, ``"saddle"``, ``"minimum"``, ``"degenerate"`` (all flat),
         ``"stationary"`` (Hessian not computed) or ``"not stationary"``.
     rrt_spectrum : ndarray, shape (n,)
@@ -371,7 +374,7 @@ class Verdict:
     rtol: float
     hessian_eigenvalues: Array | None
     flat_directions: int
-    kind: str
+    kind: StationaryKind
     rrt_spectrum: Array
     spectral_radius: float
     normal: bool
@@ -527,17 +530,17 @@ def judge(
         pos = int(np.count_nonzero(eig > htol))
         neg = int(np.count_nonzero(eig < -htol))
     if not stationary:
-        kind = "not stationary"
+        kind = StationaryKind.NOT_STATIONARY
     elif eig is None:
-        kind = "stationary"
+        kind = StationaryKind.STATIONARY
     elif pos and neg:
-        kind = "saddle"
+        kind = StationaryKind.SADDLE
     elif neg:
-        kind = "maximum"
+        kind = StationaryKind.MAXIMUM
     elif pos:
-        kind = "minimum"
+        kind = StationaryKind.MINIMUM
     else:
-        kind = "degenerate"
+        kind = StationaryKind.DEGENERATE
 
     R = ev.R
     rrt = np.linalg.eigvalsh(R @ R.T)

@@ -83,7 +83,9 @@ def test_cycling_and_max_steps() -> None:
     fp = L.find_fixed_point(Flip(), loop, 0.3 * np.eye(2))
     assert fp.reason == "cycling" and fp.period == 2 and not fp.converged
     slow = L.find_fixed_point(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), max_steps=20)
-    assert slow.reason == "max_steps" and slow.steps == 20 and not slow.converged
+    # one name for "ran all its steps" (it was "max_steps" here and "steps" in expected_path)
+    assert slow.reason == L.StopReason.STEPS == "steps" and slow.steps == 20 and not slow.converged
+    assert isinstance(fp.reason, L.StopReason) and f"{fp.reason}" == "cycling"
 
 
 def test_judge_kinds_and_output(normal_loop: pictl.LinearLoop) -> None:
