@@ -124,7 +124,7 @@ class _Eq29(_Eq27):
         self._gamma = self.gamma
 
     def _paired(self, loop: LinearLoop) -> Objective:
-        """``PI() - lam/(2 eps sigma^2) StatePower()`` with ``sigma^2 = Tr D / n`` (notes/math.md)."""
+        """``PI() - lam/(2 eps sigma^2) StatePower()`` with ``sigma^2 = Tr D / n`` (docs/math.md)."""
         return PI() - (self.lam / (2.0 * self.eps * noise_scale(loop))) * StatePower()
 
     def _params(self) -> dict[str, float]:

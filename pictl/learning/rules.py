@@ -30,7 +30,7 @@ normal and ``D = sigma^2 I``):
 ``sigma^2 = Tr D / n``. The pairings are exact where ``R`` is normal and
 ``D = sigma^2 I`` (then Eq. 19/20 are exact and so are their gradients); elsewhere
 Eq. 27/29/30 follow the gradient of Eq. 20, not of the exact PI (see
-``notes/math.md``, erratum to Eq. 19/20), and :func:`pictl.learning.judge` shows how far.
+``docs/math.md``, erratum to Eq. 19/20), and :func:`pictl.learning.judge` shows how far.
 
 Derivations. With ``Q = I - R R^T``, ``d(-1/2 ln det Q)/dR = Q^{-1} R`` and
 ``d Tr Q^{-1}/dR = 2 Q^{-2} R`` (Appendix 8.2), so

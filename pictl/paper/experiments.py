@@ -16,7 +16,7 @@ reproducible; :func:`sec6_learning` can also run the full online loop
   diverges.
 - :func:`sec6_learning` (Sec 6.1): Eq. 29 with ``V = I``, ``D = sigma^2 I`` drives
   ``R`` to ``sqrt(gamma)`` times an orthogonal matrix with PI ``(n/2) ln(eps/lam)``.
-- :func:`sec6_under_actuated` (notes/math.md): in an under-actuated loop Eq. 29
+- :func:`sec6_under_actuated` (docs/math.md): in an under-actuated loop Eq. 29
   converges to a point that is not stationary for its paired exact objective.
 """
 
@@ -470,7 +470,7 @@ def sec6_learning(
     )
 
 
-# -- under-actuated loop (notes/math.md) ---------------------------------------------------------
+# -- under-actuated loop (docs/math.md) ---------------------------------------------------------
 
 
 def under_actuated_loop() -> LinearLoop:

@@ -1,4 +1,4 @@
-"""Public reference values of the PI (notes/math.md; JIDT's Gaussian estimator agrees)."""
+"""Public reference values of the PI (docs/math.md; JIDT's Gaussian estimator agrees)."""
 
 import numpy as np
 import pytest

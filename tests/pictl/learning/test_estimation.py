@@ -19,7 +19,7 @@ def _ar1(a: float, N: int, K: int, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("tau, exact", [(1, 0.830366), (2, 0.533702), (3, 0.379047)])
 def test_public_ar1_values(tau: int, exact: float) -> None:
-    """AR(1) a = 0.9, D = 1 (notes/math.md): I_k = -1/2 ln(1 - a^(2k))."""
+    """AR(1) a = 0.9, D = 1 (docs/math.md): I_k = -1/2 ln(1 - a^(2k))."""
     x = _ar1(0.9, 200_000, 1, seed=tau)[:, 0]
     est = L.estimate_pi(x, tau)
     assert est.contains(exact)

@@ -38,7 +38,7 @@ def test_eq29_full_actuation_converges_to_sqrt_gamma_orthogonal(n: int, sigma2: 
 
 
 def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
-    """notes/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
+    """docs/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
     loop = L.under_actuated_loop()
     assert (loop.n, loop.m) == (3, 1)
     np.testing.assert_array_equal(loop.noise_covariance, np.eye(3))
