@@ -7,6 +7,7 @@ the paper's case studies and experiments (:mod:`pictl.paper`; ``pictl.cases`` is
 package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 """
 
+from pictl import learning, paper
 from pictl._errors import (
     DivergenceError,
     InvalidParameterError,
@@ -18,7 +19,6 @@ from pictl._errors import (
     SingularNoiseError,
     UnstableLoopError,
 )
-from pictl import learning, paper
 from pictl.approximations import (
     is_normal,
     isotropic_pi,
@@ -40,11 +40,11 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
-from pictl.random_loops import random_loop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
 from pictl.paper import cases
+from pictl.random_loops import random_loop
 
 __version__ = "0.1.0"
 

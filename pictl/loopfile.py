@@ -307,7 +307,9 @@ class _Parser:
             if key in data and not isinstance(data[key], str):
                 raise self.fail(key, f"expected a string, got {_describe(data[key])}")
         loop = self.loop(self.table(data, "loop", set(_LOOP_KEYS)))
-        C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop) if "controller" in data else None
+        C = None
+        if "controller" in data:
+            C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop)
         objective, budgets, tau = (None, (), 1)
         if "objective" in data:
             objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
@@ -317,7 +319,9 @@ class _Parser:
     def loop(self, tab: Mapping[str, Any]) -> LinearLoop:
         for key in ("T", "V", "sensor_noise"):
             if key not in tab:
-                raise self.fail(f"[loop] {key}", "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)")
+                raise self.fail(
+                    f"[loop] {key}", "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)"
+                )
         T0 = self.matrix("[loop] T", tab["T"], None, None)
         n = T0.shape[0]
         T = self.matrix("[loop] T", tab["T"], n, n, " (T must be square)")
@@ -352,10 +356,13 @@ class _Parser:
         if "pi_tau" in tab:
             t = tab["pi_tau"]
             if not _is_number(t) or float(t) != int(t) or int(t) < 1:
-                raise self.fail("[objective] pi_tau", f"expected an integer >= 1 (the PI lead time), got {_describe(t)}")
+                raise self.fail(
+                    "[objective] pi_tau", f"expected an integer >= 1 (the PI lead time), got {_describe(t)}"
+                )
             tau = int(t)
         obj: Objective = PI(tau)
-        for key, term in (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay())):
+        terms = (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay()))
+        for key, term in terms:
             if key in tab:
                 w = self.weight(f"[objective] {key}", tab[key])
                 if w:
@@ -407,7 +414,9 @@ class _Parser:
                         "rule": "an inner rule table, e.g. rule = { name = \"eq30\", eps = 0.01 }"}[key]
                 raise self.fail(f"{where} {key}", f"missing key; rule {name!r} needs {what}")
         if params.get("parameterization") == "fixed_gain" and "gain" not in params:
-            raise self.fail(f"{where} gain", "missing key; parameterization = 'fixed_gain' needs the fixed strength gain")
+            raise self.fail(
+                f"{where} gain", "missing key; parameterization = 'fixed_gain' needs the fixed strength gain"
+            )
         return RuleSpec(name, params)
 
 
@@ -423,7 +432,9 @@ def build_rule(spec: LoopSpec) -> Any:
         No ``[rule]``, a ``"gradient"`` rule without ``[objective]``, or parameters the rule rejects.
     """
     if spec.rule is None:
-        raise LoopFileError(f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002")
+        raise LoopFileError(
+            f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002"
+        )
     try:
         return make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
     except LoopFileError:
@@ -441,7 +452,9 @@ def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
             out[key] = val
     if rule.name == "gradient":
         if spec.objective is None:
-            raise LoopFileError(f"{spec.path}: {where} name: rule 'gradient' ascends the file's [objective], which is missing")
+            raise LoopFileError(
+                f"{spec.path}: {where} name: rule 'gradient' ascends the file's [objective], which is missing"
+            )
         out["objective"] = spec.objective
         par = rule.params.get("parameterization", "full")
         if par == "rotation":

@@ -69,7 +69,7 @@ class Objective(ABC):
 
     @property
     @abstractmethod
-    def terms(self) -> tuple[tuple[float, "Term"], ...]:
+    def terms(self) -> tuple[tuple[float, Term], ...]:
         """The objective as a linear combination ``((weight, term), ...)``."""
 
     # -- evaluation ----------------------------------------------------------
@@ -178,17 +178,17 @@ class Objective(ABC):
         return val, np.einsum("pij,ij->p", J, g)
 
     # -- algebra -------------------------------------------------------------
-    def __add__(self, other: object) -> "Combination":
+    def __add__(self, other: object) -> Combination:
         if not isinstance(other, Objective):
             return NotImplemented
         return Combination(self.terms + other.terms)
 
-    def __sub__(self, other: object) -> "Combination":
+    def __sub__(self, other: object) -> Combination:
         if not isinstance(other, Objective):
             return NotImplemented
         return Combination(self.terms + tuple((-w, t) for w, t in other.terms))
 
-    def __mul__(self, k: object) -> "Combination":
+    def __mul__(self, k: object) -> Combination:
         if isinstance(k, Objective):
             return NotImplemented
         kk = _check_weight(k)
@@ -196,16 +196,16 @@ class Objective(ABC):
 
     __rmul__ = __mul__
 
-    def __truediv__(self, k: object) -> "Combination":
+    def __truediv__(self, k: object) -> Combination:
         kk = _check_weight(k)
         if kk == 0.0:
             raise InvalidParameterError("cannot divide an objective by zero")
         return self * (1.0 / kk)
 
-    def __neg__(self) -> "Combination":
+    def __neg__(self) -> Combination:
         return self * -1.0
 
-    def weight_of(self, kind: type["Term"]) -> float:
+    def weight_of(self, kind: type[Term]) -> float:
         """Total weight of the terms of class ``kind`` (0 if absent)."""
         return float(sum(w for w, t in self.terms if isinstance(t, kind)))
 
@@ -223,7 +223,7 @@ class Term(Objective):
     """A basic objective term; subclasses implement :meth:`_term`."""
 
     @property
-    def terms(self) -> tuple[tuple[float, "Term"], ...]:
+    def terms(self) -> tuple[tuple[float, Term], ...]:
         return ((1.0, self),)
 
     def _contribute(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
@@ -232,10 +232,10 @@ class Term(Objective):
     @abstractmethod
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution: ...
 
-    def __le__(self, limit: object) -> "Budget":  # type: ignore[override]
+    def __le__(self, limit: object) -> Budget:  # type: ignore[override]
         return Budget(self, check_positive(f"budget on {self!r}", limit))
 
-    def __ge__(self, other: object) -> "Budget":  # type: ignore[override]
+    def __ge__(self, other: object) -> Budget:  # type: ignore[override]
         raise InvalidParameterError("budgets are upper limits: write term <= P")
 
     def __eq__(self, other: object) -> bool:

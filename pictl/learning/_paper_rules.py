@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 from pictl._errors import DivergenceError, InvalidParameterError
 from pictl._validation import check_nonnegative, check_positive
 from pictl.learning._checks import check_rate
-from pictl.learning._rule_base import _Rule, _row_times, _swap, noise_scale
+from pictl.learning._rule_base import _row_times, _Rule, _swap, noise_scale
 from pictl.learning.observation import Observation
 from pictl.loop import LinearLoop
 from pictl.lyapunov import stationary_covariance

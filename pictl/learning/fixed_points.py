@@ -25,8 +25,8 @@ from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive
-from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.observation import RuleState
+from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.parameterizations import params_from_matrix
 from pictl.learning.rules import Rule
 from pictl.loop import LinearLoop
@@ -156,7 +156,8 @@ def _iterate(
             break
         rho = float(spectral_radius(loop.closed_loop(new.C)))
         if not rho < 1.0:
-            reason, message = StopReason.DIVERGED, f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
+            reason = StopReason.DIVERGED
+            message = f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
             break
         state = new
         norms[k] = nrm
@@ -400,7 +401,8 @@ class Verdict:
 
         lines = [
             f"verdict for K = {self.objective}",
-            f"  kind              : {self.kind}" + (f" ({self.flat_directions} flat directions)" if self.flat_directions else ""),
+            f"  kind              : {self.kind}"
+            + (f" ({self.flat_directions} flat directions)" if self.flat_directions else ""),
             f"  K(C)              : {self.value:.6g}",
             f"  PI                : {self.pi:.6g} nats",
             f"  |grad K|          : {self.gradient_norm:.3g} (relative {self.relative_gradient:.3g}; "

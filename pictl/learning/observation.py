@@ -67,7 +67,7 @@ class Observation:
         s_next: ArrayLike | None = None,
         a: ArrayLike | None = None,
         step: int = 0,
-    ) -> "Observation":
+    ) -> Observation:
         """An observation whose world model is the loop's own ``T``, ``V`` and ``D``.
 
         Parameters
@@ -129,7 +129,7 @@ class RuleState:
     theta: Array | None = None
     skipped: int = 0
 
-    def broadcast(self, ensemble: int) -> "RuleState":
+    def broadcast(self, ensemble: int) -> RuleState:
         """Copy a single-robot state to ``ensemble`` robots (arrays get a leading axis)."""
         ensemble = check_int("ensemble", ensemble, 1)
         check_allocation("broadcast (ensemble x C)", ensemble * int(np.prod(self.C.shape[-2:])))
@@ -139,12 +139,12 @@ class RuleState:
             theta = np.array(np.broadcast_to(self.theta, (ensemble,) + self.theta.shape[-1:]))
         return dataclasses.replace(self, C=C, theta=theta)
 
-    def advance(self, C: Array, theta: Array | None = None, skipped: int = 0) -> "RuleState":
+    def advance(self, C: Array, theta: Array | None = None, skipped: int = 0) -> RuleState:
         """The state after one update to ``C`` (step counter + 1)."""
         return RuleState(C, self.step + 1, self.theta if theta is None else theta, self.skipped + int(skipped))
 
     @classmethod
-    def of(cls, C0: ArrayLike, m: int | None = None, n: int | None = None) -> "RuleState":
+    def of(cls, C0: ArrayLike, m: int | None = None, n: int | None = None) -> RuleState:
         """Initial state for a matrix ``C0`` of shape (m, n) or a stack (K, m, n)."""
         m = None if m is None else check_int("m", m, 1)
         n = None if n is None else check_int("n", n, 1)

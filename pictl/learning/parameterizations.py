@@ -57,7 +57,9 @@ class FixedGainRotation:
         """``phi`` of ``C = c U(phi)``; raises if ``C`` is not of that form with this ``c``."""
         c, phi = rotation_params(C)
         if not np.isclose(c, self.c, rtol=1e-8, atol=1e-12):
-            raise InvalidParameterError(f"C0 has strength c = {c:.6g}, but this parameterisation fixes c = {self.c:.6g}")
+            raise InvalidParameterError(
+                f"C0 has strength c = {c:.6g}, but this parameterisation fixes c = {self.c:.6g}"
+            )
         return np.array([phi])
 
     def __repr__(self) -> str:

@@ -184,7 +184,9 @@ def _initial_rule_state(rule: Rule, loop: LinearLoop, C0: ArrayLike, K: int) -> 
     if state.C.ndim == 2:
         state = state.broadcast(K)
     if state.C.shape != (K, m, n):
-        raise ShapeError(f"C0 must have shape ({m}, {n}) or ({K}, {m}, {n}) for this loop and ensemble, got {state.C.shape}")
+        raise ShapeError(
+            f"C0 must have shape ({m}, {n}) or ({K}, {m}, {n}) for this loop and ensemble, got {state.C.shape}"
+        )
     bad, rad = _unstable_robots(closed_loops(loop.T, loop.V, state.C, closed_loop_kron(loop.V)))
     if bad.size:
         raise UnstableLoopError(
@@ -336,7 +338,8 @@ def simulate(
     if not isinstance(rule, Rule):
         raise PictlError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
     opts = SimulationOptions.check(
-        loop, steps, ensemble, seed, model, forgetting, saturate, record_every, progress, check_every, model_delta, warmup
+        loop, steps, ensemble, seed, model, forgetting, saturate, record_every, progress, check_every, model_delta,
+        warmup,
     )
     state = _initial_rule_state(rule, loop, C0, opts.ensemble)
     rls, model_kind = _world_model(model, loop, opts)

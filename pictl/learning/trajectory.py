@@ -194,7 +194,7 @@ class Trajectory:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Trajectory":
+    def load(cls, path: str | Path) -> Trajectory:
         """Read a record written by :meth:`save`."""
         path = _check_path(path)
         try:

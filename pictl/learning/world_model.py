@@ -174,8 +174,11 @@ class RecursiveLeastSquares:
     def closed_loop(self, C: ArrayLike) -> Array:
         """Model closed loop ``T^ + V^ C``, shape (K, n, n)."""
         Cm = as_real_array("C", C)
-        if Cm.ndim not in (2, 3) or Cm.shape[-2:] != (self.m, self.n) or (Cm.ndim == 3 and Cm.shape[0] != self.ensemble):
-            raise ShapeError(f"C must have shape ({self.m}, {self.n}) or ({self.ensemble}, {self.m}, {self.n}), got {Cm.shape}")
+        wrong_stack = Cm.ndim == 3 and Cm.shape[0] != self.ensemble
+        if Cm.ndim not in (2, 3) or Cm.shape[-2:] != (self.m, self.n) or wrong_stack:
+            raise ShapeError(
+                f"C must have shape ({self.m}, {self.n}) or ({self.ensemble}, {self.m}, {self.n}), got {Cm.shape}"
+            )
         return self.T + self.V @ Cm
 
     # -- learning ---------------------------------------------------------------------------
@@ -252,14 +255,16 @@ class RecursiveLeastSquares:
             clipped = (U * np.minimum(w, self.delta)[:, None, :]) @ np.swapaxes(U, -1, -2)
             P[:, :, big] = np.moveaxis(clipped, 0, -1)
 
-    def fit(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> "RecursiveLeastSquares":
+    def fit(self, s: ArrayLike, a: ArrayLike, s_next: ArrayLike) -> RecursiveLeastSquares:
         """Run :meth:`update` over a sequence, arrays of shape (N, K, n) / (N, K, m)."""
         S = as_real_array("s", s)
         A = as_real_array("a", a)
         S1 = as_real_array("s_next", s_next)
-        if S.ndim != 3 or S.shape[1:] != (self.ensemble, self.n) or A.shape != S.shape[:2] + (self.m,) or S1.shape != S.shape:
+        shapes_ok = S.ndim == 3 and S.shape[1:] == (self.ensemble, self.n)
+        if not shapes_ok or A.shape != S.shape[:2] + (self.m,) or S1.shape != S.shape:
             raise ShapeError(
-                f"fit needs s, s_next of shape (N, {self.ensemble}, {self.n}) and a of shape (N, {self.ensemble}, {self.m}); "
+                f"fit needs s, s_next of shape (N, {self.ensemble}, {self.n}) "
+                f"and a of shape (N, {self.ensemble}, {self.m}); "
                 f"got {S.shape}, {A.shape}, {S1.shape}"
             )
         for t in range(S.shape[0]):

@@ -31,7 +31,6 @@ from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import check_allocation, check_real
-from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_nonnegative, check_positive
@@ -42,6 +41,7 @@ from pictl.learning.rules import eq29, eq30, eq32, gradient_ascent, normalized
 from pictl.learning.simulation import simulate
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, StatePower
+from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
 
 __all__ = [
     "FrequencySweep",
@@ -326,7 +326,8 @@ def sec63_resonance(
     if online:
         rule = normalized(eq30(eps), np.sqrt(2.0) * c_fixed)
         world = LinearLoop(w * rotation(omega), np.eye(2), 0.5 * np.eye(2), 0.5 * np.eye(2))
-        traj = simulate(world, rule, c_fixed * rotation(phi0), online_steps, ensemble=ensemble, seed=seed, progress=False)
+        C0 = c_fixed * rotation(phi0)
+        traj = simulate(world, rule, C0, online_steps, ensemble=ensemble, seed=seed, progress=False)
         c, phi = rotation_part(traj.C)
         rec.paths["normalized_online"] = ResonancePath(
             "normalized_online",

@@ -380,7 +380,7 @@ def test_huge_int_parameters_are_invalid_not_overflow() -> None:
     with pytest.raises(pictl.InvalidParameterError, match="objective weights"):
         10**400 * pictl.PI()
     with pytest.raises(pictl.InvalidParameterError, match="budget"):
-        pictl.StatePower() <= 10**400
+        _ = pictl.StatePower() <= 10**400
 
 
 @pytest.mark.parametrize("loop", ["abc", None, 3.0, np.eye(2)])

@@ -127,8 +127,10 @@ def test_examples_load() -> None:
 
 BAD = [
     # (replace this, with this, words the message must contain)
-    ("V = [[1.0, 0.0], [0.0, 1.0]]", "V = [[1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]]", ["[loop] V", "2 x m", "3 x 3"]),
-    ("C = [[0.5, 0.0], [0.0, 0.5]]", "C = [[0.5, 0.0, 1.0], [0.0, 0.5, 1.0]]", ["[controller] C", "2 x 2", "got 2 x 3"]),
+    ("V = [[1.0, 0.0], [0.0, 1.0]]", "V = [[1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]]",
+     ["[loop] V", "2 x m", "3 x 3"]),
+    ("C = [[0.5, 0.0], [0.0, 0.5]]", "C = [[0.5, 0.0, 1.0], [0.0, 0.5, 1.0]]",
+     ["[controller] C", "2 x 2", "got 2 x 3"]),
     ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]",
      ["[loop] sensor_noise", "2 x 2", "got 2 x 3"]),
     ("motor_noise = [[0.1, 0.0], [0.0, 0.1]]", "motor_noise = [[0.1]]", ["[loop] motor_noise", "2 x 2", "got 1 x 1"]),
@@ -141,7 +143,8 @@ BAD = [
     ("[loop]", "[world]", ["[world]", "unknown key"]),
     ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 2.0], [2.0, 1.0]]",
      ["[loop]", "sensor_noise", "positive semidefinite"]),
-    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 0.5], [0.0, 1.0]]", ["sensor_noise", "symmetric"]),
+    ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = [[1.0, 0.5], [0.0, 1.0]]",
+     ["sensor_noise", "symmetric"]),
     ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]\nmotor_noise = [[0.1, 0.0], [0.0, 0.1]]",
      "sensor_noise = [[1.0, 0.0], [0.0, 0.0]]", ["[loop]", "singular"]),
     ("sensor_noise = [[1.0, 0.0], [0.0, 1.0]]", "sensor_noise = -1.0", ["[loop] sensor_noise", ">= 0"]),

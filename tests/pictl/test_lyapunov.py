@@ -151,7 +151,9 @@ def test_blocked_solver_with_many_complex_pairs() -> None:
     # so a split that cut a block would decouple its two rows and break the residual
     rng = np.random.default_rng(11)
     n = 2 * (_LEAF + 13)
-    blocks = [r * pictl.rotation(a) for r, a in zip(rng.uniform(0.3, 0.98, n // 2), rng.uniform(0.1, 3.0, n // 2))]
+    radii = rng.uniform(0.3, 0.98, n // 2)
+    angles = rng.uniform(0.1, 3.0, n // 2)
+    blocks = [r * pictl.rotation(a) for r, a in zip(radii, angles, strict=True)]
     Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
     R = Q @ sla.block_diag(*blocks) @ Q.T
     lyap = pictl.SchurLyapunov(R)
