@@ -265,18 +265,25 @@ def _check_covariance_2x2(
     return np.array([[a, off], [off, d]])
 
 
+def _integer(value: object) -> int | None:
+    """``value`` as an int if it is an integer or an integral real (``2.0``), else None (bools are not)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real) and float(value).is_integer():
+        return int(float(value))
+    return None
+
+
 def check_tau(tau: object) -> int:
     """Return ``tau`` as an int >= 1, or raise :class:`InvalidParameterError`."""
-    if isinstance(tau, bool) or not isinstance(tau, numbers.Integral):
-        if isinstance(tau, numbers.Real) and float(tau).is_integer() and not isinstance(tau, bool):
-            tau = int(tau)  # 2.0 is accepted as 2
-        else:
-            raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
-    if int(tau) < 1:
+    out = _integer(tau)  # 2.0 is accepted as 2
+    if out is None or out < 1:
         raise InvalidParameterError(f"tau must be an integer >= 1, got {tau!r}")
-    if int(tau) > MAX_TAU:
+    if out > MAX_TAU:
         raise InvalidParameterError(f"tau must be at most {MAX_TAU}, got {tau!r}")
-    return int(tau)
+    return out
 
 
 def check_int(name: str, value: object, minimum: int | None) -> int:
@@ -285,15 +292,13 @@ def check_int(name: str, value: object, minimum: int | None) -> int:
     Integral floats (``3.0``) and numpy integers are accepted; bools, strings, NaN and
     fractions are not.
     """
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, numbers.Real) and not isinstance(value, bool) and float(value).is_integer():
-            value = int(value)
-        else:
-            want = "an integer" if minimum is None else f"an integer >= {minimum}"
-            raise InvalidParameterError(f"{name} must be {want}, got {value!r:.40}")
-    if minimum is not None and int(value) < minimum:
+    out = _integer(value)
+    if out is None:
+        want = "an integer" if minimum is None else f"an integer >= {minimum}"
+        raise InvalidParameterError(f"{name} must be {want}, got {value!r:.40}")
+    if minimum is not None and out < minimum:
         raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    return out
 
 
 def check_allocation(what: str, entries: int, limit: int = MAX_ELEMENTS) -> None:

@@ -159,7 +159,7 @@ def check_gradient(
     err = g - g_fd
     return GradientCheck(
         float(np.max(np.abs(err))),
-        float(np.linalg.norm(err) / max(np.linalg.norm(g_fd), 1e-12)),
+        float(np.linalg.norm(err) / max(float(np.linalg.norm(g_fd)), 1e-12)),
         slope,
         ts,
         rem,

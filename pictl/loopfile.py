@@ -310,7 +310,9 @@ class _Parser:
         C = None
         if "controller" in data:
             C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop)
-        objective, budgets, tau = (None, (), 1)
+        objective: Objective | None = None
+        budgets: tuple[Budget, ...] = ()
+        tau = 1
         if "objective" in data:
             objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
         rule = self.rule(data["rule"]) if "rule" in data else None

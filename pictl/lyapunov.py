@@ -79,7 +79,7 @@ def spectral_radius(R: ArrayLike) -> Array | float:
     return float(out) if np.ndim(out) == 0 else out
 
 
-def stable_2x2(t: Array | float, p: Array | float) -> Array | bool:
+def stable_2x2(t: Array | float, p: Array | float) -> NDArray[np.bool_] | bool:
     """Jury test: both roots of ``z^2 - t z + p`` lie strictly inside the unit circle.
 
     For a 2 x 2 matrix with trace ``t`` and determinant ``p`` this is
@@ -142,7 +142,7 @@ def check_stable(rho: Array | float, what: str = "closed loop R") -> None:
         _raise_unstable(rho_arr, ~(rho_arr < 1.0), what)
 
 
-def _raise_unstable(rho: Array, bad: Array, what: str = "closed loop R") -> None:
+def _raise_unstable(rho: ArrayLike, bad: ArrayLike, what: str = "closed loop R") -> None:
     bad = np.asarray(bad, dtype=bool)
     rho = np.asarray(rho, dtype=float)
     worst = float(np.max(np.where(np.isnan(rho), np.inf, rho)[bad])) if bad.ndim else float(rho)

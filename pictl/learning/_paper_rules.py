@@ -21,7 +21,7 @@ Array = NDArray[np.float64]
 # -- Eq. 27 / 29: the isotropic-noise rules -------------------------------------------------
 
 
-def _isotropic_direction(R: Array, V: Array, gamma: float | None) -> tuple[Array, Array, Array | None]:
+def _isotropic_direction(R: Array, V: Array, gamma: float | None) -> tuple[Array, NDArray[np.bool_], Array | None]:
     """``V^T f(R R^T) R`` with ``f(x) = 1/(1-x)`` (Eq. 27) or ``(gamma-x)/(1-x)^2`` (Eq. 29).
 
     Returns the direction, the mask of robots inside the domain (all eigenvalues of

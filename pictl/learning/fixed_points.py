@@ -296,6 +296,7 @@ def expected_path(
             ths.append(None if st.theta is None else st.theta.copy())
         return None if stop is None else stop(st)
 
+    reason: StopReason | str
     if steps == 0:
         final, reason, message, done = state, StopReason.STEPS, "", 0
     else:
@@ -497,7 +498,7 @@ def judge(
     gnorm = float(np.linalg.norm(g))
     scale = 0.0
     for w, term in objective.terms:
-        if parameterization is None:
+        if parameterization is None or theta is None:
             tg = term.gradient(loop, Cm)
         else:
             tg = term.parameter_gradient(loop, parameterization, theta)[1]
@@ -526,11 +527,12 @@ def judge(
                 raise UnstableLoopError("cannot take finite-difference steps: C sits on the stability boundary", 1.0)
             H[:, j] = (gp - gm) / (2.0 * hj)
         H = 0.5 * (H + H.T)
-        eig = np.linalg.eigvalsh(H)
-        htol = 1e-6 * max(float(np.max(np.abs(eig))), 1e-300) + 1e-9
-        flat = int(np.count_nonzero(np.abs(eig) <= htol))
-        pos = int(np.count_nonzero(eig > htol))
-        neg = int(np.count_nonzero(eig < -htol))
+        hess_eig = np.asarray(np.linalg.eigvalsh(H), dtype=float)
+        htol = 1e-6 * max(float(np.max(np.abs(hess_eig))), 1e-300) + 1e-9
+        flat = int(np.count_nonzero(np.abs(hess_eig) <= htol))
+        pos = int(np.count_nonzero(hess_eig > htol))
+        neg = int(np.count_nonzero(hess_eig < -htol))
+        eig = hess_eig
     if not stationary:
         kind = StationaryKind.NOT_STATIONARY
     elif eig is None:

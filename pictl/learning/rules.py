@@ -79,42 +79,42 @@ __all__ = [
 # -- constructors and registry ----------------------------------------------------------------
 
 
-def gradient_ascent(objective: Objective, eps: float, parameterization: Parameterization | None = None) -> Rule:
+def gradient_ascent(objective: Objective, eps: float, parameterization: Parameterization | None = None) -> _GradientAscent:
     """Exact gradient ascent ``dC = eps dK/dC`` on ``objective`` (or on ``theta`` of a parameterisation)."""
     return _GradientAscent(objective, eps, parameterization)
 
 
-def eq27(eps: float) -> Rule:
+def eq27(eps: float) -> _Eq27:
     """Eq. 27, ``dC = eps V^T (I - R R^T)^{-1} R``."""
     return _Eq27(eps)
 
 
-def eq29(eps: float, lam: float) -> Rule:
+def eq29(eps: float, lam: float) -> _Eq29:
     """Eq. 29, ``dC = eps V^T (I - R R^T)^{-2} (gamma I - R R^T) R`` with ``gamma = 1 - lam/eps``, ``0 < lam < eps``."""
     return _Eq29(eps, lam)
 
 
-def eq30(eps: float) -> Rule:
+def eq30(eps: float) -> _Eq30:
     """Eq. 30, ``dC = eps V^T s s^T R`` (stochastic, no inverse)."""
     return _Eq30(eps)
 
 
-def eq31(eps: float) -> Rule:
+def eq31(eps: float) -> _Eq31:
     """Eq. 31, the Hebbian form ``dC = eps a~ s~^T`` of Eq. 30."""
     return _Eq31(eps)
 
 
-def eq32(eps: float, lam: float) -> Rule:
+def eq32(eps: float, lam: float) -> _Eq32:
     """Eq. 30 with the weight decay of Eq. 32: ``dC = eps V^T s s^T R - lam C``."""
     return _Eq32(eps, lam)
 
 
-def normalized(rule: Rule, norm: float) -> Rule:
+def normalized(rule: Rule, norm: float) -> _Normalized:
     """Sec 6.3: ``rule`` followed by rescaling ``C`` to Frobenius norm ``norm``."""
     return _Normalized(rule, norm)
 
 
-def frozen() -> Rule:
+def frozen() -> _Frozen:
     """A rule that never changes ``C``."""
     return _Frozen()
 

@@ -79,9 +79,16 @@ def oscillator_noise(m: float, sigma: float = 1.0) -> Array:
 
 
 def _check_asymmetry(m: object) -> float:
-    if isinstance(m, bool) or not isinstance(m, numbers.Real) or not abs(float(m) if abs(m) < 2 else 2.0) < 1.0:
-        raise InvalidParameterError(f"noise asymmetry m must be a real number with |m| < 1, got {m!r:.40}")
-    return float(m)
+    bad = InvalidParameterError(f"noise asymmetry m must be a real number with |m| < 1, got {m!r:.40}")
+    if isinstance(m, bool) or not isinstance(m, numbers.Real):
+        raise bad
+    try:
+        mf = float(m)
+    except OverflowError:  # a huge integer
+        raise bad from None
+    if not abs(mf) < 1.0:
+        raise bad
+    return mf
 
 
 def _check_gain(c: ArrayLike) -> Array:

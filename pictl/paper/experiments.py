@@ -37,10 +37,10 @@ from pictl.learning._checks import check_int, check_nonnegative, check_positive
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import RuleState
 from pictl.learning.parameterizations import FixedGainRotation
-from pictl.learning.rules import eq29, eq30, eq32, gradient_ascent, normalized
+from pictl.learning.rules import Rule, eq29, eq30, eq32, gradient_ascent, normalized
 from pictl.learning.simulation import simulate
 from pictl.loop import LinearLoop
-from pictl.objectives import PI, StatePower
+from pictl.objectives import PI, Objective, StatePower
 from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
 
 __all__ = [
@@ -81,6 +81,14 @@ class _Record:
         """JSON-ready dictionary (arrays as lists)."""
         out: dict[str, Any] = _plain(self)
         return out
+
+
+def _paired(rule: Rule, loop: LinearLoop) -> Objective:
+    """The rule's paired exact objective (every rule these experiments judge has one)."""
+    K = rule.paired_objective(loop)
+    if K is None:  # pragma: no cover - only projected rules lack one, and they are not judged here
+        raise PictlError(f"rule {rule.name} has no paired exact objective to judge its fixed point by")
+    return K
 
 
 def rotation_part(C: Array) -> tuple[Array, Array]:
@@ -450,7 +458,7 @@ def sec6_learning(
     R = loop.closed_loop(C)
     g = r.gamma
     pi_final = float(predictive_information(R, loop.noise_covariance))
-    verdict = judge(loop, r.paired_objective(loop), C)
+    verdict = judge(loop, _paired(r, loop), C)
     return Sec6Record(
         n,
         r.eps,
@@ -519,7 +527,7 @@ def sec6_under_actuated(eps: float = 0.01, lam: float = 0.002) -> UnderActuatedR
     """
     loop = under_actuated_loop()
     r = eq29(eps, lam)
-    K = r.paired_objective(loop)
+    K = _paired(r, loop)
     fp = find_fixed_point(r, loop, np.zeros((1, 3)), tol=1e-13)
     verdict = judge(loop, K, fp.C)
 
