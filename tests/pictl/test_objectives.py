@@ -18,12 +18,10 @@ def random_spd(rng: np.random.Generator, n: int, spread: float = 1.0) -> np.ndar
 
 
 def random_loop(seed: int, n: int, m: int, rho: float = 0.7) -> tuple[pictl.LinearLoop, np.ndarray]:
-    """A random loop with anisotropic sensor and motor noise and a controller with rho(R) = rho."""
-    rng = np.random.default_rng(seed)
-    T = rng.standard_normal((n, n))
-    T *= 0.5 / np.max(np.abs(np.linalg.eigvals(T)))
-    V = rng.standard_normal((n, m))
-    loop = pictl.LinearLoop(T, V, random_spd(rng, n, spread=1.5), random_spd(rng, m, spread=1.0))
+    """:func:`pictl.random_loop` (rho(T) = 0.5) with anisotropic motor noise, and a controller with rho(R) <= rho."""
+    base = pictl.random_loop(n, m, seed=seed, spectral_radius=0.5)
+    rng = np.random.default_rng([seed, 1])
+    loop = pictl.LinearLoop(base.T, base.V, base.sensor_noise, random_spd(rng, m, spread=1.0))
     C = 0.3 * rng.standard_normal((m, n)) / np.sqrt(n)
     r = pictl.spectral_radius(loop.closed_loop(C))
     if r > rho:  # shrink towards C = 0 (where rho(R) = 0.5) until inside
