@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from pictl._errors import InvalidParameterError, ShapeError
 from pictl._validation import as_real_array, check_int, check_loop, check_positive
 from pictl.loop import LinearLoop
+from pictl.lyapunov import stable_mask
 from pictl.objectives import Objective
 
 
@@ -142,7 +143,7 @@ def check_gradient(
     scale = 1.0
     for _ in range(60):
         R = loop.T + loop.V @ (C + scale * ts.max() * H)
-        if np.max(np.abs(np.linalg.eigvals(R))) < 1.0:
+        if bool(stable_mask(R)):
             break
         scale *= 0.5
     ts = ts * scale
