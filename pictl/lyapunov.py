@@ -13,7 +13,11 @@ Everything can stay in Schur coordinates, where ``Sigma = U Y U^T``:
 log-determinants and traces are invariant, so objectives and their gradients never
 leave them until the final gradient.
 
-Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack.
+Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack; larger
+stacks are summed by doubling, all loops at once.
+
+This module is the one home of the stability tests: :func:`spectral_radius`,
+:func:`stable_mask` (with the Jury test :func:`stable_2x2`) and :func:`check_stable`.
 """
 
 from __future__ import annotations

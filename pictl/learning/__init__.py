@@ -6,10 +6,15 @@ whether that is really an optimum of the PI.
 
 - :mod:`~pictl.learning.rules`: the paper's rules (Eq. 27, 29, 30, 31, 32), exact
   gradient ascent, normalisation (Sec 6.3), each with its paired exact objective.
-- :mod:`~pictl.learning.simulation`: :func:`simulate` an ensemble of robots.
+  The rules are built by factories (``eq29(...)``) over private classes in one form
+  (:mod:`~pictl.learning._rule_base`; the paper's in ``_paper_rules``, gradient
+  ascent, normalisation and the frozen rule in ``_other_rules``).
+- :mod:`~pictl.learning.simulation`: :func:`simulate` an ensemble of robots; its record
+  is a :class:`~pictl.learning.trajectory.Trajectory`.
 - :mod:`~pictl.learning.world_model`: recursive and batch least squares for ``[T V]``.
 - :mod:`~pictl.learning.estimation`: :func:`estimate_pi` from samples (the sampling problem).
-- :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`.
+- :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`, with
+  their outcomes as enums in :mod:`~pictl.learning.outcomes`.
 - The paper's learning experiments live in :mod:`pictl.paper.experiments`; their names
   (``sec6_learning`` ...) stay reachable here as aliases.
 
