@@ -547,7 +547,7 @@ def judge(
         kind = StationaryKind.DEGENERATE
 
     R = ev.R
-    rrt = np.linalg.eigvalsh(R @ R.T)
+    rrt = np.asarray(np.linalg.eigvalsh(R @ R.T), dtype=np.float64)
     pi = float(PI().evaluate(ev))
     gap = None if optimum_value is None else float(optimum_value) - float(value)
     sgap = None

@@ -79,7 +79,9 @@ __all__ = [
 # -- constructors and registry ----------------------------------------------------------------
 
 
-def gradient_ascent(objective: Objective, eps: float, parameterization: Parameterization | None = None) -> _GradientAscent:
+def gradient_ascent(
+    objective: Objective, eps: float, parameterization: Parameterization | None = None
+) -> _GradientAscent:
     """Exact gradient ascent ``dC = eps dK/dC`` on ``objective`` (or on ``theta`` of a parameterisation)."""
     return _GradientAscent(objective, eps, parameterization)
 

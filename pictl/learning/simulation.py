@@ -65,7 +65,7 @@ def closed_loops(T: Array, V: Array, C: Array, kron: Array | None = None) -> Arr
 def closed_loop_kron(V: Array) -> Array | None:
     """``(V kron I_n)^T`` for :func:`closed_loops` when ``m n <= 16``, else ``None``."""
     n, m = V.shape
-    return np.kron(V, np.eye(n)).T.copy() if m * n <= 16 else None
+    return np.ascontiguousarray(np.kron(V, np.eye(n)).T, dtype=np.float64) if m * n <= 16 else None
 
 
 def _initial_state(

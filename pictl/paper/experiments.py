@@ -467,7 +467,7 @@ def sec6_learning(
         s2,
         pi_final,
         isotropic_fixed_point_pi(n, r.eps, r.lam),
-        np.linalg.eigvalsh(R @ R.T),
+        np.asarray(np.linalg.eigvalsh(R @ R.T), dtype=np.float64),
         float(np.linalg.norm(R.T @ R / g - np.eye(n))),
         bool(converged),
         int(done),
