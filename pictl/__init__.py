@@ -1,11 +1,13 @@
 """pictl: predictive information (PI) of linear sensorimotor loops.
 
 Exact PI over one and ``tau`` steps (Ay, Bernigau, Der, Prokopenko 2012, Eq. 16, 36),
-its exact gradients, penalised objectives, the paper's case studies and learning
-rules. The numerical optimisation backends live in the separate package ``solvers``;
-``import pictl`` never imports casadi or cvxpy.
+its exact gradients, penalised objectives, learning rules (:mod:`pictl.learning`) and
+the paper's case studies and experiments (:mod:`pictl.paper`; ``pictl.cases`` is
+:mod:`pictl.paper.cases`). The numerical optimisation backends live in the separate
+package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 """
 
+from pictl import learning, paper
 from pictl._errors import (
     DivergenceError,
     InvalidParameterError,
@@ -17,7 +19,6 @@ from pictl._errors import (
     SingularNoiseError,
     UnstableLoopError,
 )
-from pictl import cases, learning
 from pictl.approximations import (
     is_normal,
     isotropic_pi,
@@ -28,10 +29,8 @@ from pictl.approximations import (
 from pictl.controllability import controllable, stabilizable, stabilizing_controller, uncontrollable_modes
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
-from pictl.evaluation import LoopEvaluation, evaluate
+from pictl.evaluation import LoopAnalysis, LoopEvaluation, analyze, evaluate
 from pictl.information import (
-    LoopAnalysis,
-    analyze,
     conditional_covariance,
     conditional_entropy,
     logdet_spd,
@@ -41,10 +40,11 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
-from pictl.random_loops import random_loop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
+from pictl.paper import cases
+from pictl.random_loops import random_loop
 
 __version__ = "0.1.0"
 
@@ -100,6 +100,7 @@ __all__ = [
     "finite_difference_gradient",
     "cases",
     "learning",
+    "paper",
     "load_loop",
     "LoopSpec",
     "__version__",

@@ -8,15 +8,13 @@ Information is in nats.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
-from pictl.loop import LinearLoop
-from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stationary_covariance
+from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_tau
+from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stable_2x2, stationary_covariance
 
 __all__ = [
     "predictive_information",
@@ -26,8 +24,6 @@ __all__ = [
     "whitened_operator",
     "pi_from_whitened",
     "logdet_spd",
-    "LoopAnalysis",
-    "analyze",
 ]
 
 Array = NDArray[np.float64]
@@ -129,7 +125,7 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
 # Cayley-Hamilton on the Lyapunov operator gives
 #     det Sigma / det D = (1 + g2 / h) / (1 - p)^2,
 # so  I_1 = -ln(1 - p) + 1/2 ln(1 + g2 / h)   (Eq. 16; reduces to Eq. 20 when g2 = 0).
-# Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0.
+# Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0 (lyapunov.stable_2x2).
 
 _CHUNK = 8192  # stack entries per block: keeps every temporary in cache
 
@@ -165,14 +161,11 @@ def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stab
             t = a + d
             p = a * d
             p -= b * c
+            stable[s:e] = stable_2x2(t, p)
             q = 1.0 - p
             p += 1.0
             hp = p + t
             p -= t  # p now holds 1 + det - tr
-            ok = stable[s:e]
-            np.greater(p, 0.0, out=ok)
-            ok &= hp > 0.0
-            ok &= q > 0.0
             p *= hp  # h
             x *= x
             y *= y
@@ -219,8 +212,8 @@ def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
     if N == 1 and tau == 1:  # a single loop: plain floats, no array overhead
         (a, b, c, d), (k1, k2, k3, k4) = R4[0].tolist(), (float(k) for k in coeffs)
         t, p = a + d, a * d - b * c
-        hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
-        if hm > 0.0 and hp > 0.0 and q > 0.0:
+        if stable_2x2(t, p):
+            hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
             x, y = (a - d) + k1 * b, k2 * (a - d) + k3 * b + k4 * c
             h = hm * hp
             val = 0.5 * math.log((h + x * x + y * y) / (h * q * q))
@@ -432,67 +425,3 @@ def pi_from_whitened(W: ArrayLike) -> Array | float:
     eye = np.eye(W.shape[-1])
     out = -0.5 * np.asarray(logdet_spd(eye - W @ np.swapaxes(W, -1, -2)))
     return float(out) if np.ndim(out) == 0 else out
-
-
-@dataclass(frozen=True)
-class LoopAnalysis:
-    """Information-theoretic summary of a loop under one controller.
-
-    Attributes
-    ----------
-    tau : int
-        Lead time of ``pi``.
-    pi : float
-        Exact ``I(S_{t+tau}; S_t)`` in nats (Eq. 16/36).
-    state_entropy : float
-        ``H(S)`` in nats.
-    conditional_entropy : float
-        ``H(S_{t+tau} | S_t)`` in nats (Eq. 15/35).
-    spectral_radius : float
-        Largest eigenvalue modulus of ``R``.
-    stability_margin : float
-        ``1 - spectral_radius``.
-    R, Sigma : ndarray
-        Closed loop and stationary covariance.
-    """
-
-    tau: int
-    pi: float
-    state_entropy: float
-    conditional_entropy: float
-    spectral_radius: float
-    stability_margin: float
-    R: Array
-    Sigma: Array
-
-
-def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
-    """PI, entropies and stability margin of ``loop`` under controller ``C``.
-
-    Parameters
-    ----------
-    loop : LinearLoop
-        World and noise.
-    C : array_like, shape (m, n)
-        Controller.
-    tau : int, default 1
-        Lead time of the PI (Eq. 36).
-
-    Returns
-    -------
-    LoopAnalysis
-
-    Raises
-    ------
-    UnstableLoopError
-        If ``R = T + V C`` has spectral radius >= 1.
-    """
-    tau = check_tau(tau)
-    check_loop(loop)
-    R = loop.closed_loop(C)
-    D = loop.noise_covariance
-    rho = float(spectral_radius(R))
-    Sigma = stationary_covariance(R, D)
-    h = float(state_entropy(Sigma))
-    hc = float(conditional_entropy(R, D, tau))
-    return LoopAnalysis(tau, h - hc, h, hc, rho, 1.0 - rho, R, Sigma)

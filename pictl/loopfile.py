@@ -31,6 +31,7 @@ whose message names the file, the key and what was expected.
 
 from __future__ import annotations
 
+import inspect
 import numbers
 import os
 import tomllib
@@ -43,7 +44,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import LoopFileError, PictlError
-from pictl.controllers import rotation
+from pictl.controllers import Rotation, rotation
+from pictl.learning.parameterizations import FixedGainRotation
+from pictl.learning.rules import RULES, make_rule
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Budget, MotorPower, Objective, StatePower, WeightDecay
 
@@ -51,30 +54,29 @@ __all__ = ["LoopSpec", "RuleSpec", "load_loop", "loads_loop", "build_rule", "RUL
 
 Array = NDArray[np.float64]
 
-#: Rule names a ``[rule]`` table may give (the paper's equations, plus exact gradient ascent).
-RULE_NAMES: tuple[str, ...] = ("eq27", "eq29", "eq30", "eq31", "eq32", "gradient", "normalized", "frozen")
+#: Rule names a ``[rule]`` table may give: the keys of :data:`pictl.learning.rules.RULES`.
+RULE_NAMES: tuple[str, ...] = tuple(RULES)
 #: Controller parameterisations a ``"gradient"`` rule may ascend on.
 PARAMETERIZATIONS: tuple[str, ...] = ("full", "rotation", "fixed_gain")
-_RULE_KEYS: dict[str, tuple[str, ...]] = {
-    "eq27": ("eps",),
-    "eq29": ("eps", "lam"),
-    "eq30": ("eps",),
-    "eq31": ("eps",),
-    "eq32": ("eps", "lam"),
-    "gradient": ("eps", "parameterization", "gain"),
-    "normalized": ("rule", "norm"),
-    "frozen": (),
-}
-_RULE_REQUIRED: dict[str, tuple[str, ...]] = {
-    "eq27": ("eps",),
-    "eq29": ("eps", "lam"),
-    "eq30": ("eps",),
-    "eq31": ("eps",),
-    "eq32": ("eps", "lam"),
-    "gradient": ("eps",),
-    "normalized": ("rule", "norm"),
-    "frozen": (),
-}
+#: Keys of a ``[rule]`` table the file adds to a rule's own arguments (they choose the parameterisation).
+_PARAMETERIZATION_KEYS: tuple[str, ...] = ("parameterization", "gain")
+
+
+def _rule_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(allowed, required)`` keys of a ``[rule]`` table, read off the constructor ``RULES[name]``.
+
+    ``objective`` comes from the file's ``[objective]`` and ``parameterization`` is
+    given by name (with ``gain`` for ``"fixed_gain"``), so neither is a plain key.
+    """
+    params = inspect.signature(RULES[name]).parameters
+    own = tuple(p for p in params if p not in ("objective", "parameterization"))
+    required = tuple(p for p in own if params[p].default is inspect.Parameter.empty)
+    extra = _PARAMETERIZATION_KEYS if "parameterization" in params else ()
+    return own + extra, required
+
+
+_RULE_KEYS: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[0] for name in RULES}
+_RULE_REQUIRED: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[1] for name in RULES}
 
 _TOP = {"loop", "controller", "objective", "rule", "title", "description"}
 _LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise")
@@ -305,8 +307,12 @@ class _Parser:
             if key in data and not isinstance(data[key], str):
                 raise self.fail(key, f"expected a string, got {_describe(data[key])}")
         loop = self.loop(self.table(data, "loop", set(_LOOP_KEYS)))
-        C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop) if "controller" in data else None
-        objective, budgets, tau = (None, (), 1)
+        C = None
+        if "controller" in data:
+            C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop)
+        objective: Objective | None = None
+        budgets: tuple[Budget, ...] = ()
+        tau = 1
         if "objective" in data:
             objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
         rule = self.rule(data["rule"]) if "rule" in data else None
@@ -315,7 +321,9 @@ class _Parser:
     def loop(self, tab: Mapping[str, Any]) -> LinearLoop:
         for key in ("T", "V", "sensor_noise"):
             if key not in tab:
-                raise self.fail(f"[loop] {key}", "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)")
+                raise self.fail(
+                    f"[loop] {key}", "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)"
+                )
         T0 = self.matrix("[loop] T", tab["T"], None, None)
         n = T0.shape[0]
         T = self.matrix("[loop] T", tab["T"], n, n, " (T must be square)")
@@ -350,10 +358,13 @@ class _Parser:
         if "pi_tau" in tab:
             t = tab["pi_tau"]
             if not _is_number(t) or float(t) != int(t) or int(t) < 1:
-                raise self.fail("[objective] pi_tau", f"expected an integer >= 1 (the PI lead time), got {_describe(t)}")
+                raise self.fail(
+                    "[objective] pi_tau", f"expected an integer >= 1 (the PI lead time), got {_describe(t)}"
+                )
             tau = int(t)
         obj: Objective = PI(tau)
-        for key, term in (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay())):
+        terms = (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay()))
+        for key, term in terms:
             if key in tab:
                 w = self.weight(f"[objective] {key}", tab[key])
                 if w:
@@ -405,7 +416,9 @@ class _Parser:
                         "rule": "an inner rule table, e.g. rule = { name = \"eq30\", eps = 0.01 }"}[key]
                 raise self.fail(f"{where} {key}", f"missing key; rule {name!r} needs {what}")
         if params.get("parameterization") == "fixed_gain" and "gain" not in params:
-            raise self.fail(f"{where} gain", "missing key; parameterization = 'fixed_gain' needs the fixed strength gain")
+            raise self.fail(
+                f"{where} gain", "missing key; parameterization = 'fixed_gain' needs the fixed strength gain"
+            )
         return RuleSpec(name, params)
 
 
@@ -421,11 +434,9 @@ def build_rule(spec: LoopSpec) -> Any:
         No ``[rule]``, a ``"gradient"`` rule without ``[objective]``, or parameters the rule rejects.
     """
     if spec.rule is None:
-        raise LoopFileError(f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002")
-    try:
-        from pictl.learning import make_rule  # type: ignore[attr-defined]
-    except ImportError:
-        from pictl.learning.rules import make_rule
+        raise LoopFileError(
+            f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002"
+        )
     try:
         return make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
     except LoopFileError:
@@ -443,16 +454,14 @@ def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
             out[key] = val
     if rule.name == "gradient":
         if spec.objective is None:
-            raise LoopFileError(f"{spec.path}: {where} name: rule 'gradient' ascends the file's [objective], which is missing")
+            raise LoopFileError(
+                f"{spec.path}: {where} name: rule 'gradient' ascends the file's [objective], which is missing"
+            )
         out["objective"] = spec.objective
         par = rule.params.get("parameterization", "full")
         if par == "rotation":
-            from pictl.controllers import Rotation
-
             out["parameterization"] = Rotation()
         elif par == "fixed_gain":
-            from pictl.learning.parameterizations import FixedGainRotation
-
             out["parameterization"] = FixedGainRotation(rule.params["gain"])
         if par != "full" and (spec.loop.m, spec.loop.n) != (2, 2):
             raise LoopFileError(f"{spec.path}: {where} parameterization: {par!r} is C = c U(phi), 2 x 2, "

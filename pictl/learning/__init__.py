@@ -6,11 +6,17 @@ whether that is really an optimum of the PI.
 
 - :mod:`~pictl.learning.rules`: the paper's rules (Eq. 27, 29, 30, 31, 32), exact
   gradient ascent, normalisation (Sec 6.3), each with its paired exact objective.
-- :mod:`~pictl.learning.simulation`: :func:`simulate` an ensemble of robots.
+  The rules are built by factories (``eq29(...)``) over private classes in one form
+  (:mod:`~pictl.learning._rule_base`; the paper's in ``_paper_rules``, gradient
+  ascent, normalisation and the frozen rule in ``_other_rules``).
+- :mod:`~pictl.learning.simulation`: :func:`simulate` an ensemble of robots; its record
+  is a :class:`~pictl.learning.trajectory.Trajectory`.
 - :mod:`~pictl.learning.world_model`: recursive and batch least squares for ``[T V]``.
 - :mod:`~pictl.learning.estimation`: :func:`estimate_pi` from samples (the sampling problem).
-- :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`.
-- :mod:`~pictl.learning.experiments`: the paper's learning experiments as functions.
+- :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`, with
+  their outcomes as enums in :mod:`~pictl.learning.outcomes`.
+- The paper's learning experiments live in :mod:`pictl.paper.experiments`; their names
+  (``sec6_learning`` ...) stay reachable here as aliases.
 
 Example
 -------
@@ -24,33 +30,16 @@ Example
 (True, 1.609438)
 """
 
+import importlib
+from typing import Any
+
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
-from pictl.learning.experiments import (
-    FrequencySweep,
-    ResonancePath,
-    ResonanceRecord,
-    Sec6Record,
-    UnderActuatedRecord,
-    sec41_frequency_sweep,
-    sec63_resonance,
-    sec6_learning,
-    sec6_under_actuated,
-    under_actuated_loop,
-)
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
+from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.parameterizations import FixedGainRotation, params_from_matrix, rotation_params
 from pictl.learning.rules import (
     RULES,
-    Eq27,
-    Eq29,
-    Eq30,
-    Eq31,
-    Eq32,
-    Frozen,
-    GradientAscent,
-    LearningRule,
-    Normalized,
     Rule,
     eq27,
     eq29,
@@ -63,23 +52,15 @@ from pictl.learning.rules import (
     noise_scale,
     normalized,
 )
-from pictl.learning.simulation import DivergenceInfo, Trajectory, batched_pi, simulate, stable_mask
+from pictl.learning.simulation import SimulationOptions, simulate
+from pictl.learning.trajectory import DivergenceInfo, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, condition_numbers, fit_world_model
 
 __all__ = [
     # rules
     "Rule",
-    "LearningRule",
     "Observation",
     "RuleState",
-    "GradientAscent",
-    "Eq27",
-    "Eq29",
-    "Eq30",
-    "Eq31",
-    "Eq32",
-    "Normalized",
-    "Frozen",
     "gradient_ascent",
     "eq27",
     "eq29",
@@ -98,8 +79,7 @@ __all__ = [
     "simulate",
     "Trajectory",
     "DivergenceInfo",
-    "stable_mask",
-    "batched_pi",
+    "SimulationOptions",
     # world model
     "RecursiveLeastSquares",
     "WorldModelFit",
@@ -116,15 +96,35 @@ __all__ = [
     "LearningPath",
     "judge",
     "Verdict",
-    # experiments
-    "sec41_frequency_sweep",
-    "FrequencySweep",
-    "sec63_resonance",
-    "ResonanceRecord",
-    "ResonancePath",
-    "sec6_learning",
-    "Sec6Record",
-    "sec6_under_actuated",
-    "UnderActuatedRecord",
-    "under_actuated_loop",
+    "StopReason",
+    "StationaryKind",
 ]
+
+#: Names of :mod:`pictl.paper.experiments` still reachable as ``pictl.learning.<name>`` (compatibility aliases).
+_PAPER_ALIASES = frozenset(
+    {
+        "FrequencySweep",
+        "ResonancePath",
+        "ResonanceRecord",
+        "Sec6Record",
+        "UnderActuatedRecord",
+        "sec41_frequency_sweep",
+        "sec63_resonance",
+        "sec6_learning",
+        "sec6_under_actuated",
+        "under_actuated_loop",
+        "rotation_part",
+    }
+)
+
+
+def __getattr__(name: str) -> Any:
+    """Resolve the compatibility aliases of :data:`_PAPER_ALIASES` in :mod:`pictl.paper.experiments`.
+
+    ``pictl.paper.experiments`` builds on this package, so it cannot be imported here at
+    module level without an import cycle; ``import pictl`` has loaded it by the time an
+    alias is read.
+    """
+    if name in _PAPER_ALIASES:
+        return getattr(importlib.import_module("pictl.paper.experiments"), name)
+    raise AttributeError(f"module 'pictl.learning' has no attribute {name!r}")

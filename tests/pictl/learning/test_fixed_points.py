@@ -9,6 +9,7 @@ import pytest
 
 import pictl
 from pictl import learning as L
+from pictl.learning._other_rules import _Frozen  # a custom rule in the one private form
 
 
 @pytest.mark.parametrize("n", [2, 5])
@@ -37,7 +38,7 @@ def test_eq29_full_actuation_converges_to_sqrt_gamma_orthogonal(n: int, sigma2: 
 
 
 def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
-    """notes/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
+    """docs/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
     loop = L.under_actuated_loop()
     assert (loop.n, loop.m) == (3, 1)
     np.testing.assert_array_equal(loop.noise_covariance, np.eye(3))
@@ -68,7 +69,7 @@ def test_eq27_diverges() -> None:
     assert np.all(np.isfinite(fp.C)) and pictl.spectral_radius(loop.closed_loop(fp.C)) < 1
 
 
-class Flip(L.Frozen):
+class Flip(_Frozen):
     """A rule whose mean update jumps C between B - C and C (period 2)."""
 
     name = "flip"
@@ -82,7 +83,9 @@ def test_cycling_and_max_steps() -> None:
     fp = L.find_fixed_point(Flip(), loop, 0.3 * np.eye(2))
     assert fp.reason == "cycling" and fp.period == 2 and not fp.converged
     slow = L.find_fixed_point(L.eq29(0.01, 0.002), loop, 0.1 * np.eye(2), max_steps=20)
-    assert slow.reason == "max_steps" and slow.steps == 20 and not slow.converged
+    # one name for "ran all its steps" (it was "max_steps" here and "steps" in expected_path)
+    assert slow.reason == L.StopReason.STEPS == "steps" and slow.steps == 20 and not slow.converged
+    assert isinstance(fp.reason, L.StopReason) and f"{fp.reason}" == "cycling"
 
 
 def test_judge_kinds_and_output(normal_loop: pictl.LinearLoop) -> None:

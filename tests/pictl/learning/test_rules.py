@@ -93,7 +93,9 @@ def test_eq31_equals_eq30_step_for_step_in_a_run(general_loop: pictl.LinearLoop,
     """Same seed, same trajectory, down to the step where both leave the stable region (Eq. 30 has no maximum)."""
     for model, warmup in (("true", 0), ("rls", 100)):
         a, b = (
-            L.simulate(general_loop, rule, general_C, 600, ensemble=3, seed=5, model=model, warmup=warmup, record_every=1)
+            L.simulate(
+                general_loop, rule, general_C, 600, ensemble=3, seed=5, model=model, warmup=warmup, record_every=1
+            )
             for rule in (L.eq30(0.002), L.eq31(0.002))
         )
         assert a.times.shape == b.times.shape and a.steps_done > 50
@@ -194,7 +196,7 @@ def test_normalized_rescales_every_step(general_loop: pictl.LinearLoop, general_
 def test_registry_names_and_make_rule() -> None:
     assert {"gradient", "eq27", "eq29", "eq30", "eq31", "eq32"} <= set(L.RULES)
     rule = L.make_rule({"name": "eq29", "eps": 0.01, "lam": 0.002})
-    assert isinstance(rule, L.Eq29) and rule.gamma == pytest.approx(0.8)
+    assert isinstance(rule, L.Rule) and rule.name == "eq29" and rule.gamma == pytest.approx(0.8)  # type: ignore[attr-defined]
     nested = L.make_rule({"name": "normalized", "rule": {"name": "eq30", "eps": 0.01}, "norm": 1.0})
     assert nested.name == "normalized(eq30)"
     g = L.make_rule({"name": "gradient", "objective": pictl.PI(), "eps": 0.1})

@@ -16,7 +16,7 @@ reproducible; :func:`sec6_learning` can also run the full online loop
   diverges.
 - :func:`sec6_learning` (Sec 6.1): Eq. 29 with ``V = I``, ``D = sigma^2 I`` drives
   ``R`` to ``sqrt(gamma)`` times an orthogonal matrix with PI ``(n/2) ln(eps/lam)``.
-- :func:`sec6_under_actuated` (notes/math.md): in an under-actuated loop Eq. 29
+- :func:`sec6_under_actuated` (docs/math.md): in an under-actuated loop Eq. 29
   converges to a point that is not stationary for its paired exact objective.
 """
 
@@ -31,17 +31,17 @@ from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import check_allocation, check_real
-from pictl.cases import isotropic_fixed_point_pi, oscillator_noise
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_nonnegative, check_positive
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import RuleState
 from pictl.learning.parameterizations import FixedGainRotation
-from pictl.learning.rules import eq29, eq30, eq32, gradient_ascent, normalized
+from pictl.learning.rules import Rule, eq29, eq30, eq32, gradient_ascent, normalized
 from pictl.learning.simulation import simulate
 from pictl.loop import LinearLoop
-from pictl.objectives import PI, StatePower
+from pictl.objectives import PI, Objective, StatePower
+from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
 
 __all__ = [
     "FrequencySweep",
@@ -81,6 +81,14 @@ class _Record:
         """JSON-ready dictionary (arrays as lists)."""
         out: dict[str, Any] = _plain(self)
         return out
+
+
+def _paired(rule: Rule, loop: LinearLoop) -> Objective:
+    """The rule's paired exact objective (every rule these experiments judge has one)."""
+    K = rule.paired_objective(loop)
+    if K is None:  # pragma: no cover - only projected rules lack one, and they are not judged here
+        raise PictlError(f"rule {rule.name} has no paired exact objective to judge its fixed point by")
+    return K
 
 
 def rotation_part(C: Array) -> tuple[Array, Array]:
@@ -326,7 +334,8 @@ def sec63_resonance(
     if online:
         rule = normalized(eq30(eps), np.sqrt(2.0) * c_fixed)
         world = LinearLoop(w * rotation(omega), np.eye(2), 0.5 * np.eye(2), 0.5 * np.eye(2))
-        traj = simulate(world, rule, c_fixed * rotation(phi0), online_steps, ensemble=ensemble, seed=seed, progress=False)
+        C0 = c_fixed * rotation(phi0)
+        traj = simulate(world, rule, C0, online_steps, ensemble=ensemble, seed=seed, progress=False)
         c, phi = rotation_part(traj.C)
         rec.paths["normalized_online"] = ResonancePath(
             "normalized_online",
@@ -449,7 +458,7 @@ def sec6_learning(
     R = loop.closed_loop(C)
     g = r.gamma
     pi_final = float(predictive_information(R, loop.noise_covariance))
-    verdict = judge(loop, r.paired_objective(loop), C)
+    verdict = judge(loop, _paired(r, loop), C)
     return Sec6Record(
         n,
         r.eps,
@@ -458,7 +467,7 @@ def sec6_learning(
         s2,
         pi_final,
         isotropic_fixed_point_pi(n, r.eps, r.lam),
-        np.linalg.eigvalsh(R @ R.T),
+        np.asarray(np.linalg.eigvalsh(R @ R.T), dtype=np.float64),
         float(np.linalg.norm(R.T @ R / g - np.eye(n))),
         bool(converged),
         int(done),
@@ -470,7 +479,7 @@ def sec6_learning(
     )
 
 
-# -- under-actuated loop (notes/math.md) ---------------------------------------------------------
+# -- under-actuated loop (docs/math.md) ---------------------------------------------------------
 
 
 def under_actuated_loop() -> LinearLoop:
@@ -518,7 +527,7 @@ def sec6_under_actuated(eps: float = 0.01, lam: float = 0.002) -> UnderActuatedR
     """
     loop = under_actuated_loop()
     r = eq29(eps, lam)
-    K = r.paired_objective(loop)
+    K = _paired(r, loop)
     fp = find_fixed_point(r, loop, np.zeros((1, 3)), tol=1e-13)
     verdict = judge(loop, K, fp.C)
 
