@@ -131,9 +131,10 @@ def test_objective_algebra_takes_any_weight(w: Any, k: Any, limit: Any) -> None:
 def test_maximize_returns_a_result_or_a_pictl_error(
     seed: int, n: int, w: float, lam: float, budget: float | None, term: str, noise: float, backend: str
 ) -> None:
-    loop = _call(lambda: pictl.random_loop(n, max(1, n - 1), seed=seed, spectral_radius=0.9) )
-    assert loop is not None
-    loop = pictl.LinearLoop(loop.T, loop.V, _spd(n, seed, noise))
+    base = pictl.random_loop(n, max(1, n - 1), seed=seed, spectral_radius=0.9)
+    loop = _call(lambda: pictl.LinearLoop(base.T, base.V, _spd(n, seed, noise)))
+    if loop is None:
+        return
     obj = w * pictl.PI() - lam * pictl.StatePower()
     cons = [] if budget is None else [(pictl.StatePower() if term == "state" else pictl.MotorPower()) <= budget]
     opts = {"starts": 2} if backend == "casadi" else {}
