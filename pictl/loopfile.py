@@ -27,14 +27,22 @@ A loop file has one required table and three optional ones::
 :func:`load_loop` reads a file with :mod:`tomllib` and returns a :class:`LoopSpec`
 holding the objects the API uses. Every problem is a :class:`pictl.LoopFileError`
 whose message names the file, the key and what was expected.
+
+Limits: only regular files of at most :data:`MAX_FILE_BYTES` are read (a device such as
+``/dev/zero`` or a FIFO is refused before reading); every number has magnitude at most
+``1e100`` (:data:`pictl._validation.MAX_ABS`); ``pi_tau`` is at most
+:data:`pictl._validation.MAX_TAU`; ``n`` and ``m`` are at most :data:`MAX_DIMENSION`; rules
+nest at most :data:`MAX_RULE_DEPTH` deep.
 """
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,14 +50,32 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._errors import LoopFileError, PictlError
+from pictl._errors import AllocationError, LoopFileError, PictlError
+from pictl._loopfile_text import MAX_FILE_BYTES, describe, is_number, quoted_key, read_regular_file, shape_text, short
+from pictl._validation import MAX_ABS, MAX_TAU
 from pictl.controllers import rotation
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Budget, MotorPower, Objective, StatePower, WeightDecay
 
-__all__ = ["LoopSpec", "RuleSpec", "load_loop", "loads_loop", "build_rule", "RULE_NAMES", "PARAMETERIZATIONS"]
+__all__ = [
+    "MAX_DIMENSION",
+    "MAX_FILE_BYTES",
+    "MAX_RULE_DEPTH",
+    "PARAMETERIZATIONS",
+    "RULE_NAMES",
+    "LoopSpec",
+    "RuleSpec",
+    "build_rule",
+    "load_loop",
+    "loads_loop",
+]
 
 Array = NDArray[np.float64]
+
+#: Largest number of sensors ``n`` or motors ``m`` (an ``m x m`` motor noise is built from a number).
+MAX_DIMENSION = 2000
+#: Deepest nesting of ``[rule]`` tables (``normalized`` holds an inner ``rule``).
+MAX_RULE_DEPTH = 8
 
 #: Rule names a ``[rule]`` table may give (the paper's equations, plus exact gradient ascent).
 RULE_NAMES: tuple[str, ...] = ("eq27", "eq29", "eq30", "eq31", "eq32", "gradient", "normalized", "frozen")
@@ -154,6 +180,50 @@ class LoopSpec:
     tau: int = 1
     title: str = ""
 
+    @contextmanager
+    def blame(self, where: str) -> Iterator[None]:
+        """Report a :class:`pictl.PictlError` raised inside as a :class:`pictl.LoopFileError` on ``where``.
+
+        For the errors that only show when the file's objects are used (an unstable closed
+        loop, a stationary covariance beyond double precision): the message becomes
+        ``"<file>: <where>: <original reason>"``. A :class:`pictl.LoopFileError` and an
+        :class:`pictl.AllocationError` (a count from the command line) pass unchanged.
+
+        Parameters
+        ----------
+        where : str
+            The key(s) to blame, e.g. ``"[controller] C"``.
+
+        Examples
+        --------
+        >>> with spec.blame("[controller] C"):                 # doctest: +SKIP
+        ...     pictl.analyze(spec.loop, spec.C, spec.tau)
+        """
+        try:
+            yield
+        except (LoopFileError, AllocationError):
+            raise
+        except PictlError as exc:
+            raise LoopFileError(f"{self.path}: {where}: {exc}") from None
+
+    def initial_controller(self) -> Array:
+        """The file's ``C``, or ``C = 0`` without ``[controller]``, checked to give a stable loop (Eq. 13).
+
+        Raises
+        ------
+        LoopFileError
+            ``R = T + V C`` has spectral radius >= 1 (naming ``[controller] C``, or ``[controller]``
+            when the table is missing and the open loop ``T`` is unstable).
+        """
+        from pictl.lyapunov import check_stable, spectral_radius
+
+        C = self.C if self.C is not None else np.zeros((self.loop.m, self.loop.n))
+        where = "[controller] C" if self.C is not None else "[controller]"
+        with self.blame(where):
+            what = "closed loop R = T + V C" if self.C is not None else "open loop T (no [controller], so C = 0)"
+            check_stable(spectral_radius(self.loop.closed_loop(C)), what)
+        return C
+
 
 def load_loop(path: str | os.PathLike[str]) -> LoopSpec:
     """Read a loop file (TOML) into a :class:`LoopSpec`.
@@ -180,13 +250,13 @@ def load_loop(path: str | os.PathLike[str]) -> LoopSpec:
     >>> spec.loop, spec.objective                             # doctest: +SKIP
     (LinearLoop(n=2, m=2), PI() - 0.1 * StatePower())
     """
-    p = Path(path)
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise LoopFileError(f"{p}: cannot read the loop file ({exc.strerror or exc})") from None
+        p = Path(path)
+    except TypeError:
+        raise LoopFileError(f"path must be a str or path-like naming a loop file, got {describe(path)}") from None
+    raw = read_regular_file(p)
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise LoopFileError(f"{p}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
     return loads_loop(text, p)
@@ -198,36 +268,22 @@ def loads_loop(text: str, source: str | os.PathLike[str] = "<string>") -> LoopSp
     See :func:`load_loop`.
     """
     src = Path(source)
+    if not isinstance(text, str):
+        raise LoopFileError(f"{src}: expected the TOML text as a str, got {describe(text)}")
+    if len(text) > MAX_FILE_BYTES:
+        raise LoopFileError(f"{src}: longer than {MAX_FILE_BYTES // 2**20} Mi characters; not a loop file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise LoopFileError(f"{src}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise LoopFileError(f"{src}: not valid TOML: arrays or inline tables nested too deep") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise LoopFileError(f"{src}: not valid TOML: a value the parser cannot convert ({short(exc)})") from None
     return _Parser(src).parse(data)
 
 
 # -- parsing ----------------------------------------------------------------------------
-
-
-def _is_number(x: object) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
-def _describe(x: object) -> str:
-    if isinstance(x, str):
-        return f"the string {x!r}"
-    if isinstance(x, bool):
-        return f"the boolean {str(x).lower()}"
-    if isinstance(x, Mapping):
-        return "a table"
-    if isinstance(x, list):
-        return f"a list of {len(x)} entries"
-    if _is_number(x):
-        return repr(x)
-    return f"{type(x).__name__} {x!r}"
-
-
-def _shape_text(rows: int | None, cols: int | None) -> str:
-    return f"{'n' if rows is None else rows} x {'m' if cols is None else cols}"
 
 
 class _Parser:
@@ -239,53 +295,82 @@ class _Parser:
     def fail(self, where: str, what: str) -> LoopFileError:
         return LoopFileError(f"{self.path}: {where}: {what}")
 
+    @contextmanager
+    def api(self, where: str) -> Iterator[None]:
+        """A :class:`pictl.PictlError` from the API objects built for ``where`` becomes a LoopFileError on it."""
+        try:
+            yield
+        except LoopFileError:
+            raise
+        except PictlError as exc:
+            raise self.fail(where, str(exc)) from None
+
     # -- generic values -----------------------------------------------------------------
     def table(self, data: Mapping[str, Any], name: str, keys: tuple[str, ...] | set[str]) -> Mapping[str, Any]:
         tab = data[name] if name in data else None
         if not isinstance(tab, Mapping):
-            raise self.fail(f"[{name}]", f"expected a table, got {_describe(tab)}")
+            raise self.fail(f"[{name}]", f"expected a table, got {describe(tab)}")
         for key in tab:
             if key not in keys:
-                raise self.fail(
-                    f"[{name}] {key}", f"unknown key; expected one of {', '.join(sorted(keys, key=str.lower))}"
-                )
+                expected = ", ".join(sorted(keys, key=str.lower))
+                raise self.fail(f"[{name}] {quoted_key(key)}", f"unknown key; expected one of {expected}")
         return tab
 
     def number(self, where: str, value: object) -> float:
-        if not _is_number(value):
-            raise self.fail(where, f"expected a number, got {_describe(value)}")
-        v = float(value)  # type: ignore[arg-type]
-        if not np.isfinite(v):
-            raise self.fail(where, f"expected a finite number, got {value!r}")
+        if not is_number(value):
+            raise self.fail(where, f"expected a number, got {describe(value)}")
+        try:
+            v = float(value)  # type: ignore[arg-type]
+        except OverflowError:  # an integer beyond the float range
+            v = math.inf
+        if not abs(v) <= MAX_ABS:
+            raise self.fail(where, f"expected a finite number of magnitude at most {MAX_ABS:g}, got {describe(value)}")
         return v
+
+    def integer(self, where: str, value: object, lo: int, hi: int, what: str) -> int:
+        """An integer in ``[lo, hi]`` (an integral float such as ``2.0`` is accepted; nan and inf are not)."""
+        ok = is_number(value) and (isinstance(value, numbers.Integral) or float(value).is_integer())  # type: ignore[arg-type]
+        if not ok or not lo <= int(value) <= hi:  # type: ignore[call-overload]
+            raise self.fail(where, f"expected an integer from {lo} to {hi} ({what}), got {describe(value)}")
+        return int(value)  # type: ignore[call-overload]
 
     def weight(self, where: str, value: object) -> float:
         v = self.number(where, value)
         if v < 0:
-            raise self.fail(where, f"expected a penalty weight >= 0, got {value!r}")
+            raise self.fail(where, f"expected a penalty weight >= 0, got {describe(value)}")
         return v
 
     def matrix(self, where: str, value: object, rows: int | None, cols: int | None, why: str = "") -> Array:
-        want = f"a {_shape_text(rows, cols)} matrix{why}"
+        want = f"a {shape_text(rows, cols)} matrix{why}"
         if not isinstance(value, list) or not value or not all(isinstance(r, list) for r in value):
-            raise self.fail(where, f"expected {want} written as a list of rows, got {_describe(value)}")
+            raise self.fail(where, f"expected {want} written as a list of rows, got {describe(value)}")
         width = len(value[0])
         for i, row in enumerate(value):
             if len(row) != width:
                 raise self.fail(where, f"expected {want}; row {i} has {len(row)} entries but row 0 has {width}")
             for j, x in enumerate(row):
-                if not _is_number(x):
-                    raise self.fail(f"{where}[{i}][{j}]", f"expected a number, got {_describe(x)}")
-        arr = np.array(value, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise self.fail(where, "expected finite numbers, got nan or inf")
-        r, c = arr.shape
+                if not is_number(x):
+                    raise self.fail(f"{where}[{i}][{j}]", f"expected a number, got {describe(x)}")
+        r, c = len(value), width
         if (rows is not None and r != rows) or (cols is not None and c != cols) or c == 0:
             raise self.fail(where, f"expected {want}, got {r} x {c}")
+        if max(r, c) > MAX_DIMENSION:
+            raise self.fail(where, f"expected {want} with at most {MAX_DIMENSION} rows and columns, got {r} x {c}")
+        try:
+            arr = np.array(value, dtype=float)
+        except OverflowError:  # an integer beyond the float range: number() names the entry
+            arr = np.array([[self.number(f"{where}[{i}][{j}]", x) for j, x in enumerate(row)]
+                            for i, row in enumerate(value)])
+        bad = np.argwhere(~(np.abs(arr) <= MAX_ABS))
+        if bad.size:
+            i, j = (int(k) for k in bad[0])
+            self.number(f"{where}[{i}][{j}]", value[i][j])  # raises, naming the entry
         return arr
 
     def covariance(self, where: str, value: object, size: int, why: str) -> Array:
-        if _is_number(value):
+        if is_number(value):
+            if size > MAX_DIMENSION:  # pragma: no cover - the matrix checks cap n and m first
+                raise self.fail(where, f"a {size} x {size} matrix is larger than {MAX_DIMENSION} x {MAX_DIMENSION}")
             return self.weight(where, value) * np.eye(size)
         return self.matrix(where, value, size, size, why)
 
@@ -294,7 +379,7 @@ class _Parser:
         for key in data:
             if key not in _TOP:
                 raise self.fail(
-                    key if not isinstance(data[key], Mapping) else f"[{key}]",
+                    quoted_key(key) if not isinstance(data[key], Mapping) else f"[{quoted_key(key)}]",
                     "unknown key; expected the tables [loop], [controller], [objective], [rule] "
                     "(and optional title, description strings)",
                 )
@@ -303,19 +388,28 @@ class _Parser:
         title = data.get("title", "")
         for key in ("title", "description"):
             if key in data and not isinstance(data[key], str):
-                raise self.fail(key, f"expected a string, got {_describe(data[key])}")
-        loop = self.loop(self.table(data, "loop", set(_LOOP_KEYS)))
-        C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop) if "controller" in data else None
+                raise self.fail(key, f"expected a string, got {describe(data[key])}")
+        with self.api("[loop]"):
+            loop = self.loop(self.table(data, "loop", set(_LOOP_KEYS)))
+        C = None
+        if "controller" in data:
+            with self.api("[controller]"):
+                C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop)
         objective, budgets, tau = (None, (), 1)
         if "objective" in data:
-            objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
-        rule = self.rule(data["rule"]) if "rule" in data else None
+            with self.api("[objective]"):
+                objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
+        rule = None
+        if "rule" in data:
+            with self.api("[rule]"):
+                rule = self.rule(data["rule"])
         return LoopSpec(self.path, loop, C, objective, budgets, rule, tau, title or self.path.name)
 
     def loop(self, tab: Mapping[str, Any]) -> LinearLoop:
         for key in ("T", "V", "sensor_noise"):
             if key not in tab:
-                raise self.fail(f"[loop] {key}", "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)")
+                raise self.fail(f"[loop] {key}",
+                                "missing key; [loop] needs T (n x n), V (n x m) and sensor_noise (n x n)")
         T0 = self.matrix("[loop] T", tab["T"], None, None)
         n = T0.shape[0]
         T = self.matrix("[loop] T", tab["T"], n, n, " (T must be square)")
@@ -328,7 +422,9 @@ class _Parser:
         try:
             return LinearLoop(T, V, Sr, Sk)
         except PictlError as exc:  # covariance not symmetric / not PSD / D singular
-            raise self.fail("[loop]", str(exc)) from None
+            msg = str(exc)
+            key = next((k for k in ("sensor_noise", "motor_noise") if msg.startswith(k + " ")), None)
+            raise self.fail("[loop]" if key is None else f"[loop] {key}", msg) from None
 
     def controller(self, tab: Mapping[str, Any], loop: LinearLoop) -> Array:
         n, m = loop.n, loop.m
@@ -341,71 +437,77 @@ class _Parser:
                 raise self.fail("[controller] c, phi", f"C = c U(phi) is 2 x 2, but this loop needs m x n = {m} x {n}")
             c = self.number("[controller] c", tab["c"])
             phi = self.number("[controller] phi", tab["phi"])
-            return c * rotation(phi)
+            with self.api("[controller] phi"):
+                U = rotation(phi)
+            return c * U
         missing = "phi" if "c" in tab else ("c" if "phi" in tab else "C")
         raise self.fail(f"[controller] {missing}", "missing key; give C (m x n), or c and phi for C = c U(phi)")
 
     def objective(self, tab: Mapping[str, Any]) -> tuple[Objective, tuple[Budget, ...], int]:
         tau = 1
         if "pi_tau" in tab:
-            t = tab["pi_tau"]
-            if not _is_number(t) or float(t) != int(t) or int(t) < 1:
-                raise self.fail("[objective] pi_tau", f"expected an integer >= 1 (the PI lead time), got {_describe(t)}")
-            tau = int(t)
-        obj: Objective = PI(tau)
-        for key, term in (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay())):
+            tau = self.integer("[objective] pi_tau", tab["pi_tau"], 1, MAX_TAU, "the PI lead time")
+        with self.api("[objective] pi_tau"):
+            obj: Objective = PI(tau)
+        penalties = (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay()))
+        for key, term in penalties:
             if key in tab:
                 w = self.weight(f"[objective] {key}", tab[key])
                 if w:
-                    obj = obj - w * term
+                    with self.api(f"[objective] {key}"):
+                        obj = obj - w * term
         budgets: list[Budget] = []
         for key, term in (("state_power_budget", StatePower()), ("motor_power_budget", MotorPower())):
             if key in tab:
                 lim = self.number(f"[objective] {key}", tab[key])
                 if lim <= 0:
-                    raise self.fail(f"[objective] {key}", f"expected a budget > 0, got {tab[key]!r}")
-                budgets.append(term <= lim)
+                    raise self.fail(f"[objective] {key}", f"expected a budget > 0, got {describe(tab[key])}")
+                with self.api(f"[objective] {key}"):
+                    budgets.append(term <= lim)
         return obj, tuple(budgets), tau
 
-    def rule(self, tab: object, where: str = "[rule]") -> RuleSpec:
+    def rule(self, tab: object, where: str = "[rule]", depth: int = 1) -> RuleSpec:
         if not isinstance(tab, Mapping):
-            raise self.fail(where, f"expected a table, got {_describe(tab)}")
+            raise self.fail(where, f"expected a table, got {describe(tab)}")
+        if depth > MAX_RULE_DEPTH:
+            raise self.fail(where, f"rules nested more than {MAX_RULE_DEPTH} deep")
         if "name" not in tab:
             raise self.fail(f"{where} name", f"missing key; expected one of {', '.join(RULE_NAMES)}")
         name = tab["name"]
         if not isinstance(name, str) or name not in RULE_NAMES:
-            raise self.fail(f"{where} name", f"expected one of {', '.join(RULE_NAMES)}, got {_describe(name)}")
+            raise self.fail(f"{where} name", f"expected one of {', '.join(RULE_NAMES)}, got {describe(name)}")
         allowed = _RULE_KEYS[name]
         params: dict[str, Any] = {}
         for key, value in tab.items():
             if key == "name":
                 continue
-            at = f"{where} {key}"
+            at = f"{where} {quoted_key(key)}"
             if key not in allowed:
                 keys = ", ".join(("name",) + allowed)
                 raise self.fail(at, f"unknown key for rule {name!r}; expected one of {keys}")
             if key in ("eps", "norm", "gain"):
                 v = self.number(at, value)
                 if v <= 0 and key != "gain":
-                    raise self.fail(at, f"expected a number > 0, got {value!r}")
+                    raise self.fail(at, f"expected a number > 0, got {describe(value)}")
                 if v < 0:
-                    raise self.fail(at, f"expected a number >= 0, got {value!r}")
+                    raise self.fail(at, f"expected a number >= 0, got {describe(value)}")
                 params[key] = v
             elif key == "lam":
                 params[key] = self.weight(at, value)
             elif key == "parameterization":
                 if value not in PARAMETERIZATIONS:
-                    raise self.fail(at, f"expected one of {', '.join(PARAMETERIZATIONS)}, got {_describe(value)}")
+                    raise self.fail(at, f"expected one of {', '.join(PARAMETERIZATIONS)}, got {describe(value)}")
                 params[key] = value
             elif key == "rule":
-                params[key] = self.rule(value, f"{where}.rule")
+                params[key] = self.rule(value, f"{where}.rule", depth + 1)
         for key in _RULE_REQUIRED[name]:
             if key not in params:
                 what = {"eps": "a learning rate eps > 0", "lam": "a penalty weight lam", "norm": "a norm > 0",
                         "rule": "an inner rule table, e.g. rule = { name = \"eq30\", eps = 0.01 }"}[key]
                 raise self.fail(f"{where} {key}", f"missing key; rule {name!r} needs {what}")
         if params.get("parameterization") == "fixed_gain" and "gain" not in params:
-            raise self.fail(f"{where} gain", "missing key; parameterization = 'fixed_gain' needs the fixed strength gain")
+            raise self.fail(f"{where} gain",
+                            "missing key; parameterization = 'fixed_gain' needs the fixed strength gain")
         return RuleSpec(name, params)
 
 
@@ -415,23 +517,36 @@ def build_rule(spec: LoopSpec) -> Any:
     ``"gradient"`` ascends the file's ``[objective]`` (on ``C = c U(phi)`` with
     ``parameterization = "rotation"``, on ``phi`` alone with ``"fixed_gain"`` and ``gain = c``).
 
+    The rule is also started from the file's controller (``C = 0`` without ``[controller]``),
+    so a controller the rule cannot start from is reported here: ``normalized`` with ``C = 0``,
+    ``parameterization = "rotation"`` with a ``C`` that is not ``c U(phi)``, ``"fixed_gain"``
+    with a strength other than ``gain``.
+
     Raises
     ------
     LoopFileError
-        No ``[rule]``, a ``"gradient"`` rule without ``[objective]``, or parameters the rule rejects.
+        No ``[rule]``, a ``"gradient"`` rule without ``[objective]``, parameters the rule rejects
+        (on ``[rule]``), or a controller it cannot start from (on ``[controller] C``).
     """
     if spec.rule is None:
-        raise LoopFileError(f"{spec.path}: [rule]: missing table; add e.g. [rule] name = \"eq29\", eps = 0.01, lam = 0.002")
+        raise LoopFileError(f"{spec.path}: [rule]: missing table; "
+                            'add e.g. [rule] name = "eq29", eps = 0.01, lam = 0.002')
     try:
         from pictl.learning import make_rule  # type: ignore[attr-defined]
     except ImportError:
         from pictl.learning.rules import make_rule
+    with spec.blame("[rule]"):
+        rule = make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
+    if spec.C is not None:
+        where, C0 = "[controller] C", spec.C
+    else:
+        where, C0 = "[controller]", np.zeros((spec.loop.m, spec.loop.n))
     try:
-        return make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
-    except LoopFileError:
-        raise
+        rule.init(C0)
     except PictlError as exc:
-        raise LoopFileError(f"{spec.path}: [rule]: {exc}") from None
+        start = "this C" if spec.C is not None else "C = 0 (missing table)"
+        raise LoopFileError(f"{spec.path}: {where}: rule {spec.rule.name!r} cannot start from {start}: {exc}") from None
+    return rule
 
 
 def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
@@ -443,7 +558,8 @@ def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
             out[key] = val
     if rule.name == "gradient":
         if spec.objective is None:
-            raise LoopFileError(f"{spec.path}: {where} name: rule 'gradient' ascends the file's [objective], which is missing")
+            raise LoopFileError(f"{spec.path}: {where} name: "
+                                "rule 'gradient' ascends the file's [objective], which is missing")
         out["objective"] = spec.objective
         par = rule.params.get("parameterization", "full")
         if par == "rotation":
