@@ -371,7 +371,10 @@ class _Parser:
         if is_number(value):
             if size > MAX_DIMENSION:  # pragma: no cover - the matrix checks cap n and m first
                 raise self.fail(where, f"a {size} x {size} matrix is larger than {MAX_DIMENSION} x {MAX_DIMENSION}")
-            return self.weight(where, value) * np.eye(size)
+            v = self.number(where, value)
+            if v < 0:
+                raise self.fail(where, f"expected a variance >= 0 (a number s means s * I), got {describe(value)}")
+            return v * np.eye(size)
         return self.matrix(where, value, size, size, why)
 
     # -- tables ---------------------------------------------------------------------------
