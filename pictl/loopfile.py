@@ -53,8 +53,11 @@ from numpy.typing import NDArray
 from pictl._errors import AllocationError, LoopFileError, PictlError
 from pictl._loopfile_text import MAX_FILE_BYTES, describe, is_number, quoted_key, read_regular_file, shape_text, short
 from pictl._validation import MAX_ABS, MAX_TAU
-from pictl.controllers import rotation
+from pictl.controllers import Rotation, rotation
+from pictl.learning.parameterizations import FixedGainRotation
+from pictl.learning.rules import make_rule
 from pictl.loop import LinearLoop
+from pictl.lyapunov import check_stable, spectral_radius
 from pictl.objectives import PI, Budget, MotorPower, Objective, StatePower, WeightDecay
 
 __all__ = [
@@ -215,8 +218,6 @@ class LoopSpec:
             ``R = T + V C`` has spectral radius >= 1 (naming ``[controller] C``, or ``[controller]``
             when the table is missing and the open loop ``T`` is unstable).
         """
-        from pictl.lyapunov import check_stable, spectral_radius
-
         C = self.C if self.C is not None else np.zeros((self.loop.m, self.loop.n))
         where = "[controller] C" if self.C is not None else "[controller]"
         with self.blame(where):
@@ -398,7 +399,9 @@ class _Parser:
         if "controller" in data:
             with self.api("[controller]"):
                 C = self.controller(self.table(data, "controller", set(_CONTROLLER_KEYS)), loop)
-        objective, budgets, tau = (None, (), 1)
+        objective: Objective | None = None
+        budgets: tuple[Budget, ...] = ()
+        tau = 1
         if "objective" in data:
             with self.api("[objective]"):
                 objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
@@ -426,8 +429,8 @@ class _Parser:
             return LinearLoop(T, V, Sr, Sk)
         except PictlError as exc:  # covariance not symmetric / not PSD / D singular
             msg = str(exc)
-            key = next((k for k in ("sensor_noise", "motor_noise") if msg.startswith(k + " ")), None)
-            raise self.fail("[loop]" if key is None else f"[loop] {key}", msg) from None
+            culprit = next((k for k in ("sensor_noise", "motor_noise") if msg.startswith(k + " ")), None)
+            raise self.fail("[loop]" if culprit is None else f"[loop] {culprit}", msg) from None
 
     def controller(self, tab: Mapping[str, Any], loop: LinearLoop) -> Array:
         n, m = loop.n, loop.m
@@ -534,10 +537,6 @@ def build_rule(spec: LoopSpec) -> Any:
     if spec.rule is None:
         raise LoopFileError(f"{spec.path}: [rule]: missing table; "
                             'add e.g. [rule] name = "eq29", eps = 0.01, lam = 0.002')
-    try:
-        from pictl.learning import make_rule  # type: ignore[attr-defined]
-    except ImportError:
-        from pictl.learning.rules import make_rule
     with spec.blame("[rule]"):
         rule = make_rule(_rule_mapping(spec, spec.rule, "[rule]"))
     if spec.C is not None:
@@ -566,12 +565,8 @@ def _rule_mapping(spec: LoopSpec, rule: RuleSpec, where: str) -> dict[str, Any]:
         out["objective"] = spec.objective
         par = rule.params.get("parameterization", "full")
         if par == "rotation":
-            from pictl.controllers import Rotation
-
             out["parameterization"] = Rotation()
         elif par == "fixed_gain":
-            from pictl.learning.parameterizations import FixedGainRotation
-
             out["parameterization"] = FixedGainRotation(rule.params["gain"])
         if par != "full" and (spec.loop.m, spec.loop.n) != (2, 2):
             raise LoopFileError(f"{spec.path}: {where} parameterization: {par!r} is C = c U(phi), 2 x 2, "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,8 @@ def matrices(max_side: int = 4) -> st.SearchStrategy[list[list[object]]]:
     """Lists of rows: mostly rectangular small numbers, sometimes ragged or holding odd scalars."""
     entry = st.one_of(st.floats(-2, 2), st.integers(-3, 3), scalars)
     rect = st.integers(1, max_side).flatmap(
-        lambda c: st.lists(st.lists(st.floats(-1.5, 1.5) | entry, min_size=c, max_size=c), min_size=1, max_size=max_side)
+        lambda c: st.lists(st.lists(st.floats(-1.5, 1.5) | entry, min_size=c, max_size=c),
+                           min_size=1, max_size=max_side)
     )
     ragged = st.lists(st.lists(entry, max_size=max_side), max_size=max_side)
     return st.one_of(rect, ragged)
@@ -129,7 +131,8 @@ def nested(depth: int, kind: str) -> Raw:
     return Raw('{ name = "normalized", norm = 1.0, rule = ' * depth + '{ name = "eq30", eps = 0.1 }' + " }" * depth)
 
 
-deep = st.builds(nested, st.sampled_from([1, 2, 5, 50, 150, 300, 400, 1000, 5000]), st.sampled_from(["array", "table", "rule"]))
+deep = st.builds(nested, st.sampled_from([1, 2, 5, 50, 150, 300, 400, 1000, 5000]),
+                 st.sampled_from(["array", "table", "rule"]))
 values = st.recursive(
     st.one_of(scalars, matrices(), scalars, matrices(), deep),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(KNOWN_KEYS) | st.text(max_size=8),
@@ -160,7 +163,8 @@ def mutated(draw: st.DrawFn) -> dict[str, object]:
             tab[key] = draw(st.sampled_from(list(RULE_NAMES)) | scalars)
         elif key == "rule":
             inner = {"name": draw(st.sampled_from(list(RULE_NAMES))), "eps": draw(scalars), "lam": 0.001}
-            tab[key] = draw(st.sampled_from([inner, {"name": "eq30", "eps": 0.01}])) if draw(st.booleans()) else draw(values)
+            good = draw(st.booleans())
+            tab[key] = draw(st.sampled_from([inner, {"name": "eq30", "eps": 0.01}])) if good else draw(values)
         else:
             tab[key] = draw(st.one_of(scalars, matrices(), values))
     if draw(st.sampled_from([False] * 7 + [True])):
@@ -169,7 +173,7 @@ def mutated(draw: st.DrawFn) -> dict[str, object]:
 
 
 extreme = st.one_of(
-    st.sampled_from([0.999999, 1e-300, 1e-160, 1e50, -1e50, 1e99, 1e100, 1e101, 1e308]),
+    st.sampled_from([0.999999, 1e-300, 1e-160, 1e50, -1e50, 1e99, 1e100, 1e101, 1e308, math.inf, -math.inf, math.nan]),
     st.sampled_from([10**100, 10**101, -(10**300)]),
 )
 # mostly ordinary entries, one in about eight extreme (hypothesis favours the first entries of sampled_from)
@@ -225,12 +229,23 @@ def plausible(draw: st.DrawFn) -> dict[str, object]:
 # -- the property ---------------------------------------------------------------------------------
 
 
+def names_file_and_key(path: Path, exc: pictl.LoopFileError) -> bool:
+    """``"<file>: <key or [table]>: <reason>"``, or a file-level reason (unreadable, not UTF-8, not TOML)."""
+    msg = str(exc)
+    if not msg.startswith(f"{path}: "):
+        return False
+    rest = msg[len(str(path)) + 2 :]
+    file_level = ("cannot read the loop file", "not a UTF-8 text file", "not valid TOML")
+    # "[table] key...: ", "[table]: ", "key: " (a top-level key), or a quoted odd key
+    return rest.startswith(file_level) or re.match(r"\[|['\"]|[A-Za-z0-9_-]+: ", rest) is not None
+
+
 def check_outcome(path: Path) -> None:
     """``load_loop(path)`` and the command line's uses of the spec: results or LoopFileErrors only."""
     try:
         spec = load_loop(path)
     except pictl.LoopFileError as exc:
-        assert str(exc).startswith(str(path)), str(exc)
+        assert names_file_and_key(path, exc), str(exc)
         return
     assert isinstance(spec, LoopSpec)
     n, m = spec.loop.n, spec.loop.m
@@ -244,11 +259,11 @@ def check_outcome(path: Path) -> None:
         try:
             build_rule(spec)
         except pictl.LoopFileError as exc:
-            assert str(exc).startswith(str(path)), str(exc)
+            assert names_file_and_key(path, exc), str(exc)
     try:
         C = spec.initial_controller()
     except pictl.LoopFileError as exc:
-        assert str(exc).startswith(str(path)), str(exc)
+        assert names_file_and_key(path, exc), str(exc)
         return
     with_C = spec.C is not None
     try:
@@ -257,7 +272,7 @@ def check_outcome(path: Path) -> None:
             if spec.objective is not None:
                 spec.objective.value(spec.loop, C)
     except pictl.LoopFileError as exc:
-        assert str(exc).startswith(str(path)), str(exc)
+        assert names_file_and_key(path, exc), str(exc)
         return
     assert math.isfinite(a.pi) and a.pi > -1e-9, a.pi
 
