@@ -345,18 +345,19 @@ class _Parser:
         want = f"a {shape_text(rows, cols)} matrix{why}"
         if not isinstance(value, list) or not value or not all(isinstance(r, list) for r in value):
             raise self.fail(where, f"expected {want} written as a list of rows, got {describe(value)}")
-        width = len(value[0])
+        r, width = len(value), len(value[0])
+        if max(r, width) > MAX_DIMENSION:  # before looking at millions of entries
+            raise self.fail(where, f"expected {want} with at most {MAX_DIMENSION} rows and columns, "
+                                   f"got {r} rows of {width} entries")
         for i, row in enumerate(value):
             if len(row) != width:
                 raise self.fail(where, f"expected {want}; row {i} has {len(row)} entries but row 0 has {width}")
             for j, x in enumerate(row):
                 if not is_number(x):
                     raise self.fail(f"{where}[{i}][{j}]", f"expected a number, got {describe(x)}")
-        r, c = len(value), width
+        c = width
         if (rows is not None and r != rows) or (cols is not None and c != cols) or c == 0:
             raise self.fail(where, f"expected {want}, got {r} x {c}")
-        if max(r, c) > MAX_DIMENSION:
-            raise self.fail(where, f"expected {want} with at most {MAX_DIMENSION} rows and columns, got {r} x {c}")
         try:
             arr = np.array(value, dtype=float)
         except OverflowError:  # an integer beyond the float range: number() names the entry
@@ -524,15 +525,17 @@ def build_rule(spec: LoopSpec) -> Any:
     ``parameterization = "rotation"``, on ``phi`` alone with ``"fixed_gain"`` and ``gain = c``).
 
     The rule is also started from the file's controller (``C = 0`` without ``[controller]``),
-    so a controller the rule cannot start from is reported here: ``normalized`` with ``C = 0``,
-    ``parameterization = "rotation"`` with a ``C`` that is not ``c U(phi)``, ``"fixed_gain"``
-    with a strength other than ``gain``.
+    as ``pictl learn`` and ``pictl check`` start it, so a controller the rule cannot start from
+    is reported here: ``normalized`` with ``C = 0``, ``parameterization = "rotation"`` with a
+    ``C`` that is not ``c U(phi)``, ``"fixed_gain"`` with a strength other than ``gain``, or a
+    start (after ``normalized`` rescales ``C``) with an unstable closed loop (Eq. 13).
 
     Raises
     ------
     LoopFileError
         No ``[rule]``, a ``"gradient"`` rule without ``[objective]``, parameters the rule rejects
-        (on ``[rule]``), or a controller it cannot start from (on ``[controller] C``).
+        (on ``[rule]``), or a controller it cannot start from (on ``[controller] C``, or
+        ``[controller]`` when the table is missing).
     """
     if spec.rule is None:
         raise LoopFileError(f"{spec.path}: [rule]: missing table; "
@@ -544,10 +547,15 @@ def build_rule(spec: LoopSpec) -> Any:
     else:
         where, C0 = "[controller]", np.zeros((spec.loop.m, spec.loop.n))
     try:
-        rule.init(C0)
+        C = np.asarray(rule.init(C0).C, dtype=float)
     except PictlError as exc:
         start = "this C" if spec.C is not None else "C = 0 (missing table)"
         raise LoopFileError(f"{spec.path}: {where}: rule {spec.rule.name!r} cannot start from {start}: {exc}") from None
+    what = "closed loop R = T + V C" if spec.C is not None else "open loop T (no [controller], so C = 0)"
+    if not np.array_equal(C, C0):
+        what += f", with C as rule {spec.rule.name!r} starts it,"
+    with spec.blame(where):
+        check_stable(spectral_radius(spec.loop.closed_loop(C)), what)
     return rule
 
 

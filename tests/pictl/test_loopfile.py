@@ -338,6 +338,9 @@ START = [
      "[controller] C", "c U(phi)"),
     ("c = 0.5\nphi = 0.2", 'name = "gradient"\neps = 0.1\nparameterization = "fixed_gain"\ngain = 0.7',
      "[controller] C", "strength"),
+    ("C = [[0.1, 0.0], [0.0, 0.0]]", 'name = "normalized"\nnorm = 1.5\nrule = { name = "eq30", eps = 0.01 }',
+     "[controller] C", "with C as rule 'normalized' starts it, is unstable"),
+    ("C = [[1.5, 0.0], [0.0, 1.5]]", 'name = "eq30"\neps = 0.01', "[controller] C", "R = T + V C is unstable"),
 ]
 
 
@@ -350,7 +353,7 @@ def test_a_controller_the_rule_cannot_start_from(controller: str | None, rule: s
     with pytest.raises(pictl.LoopFileError) as err:
         build_rule(spec)
     msg = str(err.value)
-    assert msg.startswith(f"start.toml: {key}: rule ") and words in msg, msg
+    assert msg.startswith(f"start.toml: {key}: ") and words in msg, msg
 
 
 def test_blame_names_the_file_for_errors_of_the_api() -> None:
@@ -373,3 +376,11 @@ def test_initial_controller_needs_a_stable_loop() -> None:
     with pytest.raises(pictl.LoopFileError, match=r"^o.toml: \[controller\]: open loop T .* unstable"):
         spec.initial_controller()
     np.testing.assert_array_equal(loads_loop(GOOD).initial_controller(), 0.5 * np.eye(2))
+
+
+def test_dimensions_are_capped_before_the_entries_are_read() -> None:
+    from pictl.loopfile import MAX_DIMENSION
+
+    wide = "[" + ", ".join(["0.0"] * (MAX_DIMENSION + 1)) + "]"
+    with pytest.raises(pictl.LoopFileError, match=rf"w.toml: \[loop\] V: .*at most {MAX_DIMENSION} rows and columns"):
+        loads_loop(f"[loop]\nT = [[0.5]]\nV = [{wide}]\nsensor_noise = 1.0\nmotor_noise = 1.0\n", "w.toml")
