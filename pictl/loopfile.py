@@ -241,9 +241,13 @@ def load_loop(path: str | os.PathLike[str]) -> LoopSpec:
     Raises
     ------
     LoopFileError
-        The file cannot be read, is not valid TOML, lacks ``[loop]``, has an unknown key,
-        a non-number, a matrix of the wrong shape, or a noise covariance that is not a
-        covariance. The message names the file and the key.
+        The file cannot be read, is not a regular file (a directory, device or FIFO), is
+        larger than :data:`MAX_FILE_BYTES`, is not UTF-8 or not valid TOML (also: nested too
+        deep for the parser), lacks ``[loop]``, has an unknown key, a non-number, a number
+        beyond ``1e100`` or not finite, a ``pi_tau`` that is not an integer from 1 to
+        ``MAX_TAU``, a matrix of the wrong shape, or a noise covariance that is not a
+        covariance. The message starts with the file and names the key (``"loop.toml:
+        [controller] C[0][1]: ..."``); an error the API raises on a value keeps its reason.
 
     Examples
     --------
@@ -371,9 +375,7 @@ class _Parser:
 
     def covariance(self, where: str, value: object, size: int, why: str) -> Array:
         if is_number(value):
-            if size > MAX_DIMENSION:  # pragma: no cover - the matrix checks cap n and m first
-                raise self.fail(where, f"a {size} x {size} matrix is larger than {MAX_DIMENSION} x {MAX_DIMENSION}")
-            v = self.number(where, value)
+            v = self.number(where, value)  # size <= MAX_DIMENSION: matrix() capped n and m
             if v < 0:
                 raise self.fail(where, f"expected a variance >= 0 (a number s means s * I), got {describe(value)}")
             return v * np.eye(size)

@@ -10,7 +10,7 @@ import pytest
 
 import pictl
 from pictl._errors import AllocationError
-from pictl.loopfile import MAX_FILE_BYTES, RULE_NAMES, LoopSpec, build_rule, load_loop, loads_loop
+from pictl.loopfile import MAX_DIMENSION, MAX_FILE_BYTES, RULE_NAMES, LoopSpec, build_rule, load_loop, loads_loop
 
 GOOD = """\
 title = "a test loop"
@@ -379,8 +379,6 @@ def test_initial_controller_needs_a_stable_loop() -> None:
 
 
 def test_dimensions_are_capped_before_the_entries_are_read() -> None:
-    from pictl.loopfile import MAX_DIMENSION
-
     wide = "[" + ", ".join(["0.0"] * (MAX_DIMENSION + 1)) + "]"
     with pytest.raises(pictl.LoopFileError, match=rf"w.toml: \[loop\] V: .*at most {MAX_DIMENSION} rows and columns"):
         loads_loop(f"[loop]\nT = [[0.5]]\nV = [{wide}]\nsensor_noise = 1.0\nmotor_noise = 1.0\n", "w.toml")
