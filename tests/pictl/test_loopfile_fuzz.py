@@ -21,7 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import pictl
-from pictl.loopfile import RULE_NAMES, LoopSpec, build_rule, load_loop
+from pictl.learning.rules import RULES
+from pictl.loopfile import LoopSpec, build_rule, load_loop
 
 FUZZ = settings(
     derandomize=True,
@@ -37,9 +38,8 @@ TABLE_KEYS = {
     "objective": ["pi_tau", "state_power", "motor_power", "weight_decay", "state_power_budget", "motor_power_budget"],
     "rule": ["name", "eps", "lam", "norm", "gain", "parameterization", "rule"],
 }
-KNOWN_KEYS = ["T", "V", "sensor_noise", "motor_noise", "C", "c", "phi", "pi_tau", "state_power", "motor_power",
-              "weight_decay", "state_power_budget", "motor_power_budget", "name", "eps", "lam", "norm", "gain",
-              "parameterization", "rule", "title", "description"]
+KNOWN_KEYS = sorted({k for keys in TABLE_KEYS.values() for k in keys} | {"title", "description"})
+RULE_NAMES = sorted(RULES)  # the rule names loop files take
 TABLES = ["loop", "controller", "objective", "rule"]
 
 GOOD = {
@@ -160,9 +160,9 @@ def mutated(draw: st.DrawFn) -> dict[str, object]:
         if action == "drop":
             tab.pop(key, None)
         elif key == "name":
-            tab[key] = draw(st.sampled_from(list(RULE_NAMES)) | scalars)
+            tab[key] = draw(st.sampled_from(RULE_NAMES) | scalars)
         elif key == "rule":
-            inner = {"name": draw(st.sampled_from(list(RULE_NAMES))), "eps": draw(scalars), "lam": 0.001}
+            inner = {"name": draw(st.sampled_from(RULE_NAMES)), "eps": draw(scalars), "lam": 0.001}
             good = draw(st.booleans())
             tab[key] = draw(st.sampled_from([inner, {"name": "eq30", "eps": 0.01}])) if good else draw(values)
         else:
@@ -211,7 +211,7 @@ def plausible(draw: st.DrawFn) -> dict[str, object]:
         doc["objective"] = {k: draw(st.sampled_from([1, 2, 100_000, 100_001]) | numbers_) if k == "pi_tau"
                             else draw(numbers_) for k in keys}
     if draw(st.booleans()):
-        name = draw(st.sampled_from(list(RULE_NAMES)))
+        name = draw(st.sampled_from(RULE_NAMES))
         rule: dict[str, object] = {"name": name, "eps": draw(numbers_), "lam": draw(numbers_)}
         if name in ("normalized", "gradient", "frozen"):
             del rule["lam"]
