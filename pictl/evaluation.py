@@ -123,9 +123,12 @@ class LoopEvaluation:
         """Lower Cholesky factor of ``Y`` as ``(L, True)`` (usable with ``scipy.linalg.cho_solve``)."""
         L, info = lapack.dpotrf(self.Y, lower=1, clean=1)
         if info != 0:
+            eig = np.linalg.eigvalsh(self.loop.noise_covariance)
             raise PictlError(
                 "the stationary covariance is numerically not positive definite "
-                f"(Cholesky failed at column {info}); the noise covariance D is too close to singular"
+                f"(Cholesky failed at column {info}): R = T + V C has entries of magnitude up to "
+                f"{float(np.max(np.abs(self.R))):.3g} and D the condition number {eig[-1] / eig[0]:.3g}, "
+                "beyond what double precision resolves"
             )
         return L, True
 
@@ -230,5 +233,10 @@ def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopEvaluation:
     ------
     UnstableLoopError
         If ``R = T + V C`` has spectral radius >= 1.
+    PictlError
+        If the PI cannot be computed (for example a covariance beyond double precision):
+        the summary is computed here, not on first access.
     """
-    return LoopEvaluation(loop, C, tau)
+    ev = LoopEvaluation(loop, C, tau)
+    ev.pi  # noqa: B018 - computed eagerly so that errors surface at the call
+    return ev
