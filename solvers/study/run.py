@@ -1,0 +1,377 @@
+""":func:`sweep`: run many independent tasks on dask.distributed, in input order, resumable.
+
+The scheduling is dask's: this module only cuts the tasks into chunks, submits them
+with retries, streams finished chunks into the store and restores the input order.
+
+Chunking: a dask task costs about a millisecond or two of scheduling and transfer
+(``bench/bench_sweep.py`` measures it), so tasks much shorter than that are run in
+chunks. The first chunks hold one task each; from their measured run times the chunk
+size becomes ``ceil(target / mean task time)`` (``target`` 50 ms by default), capped so
+that every worker still gets about four chunks of the remaining work.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import time
+import uuid
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pictl import InvalidParameterError
+from solvers._result import Result, Status
+from solvers.study.tasks import Task, TaskFailure, as_task, execute
+
+__all__ = ["sweep", "SweepResults", "SweepStats", "run_chunk", "SYNCHRONOUS"]
+
+#: ``scheduler=SYNCHRONOUS`` runs every task in the calling process (no dask; for debugging and baselines).
+SYNCHRONOUS = "synchronous"
+
+_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+               "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+
+
+@dataclass
+class SweepStats:
+    """What a :func:`sweep` call did.
+
+    Attributes
+    ----------
+    total : int
+        Tasks given.
+    computed : int
+        Tasks run in this call (unique hashes not found in ``out``).
+    reused : int
+        Tasks restored from ``out`` (and duplicates of a computed task).
+    failed : int
+        Results with a failed status (task errors and lost chunks).
+    lost : int
+        Tasks whose chunk was lost for good (retries exhausted); not stored, rerun next time.
+    chunks : int
+        Dask tasks submitted.
+    chunk_size : int
+        Largest chunk used.
+    workers : tuple of str
+        Addresses of the workers that ran tasks.
+    elapsed : float
+        Wall time of the call in seconds.
+    interrupted : bool
+    """
+
+    total: int = 0
+    computed: int = 0
+    reused: int = 0
+    failed: int = 0
+    lost: int = 0
+    chunks: int = 0
+    chunk_size: int = 0
+    workers: tuple[str, ...] = ()
+    elapsed: float = 0.0
+    interrupted: bool = False
+    worker_of: dict[int, str] = field(default_factory=dict, repr=False)
+
+
+class SweepResults(list):  # type: ignore[type-arg]
+    """The results of :func:`sweep` in input order (a ``list``), with :attr:`stats` (:class:`SweepStats`)."""
+
+    stats: SweepStats
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return f"local-{os.getpid()}"
+
+
+def run_chunk(tasks: list[Task]) -> list[tuple[Any, float, str]]:
+    """Run tasks one after another on one BLAS thread: ``(result, wall time, worker)`` each.
+
+    This is the function dask runs on a worker; errors of a task become its failed result.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+
+        limits: Any = threadpool_limits(limits=1)
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency of the venv
+        limits = contextlib.nullcontext()
+    worker = _worker_address()
+    out = []
+    with limits:
+        for t in tasks:
+            t0 = time.perf_counter()
+            res = execute(t)
+            out.append((res, time.perf_counter() - t0, worker))
+    return out
+
+
+def _lost(task: Task, exc: BaseException) -> Any:
+    msg = f"lost: the chunk did not complete ({type(exc).__name__}: {exc})"
+    if task.kind == "solve":
+        return Result(status=Status.FAILED, message=msg, backend=str(getattr(task, "backend", "?")))
+    return TaskFailure(task.kind, type(exc).__name__, msg)
+
+
+def _failed(res: Any) -> bool:
+    st = getattr(res, "status", None)
+    return st is Status.FAILED or (isinstance(res, TaskFailure))
+
+
+@contextlib.contextmanager
+def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
+    """A ``distributed.Client``: to ``scheduler``, or to a new LocalCluster torn down on exit."""
+    import distributed
+
+    cluster = None
+    client = None
+    try:
+        if scheduler is None:
+            nw = workers or os.cpu_count() or 1
+            import solvers
+
+            root = str(Path(solvers.__file__).resolve().parents[1])
+            path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+            cluster = distributed.LocalCluster(
+                n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.ERROR, env={**_THREAD_ENV, "PYTHONPATH": path},
+            )
+            client = distributed.Client(cluster, set_as_default=False)
+        else:
+            client = distributed.Client(scheduler, set_as_default=False)
+        yield client
+    finally:
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=10)
+
+
+class _Progress:
+    """A rich progress bar on stderr (or nothing)."""
+
+    def __init__(self, enabled: bool, total: int, done: int) -> None:
+        self.bar: Any = None
+        if enabled and total:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+                                TimeRemainingColumn(), console=Console(stderr=True))
+            self.bar.start()
+            self.id = self.bar.add_task("sweep", total=total, completed=done, info="")
+
+    def advance(self, k: int, info: str) -> None:
+        if self.bar is not None:
+            self.bar.update(self.id, advance=k, info=info)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def sweep(
+    problems: Iterable[Any],
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    out: str | os.PathLike[str] | None = None,
+    retries: int = 3,
+    chunk_size: int | None = None,
+    target_chunk_seconds: float = 0.05,
+) -> SweepResults:
+    """Run independent problems on dask.distributed; results in input order.
+
+    Parameters
+    ----------
+    problems : iterable
+        ``(loop, objective)`` pairs (solved with ``solvers.maximize(loop, objective)``) or
+        task objects of :mod:`solvers.study.tasks`: ``SolveTask`` (backend, constraints,
+        options), ``CrossCheckTask``, ``PITask`` (Eq. 16, 36 over a batch), ``SimulateTask``,
+        ``FunctionTask``.
+    scheduler : str, optional
+        ``None`` starts a ``distributed.LocalCluster`` (processes, one thread each) for the
+        call and tears it down after; ``"tcp://host:port"`` uses that cluster (its workers
+        need pictl installed); ``"synchronous"`` runs in this process without dask.
+    workers : int, optional
+        Worker processes of the LocalCluster (default ``os.cpu_count()``).
+    progress : bool, default True
+        A progress bar on stderr.
+    out : path, optional
+        Directory of the Parquet store (:mod:`solvers.study.store`): results are written as
+        they finish, and tasks whose hash is already there are restored, not computed.
+    retries : int, default 3
+        Dask retries of a chunk whose worker died.
+    chunk_size : int, optional
+        Tasks per dask task; default automatic (chunks of about ``target_chunk_seconds``).
+    target_chunk_seconds : float, default 0.05
+
+    Returns
+    -------
+    SweepResults
+        A list of results in input order: ``solvers.Result`` for solves (``status=FAILED``
+        with the error as message if a solve raised), ``CrossCheck``, ``PIBatch``,
+        ``Trajectory``, or a ``TaskFailure``; ``.stats`` says what ran where.
+
+    Raises
+    ------
+    PictlError
+        A problem that is neither a pair nor a task, bad options.
+    KeyboardInterrupt
+        After closing the client and the cluster, and storing every finished result.
+    """
+    t_start = time.perf_counter()
+    if retries is None or isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise InvalidParameterError(f"retries must be an integer >= 0, got {retries!r:.40}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InvalidParameterError(f"workers must be an integer >= 1, got {workers!r:.40}")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1):
+        raise InvalidParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r:.40}")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise InvalidParameterError(f"scheduler must be an address string or None, got {type(scheduler).__name__}")
+    tasks = [as_task(p, i) for i, p in enumerate(problems)]
+    keys = [t.key for t in tasks]
+    stats = SweepStats(total=len(tasks))
+    results: list[Any] = [None] * len(tasks)
+    by_key: dict[str, list[int]] = {}
+    for i, k in enumerate(keys):
+        by_key.setdefault(k, []).append(i)
+
+    store = None
+    if out is not None:
+        from solvers.study.store import Store
+
+        store = Store(out)
+        for k, res in store.finished(by_key).items():
+            for i in by_key[k]:
+                results[i] = res
+    todo = [idx[0] for k, idx in by_key.items() if results[idx[0]] is None]
+    stats.reused = len(tasks) - len(todo)
+    bar = _Progress(progress, len(tasks), stats.reused)
+    try:
+        if todo:
+            runner = _run_synchronous if scheduler == SYNCHRONOUS else _run_dask
+            runner(tasks, todo, by_key, results, stats, store, bar, scheduler, workers, retries, chunk_size,
+                   target_chunk_seconds)
+    except KeyboardInterrupt:
+        stats.interrupted = True
+        raise
+    finally:
+        bar.close()
+        stats.elapsed = time.perf_counter() - t_start
+        stats.workers = tuple(sorted(set(stats.worker_of.values())))
+        stats.failed = sum(1 for r in results if r is not None and _failed(r))
+        if store is not None:
+            from solvers.study.store import summarize
+
+            store.flush()
+            store.write_summary(summarize([t.kind for t in tasks], results, {
+                "computed": stats.computed, "reused": stats.reused, "failed": stats.failed, "lost": stats.lost,
+                "interrupted": stats.interrupted, "elapsed": stats.elapsed, "workers": list(stats.workers),
+                "chunks": stats.chunks, "chunk_size": stats.chunk_size, "run": store.run,
+                "scheduler": scheduler or f"LocalCluster({workers or os.cpu_count()} workers)",
+            }))
+    res_list = SweepResults(results)
+    res_list.stats = stats
+    return res_list
+
+
+def _record(i: int, triple: tuple[Any, float, str], tasks: list[Task], by_key: dict[str, list[int]],
+            results: list[Any], stats: SweepStats, rows: list[dict[str, Any]], run: str | None) -> None:
+    res, wall, worker = triple
+    t = tasks[i]
+    for j in by_key[t.key]:
+        results[j] = res
+    stats.worker_of[i] = worker
+    stats.computed += 1
+    if run is not None:
+        from solvers.study.store import result_row
+
+        rows.append(result_row(i, t, res, wall, worker, run))
+
+
+def _run_synchronous(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], results: list[Any],
+                     stats: SweepStats, store: Any, bar: _Progress, *_: Any) -> None:
+    for i in todo:
+        rows: list[dict[str, Any]] = []
+        _record(i, run_chunk([tasks[i]])[0], tasks, by_key, results, stats, rows, None if store is None else store.run)
+        stats.chunks += 1
+        stats.chunk_size = 1
+        if store is not None:
+            store.append(rows)
+        bar.advance(len(by_key[tasks[i].key]), "")
+
+
+def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], results: list[Any],
+              stats: SweepStats, store: Any, bar: _Progress, scheduler: str | None, workers: int | None,
+              retries: int, chunk_size: int | None, target: float) -> None:
+    from distributed import as_completed
+
+    run = None if store is None else store.run
+    with _client(scheduler, workers) as client:
+        nthreads = max(1, sum(client.nthreads().values()))
+        max_inflight = 2 * nthreads
+        token = uuid.uuid4().hex[:12]
+        queue = list(reversed(todo))  # pop() from the end = input order
+        meta: dict[Any, list[int]] = {}
+        spent = 0.0
+        measured = 0
+        ac = as_completed([], loop=client.loop, with_results=False)
+
+        def submit_next() -> None:
+            if chunk_size is not None:
+                size = chunk_size
+            elif measured == 0:
+                size = 1
+            else:
+                per = max(spent / measured, 1e-7)
+                cap = max(1, math.ceil(len(queue) / (4 * nthreads)))
+                size = max(1, min(math.ceil(target / per), cap, 10_000))
+            idx = [queue.pop() for _ in range(min(size, len(queue)))]
+            fut = client.submit(run_chunk, [tasks[i] for i in idx], key=f"pictl-sweep-chunk-{token}-{stats.chunks}",
+                                retries=retries, pure=False)
+            meta[fut] = idx
+            stats.chunks += 1
+            stats.chunk_size = max(stats.chunk_size, len(idx))
+            ac.add(fut)
+
+        for _ in range(max_inflight):
+            if queue:
+                submit_next()
+        try:
+            for fut in ac:
+                idx = meta.pop(fut)
+                rows: list[dict[str, Any]] = []
+                try:
+                    triples = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker after retries, a lost chunk
+                    for i in idx:
+                        res = _lost(tasks[i], exc)
+                        for j in by_key[tasks[i].key]:
+                            results[j] = res
+                        stats.lost += 1
+                    triples = None
+                if triples is not None:
+                    for i, tr in zip(idx, triples):
+                        _record(i, tr, tasks, by_key, results, stats, rows, run)
+                        spent += tr[1]
+                        measured += 1
+                fut.release()
+                if store is not None and rows:
+                    store.append(rows)
+                bar.advance(sum(len(by_key[tasks[i].key]) for i in idx), f"{len(meta)} chunks running")
+                while queue and len(meta) < max_inflight:
+                    submit_next()
+        finally:
+            for f in list(meta):
+                with contextlib.suppress(Exception):
+                    f.cancel()
