@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 from pictl import PictlError
 from pictl._errors import AllocationError
+from solvers.study.cli import add_sweep_parser, run_sweep
 
 if TYPE_CHECKING:  # pragma: no cover
     from pictl.loopfile import LoopSpec
@@ -197,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--out", type=Path, default=None, help="report directory (default: report, unless --json)")
     sr.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     sr.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    add_sweep_parser(sub)
     return p
 
 
@@ -237,6 +239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "learn": cmd_learn,
         "check": cmd_check,
         "reproduce": cmd_reproduce,
+        "sweep": run_sweep,
     }[args.command]
     try:
         return handler(args)

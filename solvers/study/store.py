@@ -37,7 +37,7 @@ from solvers.study.tasks import PIBatch, Task, TaskFailure
 if TYPE_CHECKING:  # pragma: no cover
     import pyarrow as pa
 
-__all__ = ["Store", "read_table", "result_row", "summarize"]
+__all__ = ["Store", "read_table", "result_row", "outcome", "summarize"]
 
 #: Columns every row has (label columns that collide with them get a ``param_`` prefix).
 CORE_COLUMNS: tuple[str, ...] = (
@@ -66,7 +66,7 @@ def _matrix(C: object) -> list[list[float]] | None:
     return a.tolist()
 
 
-def _outcome(result: Any) -> dict[str, Any]:
+def outcome(result: Any) -> dict[str, Any]:
     """status, message, value, bound, gap, conclusion, certified, solve_time, C of one result."""
     if isinstance(result, Result):
         return {"status": result.status.value, "message": result.message, "value": _float(result.value),
@@ -100,7 +100,7 @@ def result_row(index: int, task: Task, result: Any, wall_time: float, worker: st
     desc = task.describe()
     row.update({k: desc.get(k) for k in ("n", "m", "backend", "objective", "rule", "constraints")})
     row["options"] = json.dumps(desc.get("options", {}), sort_keys=True, default=repr)
-    row.update(_outcome(result))
+    row.update(outcome(result))
     row.update({"key": task.key, "index": index, "kind": task.kind, "wall_time": float(wall_time),
                 "worker": worker, "run": run, "finished_at": time.time(),
                 "result": pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)})
@@ -256,7 +256,7 @@ def summarize(kinds: Sequence[str], results: Sequence[Any], extra: Mapping[str, 
         if res is None:
             by_status["not run"] = by_status.get("not run", 0) + 1
             continue
-        o = _outcome(res)
+        o = outcome(res)
         by_status[o["status"]] = by_status.get(o["status"], 0) + 1
         if o.get("conclusion"):
             by_conclusion[o["conclusion"]] = by_conclusion.get(o["conclusion"], 0) + 1

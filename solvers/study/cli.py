@@ -1,0 +1,169 @@
+"""``pictl sweep SPEC.toml --out DIR [--scheduler ADDRESS | --workers N]``: a study from a spec file.
+
+:func:`add_sweep_parser` registers the subcommand on the ``pictl`` parser,
+:func:`run_sweep` runs it: :func:`solvers.study.spec.load_spec`, :func:`solvers.sweep`
+with a progress bar, a copy of the spec and the Parquet store in ``DIR``, and a summary
+table per grid point (seeds pooled). Exit codes: 0 every task ran, 1 some task failed,
+2 bad input, 130 interrupted (what finished is kept in ``DIR``; rerun to resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pictl import PictlError
+
+__all__ = ["add_sweep_parser", "run_sweep", "summary_rows"]
+
+_HELP = """\
+Run a study described by a spec file (TOML): a loop file or a random family of worlds, a kind
+(solve, crosscheck, simulate), its objective or rule and options; every scalar key given as a list
+is swept (Cartesian product). Tasks run on dask.distributed: a local cluster of --workers processes
+(default: one per core) or the cluster at --scheduler. Results stream into DIR/parts/*.parquet (one
+row per task) with DIR/summary.json; rerunning the same spec into the same DIR computes only the
+tasks not yet there. Exit code 1 when a task failed, 130 when interrupted (rerun to resume)."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``sweep`` subcommand to ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a study from a spec file on dask.distributed (resumable Parquet output)",
+        description=_HELP,
+        epilog="example:\n  pictl sweep examples/sweeps/eq29_vs_optimum.toml --out eq29-study --workers 2",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("spec", type=Path, help="sweep spec file (TOML), see examples/sweeps/")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: sweep-<spec stem>)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--workers", type=_positive_int, default=None,
+                       help="worker processes of the local cluster (default: the core count)")
+    p.add_argument("--retries", type=_nonneg_int, default=3, help="retries of tasks whose worker died (default 3)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _group_key(label: dict[str, Any], swept: Sequence[str]) -> tuple[Any, ...]:
+    return tuple(label.get(k) for k in swept if k != "seed")
+
+
+def summary_rows(spec: Any, results: Sequence[Any]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the summary table: one row per grid point with the seeds pooled."""
+    from solvers.study.store import outcome
+
+    swept = [k for k in spec.swept if k != "seed"]
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for task, res in zip(spec.tasks, results):
+        o = {"status": "not run"} if res is None else outcome(res)
+        groups.setdefault(_group_key(task.label, spec.swept), []).append(o)
+
+    def mean(xs: list[float | None]) -> str:
+        v = [x for x in xs if x is not None]
+        return "-" if not v else f"{sum(v) / len(v):.4g}"
+
+    if spec.kind == "crosscheck":
+        from solvers import CONCLUSIONS
+
+        header = [*swept, "tasks", "failed", *CONCLUSIONS, "K at fixed point", "optimum", "gap"]
+    elif spec.kind == "solve":
+        header = [*swept, "tasks", "failed", "ok", "value", "bound"]
+    else:
+        header = [*swept, "tasks", "failed", "diverged", "final PI"]
+    rows = []
+    for key, os_ in groups.items():
+        failed = sum(o["status"] in ("failed", "not run") for o in os_)
+        row = [str(k) for k in key] + [str(len(os_)), str(failed)]
+        if spec.kind == "crosscheck":
+            row += [str(sum(o.get("conclusion") == c for o in os_)) for c in CONCLUSIONS]
+            row += [mean([o.get("value") for o in os_]), mean([o.get("bound") for o in os_]),
+                    mean([o.get("gap") for o in os_])]
+        elif spec.kind == "solve":
+            ok = sum(o["status"] in ("optimal", "optimal_inaccurate", "local_optimum") for o in os_)
+            row += [str(ok), mean([o.get("value") for o in os_]), mean([o.get("bound") for o in os_])]
+        else:
+            row += [str(sum(o["status"] == "diverged" for o in os_)), mean([o.get("value") for o in os_])]
+        rows.append(row)
+    return header, rows
+
+
+def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
+    try:
+        from rich.console import Console
+        from rich.table import Table
+    except ImportError:  # pragma: no cover - rich is a dependency
+        print(title)
+        for r in [header, *rows]:
+            print("  ".join(r))
+        return
+    t = Table(title=title)
+    for h in header:
+        t.add_column(h, justify="right")
+    for r in rows:
+        t.add_row(*r)
+    Console(file=sys.stdout, width=160).print(t)
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """Run ``pictl sweep`` with parsed ``args``; returns the exit code (0, 1, 2 or 130)."""
+    from solvers.study.run import sweep
+    from solvers.study.spec import load_spec
+
+    try:
+        spec = load_spec(args.spec)
+    except PictlError as exc:
+        sys.stderr.write(f"pictl sweep: error: {exc}\n")
+        return 2
+    out = args.out if args.out is not None else Path(f"sweep-{args.spec.stem}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "spec.toml").write_text(args.spec.read_text(encoding="utf-8"), encoding="utf-8")
+    except OSError as exc:
+        sys.stderr.write(f"pictl sweep: error: cannot write to {out} ({exc})\n")
+        return 2
+    where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
+    sys.stderr.write(f"{spec.path}: {spec.title}: {len(spec.tasks)} {spec.kind} tasks on {where}\n")
+    try:
+        results = sweep(spec.tasks, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet,
+                        out=out, retries=args.retries)
+    except KeyboardInterrupt:
+        sys.stderr.write(f"pictl sweep: interrupted; finished tasks are kept in {out}: rerun the same command to "
+                         "resume\n")
+        return 130
+    except PictlError as exc:
+        sys.stderr.write(f"pictl sweep: error: {exc}\n")
+        return 2
+    except OSError as exc:  # e.g. no scheduler at the address
+        sys.stderr.write(f"pictl sweep: error: {exc}\n")
+        return 2
+    st = results.stats
+    header, rows = summary_rows(spec, results)
+    _print_table(f"{spec.title} ({spec.kind}, {st.total} tasks)", header, rows)
+    print(f"{st.computed} computed, {st.reused} restored from {out}, {st.failed} failed, "
+          f"{len(st.workers)} workers, {st.elapsed:.1f} s; rows in {out / 'parts'}, summary in {out / 'summary.json'}")
+    return 1 if st.failed else 0
