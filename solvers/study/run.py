@@ -140,6 +140,7 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
             cluster = distributed.LocalCluster(
                 n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # no dashboard; its HTTP server on a free port
                 silence_logs=logging.ERROR, env={**_THREAD_ENV, "PYTHONPATH": path},
             )
             client = distributed.Client(cluster, set_as_default=False)

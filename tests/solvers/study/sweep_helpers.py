@@ -1,0 +1,16 @@
+"""Functions the sweep tests run on dask workers (importable there: the tests put this folder on PYTHONPATH)."""
+
+from __future__ import annotations
+
+import time
+
+
+def slow_square(x: int, seconds: float) -> int:
+    """``x * x`` after sleeping ``seconds`` (a task long enough to kill its worker mid-sweep)."""
+    time.sleep(seconds)
+    return x * x
+
+
+def fail(text: str) -> None:
+    """Raise ``RuntimeError(text)`` (a task that fails)."""
+    raise RuntimeError(text)

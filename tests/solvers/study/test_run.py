@@ -1,0 +1,135 @@
+"""solvers.sweep on a real dask cluster (scheduler + 2 worker processes) and on a LocalCluster."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sweep_helpers
+
+import pictl
+import solvers
+from solvers.study import FunctionTask, PITask, SolveTask, TaskFailure
+from solvers.study.store import read_table
+
+OBJ = pictl.PI() - 0.1 * pictl.StatePower()
+
+
+def _loops(k: int, offset: int = 0) -> list[pictl.LinearLoop]:
+    return [pictl.random_loop(4, 2, seed=offset + s, spectral_radius=0.5) for s in range(k)]
+
+
+def _same(a: solvers.Result, b: solvers.Result) -> None:
+    assert a.status is b.status
+    assert a.backend == b.backend
+    assert a.value == pytest.approx(b.value, rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(a.Sigma, b.Sigma, rtol=1e-7, atol=1e-10)
+
+
+def _chunks_on_scheduler(client_address: str) -> int:
+    import distributed
+
+    def count(dask_scheduler: object) -> int:
+        prefixes = dask_scheduler.task_prefixes  # type: ignore[attr-defined]
+        tp = prefixes.get("pictl-sweep-chunk")
+        return 0 if tp is None else int(tp.state_counts.get("memory", 0))  # cumulative: chunks computed
+
+    with distributed.Client(client_address, set_as_default=False) as c:
+        return int(c.run_on_scheduler(count))
+
+
+def test_cluster_results_equal_sequential_maximize_in_order(cluster: object) -> None:
+    loops = _loops(6)
+    seq = [solvers.maximize(lp, OBJ) for lp in loops]
+    before = _chunks_on_scheduler(cluster.address)  # type: ignore[attr-defined]
+    problems: list[object] = [(lp, OBJ) for lp in loops]
+    problems.insert(2, SolveTask(loops[0], OBJ, backend="no-such-backend"))
+    problems.append(FunctionTask(sweep_helpers.fail, ("boom",)))
+    res = solvers.sweep(problems, scheduler=cluster.address, progress=False)  # type: ignore[attr-defined]
+    assert len(res) == 8
+    for got, want in zip([r for i, r in enumerate(res) if i not in (2, 7)], seq):
+        _same(got, want)
+    bad = res[2]
+    assert isinstance(bad, solvers.Result) and bad.status is solvers.Status.FAILED
+    assert "no-such-backend" in bad.message
+    assert isinstance(res[7], TaskFailure) and res[7].message == "RuntimeError: boom"
+    assert res.stats.failed == 2 and res.stats.computed == 8
+    # the scheduler ran the chunks, and the tasks ran on the cluster's worker processes
+    assert _chunks_on_scheduler(cluster.address) - before == res.stats.chunks  # type: ignore[attr-defined]
+    import distributed
+
+    with distributed.Client(cluster.address, set_as_default=False) as c:  # type: ignore[attr-defined]
+        known = set(c.scheduler_info()["workers"])
+    assert set(res.stats.workers) <= known and len(res.stats.workers) >= 1
+
+
+def test_interrupted_sweep_resumes_computing_only_missing_tasks(cluster: object, tmp_path: Path) -> None:
+    loops = _loops(10, offset=20)
+    solves = [SolveTask(lp, OBJ, "cvxpy") for lp in loops]
+    ctrl_c = FunctionTask(os.kill, (os.getpid(), signal.SIGINT))  # a real Ctrl-C of this process, mid-sweep
+    out = tmp_path / "study"
+    with pytest.raises(KeyboardInterrupt):
+        solvers.sweep(solves[:2] + [ctrl_c] + solves[2:], scheduler=cluster.address, progress=False,  # type: ignore[attr-defined]
+                      out=out, chunk_size=1)
+    stored = set(read_table(out).column("key").to_pylist())
+    kept = [t for t in solves if t.key in stored]
+    assert 1 <= len(kept) < len(solves)
+    assert (out / "summary.json").exists()
+    res = solvers.sweep(solves, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
+    assert res.stats.computed == len(solves) - len(kept)
+    assert res.stats.reused == len(kept)
+    for got, t in zip(res, solves):
+        _same(got, solvers.maximize(t.loop, t.objective, "cvxpy"))
+    again = solvers.sweep(solves, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
+    assert again.stats.computed == 0 and again.stats.reused == len(solves)
+
+
+def test_killing_a_worker_mid_sweep_loses_no_task(cluster: object) -> None:
+    """Runs last in this module: it kills one of the module cluster's two workers."""
+    tasks = [FunctionTask(sweep_helpers.slow_square, (i, 0.5)) for i in range(12)]
+    victim = cluster.workers[0]  # type: ignore[attr-defined]
+    timer = threading.Timer(1.6, victim.kill)
+    timer.start()
+    t0 = time.perf_counter()
+    try:
+        res = solvers.sweep(tasks, scheduler=cluster.address, progress=False)  # type: ignore[attr-defined]
+    finally:
+        timer.cancel()
+    assert victim.poll() is not None, "the worker was not killed during the sweep"
+    assert list(res) == [i * i for i in range(12)]
+    assert res.stats.failed == 0 and res.stats.lost == 0
+    assert time.perf_counter() - t0 > 1.6
+
+
+def test_local_cluster_default_path_and_automatic_chunking(tmp_path: Path) -> None:
+    loops = _loops(3, offset=40)
+    tiny = [FunctionTask(math.sqrt, (float(i),)) for i in range(400)]
+    C = np.stack([0.1 * k * np.ones((2, 4)) for k in range(3)])
+    problems: list[object] = [(lp, OBJ) for lp in loops] + [PITask(loops[0], C)] + tiny
+    res = solvers.sweep(problems, workers=2, progress=False, out=tmp_path / "o")
+    for got, lp in zip(res[:3], loops):
+        _same(got, solvers.maximize(lp, OBJ))
+    want = [pictl.predictive_information(loops[0].closed_loop(c), loops[0].noise_covariance) for c in C]
+    np.testing.assert_allclose(res[3].values, want, rtol=1e-12)
+    assert list(res[4:]) == [math.sqrt(float(i)) for i in range(400)]
+    assert len(res.stats.workers) == 2
+    assert res.stats.chunk_size > 1 and res.stats.chunks < len(problems) / 2  # tiny tasks were batched
+    table = read_table(tmp_path / "o")
+    assert table.num_rows == len(problems)
+    assert sorted(table.column("index").to_pylist()) == list(range(len(problems)))
+
+
+def test_duplicates_are_computed_once_and_bad_problems_raise() -> None:
+    lp = _loops(1)[0]
+    res = solvers.sweep([(lp, OBJ), (lp, OBJ)], scheduler="synchronous", progress=False)
+    assert res[0] is res[1] and res.stats.computed == 1
+    with pytest.raises(pictl.PictlError, match=r"problems\[1\]"):
+        solvers.sweep([(lp, OBJ), "nope"], scheduler="synchronous", progress=False)
+    with pytest.raises(pictl.PictlError, match="workers"):
+        solvers.sweep([(lp, OBJ)], workers=0, progress=False)
