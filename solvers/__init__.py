@@ -9,6 +9,6 @@ from solvers._front import maximize
 from solvers.crosscheck import CONCLUSIONS, CrossCheck, crosscheck
 from solvers._registry import available
 from solvers._result import LocalOptimum, Result, Status
-from solvers.study import sweep  # dask and pyarrow are imported only inside sweep
+from solvers.study import sweep as sweep  # dask and pyarrow are imported only inside sweep
 
 __all__ = ["maximize", "available", "crosscheck", "CrossCheck", "CONCLUSIONS", "Result", "Status", "LocalOptimum"]

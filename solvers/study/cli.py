@@ -79,7 +79,7 @@ def summary_rows(spec: Any, results: Sequence[Any]) -> tuple[list[str], list[lis
 
     swept = [k for k in spec.swept if k != "seed"]
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
-    for task, res in zip(spec.tasks, results):
+    for task, res in zip(spec.tasks, results, strict=False):
         o = {"status": "not run"} if res is None else outcome(res)
         groups.setdefault(_group_key(task.label, spec.swept), []).append(o)
 

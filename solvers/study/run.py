@@ -165,7 +165,8 @@ class _Progress:
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+            self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[info]}"),
                                 TimeRemainingColumn(), console=Console(stderr=True))
             self.bar.start()
             self.id = self.bar.add_task("sweep", total=total, completed=done, info="")
@@ -320,7 +321,7 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
     run = None if store is None else store.run
     with _client(scheduler, workers) as client:
         nthreads = max(1, sum(client.nthreads().values()))
-        max_inflight = 2 * nthreads
+        max_inflight = 4 * nthreads  # enough queued work to hide the round trip of a finished chunk
         token = uuid.uuid4().hex[:12]
         queue = list(reversed(todo))  # pop() from the end = input order
         meta: dict[Any, list[int]] = {}
@@ -362,7 +363,7 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
                         stats.lost += 1
                     triples = None
                 if triples is not None:
-                    for i, tr in zip(idx, triples):
+                    for i, tr in zip(idx, triples, strict=False):
                         _record(i, tr, tasks, by_key, results, stats, rows, run)
                         spent += tr[1]
                         measured += 1

@@ -52,7 +52,6 @@ from typing import Any
 import numpy as np
 
 from pictl import PI, LinearLoop, LoopFileError, MotorPower, Objective, PictlError, StatePower, WeightDecay
-
 from solvers.study.tasks import CrossCheckTask, SimulateTask, SolveTask, Task
 
 __all__ = ["SweepSpec", "load_spec", "loads_spec", "KINDS", "MAX_POINTS"]
@@ -280,7 +279,8 @@ class _Reader:
             raise self.fail("[objective]", "missing table; kind = 'solve' needs an objective, e.g. [objective] "
                             "pi_tau = 1, state_power = 0.1")
         if "rule" in data and "name" not in data["rule"]:
-            raise self.fail("[rule] name", "missing key; expected one of eq27, eq29, eq30, eq31, eq32, gradient, frozen")
+            raise self.fail("[rule] name",
+                            "missing key; expected one of eq27, eq29, eq30, eq31, eq32, gradient, frozen")
         if kind == "simulate" and "steps" not in data.get("simulate", {}):
             raise self.fail("[simulate] steps", "missing key; the number of learning steps")
         size = 1
@@ -295,7 +295,7 @@ class _Reader:
         for combo in itertools.product(*(vals for _, _, vals in axes)):
             point: dict[str, dict[str, Any]] = {}
             label: dict[str, Any] = {}
-            for (s, k, vals), v in zip(axes, combo):
+            for (s, k, vals), v in zip(axes, combo, strict=False):
                 point.setdefault(s, {})[k] = v
                 if s == "world" or len(vals) > 1:
                     label[names[(s, k)]] = v
@@ -312,7 +312,9 @@ class _Reader:
             out[(s, k)] = f"{s}_{k}" if clash else k
         return out
 
-    def world(self, w: Mapping[str, Any], loops: dict[tuple[Any, ...], tuple[LinearLoop, Any]]) -> tuple[LinearLoop, Any]:
+    def world(
+        self, w: Mapping[str, Any], loops: dict[tuple[Any, ...], tuple[LinearLoop, Any]]
+    ) -> tuple[LinearLoop, Any]:
         key = tuple(sorted(w.items()))
         if key in loops:
             return loops[key]
@@ -340,7 +342,8 @@ class _Reader:
     def objective(self, tab: Mapping[str, Any]) -> tuple[Objective, tuple[Any, ...]]:
         """K = PI(tau) - sp StatePower - mp MotorPower - wd WeightDecay, with budgets (as in loop files)."""
         obj: Objective = PI(int(tab.get("pi_tau", 1)))
-        for key, term in (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay())):
+        terms = (("state_power", StatePower()), ("motor_power", MotorPower()), ("weight_decay", WeightDecay()))
+        for key, term in terms:
             if tab.get(key):
                 obj = obj - float(tab[key]) * term
         budgets = tuple(term <= float(tab[key]) for key, term in

@@ -204,7 +204,7 @@ class Store:
                 t = pq.read_table(p, columns=["key", "result"])
             except Exception:  # noqa: BLE001 - a truncated part (killed mid-write) is skipped, its tasks rerun
                 continue
-            for k, blob in zip(t.column("key").to_pylist(), t.column("result").to_pylist()):
+            for k, blob in zip(t.column("key").to_pylist(), t.column("result").to_pylist(), strict=False):
                 if k in wanted and k not in found and blob is not None:
                     try:
                         found[k] = pickle.loads(blob)
@@ -251,7 +251,7 @@ def summarize(kinds: Sequence[str], results: Sequence[Any], extra: Mapping[str, 
     by_kind: dict[str, int] = {}
     by_conclusion: dict[str, int] = {}
     values: list[float] = []
-    for kind, res in zip(kinds, results):
+    for kind, res in zip(kinds, results, strict=False):
         by_kind[kind] = by_kind.get(kind, 0) + 1
         if res is None:
             by_status["not run"] = by_status.get("not run", 0) + 1

@@ -231,7 +231,9 @@ class SolveTask(Task):
     def __post_init__(self) -> None:
         _check_loop(self.loop, "SolveTask")
         if not isinstance(self.objective, Objective):
-            raise InvalidParameterError(f"SolveTask: objective must be a pictl.Objective, got {type(self.objective).__name__}")
+            raise InvalidParameterError(
+                f"SolveTask: objective must be a pictl.Objective, got {type(self.objective).__name__}"
+            )
         object.__setattr__(self, "constraints", tuple(self.constraints))
         object.__setattr__(self, "options", _frozen_options(self.options, "SolveTask options"))
 

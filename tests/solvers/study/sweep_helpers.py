@@ -14,3 +14,12 @@ def slow_square(x: int, seconds: float) -> int:
 def fail(text: str) -> None:
     """Raise ``RuntimeError(text)`` (a task that fails)."""
     raise RuntimeError(text)
+
+
+def interrupt(pid: int, delay: float) -> None:
+    """Send SIGINT (a Ctrl-C) to process ``pid`` after ``delay`` seconds."""
+    import os
+    import signal
+
+    time.sleep(delay)
+    os.kill(pid, signal.SIGINT)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
-import signal
 import threading
 import time
 from pathlib import Path
@@ -53,7 +53,7 @@ def test_cluster_results_equal_sequential_maximize_in_order(cluster: object) -> 
     problems.append(FunctionTask(sweep_helpers.fail, ("boom",)))
     res = solvers.sweep(problems, scheduler=cluster.address, progress=False)  # type: ignore[attr-defined]
     assert len(res) == 8
-    for got, want in zip([r for i, r in enumerate(res) if i not in (2, 7)], seq):
+    for got, want in zip([r for i, r in enumerate(res) if i not in (2, 7)], seq, strict=False):
         _same(got, want)
     bad = res[2]
     assert isinstance(bad, solvers.Result) and bad.status is solvers.Status.FAILED
@@ -70,24 +70,35 @@ def test_cluster_results_equal_sequential_maximize_in_order(cluster: object) -> 
 
 
 def test_interrupted_sweep_resumes_computing_only_missing_tasks(cluster: object, tmp_path: Path) -> None:
-    loops = _loops(10, offset=20)
-    solves = [SolveTask(lp, OBJ, "cvxpy") for lp in loops]
-    ctrl_c = FunctionTask(os.kill, (os.getpid(), signal.SIGINT))  # a real Ctrl-C of this process, mid-sweep
+    tasks = [FunctionTask(sweep_helpers.slow_square, (i, 0.2)) for i in range(12)]
+    ctrl_c = FunctionTask(sweep_helpers.interrupt, (os.getpid(), 0.3))  # a real Ctrl-C of this process, mid-sweep
     out = tmp_path / "study"
     with pytest.raises(KeyboardInterrupt):
-        solvers.sweep(solves[:2] + [ctrl_c] + solves[2:], scheduler=cluster.address, progress=False,  # type: ignore[attr-defined]
+        solvers.sweep(tasks[:2] + [ctrl_c] + tasks[2:], scheduler=cluster.address, progress=False,  # type: ignore[attr-defined]
                       out=out, chunk_size=1)
     stored = set(read_table(out).column("key").to_pylist())
-    kept = [t for t in solves if t.key in stored]
-    assert 1 <= len(kept) < len(solves)
-    assert (out / "summary.json").exists()
-    res = solvers.sweep(solves, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
-    assert res.stats.computed == len(solves) - len(kept)
+    kept = [t for t in tasks if t.key in stored]
+    assert 1 <= len(kept) < len(tasks)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["computed"] == len(stored)
+    res = solvers.sweep(tasks, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
+    assert res.stats.computed == len(tasks) - len(kept)
     assert res.stats.reused == len(kept)
-    for got, t in zip(res, solves):
+    assert list(res) == [i * i for i in range(12)]
+    assert read_table(out).num_rows == len(stored) + res.stats.computed
+    again = solvers.sweep(tasks, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
+    assert again.stats.computed == 0 and again.stats.reused == len(tasks)
+
+
+def test_resume_restores_solver_results(tmp_path: Path) -> None:
+    solves = [SolveTask(lp, OBJ, "cvxpy") for lp in _loops(4, offset=20)]
+    first = solvers.sweep(solves[:2], scheduler="synchronous", progress=False, out=tmp_path)
+    res = solvers.sweep(solves, scheduler="synchronous", progress=False, out=tmp_path)
+    assert res.stats.computed == 2 and res.stats.reused == 2
+    for got, want in zip(res[:2], first, strict=True):
+        _same(got, want)
+    for got, t in zip(res, solves, strict=True):
         _same(got, solvers.maximize(t.loop, t.objective, "cvxpy"))
-    again = solvers.sweep(solves, scheduler=cluster.address, progress=False, out=out)  # type: ignore[attr-defined]
-    assert again.stats.computed == 0 and again.stats.reused == len(solves)
 
 
 def test_killing_a_worker_mid_sweep_loses_no_task(cluster: object) -> None:
@@ -113,7 +124,7 @@ def test_local_cluster_default_path_and_automatic_chunking(tmp_path: Path) -> No
     C = np.stack([0.1 * k * np.ones((2, 4)) for k in range(3)])
     problems: list[object] = [(lp, OBJ) for lp in loops] + [PITask(loops[0], C)] + tiny
     res = solvers.sweep(problems, workers=2, progress=False, out=tmp_path / "o")
-    for got, lp in zip(res[:3], loops):
+    for got, lp in zip(res[:3], loops, strict=False):
         _same(got, solvers.maximize(lp, OBJ))
     want = [pictl.predictive_information(loops[0].closed_loop(c), loops[0].noise_covariance) for c in C]
     np.testing.assert_allclose(res[3].values, want, rtol=1e-12)

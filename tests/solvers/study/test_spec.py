@@ -13,6 +13,7 @@ from solvers.study import CrossCheckTask, SimulateTask, SolveTask
 from solvers.study.spec import load_spec, loads_spec
 
 ROOT = Path(__file__).resolve().parents[3]
+SOLVE3 = "kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\n"
 
 RANDOM = """
 kind = "solve"
@@ -61,25 +62,27 @@ def test_loop_file_world_takes_the_file_rule_and_objective() -> None:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\n", r"s\.toml: \[objective\]: missing table"),
+        (SOLVE3 + "", r"s\.toml: \[objective\]: missing table"),
         ("kind = 'fit'\n", r"s\.toml: kind: expected one of solve, crosscheck, simulate, got 'fit'"),
         ("[world]\nn = 3\n", r"s\.toml: kind: missing key"),
         ("kind = 'solve'\n[objective]\n", r"\[world\]: missing table"),
-        ("kind = 'solve'\n[world]\nn = 'x'\nm = 1\nseeds = 2\n[objective]\n", r"\[world\] n: expected an integer >= 1, got 'x'"),
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\nspectral_radius = [0.5, -1]\n[objective]\n",
+        ("kind = 'solve'\n[world]\nn = 'x'\nm = 1\nseeds = 2\n[objective]\n",
+         r"\[world\] n: expected an integer >= 1, got 'x'"),
+        (SOLVE3 + "spectral_radius = [0.5, -1]\n[objective]\n",
          r"\[world\] spectral_radius: expected a number >= 0, got -1"),
         ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = []\n[objective]\n", r"\[world\] seeds: an empty list"),
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\n[objective]\nstate_power = [[0.1]]\n",
+        (SOLVE3 + "[objective]\nstate_power = [[0.1]]\n",
          r"\[objective\] state_power: expected a scalar or a list of scalars"),
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\ncolour = 1\n[objective]\n", r"\[world\] colour: unknown key"),
+        (SOLVE3 + "colour = 1\n[objective]\n", r"\[world\] colour: unknown key"),
         ("kind = 'solve'\n[world]\nn = 3\nm = 1\n[objective]\n", r"\[world\] seeds: missing key"),
         ("kind = 'solve'\n[world]\nfile = 'a.toml'\nn = 3\n[objective]\n", r"\[world\] n: not used with file"),
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\n[objective]\n[crosscheck]\n", r"\[crosscheck\]: table not used"),
+        (SOLVE3 + "[objective]\n[crosscheck]\n", r"\[crosscheck\]: table not used"),
         ("kind = 'crosscheck'\n[world]\nn = 3\nm = 1\nseeds = 2\n", r"\[rule\]: missing table"),
         ("kind = 'crosscheck'\n[world]\nn = 3\nm = 1\nseeds = 2\n[rule]\nname = 'eq29'\neps = 0.01\n",
          r"s\.toml: \[rule\]: .*lam"),
-        ("kind = 'solve'\n[world]\nfile = 'missing.toml'\n[objective]\n", r"\[world\] file: .*missing\.toml: cannot read"),
-        ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 2\nnoise = 'pink'\n[objective]\n",
+        ("kind = 'solve'\n[world]\nfile = 'missing.toml'\n[objective]\n",
+         r"\[world\] file: .*missing\.toml: cannot read"),
+        (SOLVE3 + "noise = 'pink'\n[objective]\n",
          r"\[world\] noise: expected one of 'anisotropic', 'isotropic', got 'pink'"),
         ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 1001\n[objective]\nstate_power = " + str(list(range(1, 1001)))
          + "\n", r"grid: 1001000 grid points"),
