@@ -3,9 +3,9 @@
 The scheduling is dask's: this module only cuts the tasks into chunks, submits them
 with retries, streams finished chunks into the store and restores the input order.
 
-Chunking: a dask task costs about a millisecond or two of scheduling and transfer
-(``bench/bench_sweep.py`` measures it), so tasks much shorter than that are run in
-chunks. The first chunks hold one task each; from their measured run times the chunk
+Chunking: a dask task costs milliseconds of scheduling, transfer and round trip
+(``bench/bench_sweep.py`` measures it: about 11 ms per task on this loaded 2-core
+machine), so tasks shorter than about ten times that are run in chunks. The first chunks hold one task each; from their measured run times the chunk
 size becomes ``ceil(target / mean task time)`` (``target`` 50 ms by default), capped so
 that every worker still gets about four chunks of the remaining work.
 """
@@ -212,7 +212,11 @@ def sweep(
         Directory of the Parquet store (:mod:`solvers.study.store`): results are written as
         they finish, and tasks whose hash is already there are restored, not computed.
     retries : int, default 3
-        Dask retries of a chunk whose worker died.
+        ``client.submit(..., retries=retries)``: a chunk that raised outside the tasks' own
+        error handling is run again. A chunk whose worker died is rescheduled on another
+        worker by the scheduler (up to ``distributed.scheduler.allowed-failures`` times,
+        default 3); a chunk lost for good comes back as failed results, which are not
+        stored, so a rerun computes them.
     chunk_size : int, optional
         Tasks per dask task; default automatic (chunks of about ``target_chunk_seconds``).
     target_chunk_seconds : float, default 0.05
