@@ -13,8 +13,9 @@ it is printed separately.
     same tasks (``run_chunk``: the same wrapper, one BLAS thread); the overhead is (t_dask - t_loop / workers) / tasks.
 (c) The effect of chunking: the same small tasks with the automatic chunk size.
 
-Exits with status 1 if the speed-up target (a) is missed by more than the load explains
-(only reported; the exit status stays 0 on a machine with load average > 1.5).
+The machine's own parallelism is measured in the same run (2 plain processes over 1 on
+pure-Python work, before and after (a)); the exit status is 1 only if the target (a) is
+missed while that baseline shows two free cores (>= 1.8x).
 Run directly or through ``bench/run.py``.
 """
 
@@ -47,6 +48,30 @@ def cluster(n: int):  # type: ignore[no-untyped-def]
                                     silence_logs=logging.ERROR, env=env)
 
 
+def burn(n: int) -> int:
+    """Pure-Python CPU work (the machine's parallelism baseline)."""
+    acc = 0
+    for i in range(n):
+        acc += i * i
+    return acc
+
+
+def machine_speedup(n: int = 4_000_000) -> float:
+    """Speed-up of 2 plain processes over 1 on pure-Python work, right now (1.0 = no free core)."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    burn(n)
+    burn(n)
+    t1 = time.perf_counter() - t0
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(burn, [10, 10])  # start-up excluded
+        t0 = time.perf_counter()
+        pool.map(burn, [n, n])
+        t2 = time.perf_counter() - t0
+    return t1 / t2
+
+
 def timed(fn):  # type: ignore[no-untyped-def]
     t0 = time.perf_counter()
     out = fn()
@@ -75,12 +100,14 @@ def main() -> int:
         for n in (1, 2):
             sweep(warm, scheduler=addr[n], progress=False)  # every worker imports pictl, solvers, cvxpy
         reps: dict[int, list[float]] = {1: [], 2: []}
+        machine = [machine_speedup()]
         for _ in range(3):  # interleaved, so that a burst of load hits both sides
             for n in (1, 2):
                 t, res = timed(lambda n=n: sweep(heavy, scheduler=addr[n], progress=False))
                 reps[n].append(t)
                 assert all(abs(a.value - b.value) <= 1e-9 * max(1.0, abs(b.value))
                            for a, b in zip(res, seq, strict=True))
+        machine.append(machine_speedup())
         times = {n: float(np.median(v)) for n, v in reps.items()}
         ratios = sorted(a / b for a, b in zip(reps[1], reps[2], strict=False))
         print(f"   (LocalCluster start-up with 2 workers: {t_start:.2f} s, excluded below)")
@@ -102,6 +129,9 @@ def main() -> int:
           f"loop): 1 worker {times[1]:.2f} s, 2 workers {times[2]:.2f} s, speed-up {speedup:.2f}x (target >= 1.6x; "
           f"per repeat {', '.join(f'{r:.2f}' for r in ratios)}); "
           f"1 worker against the plain loop: {times[1] / t_plain_heavy:.2f}x")
+    m = float(np.mean(machine))
+    print(f"    baseline in the same run: 2 plain processes over 1 on pure-Python work: {machine[0]:.2f}x before, "
+          f"{machine[1]:.2f}x after (what the machine could give); sweep / machine = {speedup / m:.2f}")
     w = 2
     ov1 = (small_times["chunk 1"] - t_plain_small / w) / len(small)
     ova = (small_times["auto"] - t_plain_small / w) / len(small)
@@ -116,8 +146,8 @@ def main() -> int:
           "unbatched they lose > 10% to scheduling); sweep batches them into chunks of >= 50 ms automatically")
     load1 = os.getloadavg()[0]
     print(f"load average {load1:.2f} at the end")
-    if speedup < 1.6 and max(load0, load1) <= 1.5:
-        print("speed-up target missed on an idle machine")
+    if speedup < 1.6 and m >= 1.8:
+        print("speed-up target missed although the machine had two free cores")
         return 1
     return 0
 
