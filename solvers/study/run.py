@@ -4,10 +4,11 @@ The scheduling is dask's: this module only cuts the tasks into chunks, submits t
 with retries, streams finished chunks into the store and restores the input order.
 
 Chunking: a dask task costs milliseconds of scheduling, transfer and round trip
-(``bench/bench_sweep.py`` measures it: about 11 ms per task on this loaded 2-core
-machine), so tasks shorter than about ten times that are run in chunks. The first chunks hold one task each; from their measured run times the chunk
-size becomes ``ceil(target / mean task time)`` (``target`` 50 ms by default), capped so
-that every worker still gets about four chunks of the remaining work.
+(``bench/bench_sweep.py`` measures it: 7 to 17 ms per task on this loaded 2-core
+machine), so short tasks are run in chunks. The first chunks hold one task each; from
+their measured run times the chunk size becomes ``ceil(target / mean task time)``
+(``target`` 50 ms by default), capped so that every worker still gets about four
+chunks of the remaining work.
 """
 
 from __future__ import annotations
