@@ -24,6 +24,7 @@ from solvers._front import maximize
 from solvers._registry import BACKENDS, available
 from solvers._result import LocalOptimum, Result, Status
 from solvers.crosscheck import Conclusion, CrossCheck, crosscheck
+from solvers.study import sweep  # dask and pyarrow are imported only inside sweep
 
 __all__ = [
     "BACKENDS",
@@ -36,4 +37,5 @@ __all__ = [
     "available",
     "crosscheck",
     "maximize",
+    "sweep",
 ]

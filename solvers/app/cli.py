@@ -20,6 +20,7 @@ from pictl import PictlError
 from pictl._errors import AllocationError
 from solvers.app._report_types import CASE_TITLES
 from solvers.app.commands import EXIT_GOAL, EXIT_INPUT, EXIT_OK, cmd_check, cmd_learn, cmd_pi, cmd_reproduce, cmd_solve
+from solvers.app.sweep_command import add_sweep_parser, run_sweep
 
 __all__ = ["EXIT_GOAL", "EXIT_INPUT", "EXIT_OK", "build_parser", "main"]
 
@@ -194,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--out", type=Path, default=None, help="report directory (default: report, unless --json)")
     sr.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     sr.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    add_sweep_parser(sub)
     return p
 
 
@@ -227,6 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "learn": cmd_learn,
         "check": cmd_check,
         "reproduce": cmd_reproduce,
+        "sweep": run_sweep,
     }[args.command]
     try:
         return handler(args)
