@@ -17,14 +17,19 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import digamma
 from scipy.stats import norm
+from scipy.stats import t as student_t
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
 from pictl._validation import as_real_array, check_allocation, check_real, check_tau
 from pictl.learning._checks import check_int, check_positive, check_probability
 
-__all__ = ["PIEstimate", "estimate_pi", "wishart_logdet_bias"]
+__all__ = ["PIEstimate", "default_block_length", "estimate_pi", "wishart_logdet_bias"]
 
 Array = NDArray[np.float64]
+
+_MAX_RADIUS = 0.9999  # fitted VAR(1) spectral radius from which the fit counts as non-stationary
+_BLOCK_SCALE = 2.0  # default block length: _BLOCK_SCALE (N t^2)^(1/3)
+_BOOT_CELLS = 1 << 21  # floats held at once by the bootstrap's block sums and resample chunks
 
 
 @dataclass(frozen=True)
@@ -52,10 +57,11 @@ class PIEstimate:
         Spectral radius ``rho`` of the fitted VAR(1) ``R^ = C^(1)^T C^(0)^{-1}``.
     effective_samples : float
         ``N (1 - rho^2) / (1 + rho^2)``, the number of pairs discounted by the
-        correlation time. Below 20 the first-order corrections are not trusted and the
-        independent-pairs (Wishart) bias with a kernel variance is used instead; the
-        estimate is then rough (a process that close to non-stationarity needs more
-        samples).
+        correlation time (a diagnostic: below about 20 the estimate is rough; a process
+        that close to non-stationarity needs more samples).
+    correction : str
+        ``"var1"`` (bias and variance of the fitted VAR(1), used whenever that fit is
+        stationary) or ``"independent"`` (Wishart bias and a kernel variance).
     """
 
     value: float
@@ -70,6 +76,7 @@ class PIEstimate:
     method: str
     var1_radius: float = float("nan")
     effective_samples: float = float("nan")
+    correction: str = "var1"
 
     def contains(self, x: float) -> bool:
         """Whether ``x`` lies in the confidence interval."""
@@ -137,6 +144,7 @@ def _long_run_variance(psi: Array) -> float:
 
 def _mi_from_cov(S: Array, n: int) -> Array:
     """Gaussian MI of the two n-blocks of a stack of covariances (..., 2n, 2n)."""
+
     def ld(M: Array) -> Array:
         try:
             L = np.linalg.cholesky(M)
@@ -171,7 +179,8 @@ def _var1_corrections(
     ``psi = z^T G z`` has long-run variance ``2 sum_h tr(G Gamma_h G Gamma_h^T)``.
 
     Returns ``(bias, long-run variance of psi, spectral radius of R)`` or ``None`` if
-    the fitted VAR(1) is not stationary.
+    the fitted VAR(1) is not stationary (radius at least ``_MAX_RADIUS``) or the
+    corrections are not finite.
     """
     n = C0.shape[0]
     try:
@@ -181,7 +190,7 @@ def _var1_corrections(
     if not np.all(np.isfinite(R)):
         return None
     rho = float(np.max(np.abs(np.linalg.eigvals(R))))
-    if not rho < 0.9999:
+    if not rho < _MAX_RADIUS:
         return None
     H = tau + 2 if rho < 1e-12 else int(np.ceil(np.log(1e-13) / np.log(rho))) + tau + 2
     H = max(tau + 2, min(H, int(4e6 // (n * n)), 200000))
@@ -215,7 +224,20 @@ def _var1_corrections(
     B1 = G @ Gj
     B2 = G @ np.swapaxes(Gj, 1, 2)
     lrv_psi = 2.0 * float(np.sum(w * np.einsum("hij,hji->h", B1, B2)))
+    if not (np.isfinite(bias) and np.isfinite(lrv_psi)):
+        return None
     return float(bias), max(lrv_psi, 0.0), rho
+
+
+def _var1_radius(C0: Array, C1: Array) -> float:
+    """Spectral radius of the fitted VAR(1) ``R^ = C1^T C0^{-1}`` (NaN if ``C0`` is singular)."""
+    try:
+        R = np.linalg.solve(C0, C1)
+    except np.linalg.LinAlgError:
+        return float("nan")
+    if not np.all(np.isfinite(R)):
+        return float("nan")
+    return float(np.max(np.abs(np.linalg.eigvals(R))))
 
 
 def estimate_pi(
@@ -227,6 +249,7 @@ def estimate_pi(
     seed: int = 0,
     n_boot: int = 200,
     block_length: int | None = None,
+    correction: str = "auto",
 ) -> PIEstimate:
     """Gaussian plug-in estimate of ``I(S_{t+tau}; S_t)`` from a trajectory, with bias correction and CI.
 
@@ -244,19 +267,25 @@ def estimate_pi(
         influence ``psi_t = z_t^T G z_t``, ``G = dI/dS = 1/2 [blkdiag(S_xx^-1,
         S_yy^-1) - S^-1]``, summed over the autocovariances of the fitted VAR(1)
         (the paper's process, Eq. 9). ``bootstrap``: the standard error from a
-        non-overlapping block bootstrap of the pairs (``n_boot`` resamples), which
-        does not rely on the VAR(1) form (use it for saturated or thinned data).
-        Both give the normal interval ``bias_corrected +- z se``; the block
-        bootstrap slightly under-covers for short, strongly correlated series
-        (about 0.88 instead of 0.95 for AR(1) ``a = 0.9``, ``N = 2000``).
+        circular block bootstrap of the pairs (``n_boot`` resamples of overlapping
+        blocks, :func:`_bootstrap`), which does not rely on the VAR(1) form (use it
+        for saturated or thinned data); its interval is ``bias_corrected +- t se``
+        with a Student quantile whose degrees of freedom count the blocks.
     seed : int, default 0
         Seed of the bootstrap resampling.
     n_boot : int, default 200
         Bootstrap resamples.
     block_length : int, optional
-        Bootstrap block length in pairs; default ``(N t^2)^(1/3)`` (at most
-        ``N/10``) with ``t = (1 + rho^2)/(1 - rho^2)`` the correlation time of the
-        influence values and ``rho`` the spectral radius of the fitted VAR(1).
+        Bootstrap block length in pairs; default ``2 (N t^2)^(1/3)`` (at most
+        ``N/4``) with ``t = (1 + r^2)/(1 - r^2)`` the correlation time of the
+        influence values and ``r`` the spectral radius of the fitted VAR(1).
+    correction : {"auto", "var1", "independent"}, default "auto"
+        Which bias correction and variance to use. ``auto``: the VAR(1) ones
+        whenever the fitted VAR(1) is stationary, else the independent-pairs ones.
+        ``var1`` insists on the VAR(1) form (an error if the fit is not
+        stationary); ``independent`` treats the pairs as independent draws
+        (Wishart bias, kernel variance: for data known to be uncorrelated in time,
+        or to compare).
 
     Returns
     -------
@@ -267,19 +296,24 @@ def estimate_pi(
     Bias correction. The plug-in is biased at order ``1/N``: for independent
     pairs only by the curvature of ``ln det`` (the Wishart result
     ``E ln det S - ln det Sigma = d ln(2/nu) + sum_i psi((nu - i + 1)/2)``,
-    :func:`wishart_logdet_bias`, about ``+n^2/(2N)`` for the PI), but a time series
-    adds a larger, negative term (Kendall's bias of autocorrelations, for AR(1)
+    :func:`wishart_logdet_bias`, about ``+n^2/(2N)`` for the PI, the mean
+    ``n_x n_y / (2N)`` of JIDT's chi-square null), but a time series adds a
+    larger, negative term (Kendall's bias of autocorrelations, for AR(1)
     ``a = 0.9`` about ``-12/N`` nats). The correction subtracts the full first-order
     bias of the second-order delta method evaluated at the fitted VAR(1)
-    ``R^ = C^(1)^T C^(0)^{-1}`` (:func:`_var1_corrections`); if that fit is not
-    stationary or the effective sample size is below 20
-    (:attr:`PIEstimate.effective_samples`), the Wishart correction and a kernel
-    estimate of the variance are used instead.
+    ``R^ = C^(1)^T C^(0)^{-1}`` (:func:`_var1_corrections`). The choice between
+    the two depends only on whether that fit is stationary (spectral radius of
+    ``R^`` below ``1 - 1e-4``), never on a sample count: a count threshold on the
+    noisy effective sample size sends a large share of well-behaved series near the
+    threshold down the wrong branch. With few effective samples
+    (:attr:`PIEstimate.effective_samples` below about 20) the estimate is rough
+    either way; the interval then widens with the fitted correlation time.
 
     The estimator targets the stationary PI: start from the stationary
     distribution (or drop a burn-in) and do not thin the trajectory unless ``tau``
     is meant in units of the thinning. The cost is a few ``N x n x n`` matrix
-    products plus ``O(H n^3)`` for ``H`` autocovariance lags.
+    products plus ``O(H n^3)`` for ``H`` autocovariance lags; the bootstrap's
+    memory stays bounded for any ``N`` (:func:`_bootstrap`).
 
     Examples
     --------
@@ -294,6 +328,8 @@ def estimate_pi(
     level = check_probability("ci", ci)
     if method not in ("asymptotic", "bootstrap"):
         raise InvalidParameterError(f"method must be 'asymptotic' or 'bootstrap', got {method!r}")
+    if not isinstance(correction, str) or correction not in ("auto", "var1", "independent"):
+        raise InvalidParameterError(f"correction must be 'auto', 'var1' or 'independent', got {correction!r}")
     seed = check_int("seed", seed, 0)
     n_boot = check_int("n_boot", n_boot, 20)
     if block_length is not None:
@@ -301,7 +337,7 @@ def estimate_pi(
     arr = _states(states)
     N, K, n = arr.shape
     if method == "bootstrap":
-        check_allocation("the bootstrap (n_boot x samples)", n_boot * N * K)
+        check_allocation("the bootstrap (n_boot x (2n)^2 resampled moments)", n_boot * (2 * n) ** 2)
     Np = N - tau
     if Np < 2 or Np * K < 2 * n + 2:
         raise InvalidParameterError(
@@ -344,32 +380,33 @@ def estimate_pi(
         m1x, m1y = X1.mean(axis=0), Y1.mean(axis=0)
         C1 = (X1.T @ Y1 - X1.shape[0] * np.outer(m1x, m1y)) / (X1.shape[0] - 1.0)
     C0 = 0.5 * (Sxx + Syy)
-    var1 = _var1_corrections(C0, C1, tau, Sxx, Syy, S, G, npairs)
-    try:
-        radius = float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(C0, C1)))))
-    except np.linalg.LinAlgError:
-        radius = float("nan")
+    radius = _var1_radius(C0, C1)
     r2 = min(radius, 1.0) ** 2 if np.isfinite(radius) else 1.0
     n_eff = npairs * (1.0 - r2) / (1.0 + r2)
-    if n_eff < 20.0:
-        var1 = None
+    var1 = None if correction == "independent" else _var1_corrections(C0, C1, tau, Sxx, Syy, S, G, npairs)
+    if var1 is None and correction == "var1":
+        raise PictlError(
+            f"correction='var1' needs a stationary VAR(1) fit, but the fitted R has spectral radius {radius:.6g} "
+            f"(at least {_MAX_RADIUS}); use correction='auto' or 'independent'"
+        )
 
-    psi: Array | None = None
     if var1 is None:
         bias = 0.5 * (2.0 * wishart_logdet_bias(n, dof) - wishart_logdet_bias(2 * n, dof))
-        Xc, Yc = X - mx, Y - my
-        psi = _psi(Xc, Yc, G, n).reshape(Np, K)
+        psi = _psi(X - mx, Y - my, G, n).reshape(Np, K)
         lrv = _long_run_variance(psi)
-        rho = 1.0
+        used = "independent"
     else:
-        bias, lrv, rho = var1
+        bias, lrv, _ = var1
+        used = "var1"
     corrected = value - bias
 
     if method == "asymptotic":
         se = float(np.sqrt(lrv / npairs))
+        zq = float(norm.ppf(0.5 + level / 2.0))
     else:
-        se = _bootstrap(X - mx, Y - my, Np, K, n, seed, n_boot, block_length, rho)
-    zq = float(norm.ppf(0.5 + level / 2.0))
+        Zc = np.concatenate(((X - mx).reshape(Np, K, n), (Y - my).reshape(Np, K, n)), axis=-1)
+        se, df = _bootstrap(Zc, n, seed, n_boot, block_length, radius if np.isfinite(radius) else 1.0)
+        zq = float(student_t.ppf(0.5 + level / 2.0, df))
     lo, hi = corrected - zq * se, corrected + zq * se
     return PIEstimate(
         float(value),
@@ -384,6 +421,7 @@ def estimate_pi(
         method,
         radius,
         float(n_eff),
+        used,
     )
 
 
@@ -393,42 +431,85 @@ def _psi(Xc: Array, Yc: Array, G: Array, n: int) -> Array:
     return np.einsum("ij,ij->i", Wx, Xc) + np.einsum("ij,ij->i", Wy, Yc)
 
 
+def default_block_length(n_pairs: int, radius: float) -> int:
+    """Default bootstrap block length ``ceil(2 (N t^2)^(1/3))``, at most ``N / 4``.
+
+    ``t = (1 + r^2)/(1 - r^2)`` (``r = min(radius, 0.99)``) is the correlation time of
+    the influence values, whose autocorrelation decays like ``r^(2h)`` for a VAR(1)
+    with spectral radius ``r``. Twice the MSE-order length keeps the block
+    variance's bias ``-sum_h |h| gamma_h / L`` small against its spread.
+    """
+    r2 = min(abs(radius), 0.99) ** 2 if np.isfinite(radius) else 0.99**2
+    tau_c = (1.0 + r2) / (1.0 - r2)
+    Lb = int(np.ceil(_BLOCK_SCALE * (n_pairs * tau_c * tau_c) ** (1.0 / 3.0)))
+    return max(1, min(Lb, n_pairs // 4 if n_pairs >= 8 else 1))
+
+
 def _bootstrap(
-    Xc: Array,
-    Yc: Array,
-    Np: int,
-    K: int,
+    Zc: Array,
     n: int,
     seed: int,
     n_boot: int,
     block_length: int | None,
-    rho: float,
-) -> float:
-    """Block-bootstrap standard error of the plug-in (non-overlapping blocks, multinomial block counts)."""
-    if block_length is None:
-        r2 = min(abs(rho), 0.99) ** 2
-        tau_c = (1.0 + r2) / (1.0 - r2)  # correlation time of psi, whose autocorrelation decays like rho^2
-        Lb = int(np.ceil(max(Np ** (1.0 / 3.0), (Np * tau_c * tau_c) ** (1.0 / 3.0))))
-        Lb = min(Lb, max(1, Np // 10))
-    else:
-        Lb = check_int("block_length", block_length, 1)
-    Lb = max(1, min(Lb, Np // 4 if Np >= 8 else 1))
-    nb = Np // Lb
-    d = 2 * n
-    Zp = np.concatenate((Xc.reshape(Np, K, n), Yc.reshape(Np, K, n)), axis=-1)[: nb * Lb]
-    Zb = Zp.reshape(nb, Lb, K, d)
-    M1 = Zb.sum(axis=1).reshape(nb * K, d)
-    M2 = np.einsum("blki,blkj->bkij", Zb, Zb).reshape(nb * K, d * d)
-    B = nb * K
+    radius: float,
+) -> tuple[float, float]:
+    """Circular block-bootstrap standard error of the plug-in and the degrees of freedom of its interval.
+
+    ``Zc`` (Np, K, 2n) are the centred pairs of ``K`` runs. A resample joins
+    blocks of ``L`` consecutive pairs that start anywhere in a run (overlapping,
+    wrapping around the run's end, so every pair is equally likely), drawn from all
+    runs; the plug-in is recomputed from the resample's first and second moments,
+    which are sums of block sums. The block sums of ``z`` and ``z z^T`` come from
+    cumulative sums over the run, so the cost is linear in ``N`` and independent of
+    ``L``. Memory is bounded: for long series the block starts are restricted to
+    a grid of stride ``g`` (``L`` rounded up to a multiple of ``g``) so that at
+    most ``_BOOT_CELLS`` block sums are held, and the resamples are drawn in
+    chunks of that size too (``g = 1``, every start allowed, unless
+    ``K N (2n)(2n + 1)`` exceeds it).
+
+    The replicates' spread is rescaled to the full number of pairs. The variance
+    of a block variance estimate is about ``(4/3) L / N`` relative (Kunsch 1989),
+    so the interval uses a Student quantile with ``1.5 N / L`` degrees of freedom.
+    """
+    Np, K, d = Zc.shape
+    npairs = Np * K
+    Lb = default_block_length(Np, radius) if block_length is None else block_length
+    Lb = max(1, min(Lb, Np))
+    p = d + d * d
+    g = max(1, -(-K * Np * p // _BOOT_CELLS))  # grid stride of the block starts
+    g = min(g, max(1, Np // 8))
+    m = max(1, -(-Lb // g))  # segments per block
+    nseg = Np // g
+    m = min(m, nseg)
+    Lb = m * g
+    check_allocation("the bootstrap block sums (runs x segments x (2n + (2n)^2))", K * (nseg + m) * p)
+    # segment sums of z and z z^T, shape (K, nseg, p)
+    Zs = Zc[: nseg * g].reshape(nseg, g, K, d)
+    M1 = Zs.sum(axis=1)
+    M2 = np.einsum("sgki,sgkj->skij", Zs, Zs).reshape(nseg, K, d * d)
+    seg = np.concatenate((M1, M2), axis=-1).transpose(1, 0, 2)
+    # circular block sums over m consecutive segments: cumulative sums on the wrapped run
+    ext = np.concatenate((np.zeros((K, 1, p)), seg, seg[:, : m - 1]), axis=1)
+    np.cumsum(ext, axis=1, out=ext)
+    blocks = (ext[:, m : m + nseg] - ext[:, :nseg]).reshape(K * nseg, p)
+    nblk = max(1, round(npairs / Lb))
+    Nr = float(nblk * Lb)
     rng = np.random.default_rng(seed)
-    counts = rng.multinomial(B, np.full(B, 1.0 / B), size=n_boot).astype(float)
-    Nr = float(B * Lb)
-    S1 = counts @ M1 / Nr
-    S2 = (counts @ M2).reshape(n_boot, d, d)
-    cov = (S2 - Nr * S1[:, :, None] * S1[:, None, :]) / (Nr - 1.0)
-    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
-    reps = _mi_from_cov(cov, n)
+    reps = np.empty(n_boot)
+    chunk = max(1, _BOOT_CELLS // (nblk * p))
+    for lo in range(0, n_boot, chunk):
+        c = min(chunk, n_boot - lo)
+        idx = rng.integers(0, K * nseg, size=(c, nblk))
+        tot = blocks[idx].sum(axis=1)
+        S1 = tot[:, :d] / Nr
+        S2 = tot[:, d:].reshape(c, d, d)
+        cov = (S2 - Nr * S1[:, :, None] * S1[:, None, :]) / (Nr - 1.0)
+        cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+        reps[lo : lo + c] = _mi_from_cov(cov, n)
     reps = reps[np.isfinite(reps)]
     if reps.size < 10:
-        raise PictlError("the bootstrap failed: too many degenerate resamples (use more samples or method='asymptotic')")
-    return float(np.std(reps, ddof=1))
+        raise PictlError(
+            "the bootstrap failed: too many degenerate resamples (use more samples or method='asymptotic')"
+        )
+    se = float(np.std(reps, ddof=1)) * np.sqrt(Nr / npairs)
+    return se, max(1.5 * npairs / Lb, 2.0)
