@@ -28,7 +28,7 @@ __all__ = ["PIEstimate", "default_block_length", "estimate_pi", "wishart_logdet_
 Array = NDArray[np.float64]
 
 _MAX_RADIUS = 0.9999  # fitted VAR(1) spectral radius from which the fit counts as non-stationary
-_BLOCK_SCALE = 2.0  # default block length: _BLOCK_SCALE (N t^2)^(1/3)
+_BLOCK_SCALE = 3.0  # default block length: _BLOCK_SCALE (N t^2)^(1/3)
 _BOOT_CELLS = 1 << 21  # floats held at once by the bootstrap's block sums and resample chunks
 
 
@@ -511,5 +511,6 @@ def _bootstrap(
         raise PictlError(
             "the bootstrap failed: too many degenerate resamples (use more samples or method='asymptotic')"
         )
-    se = float(np.std(reps, ddof=1)) * np.sqrt(Nr / npairs)
-    return se, max(1.5 * npairs / Lb, 2.0)
+    # rescale to the full sample; undo the centring bias (1 - L/N) of the block variance
+    se = float(np.std(reps, ddof=1)) * np.sqrt(Nr / npairs / max(1.0 - Lb / npairs, 0.5))
+    return se, max(npairs / Lb, 2.0)
