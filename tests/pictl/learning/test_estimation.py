@@ -8,6 +8,7 @@ from scipy.signal import lfilter
 
 import pictl
 from pictl import learning as L
+from pictl.learning.estimation import default_block_length
 
 
 def _ar1(a: float, N: int, K: int, seed: int) -> np.ndarray:
@@ -122,14 +123,113 @@ def test_cost_is_linear_in_the_samples() -> None:
 
 
 def test_nonstationary_data_falls_back_to_the_iid_correction() -> None:
-    """A random walk has no stationary VAR(1) fit: Wishart bias and a kernel variance are used, all finite."""
-    x = np.cumsum(np.random.default_rng(9).standard_normal((5000, 2)), axis=0)
+    """An explosive series has no stationary VAR(1) fit: Wishart bias and a kernel variance, all finite."""
+    e = np.random.default_rng(9).standard_normal((400, 2))
+    x = lfilter([1.0], [1.0, -1.01], e, axis=0)
     est = L.estimate_pi(x)
-    assert est.bias == pytest.approx(0.5 * (2 * L.wishart_logdet_bias(2, 4998) - L.wishart_logdet_bias(4, 4998)))
+    assert est.effective_samples < 0.5 and est.correction == "independent" and est.var1_weight == 0.0
+    assert est.bias == pytest.approx(0.5 * (2 * L.wishart_logdet_bias(2, 398) - L.wishart_logdet_bias(4, 398)))
     for v in (est.value, est.bias_corrected, est.ci_low, est.ci_high, est.std_error):
         assert np.isfinite(v)
     boot = L.estimate_pi(x, method="bootstrap")
-    assert np.isfinite(boot.std_error) and boot.std_error > 0
+    assert np.isfinite(boot.std_error) and boot.std_error > 0 and boot.correction == "independent"
+    # a fast explosive component beside white noise: the fitted VAR(1) cannot describe the pairs
+    rng = np.random.default_rng(3)
+    y = np.c_[lfilter([1.0], [1.0, -1.1], rng.standard_normal(150)), rng.standard_normal(150)]
+    est = L.estimate_pi(y)
+    assert est.var1_weight == 0.0 and abs(est.bias) < 0.05 and np.isfinite(est.std_error)
+    with pytest.raises(pictl.PictlError, match="correction='var1'.*spectral radius.*misfit"):
+        L.estimate_pi(y, correction="var1")
+
+
+def test_random_walk_gives_finite_wide_intervals() -> None:
+    """A random walk's fit sits just inside the unit circle: the VAR(1) path, finite and honest about it."""
+    x = np.cumsum(np.random.default_rng(9).standard_normal((5000, 2)), axis=0)
+    for method in ("asymptotic", "bootstrap"):
+        est = L.estimate_pi(x, method=method)
+        assert 0.99 < est.var1_radius < 1.0 and est.effective_samples < 20
+        for v in (est.value, est.bias_corrected, est.ci_low, est.ci_high, est.std_error, est.bias):
+            assert np.isfinite(v)
+        assert est.std_error > 5 * L.estimate_pi(x, correction="independent").std_error
+
+
+def test_the_branch_depends_on_stationarity_not_on_a_count() -> None:
+    """Item 12 of issue 10: 'auto' uses the VAR(1) correction for every stationary fit, whatever its n_eff."""
+    x = _ar1(0.97, 150, 40, seed=12)
+    for k in range(40):
+        auto = L.estimate_pi(x[:, k])
+        assert auto.var1_radius < 1.0 and auto.correction == "var1"
+        forced = L.estimate_pi(x[:, k], correction="var1")
+        assert (forced.bias, forced.std_error) == (auto.bias, auto.std_error)
+        iid = L.estimate_pi(x[:, k], correction="independent")
+        assert iid.correction == "independent" and iid.value == auto.value
+        assert iid.bias == pytest.approx(0.5 * (2 * L.wishart_logdet_bias(1, 148) - L.wishart_logdet_bias(2, 148)))
+    assert min(L.estimate_pi(x[:, k]).effective_samples for k in range(40)) < 10
+    with pytest.raises(pictl.InvalidParameterError, match="correction"):
+        L.estimate_pi(x[:, 0], correction="wishart")
+
+
+def _jidt_gaussian_mi(states: np.ndarray, tau: int) -> float:
+    """Independent re-implementation of JIDT's MutualInfoCalculatorMultiVariateGaussian, no bias correction.
+
+    JIDT (infodynamics.measures.continuous.gaussian) forms the sample covariance of the joint
+    observations [source, destination] = [s_t, s_{t+tau}] and returns
+    0.5 ln(det C_source det C_dest / det C_joint) (Cholesky determinants); the divisor of the
+    covariance cancels. Runs of a (N, K, n) input are stacked (pairs never cross runs).
+    """
+    s = states.reshape(states.shape[0], -1, states.shape[-1]) if states.ndim == 3 else states[:, None, :]
+    src = s[:-tau].reshape(-1, s.shape[-1])
+    dst = s[tau:].reshape(-1, s.shape[-1])
+    C = np.cov(np.hstack((src, dst)), rowvar=False)
+    n = src.shape[1]
+    ld = [np.linalg.slogdet(M)[1] for M in (C[:n, :n], C[n:, n:], C)]
+    return 0.5 * (ld[0] + ld[1] - ld[2])
+
+
+@pytest.mark.parametrize("n, tau, K", [(1, 1, 1), (2, 1, 1), (3, 2, 1), (2, 3, 4), (5, 1, 2)])
+def test_plain_estimate_equals_the_jidt_gaussian_formula(n: int, tau: int, K: int) -> None:
+    rng = np.random.default_rng(30 + n + tau + K)
+    A = rng.standard_normal((n, n))
+    R = 0.8 * A / pictl.spectral_radius(A)
+    s = np.zeros((3000, K, n))
+    xi = rng.standard_normal((3000, K, n))
+    for t in range(1, 3000):
+        s[t] = s[t - 1] @ R.T + xi[t]
+    s = s[500:] + 3.0  # an offset: the estimator centres, like JIDT
+    x = s if K > 1 else s[:, 0]
+    est = L.estimate_pi(x, tau)
+    assert est.value == pytest.approx(_jidt_gaussian_mi(s, tau), abs=1e-12)
+    # JIDT's analytic bias (mean of its chi-square null, n_x n_y / (2N)) is the first order of the Wishart one
+    iid = L.estimate_pi(x, tau, correction="independent")
+    assert iid.bias == pytest.approx(n * n / (2.0 * est.n_samples), rel=0.02)
+
+
+def test_long_series_bootstrap_with_default_arguments() -> None:
+    """Item 14: the memory check counts what is allocated; long series are bootstrapped in bounded memory."""
+    x = _ar1(0.5, 1_200_000, 1, seed=14)[:, 0]
+    boot = L.estimate_pi(x, method="bootstrap")
+    asym = L.estimate_pi(x)
+    assert boot.value == asym.value and boot.n_samples == 1_199_999
+    assert boot.std_error == pytest.approx(asym.std_error, rel=0.15)
+    assert boot.contains(-0.5 * np.log(1 - 0.25))
+    # many dimensions: the block starts go on a grid; still about the asymptotic standard error
+    S = _ar1(0.5, 200_000, 6, seed=15)
+    b6, a6 = L.estimate_pi(S, method="bootstrap"), L.estimate_pi(S)
+    assert b6.std_error == pytest.approx(a6.std_error, rel=0.2)
+    with pytest.raises(pictl.InvalidParameterError, match="bootstrap"):
+        L.estimate_pi(S[:1000], method="bootstrap", n_boot=10**7)
+
+
+def test_bootstrap_block_length_and_seed() -> None:
+    x = _ar1(0.9, 3000, 1, seed=16)[:, 0]
+    assert default_block_length(2999, 0.9) == int(np.ceil(3.0 * (2999 * (1.81 / 0.19) ** 2) ** (1 / 3)))
+    assert default_block_length(40, 0.999) == 10 and default_block_length(5, 0.0) == 1
+    a, b = L.estimate_pi(x, method="bootstrap", seed=1), L.estimate_pi(x, method="bootstrap", seed=1)
+    assert a.std_error == b.std_error
+    short = L.estimate_pi(x, method="bootstrap", block_length=1)  # ignores the correlation: too small
+    assert short.std_error < 0.6 * a.std_error
+    whole = L.estimate_pi(x, method="bootstrap", block_length=10**6)  # clipped to the run
+    assert np.isfinite(whole.std_error)
 
 
 def test_estimation_arguments_raise_pictl_errors() -> None:
