@@ -4,7 +4,8 @@
 from a trajectory: the joint sample covariance of the lagged pairs
 ``(s_t, s_{t+tau})`` and Cholesky log-determinants,
 ``I^ = 1/2 [ln det S_xx + ln det S_yy - ln det S]``, an analytic bias correction
-and a confidence interval. The cost is linear in the number of samples (a few
+and a confidence interval (asymptotic under the fitted VAR(1), or a circular
+block bootstrap). The cost is linear in the number of samples (a few
 ``N x n x n`` matrix products).
 """
 
@@ -527,11 +528,14 @@ def _bootstrap(
     a grid of stride ``g`` (``L`` rounded up to a multiple of ``g``) so that at
     most ``_BOOT_CELLS`` block sums are held, and the resamples are drawn in
     chunks of that size too (``g = 1``, every start allowed, unless
-    ``K N (2n)(2n + 1)`` exceeds it).
+    ``K N 2n (2n + 1)`` exceeds it).
 
-    The replicates' spread is rescaled to the full number of pairs. The variance
-    of a block variance estimate is about ``(4/3) L / N`` relative (Kunsch 1989),
-    so the interval uses a Student quantile with ``1.5 N / L`` degrees of freedom.
+    The replicates' variance is rescaled to the full number of pairs and divided by
+    ``1 - L/N``: the block variance of a centred series is biased low by the variance
+    of its mean, ``L/N`` relative. The block variance itself scatters (about
+    ``(4/3) L / N`` relative, Kunsch 1989), so the interval uses a Student quantile
+    with ``N / L`` degrees of freedom (one per block; 1.5 N/L under-covered on short
+    series in the Monte Carlo of tests/pictl/learning/test_estimation_coverage.py).
     """
     Np, K, d = Zc.shape
     npairs = Np * K
@@ -548,7 +552,8 @@ def _bootstrap(
     # segment sums of z and z z^T, shape (K, nseg, p)
     Zs = Zc[: nseg * g].reshape(nseg, g, K, d)
     M1 = Zs.sum(axis=1)
-    M2 = np.einsum("sgki,sgkj->skij", Zs, Zs).reshape(nseg, K, d * d)
+    Zt = Zs.transpose(0, 2, 1, 3)  # (nseg, K, g, d): one batched matrix product per segment
+    M2 = (np.swapaxes(Zt, -1, -2) @ Zt).reshape(nseg, K, d * d)
     seg = np.concatenate((M1, M2), axis=-1).transpose(1, 0, 2)
     # circular block sums over m consecutive segments: cumulative sums on the wrapped run
     ext = np.concatenate((np.zeros((K, 1, p)), seg, seg[:, : m - 1]), axis=1)
