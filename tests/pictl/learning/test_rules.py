@@ -93,9 +93,7 @@ def test_eq31_equals_eq30_step_for_step_in_a_run(general_loop: pictl.LinearLoop,
     """Same seed, same trajectory, down to the step where both leave the stable region (Eq. 30 has no maximum)."""
     for model, warmup in (("true", 0), ("rls", 100)):
         a, b = (
-            L.simulate(
-                general_loop, rule, general_C, 600, ensemble=3, seed=5, model=model, warmup=warmup, record_every=1
-            )
+            L.simulate(general_loop, rule, general_C, 600, ensemble=3, seed=5, model=model, warmup=warmup, record_every=1)
             for rule in (L.eq30(0.002), L.eq31(0.002))
         )
         assert a.times.shape == b.times.shape and a.steps_done > 50

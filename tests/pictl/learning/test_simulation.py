@@ -38,9 +38,7 @@ def test_trajectory_shapes_and_records(loop: pictl.LinearLoop) -> None:
     assert tr.model_T is not None and tr.model_T.shape == (5, 2, 2)
     for arr in (tr.C, tr.pi, tr.model_error, tr.states, tr.model_condition):
         assert np.all(np.isfinite(arr))
-    assert tr.pi[0] == pytest.approx(
-        np.full(5, pictl.predictive_information(loop.closed_loop(C0), loop.noise_covariance))
-    )
+    assert tr.pi[0] == pytest.approx(np.full(5, pictl.predictive_information(loop.closed_loop(C0), loop.noise_covariance)))
     np.testing.assert_array_equal(tr.C[-1], tr.final_C)
     assert tr.warmup == 20 and tr.robot_steps_per_second > 0
     np.testing.assert_array_equal(tr.C[0], tr.C[0][0][None].repeat(5, 0))  # all robots start at C0
@@ -53,16 +51,8 @@ def test_simulation_follows_the_loop_equations(loop: pictl.LinearLoop) -> None:
     C0 = np.array([[0.3, -0.2], [0.1, 0.4]])
     for saturate in (False, True):
         tr = L.simulate(
-            loop,
-            L.frozen(),
-            C0,
-            steps,
-            ensemble=K,
-            seed=seed,
-            model="true",
-            saturate=saturate,
-            initial_state="zero",
-            record_every=1,
+            loop, L.frozen(), C0, steps, ensemble=K, seed=seed, model="true", saturate=saturate,
+            initial_state="zero", record_every=1,
         )
         rng = np.random.default_rng(seed)
         rho = rng.standard_normal((steps, K, 2)) @ noise_factor(np.asarray(loop.sensor_noise)).T

@@ -61,10 +61,7 @@ def test_without_motor_noise_T_and_V_are_not_identifiable() -> None:
     R_true = T_TRUE + V_TRUE @ C_FIX
     R_model = rls.closed_loop(C_FIX)
     assert np.all(np.linalg.norm(R_model - R_true, axis=(1, 2)) < 0.05)
-    assert (
-        np.all(np.isfinite(rls.P))
-        and np.max(np.linalg.eigvalsh(rls.P)) <= rls.delta * (1 / 0.999) ** rls.clip_every * 1.001
-    )
+    assert np.all(np.isfinite(rls.P)) and np.max(np.linalg.eigvalsh(rls.P)) <= rls.delta * (1 / 0.999) ** rls.clip_every * 1.001
     fit = L.fit_world_model(s, a, s1)
     assert not fit.identifiable and fit.rank == 2
     assert fit.condition_number > 1e12
