@@ -41,6 +41,7 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
+from pictl.lqr import lqr_controller
 from pictl.random_loops import random_loop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
@@ -63,6 +64,7 @@ __all__ = [
     "controllable",
     "stabilizable",
     "stabilizing_controller",
+    "lqr_controller",
     "uncontrollable_modes",
     "SchurLyapunov",
     "spectral_radius",

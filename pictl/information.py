@@ -454,6 +454,9 @@ class LoopAnalysis:
         ``1 - spectral_radius``.
     R, Sigma : ndarray
         Closed loop and stationary covariance.
+    pi_rate : float or None
+        ``pi / (tau dt)`` in nats per second (the PI per second of lead time) where the
+        loop's sampling interval ``loop.dt`` is known, else None.
     """
 
     tau: int
@@ -464,6 +467,7 @@ class LoopAnalysis:
     stability_margin: float
     R: Array
     Sigma: Array
+    pi_rate: float | None = None
 
 
 def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
@@ -495,4 +499,5 @@ def analyze(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopAnalysis:
     Sigma = stationary_covariance(R, D)
     h = float(state_entropy(Sigma))
     hc = float(conditional_entropy(R, D, tau))
-    return LoopAnalysis(tau, h - hc, h, hc, rho, 1.0 - rho, R, Sigma)
+    rate = None if loop.dt is None else (h - hc) / (tau * loop.dt)
+    return LoopAnalysis(tau, h - hc, h, hc, rho, 1.0 - rho, R, Sigma, rate)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import PictlError, ShapeError, SingularNoiseError
+from pictl._errors import ShapeError, SingularNoiseError
 from pictl._validation import as_matrix, check_covariance
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -36,6 +36,10 @@ class LinearLoop:
         Covariance ``Sr`` of ``rho``; symmetric positive semidefinite.
     motor_noise : array_like, shape (m, m), optional
         Covariance ``Sk`` of ``kappa``; zero if omitted.
+    dt : float, optional (keyword only)
+        Sampling interval in seconds of one step, where the loop samples a continuous-time
+        world (:meth:`from_continuous`) or a StateSpace with a known ``dt``; None (default)
+        when unknown. It only labels the time axis: with it, PI rates in nats per second.
 
     Raises
     ------
@@ -55,7 +59,7 @@ class LinearLoop:
            [0. , 0.5]])
     """
 
-    __slots__ = ("_T", "_V", "_Sr", "_Sk", "_D", "_logdet_D")
+    __slots__ = ("_T", "_V", "_Sr", "_Sk", "_D", "_logdet_D", "_dt")
 
     def __init__(
         self,
@@ -63,7 +67,14 @@ class LinearLoop:
         V: ArrayLike,
         sensor_noise: ArrayLike,
         motor_noise: ArrayLike | None = None,
+        *,
+        dt: float | None = None,
     ) -> None:
+        if dt is not None:
+            from pictl.discretization import check_dt
+
+            dt = check_dt(dt)
+        self._dt = dt
         T_arr = as_matrix("T", T)
         n = T_arr.shape[0]
         if T_arr.shape[1] != n:
@@ -129,6 +140,11 @@ class LinearLoop:
         return self._logdet_D
 
     @property
+    def dt(self) -> float | None:
+        """Sampling interval of one step in seconds, or None when unknown."""
+        return self._dt
+
+    @property
     def n(self) -> int:
         """Number of sensors (state dimension)."""
         return int(self._T.shape[0])
@@ -154,8 +170,8 @@ class LinearLoop:
         return self._T + self._V @ self.check_controller(C)
 
     def with_model(self, T: ArrayLike, V: ArrayLike) -> "LinearLoop":
-        """Same noise, another world model (for example one learned online)."""
-        return LinearLoop(T, V, self._Sr, self._Sk)
+        """Same noise and ``dt``, another world model (for example one learned online)."""
+        return LinearLoop(T, V, self._Sr, self._Sk, dt=self._dt)
 
     @classmethod
     def from_statespace(
@@ -166,29 +182,104 @@ class LinearLoop:
     ) -> "LinearLoop":
         """Build a loop from a discrete-time :class:`control.StateSpace` (A -> T, B -> V).
 
+        The paper's sensors are the state (Eq. 6), so the system's output must be its state:
+        ``sys.C`` the identity and ``sys.D`` zero; anything else is refused rather than
+        silently ignored.
+
         Parameters
         ----------
         sys : control.StateSpace
-            Discrete-time system (``sys.dt`` not 0 and not None).
+            Discrete-time system (``sys.dt`` > 0 or True) with real matrices, ``C = I``, ``D = 0``.
         sensor_noise, motor_noise : array_like
-            As in :class:`LinearLoop`.
+            Per-step covariances, as in :class:`LinearLoop`.
+
+        Returns
+        -------
+        LinearLoop
+            With ``dt = sys.dt`` (None when ``sys.dt`` is True, i.e. unspecified).
 
         Raises
         ------
         PictlError
-            If ``sys`` is not a StateSpace or is continuous-time.
+            Not a StateSpace; complex matrices; ``C`` not the identity (the message points to
+            ``control.similarity_transform``); ``D`` not zero; continuous-time (use
+            :meth:`from_continuous_statespace`).
         """
-        A = getattr(sys, "A", None)
-        B = getattr(sys, "B", None)
-        dt = getattr(sys, "dt", None)
-        if A is None or B is None:
-            raise PictlError(f"sys must be a control.StateSpace, got {type(sys).__name__}")
-        if dt is None or dt is False or (not isinstance(dt, bool) and dt == 0):
-            raise PictlError(
-                f"sys must be a discrete-time StateSpace (dt > 0 or True), got dt={dt!r}; "
-                "discretise it first, e.g. with control.c2d(sys, Ts)"
-            )
-        return cls(np.asarray(A, dtype=float), np.asarray(B, dtype=float), sensor_noise, motor_noise)
+        from pictl._statespace import loop_dt, read_statespace
+
+        A, B, dt = read_statespace(sys, continuous=False)
+        return cls(A, B, sensor_noise, motor_noise, dt=loop_dt(dt))
+
+    @classmethod
+    def from_continuous(
+        cls,
+        A: ArrayLike,
+        B: ArrayLike,
+        process_noise: ArrayLike,
+        dt: float,
+        motor_noise: ArrayLike | None = None,
+    ) -> "LinearLoop":
+        """Sample ``ds = (A s + B a) dt + dW`` exactly under a zero-order hold of the motor values.
+
+        ``T = expm(A dt)``, ``V = integral_0^dt expm(A s) ds B`` and the sensor noise
+        ``Sr = integral_0^dt expm(A s) Q expm(A^T s) ds`` by Van Loan's method (see
+        :mod:`pictl.discretization`). For a continuous-time ``control.StateSpace`` use
+        :meth:`from_continuous_statespace`.
+
+        Parameters
+        ----------
+        A : array_like, shape (n, n)
+            Continuous-time state matrix.
+        B : array_like, shape (n, m)
+            Continuous-time input matrix.
+        process_noise : array_like, shape (n, n)
+            Intensity ``Q`` of the Wiener process (``E dW dW^T = Q dt``), positive semidefinite.
+        dt : float
+            Sampling interval in seconds (> 0), kept as :attr:`dt`.
+        motor_noise : array_like, shape (m, m), optional
+            Per-step covariance ``Sk`` of the motor noise, held with the motor value over the step.
+
+        Returns
+        -------
+        LinearLoop
+        """
+        from pictl.discretization import zoh_discretize
+
+        z = zoh_discretize(A, B, process_noise, dt)
+        return cls(z.T, z.V, z.sensor_noise, motor_noise, dt=z.dt)
+
+    @classmethod
+    def from_continuous_statespace(
+        cls,
+        sys: "control.StateSpace",
+        process_noise: ArrayLike,
+        dt: float,
+        motor_noise: ArrayLike | None = None,
+    ) -> "LinearLoop":
+        """:meth:`from_continuous` for a continuous-time :class:`control.StateSpace` (``sys.dt == 0``).
+
+        The same strict checks as :meth:`from_statespace` apply (``C = I``, ``D = 0``, real).
+        """
+        from pictl._statespace import read_statespace
+
+        A, B, _ = read_statespace(sys, continuous=True)
+        return cls.from_continuous(A, B, process_noise, dt, motor_noise)
+
+    def closed_loop_statespace(self, C: ArrayLike) -> "control.StateSpace":
+        """The closed loop as ``control.StateSpace(R, chol(D), I, 0, dt)``, driven by unit white noise.
+
+        ``R = T + V C`` (Eq. 10) and ``D = L L^T`` (Eq. 9), so the state is ``s`` with the
+        stationary covariance Sigma of Eq. 13 as its controllability Gramian and ``Tr Sigma``
+        as its squared H2 norm; ``dt`` is :attr:`dt`, or True when unknown. Imports python-control.
+
+        Parameters
+        ----------
+        C : array_like, shape (m, n)
+            Controller.
+        """
+        from pictl._statespace import to_statespace
+
+        return to_statespace(self.closed_loop(C), self._D, self._dt)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-list representation (for JSON and loop files)."""
@@ -197,7 +288,9 @@ class LinearLoop:
             "V": self._V.tolist(),
             "sensor_noise": self._Sr.tolist(),
             "motor_noise": self._Sk.tolist(),
+            "dt": self._dt,
         }
 
     def __repr__(self) -> str:
-        return f"LinearLoop(n={self.n}, m={self.m})"
+        return f"LinearLoop(n={self.n}, m={self.m})" if self._dt is None else (
+            f"LinearLoop(n={self.n}, m={self.m}, dt={self._dt:g})")

@@ -7,6 +7,7 @@ A loop file has one required table and three optional ones::
     V = [[1.0, 0.0], [0.0, 1.0]]             # n x m motor response
     sensor_noise = [[1.0, 0.0], [0.0, 1.0]]  # n x n covariance of rho (or a number s: s * I)
     motor_noise = [[0.0, 0.0], [0.0, 0.0]]   # m x m covariance of kappa, optional
+    dt = 0.01                                # optional: seconds per step (PI rates in nats/s)
 
     [controller]                             # optional: C (m x n), or c and phi for C = c U(phi)
     C = [[0.5, 0.0], [0.0, 0.5]]
@@ -23,6 +24,10 @@ A loop file has one required table and three optional ones::
     name = "eq29"
     eps = 0.01
     lam = 0.002
+
+    [lqr]                                    # optional: LQR weights for comparisons (default I, I)
+    Q = [[1.0, 0.0], [0.0, 1.0]]             # n x n state weight (or a number q: q * I)
+    R = [[1.0, 0.0], [0.0, 1.0]]             # m x m motor weight (or a number r: r * I)
 
 :func:`load_loop` reads a file with :mod:`tomllib` and returns a :class:`LoopSpec`
 holding the objects the API uses. Every problem is a :class:`pictl.LoopFileError`
@@ -76,8 +81,9 @@ _RULE_REQUIRED: dict[str, tuple[str, ...]] = {
     "frozen": (),
 }
 
-_TOP = {"loop", "controller", "objective", "rule", "title", "description"}
-_LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise")
+_TOP = {"loop", "controller", "objective", "rule", "lqr", "title", "description"}
+_LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise", "dt")
+_LQR_KEYS = ("Q", "R")
 _CONTROLLER_KEYS = ("C", "c", "phi")
 _OBJECTIVE_KEYS = (
     "pi_tau",
@@ -143,6 +149,8 @@ class LoopSpec:
         ``pi_tau`` of the objective (1 without one): the lead time ``pictl pi`` reports.
     title : str
         The optional top-level ``title`` (else the file name).
+    lqr : tuple of ndarray or None
+        ``(Q, R)`` of the optional ``[lqr]`` table (missing keys: identity).
     """
 
     path: Path
@@ -153,6 +161,7 @@ class LoopSpec:
     rule: RuleSpec | None = None
     tau: int = 1
     title: str = ""
+    lqr: tuple[Array, Array] | None = None
 
 
 def load_loop(path: str | os.PathLike[str]) -> LoopSpec:
@@ -295,7 +304,7 @@ class _Parser:
             if key not in _TOP:
                 raise self.fail(
                     key if not isinstance(data[key], Mapping) else f"[{key}]",
-                    "unknown key; expected the tables [loop], [controller], [objective], [rule] "
+                    "unknown key; expected the tables [loop], [controller], [objective], [rule], [lqr] "
                     "(and optional title, description strings)",
                 )
         if "loop" not in data:
@@ -310,7 +319,8 @@ class _Parser:
         if "objective" in data:
             objective, budgets, tau = self.objective(self.table(data, "objective", set(_OBJECTIVE_KEYS)))
         rule = self.rule(data["rule"]) if "rule" in data else None
-        return LoopSpec(self.path, loop, C, objective, budgets, rule, tau, title or self.path.name)
+        lqr = self.lqr(self.table(data, "lqr", set(_LQR_KEYS)), loop) if "lqr" in data else None
+        return LoopSpec(self.path, loop, C, objective, budgets, rule, tau, title or self.path.name, lqr)
 
     def loop(self, tab: Mapping[str, Any]) -> LinearLoop:
         for key in ("T", "V", "sensor_noise"):
@@ -325,10 +335,28 @@ class _Parser:
         Sk = None
         if "motor_noise" in tab:
             Sk = self.covariance("[loop] motor_noise", tab["motor_noise"], m, f" (m x m with m = {m} columns of V)")
+        dt = None
+        if "dt" in tab:
+            dt = self.number("[loop] dt", tab["dt"])
+            if dt <= 0:
+                raise self.fail("[loop] dt", f"expected a sampling interval > 0 (seconds per step), got {tab['dt']!r}")
         try:
-            return LinearLoop(T, V, Sr, Sk)
+            return LinearLoop(T, V, Sr, Sk, dt=dt)
         except PictlError as exc:  # covariance not symmetric / not PSD / D singular
             raise self.fail("[loop]", str(exc)) from None
+
+    def lqr(self, tab: Mapping[str, Any], loop: LinearLoop) -> tuple[Array, Array]:
+        from pictl.lqr import check_lqr_weights
+
+        n, m = loop.n, loop.m
+        Q = self.covariance("[lqr] Q", tab["Q"], n, f" (n x n with n = {n} from T)") if "Q" in tab else None
+        R = self.covariance("[lqr] R", tab["R"], m, f" (m x m with m = {m} columns of V)") if "R" in tab else None
+        for key in ("Q", "R"):
+            try:
+                check_lqr_weights(loop, Q if key == "Q" else None, R if key == "R" else None)
+            except PictlError as exc:
+                raise self.fail(f"[lqr] {key}", str(exc)) from None
+        return check_lqr_weights(loop, Q, R)
 
     def controller(self, tab: Mapping[str, Any], loop: LinearLoop) -> Array:
         n, m = loop.n, loop.m

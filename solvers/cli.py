@@ -294,6 +294,8 @@ def cmd_pi(args: argparse.Namespace) -> int:
         "m": spec.loop.m,
         "tau": tau,
         "pi": a.pi,
+        "dt": spec.loop.dt,
+        "pi_rate": a.pi_rate,
         "state_entropy": a.state_entropy,
         "conditional_entropy": a.conditional_entropy,
         "spectral_radius": a.spectral_radius,
@@ -307,6 +309,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
         return EXIT_OK
     rows = [
         (f"PI I(S_t+{tau}; S_t)", f"{a.pi:.6f} nats"),
+        *([("PI rate", f"{a.pi_rate:.6f} nats/s (dt = {spec.loop.dt:g} s)")] if a.pi_rate is not None else []),
         ("state entropy H(S)", f"{a.state_entropy:.6f} nats"),
         (f"conditional H(S_t+{tau} | S_t)", f"{a.conditional_entropy:.6f} nats"),
         ("spectral radius of R", f"{a.spectral_radius:.6f}"),

@@ -73,7 +73,7 @@ def test_with_model_keeps_noise() -> None:
 def test_to_dict_round_trip() -> None:
     loop = make_loop()
     d = loop.to_dict()
-    assert set(d) == {"T", "V", "sensor_noise", "motor_noise"}
+    assert set(d) == {"T", "V", "sensor_noise", "motor_noise", "dt"}
     again = pictl.LinearLoop(**d)
     np.testing.assert_array_equal(again.noise_covariance, loop.noise_covariance)
     np.testing.assert_array_equal(again.T, loop.T)
