@@ -44,7 +44,7 @@ def _real(name: str, value: Any) -> Array:
     return arr
 
 
-def read_statespace(sys: object, *, continuous: bool) -> tuple[Array, Array, float | bool | None]:
+def read_statespace(sys: Any, *, continuous: bool) -> tuple[Array, Array, float | bool | None]:
     """``(A, B, dt)`` of a StateSpace whose output is its state, else a :class:`PictlError`.
 
     Parameters
@@ -68,10 +68,10 @@ def read_statespace(sys: object, *, continuous: bool) -> tuple[Array, Array, flo
     """
     if not all(hasattr(sys, k) for k in ("A", "B", "C", "D", "dt")):
         raise PictlError(f"sys must be a control.StateSpace, got {type(sys).__name__}")
-    A = _real("A", getattr(sys, "A"))
-    B = _real("B", getattr(sys, "B"))
-    Cm = _real("C", getattr(sys, "C"))
-    Dm = _real("D", getattr(sys, "D"))
+    A = _real("A", sys.A)
+    B = _real("B", sys.B)
+    Cm = _real("C", sys.C)
+    Dm = _real("D", sys.D)
     n = A.shape[0]
     scale = max(1.0, float(np.max(np.abs(A), initial=0.0)), float(np.max(np.abs(B), initial=0.0)))
     if Cm.shape != (n, n) or not np.allclose(Cm, np.eye(n), rtol=0.0, atol=IDENTITY_RTOL * scale):
@@ -87,7 +87,7 @@ def read_statespace(sys: object, *, continuous: bool) -> tuple[Array, Array, flo
             f"sys.D must be zero (the sensors s are the state, with no direct feedthrough of the motor values), "
             f"got max |D| = {float(np.max(np.abs(Dm))):.3g}; drop the feedthrough or model it as part of the state"
         )
-    dt = getattr(sys, "dt")
+    dt = sys.dt
     is_cont = dt is not None and not isinstance(dt, bool) and dt == 0
     if continuous and not is_cont:
         raise PictlError(
@@ -114,7 +114,7 @@ def loop_dt(dt: object) -> float | None:
     return v if math.isfinite(v) and v > 0 else None
 
 
-def to_statespace(R: Array, D: Array, dt: float | None) -> "control.StateSpace":
+def to_statespace(R: Array, D: Array, dt: float | None) -> control.StateSpace:
     """``control.StateSpace(R, chol(D), I, 0, dt)``: the closed loop with unit white noise as its input.
 
     Its controllability Gramian is the stationary covariance Sigma (Eq. 13) and its squared

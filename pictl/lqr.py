@@ -86,7 +86,9 @@ def lqr_controller(loop: LinearLoop, Q: ArrayLike | None = None, R: ArrayLike | 
         Bad weights, or the Riccati equation has no stabilising solution (for example
         ``(Q^{1/2}, T)`` not detectable).
     UnstableLoopError
-        ``(T, V)`` is not stabilisable (:func:`pictl.stabilizable`): no gain makes ``R`` stable.
+        ``(T, V)`` is not stabilisable (:func:`pictl.stabilizable`): no gain makes ``R`` stable
+        (its ``spectral_radius`` is the largest modulus of the uncontrollable modes, a lower bound
+        for every ``C``).
 
     Examples
     --------
@@ -100,10 +102,12 @@ def lqr_controller(loop: LinearLoop, Q: ArrayLike | None = None, R: ArrayLike | 
 
     Qm, Rm = check_lqr_weights(loop, Q, R)
     if not stabilizable(loop):
-        modes = ", ".join(f"{complex(z):.4g}" for z in uncontrollable_modes(loop, unstable_only=True))
+        bad = uncontrollable_modes(loop, unstable_only=True)
+        modes = ", ".join(f"{complex(z):.4g}" for z in bad)
         raise UnstableLoopError(
             f"loop: (T, V) is not stabilisable (uncontrollable modes on or outside the unit circle: {modes}); "
-            "no LQR gain exists"
+            "no LQR gain exists",
+            float(np.max(np.abs(bad))),
         )
     import control  # lazy: python-control takes about a second to import
 

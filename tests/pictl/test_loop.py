@@ -110,3 +110,70 @@ def test_from_statespace_refuses_continuous_time(dt: float | None) -> None:
 def test_from_statespace_refuses_non_statespace() -> None:
     with pytest.raises(pictl.PictlError, match="control.StateSpace"):
         pictl.LinearLoop.from_statespace(np.eye(2), np.eye(2))  # type: ignore[arg-type]
+
+
+# -- python-control in and out (issue 11) ---------------------------------------------------
+
+
+def test_from_statespace_keeps_dt() -> None:
+    A, B = np.array([[0.9, 0.1], [0.0, 0.7]]), np.array([[0.0], [1.0]])
+    assert pictl.LinearLoop.from_statespace(control.ss(A, B, np.eye(2), 0, dt=0.1), np.eye(2)).dt == 0.1
+    assert pictl.LinearLoop.from_statespace(control.ss(A, B, np.eye(2), 0, dt=True), np.eye(2)).dt is None
+    assert pictl.LinearLoop(A, B, np.eye(2)).dt is None
+    assert repr(pictl.LinearLoop(A, B, np.eye(2), dt=0.5)) == "LinearLoop(n=2, m=1, dt=0.5)"
+
+
+def test_from_statespace_refuses_outputs_that_are_not_the_state() -> None:
+    A, B = np.array([[0.9, 0.1], [0.0, 0.7]]), np.array([[0.0], [1.0]])
+    with pytest.raises(pictl.PictlError, match=r"sys.C must be the 2 x 2 identity.*similarity_transform"):
+        pictl.LinearLoop.from_statespace(control.ss(A, B, [[1.0, 0.0]], 0, dt=0.1), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="not the identity"):
+        pictl.LinearLoop.from_statespace(control.ss(A, B, 2 * np.eye(2), 0, dt=0.1), np.eye(2))
+    with pytest.raises(pictl.PictlError, match="sys.D must be zero"):
+        pictl.LinearLoop.from_statespace(control.ss(A, B, np.eye(2), [[0.0], [0.3]], dt=0.1), np.eye(2))
+    # the transform the message suggests works
+    Tm = np.array([[1.0, 1.0], [0.0, 2.0]])
+    sys = control.ss(A, B, Tm, 0, dt=0.1)
+    loop = pictl.LinearLoop.from_statespace(control.similarity_transform(sys, Tm), np.eye(2))
+    np.testing.assert_allclose(loop.T, Tm @ A @ np.linalg.inv(Tm), atol=1e-12)
+
+
+def test_from_statespace_refuses_complex() -> None:
+    from types import SimpleNamespace
+
+    sys = SimpleNamespace(A=np.array([[0.5j]]), B=np.array([[1.0]]), C=np.eye(1), D=np.zeros((1, 1)), dt=1.0)
+    with pytest.raises(pictl.PictlError, match="sys.A is complex"):
+        pictl.LinearLoop.from_statespace(sys, [[1.0]])  # type: ignore[arg-type]
+    sys.A = np.array([[0.5 + 0j]])  # complex dtype, zero imaginary part: accepted
+    assert pictl.LinearLoop.from_statespace(sys, [[1.0]]).T[0, 0] == 0.5  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("dt", [None, 0.25])
+def test_closed_loop_statespace_round_trip(dt: float | None) -> None:
+    loop = make_loop() if dt is None else pictl.LinearLoop(make_loop().T, make_loop().V, make_loop().sensor_noise,
+                                                            make_loop().motor_noise, dt=dt)
+    C = np.array([[-0.2, 0.1, -0.05]])
+    sys = loop.closed_loop_statespace(C)
+    Sigma = pictl.stationary_covariance(loop.closed_loop(C), loop.noise_covariance)
+    assert sys.dt == (True if dt is None else dt)
+    np.testing.assert_allclose(sys.A, loop.closed_loop(C))
+    np.testing.assert_allclose(sys.B @ sys.B.T, loop.noise_covariance, rtol=1e-12)
+    np.testing.assert_allclose(control.dlyap(sys.A, sys.B @ sys.B.T), Sigma, rtol=1e-10)
+    assert control.norm(sys, 2) ** 2 == pytest.approx(pictl.StatePower().value(loop, C), rel=1e-9)
+    np.testing.assert_allclose(np.sort_complex(control.poles(sys)), np.sort_complex(np.linalg.eigvals(sys.A)))
+    # and back in: the closed loop with C = 0 of the StateSpace's own loop is the same R
+    back = pictl.LinearLoop.from_statespace(sys, loop.noise_covariance)
+    np.testing.assert_allclose(back.T, loop.closed_loop(C))
+    assert back.dt == loop.dt
+    # forced_response runs on it: one impulse of the first noise input decays through R
+    resp = control.forced_response(sys, T=np.arange(5) if dt is None else dt * np.arange(5),
+                                   U=np.vstack([np.eye(1, 5), np.zeros((2, 5))]))
+    np.testing.assert_allclose(resp.states[:, 1], sys.B[:, 0], atol=1e-12)
+
+
+def test_closed_loop_statespace_gramian_is_sigma() -> None:
+    pytest.importorskip("slycot")  # control.gram needs slycot
+    loop = make_loop()
+    C = np.array([[-0.2, 0.1, -0.05]])
+    Sigma = pictl.stationary_covariance(loop.closed_loop(C), loop.noise_covariance)
+    np.testing.assert_allclose(control.gram(loop.closed_loop_statespace(C), "c"), Sigma, rtol=1e-9)
