@@ -10,4 +10,17 @@ from solvers.crosscheck import CONCLUSIONS, CrossCheck, crosscheck
 from solvers._registry import available
 from solvers._result import LocalOptimum, Result, Status
 
-__all__ = ["maximize", "available", "crosscheck", "CrossCheck", "CONCLUSIONS", "Result", "Status", "LocalOptimum"]
+from solvers.tradeoff import Tradeoff, tradeoff
+
+__all__ = [
+    "maximize",
+    "tradeoff",
+    "Tradeoff",
+    "available",
+    "crosscheck",
+    "CrossCheck",
+    "CONCLUSIONS",
+    "Result",
+    "Status",
+    "LocalOptimum",
+]

@@ -1,0 +1,444 @@
+"""PI-versus-power trade-off curves: one budget-constrained :func:`solvers.maximize` per level.
+
+``tradeoff(loop, pictl.StatePower())`` maximises ``PI(tau)`` subject to ``Tr Sigma <= P`` for a
+range of budgets ``P``; with ``pictl.MotorPower()`` the budget is on ``E|a|^2``. Every point is
+exactly the result of ``solvers.maximize(loop, pictl.PI(tau), backend, constraints=[term <= P])``:
+
+* state power, one-step PI, ``backend="auto"``: the exact convex program, so every point is a
+  certified global optimum (``Result.bound`` equals ``Result.value``);
+* motor power, ``backend="auto"``: the convex relaxation gives an upper bound per point, the
+  polished controller the attained value; the plot shows the two as a band (they meet where
+  the relaxation is tight);
+* CasADi (``backend="casadi"``, ``tau > 1``, or CasADi-only options): local optima, warm-started
+  from the previous point's controller (``initial=[C_prev]``; later points then use
+  ``starts=1``, a continuation, unless ``starts`` is given). The convex backend takes no start.
+
+Automatic levels
+----------------
+The smallest feasible budget ``P_min`` is the minimum of the term over stabilising controllers
+(:func:`minimum_budget`): for ``StatePower`` the minimum-variance controller (the discrete
+Riccati equation with state weight I and no motor cost, on an orthonormal basis of range(V)),
+for ``MotorPower`` ``Tr Sk`` at ``C = 0`` when ``T`` is stable, else the minimal-energy
+stabilising controller (Riccati with no state weight). The PI grows without limit with the
+budget (like ``1/2 ln P`` per driven direction, as ``rho(R) -> 1``), so the budget never stops
+binding and there is no asymptote to approach; the upper end is a multiple instead:
+``P_max = span * P_min`` for state power and ``P_max = P_min + span * e`` for motor power with
+``e`` the motor power above ``Tr Sk`` spent by the minimum-variance controller (or
+``Tr D / ||V||_2^2`` when that is zero). The levels are ``P_min + (P_max - P_min) * g`` with
+``g`` geometrically spaced from ``1e-2`` to 1 (dense near the minimum, where the curve is steep).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import numbers
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+import pictl
+from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term
+from solvers._front import maximize
+from solvers._registry import backend_module
+from solvers._result import Result, Status
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
+__all__ = ["Tradeoff", "tradeoff", "minimum_budget", "default_levels", "MAX_LEVELS", "FIRST_FRACTION"]
+
+Array = NDArray[np.float64]
+
+#: Most levels one curve may have (each is a full solve).
+MAX_LEVELS = 1000
+#: The first automatic level sits this fraction of the way from ``P_min`` to ``P_max``.
+FIRST_FRACTION = 1e-2
+
+
+def _check_term(term: object) -> Term:
+    if isinstance(term, (StatePower, MotorPower)):
+        return term
+    raise InvalidParameterError(f"term must be pictl.StatePower() or pictl.MotorPower(), got {term!r:.60}")
+
+
+def _range_basis(V: Array) -> Array:
+    """Orthonormal basis of range(V) (n x r)."""
+    U, s, _ = np.linalg.svd(V, full_matrices=False)
+    r = int(np.sum(s > 1e-12 * max(1.0, float(s[0]) if s.size else 1.0)))
+    return U[:, :r]
+
+
+def _riccati_gain(T: Array, B: Array, Q: Array, R: Array) -> Array | None:
+    """``-(R + B^T X B)^-1 B^T X T`` for the stabilising DARE solution, or None."""
+    try:
+        X = sla.solve_discrete_are(T, B, Q, R)
+        G = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ T)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(G)) or float(pictl.spectral_radius(T + B @ G)) >= 1.0:
+        return None
+    return G
+
+
+def minimum_budget(loop: LinearLoop, term: Term) -> tuple[float, Array]:
+    """The smallest budget any stabilising controller meets, and a controller attaining it.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    term : pictl.StatePower or pictl.MotorPower
+
+    Returns
+    -------
+    P_min : float
+        ``min_C Tr Sigma(C)`` (the minimum-variance controller; Eq. 13) or
+        ``min_C E|a|^2 = Tr(C Sigma C^T) + Tr Sk`` over stabilising ``C``.
+    C : ndarray, shape (m, n)
+        The minimiser.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``loop`` is not stabilisable (:func:`pictl.stabilizable`), so no budget is feasible, or
+        the Riccati equation could not be solved.
+
+    Notes
+    -----
+    ``StatePower``: with ``U`` an orthonormal basis of range(V), ``V C`` ranges over ``U G``, and
+    the stationary ``E|s|^2`` is the average cost of an LQR with state weight I and motor weight
+    0 on ``(T, U)``; its Riccati gain ``G`` gives ``C = V^+ U G``. ``MotorPower``: ``C = 0`` when
+    ``T`` is stable (then ``E|a|^2 = Tr Sk`` is the least possible), else the LQR with state
+    weight 0 and motor weight I: the minimal-energy stabilising controller (it mirrors the
+    unstable poles into the unit disc). With an eigenvalue of ``T`` on the unit circle the
+    infimum is not attained; a tiny state weight (1e-9) then gives a controller just above it.
+    """
+    loop = pictl._validation.check_loop(loop)
+    term = _check_term(term)
+    if not pictl.stabilizable(loop):
+        raise InvalidParameterError(
+            "loop: (T, V) is not stabilisable (pictl.stabilizable): no controller gives a stationary loop, so no "
+            f"budget on {term!r} is feasible"
+        )
+    T, V, n, m = loop.T, loop.V, loop.n, loop.m
+    C: Array | None
+    if isinstance(term, StatePower):
+        U = _range_basis(V)
+        G = _riccati_gain(T, U, np.eye(n), np.zeros((U.shape[1], U.shape[1])))
+        if G is None:  # pragma: no cover - a tiny motor weight as a fallback
+            G = _riccati_gain(T, U, np.eye(n), 1e-9 * np.eye(U.shape[1]))
+        C = None if G is None else np.linalg.pinv(V) @ U @ G
+    elif float(pictl.spectral_radius(T)) < 1.0:
+        C = np.zeros((m, n))
+    else:
+        C = None
+        for q in (0.0, 1e-9, 1e-6):
+            C = _riccati_gain(T, V, q * np.eye(n), np.eye(m))
+            if C is not None:
+                break
+    if C is None:
+        raise InvalidParameterError(f"loop: the Riccati equation for the least {term!r} could not be solved")
+    return float(term.value(loop, C)), C
+
+
+def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0) -> Array:
+    """Automatic budgets from just above the smallest feasible one (see the module docstring).
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    term : pictl.StatePower or pictl.MotorPower
+    count : int
+        Number of levels (>= 1); one level is ``P_max``.
+    span : float, default 10
+        ``P_max = span * P_min`` (state power) or ``P_min + span * e`` (motor power); > 1.
+
+    Returns
+    -------
+    ndarray, shape (count,)
+        Increasing budgets.
+    """
+    count = pictl._validation.check_int("levels", count, 1)
+    if count > MAX_LEVELS:
+        raise InvalidParameterError(f"levels must be at most {MAX_LEVELS} (each is a solve), got {count}")
+    span = pictl._validation.check_positive("span", span)
+    if span <= 1.0:
+        raise InvalidParameterError(f"span must be > 1 (the upper end is span times a scale), got {span!r}")
+    term = _check_term(term)
+    p_min, _ = minimum_budget(loop, term)
+    if isinstance(term, StatePower):
+        p_max = span * p_min
+    else:
+        _, C_mv = minimum_budget(loop, StatePower())
+        e = float(term.value(loop, C_mv)) - float(np.trace(loop.motor_noise))
+        if not e > 1e-12 * max(1.0, p_min):
+            e = float(np.trace(loop.noise_covariance)) / float(np.linalg.norm(loop.V, 2)) ** 2
+        p_max = p_min + span * e
+    g = np.array([1.0]) if count == 1 else np.geomspace(FIRST_FRACTION, 1.0, count)
+    return p_min + (p_max - p_min) * g
+
+
+def _check_levels(levels: object) -> Array | int:
+    if isinstance(levels, numbers.Integral) and not isinstance(levels, bool):
+        return int(levels)
+    if isinstance(levels, (str, bytes)) or not isinstance(levels, (Sequence, np.ndarray)):
+        raise InvalidParameterError(f"levels must be a count (int >= 1) or a sequence of budgets, got {levels!r:.60}")
+    try:
+        arr = pictl._validation.as_real_array("levels", levels)
+    except PictlError as exc:
+        raise InvalidParameterError(str(exc)) from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise InvalidParameterError(f"levels must be a non-empty 1-D sequence of budgets, got shape {arr.shape}")
+    if arr.size > MAX_LEVELS:
+        raise InvalidParameterError(f"levels must have at most {MAX_LEVELS} budgets, got {arr.size}")
+    if np.any(arr <= 0):
+        raise InvalidParameterError(f"every budget in levels must be > 0, got {float(arr.min())!r}")
+    return arr.astype(float)
+
+
+@dataclass(frozen=True)
+class Tradeoff:
+    """A PI-versus-power curve: one :class:`solvers.Result` per budget.
+
+    Attributes
+    ----------
+    loop : pictl.LinearLoop
+    term : pictl.StatePower or pictl.MotorPower
+        The budgeted term.
+    tau : int
+        Lead time of the PI maximised.
+    levels : ndarray
+        The budgets, in the order solved.
+    points : tuple of Result
+        ``points[i]`` maximises ``PI(tau)`` subject to ``term <= levels[i]``.
+    backend : str
+        The backend asked for.
+    minimum : float or None
+        The smallest feasible budget (:func:`minimum_budget`), None if it could not be computed.
+    """
+
+    loop: LinearLoop
+    term: Term
+    tau: int
+    levels: Array
+    points: tuple[Result, ...]
+    backend: str
+    minimum: float | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    # -- columns ------------------------------------------------------------------------------
+    @property
+    def values(self) -> Array:
+        """Attained PI per level (NaN where the solve found no controller)."""
+        return np.array([r.value if r.ok and r.value is not None else np.nan for r in self.points])
+
+    @property
+    def bounds(self) -> Array:
+        """Certified upper bound on the PI per level (NaN where the backend gives none)."""
+        return np.array([r.bound if r.ok and r.bound is not None else np.nan for r in self.points])
+
+    @property
+    def powers(self) -> Array:
+        """The term's value at each point's controller (the power actually spent; <= the level)."""
+        out = []
+        for r in self.points:
+            try:
+                out.append(float(self.term.value(self.loop, r.C)) if r.ok and r.C is not None else np.nan)
+            except PictlError:
+                out.append(np.nan)
+        return np.array(out)
+
+    @property
+    def statuses(self) -> tuple[Status, ...]:
+        """Status of each point."""
+        return tuple(r.status for r in self.points)
+
+    @property
+    def certified(self) -> NDArray[np.bool_]:
+        """Whether each point is a certified global optimum (status optimal/optimal_inaccurate with a bound)."""
+        return np.array([r.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and r.bound is not None
+                         for r in self.points])
+
+    @property
+    def ok(self) -> bool:
+        """Whether every point found a controller."""
+        return all(r.ok for r in self.points)
+
+    # -- output -------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary: the curve's columns and every point's result."""
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else float(x)
+
+        return {
+            "term": repr(self.term),
+            "tau": self.tau,
+            "backend": self.backend,
+            "minimum": self.minimum,
+            "dt": self.loop.dt,
+            "levels": [float(x) for x in self.levels],
+            "points": [
+                {"level": float(lv), "pi": num(v), "bound": num(b), "power": num(p), "certified": bool(c),
+                 **{k: res[k] for k in ("status", "message", "backend", "C", "solve_time", "iterations")}}
+                for lv, v, b, p, c, res in zip(self.levels, self.values, self.bounds, self.powers, self.certified,
+                                               (r.to_dict() for r in self.points), strict=True)
+            ],
+        }
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write ``level, pi, bound, power, status, certified, backend, solve_time`` (one row per level)."""
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(["level", "pi", "bound", "power", "status", "certified", "backend", "solve_time"])
+            for lv, v, b, p, c, r in zip(self.levels, self.values, self.bounds, self.powers, self.certified,
+                                         self.points, strict=True):
+                w.writerow([repr(float(lv)), "" if np.isnan(v) else repr(float(v)), "" if np.isnan(b) else
+                            repr(float(b)), "" if np.isnan(p) else repr(float(p)), r.status.value, int(bool(c)),
+                            r.backend, f"{r.solve_time:.6f}"])
+
+    def plot(self, ax: Axes | None = None, *, controllers: Mapping[str, ArrayLike] | None = None) -> Axes:
+        """Draw PI against the budget; optionally mark controllers (e.g. ``{"LQR": C_lqr}``).
+
+        State-power curves mark certified points with filled circles; motor-power curves shade the
+        band between the attained PI and the relaxation bound. A controller is drawn at
+        ``(term(C), PI_tau(C))``. Imports matplotlib.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Axes to draw into (default: a new figure's).
+        controllers : mapping of label to C, optional
+            Controllers to mark.
+
+        Returns
+        -------
+        matplotlib Axes
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6.4, 4.2))
+        x, v, b = self.levels, self.values, self.bounds
+        order = np.argsort(x)
+        x, v, b, cert = x[order], v[order], b[order], self.certified[order]
+        what = "Tr Sigma" if isinstance(self.term, StatePower) else "E|a|^2"
+        ax.plot(x, v, "-", color="C0", label=f"max PI({self.tau}) s.t. {what} <= P (attained)")
+        if np.any(cert):
+            ax.plot(x[cert], v[cert], "o", color="C0", ms=4, label="certified global optimum")
+        if np.any(~cert & np.isfinite(v)):
+            ax.plot(x[~cert], v[~cert], "o", mfc="white", color="C0", ms=4, label="not certified")
+        if isinstance(self.term, MotorPower) and np.any(np.isfinite(b)):
+            ax.fill_between(x, v, np.where(np.isfinite(b), b, v), color="C0", alpha=0.2,
+                            label="relaxation bound (band: attained .. bound)")
+            ax.plot(x, b, "--", color="C0", lw=0.8)
+        if self.minimum is not None:
+            ax.axvline(self.minimum, color="0.5", ls=":", lw=1, label=f"least feasible P = {self.minimum:.4g}")
+        for i, (label, C) in enumerate((controllers or {}).items()):
+            try:
+                px = float(self.term.value(self.loop, C))
+                py = float(PI(self.tau).value(self.loop, C))
+            except PictlError:
+                continue
+            ax.plot([px], [py], marker="**sD^v"[i % 6] if i else "*", ms=12, ls="none", color=f"C{i + 1}",
+                    label=f"{label}: P = {px:.4g}, PI = {py:.4g}")
+        ax.set_xlabel(f"budget P on {what}")
+        ax.set_ylabel(f"PI({self.tau}) [nats]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+        return ax
+
+
+def _resolve(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl.Budget], backend: str,
+             options: Mapping[str, Any]) -> str:
+    """The backend :func:`solvers.maximize` will use for these arguments."""
+    if backend != "auto":
+        return backend
+    cv = backend_module("cvxpy")
+    if set(options) <= set(cv.KNOWN_OPTIONS) and cv.can_pose(loop, objective, cons) is None:
+        return "cvxpy"
+    return "casadi"
+
+
+def tradeoff(
+    loop: LinearLoop,
+    term: Term,
+    levels: int | Sequence[float] | ArrayLike = 12,
+    tau: int = 1,
+    backend: str = "auto",
+    *,
+    span: float = 10.0,
+    warm_start: bool = True,
+    **options: Any,
+) -> Tradeoff:
+    """Maximise ``PI(tau)`` under a budget ``term <= P`` for each level ``P``.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    term : pictl.StatePower or pictl.MotorPower
+        The budgeted term (``Tr Sigma``, Eq. 13, or ``E|a|^2``).
+    levels : int or sequence of float, default 12
+        A count of automatic levels (see the module docstring) or the budgets themselves.
+    tau : int, default 1
+        Lead time of the PI (Eq. 16, 36).
+    backend : {"auto", "casadi", "cvxpy"}
+        As in :func:`solvers.maximize`.
+    span : float, default 10
+        Upper end of the automatic levels (module docstring).
+    warm_start : bool, default True
+        Start each CasADi point from the previous point's controller.
+    **options
+        Passed to every :func:`solvers.maximize` call.
+
+    Returns
+    -------
+    Tradeoff
+
+    Raises
+    ------
+    PictlError
+        Bad arguments (before any solve), or automatic levels on a loop that is not stabilisable.
+
+    Examples
+    --------
+    >>> import numpy as np, pictl, solvers
+    >>> loop = pictl.LinearLoop([[0.9, 0.2], [0.0, 0.5]], [[0.0], [1.0]], 0.1 * np.eye(2))
+    >>> curve = solvers.tradeoff(loop, pictl.StatePower(), levels=3)   # doctest: +SKIP
+    >>> curve.values                                                   # doctest: +SKIP
+    """
+    loop = pictl._validation.check_loop(loop)
+    term = _check_term(term)
+    tau = pictl._validation.check_tau(tau)
+    if not isinstance(warm_start, (bool, np.bool_)):
+        raise InvalidParameterError(f"warm_start must be True or False, got {warm_start!r:.40}")
+    lv = _check_levels(levels)
+    minimum: float | None
+    if isinstance(lv, int):
+        arr = default_levels(loop, term, lv, span)
+        minimum = float(minimum_budget(loop, term)[0])
+    else:
+        arr = lv
+        try:
+            minimum = float(minimum_budget(loop, term)[0])
+        except PictlError:
+            minimum = None
+    objective = PI(tau)
+    points: list[Result] = []
+    prev: Result | None = None
+    for level in arr:
+        cons = [term <= float(level)]
+        opts = dict(options)
+        if warm_start and prev is not None and prev.ok and prev.C is not None \
+                and _resolve(loop, objective, cons, backend, opts) == "casadi" and "initial" not in options:
+            opts["initial"] = [np.asarray(prev.C)]
+            opts.setdefault("starts", 1)
+        res = maximize(loop, objective, backend, constraints=cons, **opts)
+        points.append(res)
+        if res.ok and res.C is not None:
+            prev = res
+    return Tradeoff(loop, term, tau, np.asarray(arr, dtype=float), tuple(points), backend, minimum, dict(options))

@@ -1,0 +1,145 @@
+"""solvers.tradeoff: PI-versus-power curves, point by point equal to budget-constrained maximize calls."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import pictl
+import solvers
+from solvers.tradeoff import default_levels, minimum_budget
+
+LOOP = pictl.LinearLoop([[0.9, 0.2], [0.0, 0.5]], [[0.0], [1.0]], 0.1 * np.eye(2), [[0.05]])
+UNSTABLE = pictl.LinearLoop([[1.2, 0.2], [0.0, 0.5]], [[0.3], [1.0]], 0.1 * np.eye(2))
+
+
+def _numerical_min(loop: pictl.LinearLoop, term: pictl.Term, C0: np.ndarray) -> float:
+    """min of the term over C by L-BFGS with pictl's exact gradient, from a stabilising C0."""
+
+    def f(x: np.ndarray) -> tuple[float, np.ndarray]:
+        try:
+            v, g = term.value_and_gradient(loop, x.reshape(loop.m, loop.n))
+        except pictl.PictlError:
+            return 1e6, np.zeros_like(x)
+        return v, g.ravel()
+
+    res = minimize(f, C0.ravel(), jac=True, method="L-BFGS-B", options={"ftol": 1e-14, "gtol": 1e-10})
+    return float(res.fun)
+
+
+@pytest.mark.parametrize("loop", [LOOP, UNSTABLE], ids=["stable", "unstable"])
+@pytest.mark.parametrize("term", [pictl.StatePower(), pictl.MotorPower()], ids=["state", "motor"])
+def test_minimum_budget_is_the_minimum(loop: pictl.LinearLoop, term: pictl.Term) -> None:
+    p_min, C = minimum_budget(loop, term)
+    assert term.value(loop, C) == pytest.approx(p_min, rel=1e-12)
+    assert pictl.spectral_radius(loop.closed_loop(C)) < 1
+    C0 = pictl.lqr_controller(loop)
+    best = _numerical_min(loop, term, C0)
+    assert p_min <= best * (1 + 1e-7)
+    assert p_min == pytest.approx(best, rel=1e-5)
+
+
+def test_minimum_motor_power_of_stable_world_is_motor_noise() -> None:
+    p_min, C = minimum_budget(LOOP, pictl.MotorPower())
+    assert p_min == pytest.approx(0.05)
+    np.testing.assert_array_equal(C, 0)
+
+
+def test_state_power_curve_is_certified_and_equals_separate_calls() -> None:
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=5)
+    p_min = minimum_budget(LOOP, pictl.StatePower())[0]
+    assert curve.minimum == pytest.approx(p_min)
+    assert curve.levels[0] == pytest.approx(p_min + 0.01 * 9 * p_min)
+    assert curve.levels[-1] == pytest.approx(10 * p_min)
+    assert len(curve.points) == 5 and curve.ok and np.all(curve.certified)
+    for level, point in zip(curve.levels, curve.points, strict=True):
+        sep = solvers.maximize(LOOP, pictl.PI(), constraints=[pictl.StatePower() <= float(level)])
+        assert point.value == pytest.approx(sep.value, rel=1e-9)
+        assert point.bound == pytest.approx(point.value, rel=1e-6)
+    assert np.all(np.diff(curve.values) > 0)  # PI non-decreasing (here strictly increasing) in the budget
+    np.testing.assert_allclose(curve.powers, curve.levels, rtol=1e-6)  # the budget binds at every level
+
+
+def test_motor_power_curve_band_and_order_of_given_levels() -> None:
+    levels = [0.3, 0.1, 0.6]
+    curve = solvers.tradeoff(LOOP, pictl.MotorPower(), levels=levels)
+    np.testing.assert_array_equal(curve.levels, levels)
+    assert curve.ok
+    assert np.all(curve.bounds >= curve.values - 1e-7)  # the relaxation bound is an upper bound
+    assert np.all(curve.powers <= np.array(levels) * (1 + 1e-6))
+    order = np.argsort(levels)
+    assert np.all(np.diff(curve.values[order]) > 0)
+    for level, point in zip(levels, curve.points, strict=True):
+        sep = solvers.maximize(LOOP, pictl.PI(), constraints=[pictl.MotorPower() <= level])
+        assert point.value == pytest.approx(sep.value, rel=1e-8)
+
+
+def test_casadi_curve_is_warm_started_and_matches_certified_curve() -> None:
+    convex = solvers.tradeoff(LOOP, pictl.StatePower(), levels=4)
+    local = solvers.tradeoff(LOOP, pictl.StatePower(), levels=convex.levels, backend="casadi")
+    assert all(r.backend == "casadi" and r.ok for r in local.points)
+    np.testing.assert_allclose(local.values, convex.values, rtol=1e-6)
+    assert np.all(np.diff(local.values) >= -1e-9)
+    # a separate call from the same start gives the same point
+    sep = solvers.maximize(LOOP, pictl.PI(), "casadi", constraints=[pictl.StatePower() <= float(convex.levels[1])],
+                           initial=[local.points[0].C], starts=1)
+    assert local.points[1].value == pytest.approx(sep.value, rel=1e-9)
+
+
+def test_tau_two_curve_uses_casadi() -> None:
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.8, 1.5], tau=2)
+    assert curve.tau == 2 and all(r.backend == "casadi" for r in curve.points)
+    one = solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.8, 1.5])
+    assert np.all(curve.values < one.values)  # I_tau decreases with tau
+
+
+def test_to_dict_csv_and_plot(tmp_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curve = solvers.tradeoff(LOOP, pictl.MotorPower(), levels=3)
+    d = json.loads(json.dumps(curve.to_dict(), allow_nan=False))
+    assert d["term"] == "MotorPower()" and len(d["points"]) == 3
+    assert d["points"][0]["pi"] == pytest.approx(curve.values[0])
+    curve.to_csv(tmp_path / "c.csv")
+    rows = (tmp_path / "c.csv").read_text().splitlines()
+    assert rows[0].startswith("level,pi,bound,power,status") and len(rows) == 4
+    assert float(rows[2].split(",")[1]) == pytest.approx(curve.values[1])
+    ax = curve.plot(controllers={"LQR": pictl.lqr_controller(LOOP)})
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any(t.startswith("LQR") for t in labels) and any("relaxation" in t for t in labels)
+    plt.close(ax.figure)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"term": pictl.PI()}, "term must be"),
+        ({"levels": 0}, "levels"),
+        ({"levels": "5"}, "levels"),
+        ({"levels": [1.0, -1.0]}, "> 0"),
+        ({"levels": []}, "non-empty"),
+        ({"levels": [1.0, float("nan")]}, "levels"),
+        ({"levels": 10**6}, "at most"),
+        ({"span": 1.0}, "span"),
+        ({"tau": 0}, "tau"),
+    ],
+)
+def test_bad_arguments(kwargs: dict, match: str) -> None:
+    args = {"term": pictl.StatePower(), "levels": 3, **kwargs}
+    with pytest.raises(pictl.PictlError, match=match):
+        solvers.tradeoff(LOOP, args.pop("term"), **args)
+
+
+def test_unstabilisable_loop_has_no_automatic_levels() -> None:
+    bad = pictl.LinearLoop([[1.5, 0.0], [0.0, 0.4]], [[0.0], [1.0]], np.eye(2))
+    with pytest.raises(pictl.InvalidParameterError, match="not stabilisable"):
+        default_levels(bad, pictl.StatePower(), 3)
+    curve = solvers.tradeoff(bad, pictl.StatePower(), levels=[5.0])
+    assert curve.minimum is None and curve.points[0].status is solvers.Status.INFEASIBLE
