@@ -6,10 +6,9 @@ themselves are imported only when a solve asks for them.
 """
 
 from solvers._front import maximize
-from solvers.crosscheck import CONCLUSIONS, CrossCheck, crosscheck
 from solvers._registry import available
 from solvers._result import LocalOptimum, Result, Status
-
+from solvers.crosscheck import CONCLUSIONS, CrossCheck, crosscheck
 from solvers.tradeoff import Tradeoff, tradeoff
 
 __all__ = [
