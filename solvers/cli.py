@@ -54,6 +54,7 @@ examples:
   pictl solve examples/loops/underactuated.toml --backend all
   pictl learn examples/loops/oscillator.toml --steps 2000 --out learn-out
   pictl check examples/loops/underactuated.toml
+  pictl tradeoff examples/loops/underactuated.toml --term state-power --levels 8 --out curve
   pictl reproduce --out report
 
 exit codes: 0 success, 1 a solve/check that did not reach its goal, 2 bad input.
@@ -142,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--starts", type=_positive_int, default=None, help="multistart count (casadi)")
     ss.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     ss.add_argument("--json", action="store_true", help='print {"backends": {name: {status, value, bound, C}}}')
+    ss.add_argument("--compare", choices=("lqr",), default=None,
+                    help="also show PI, Tr Sigma and motor power at the LQR gain (the file's [lqr], else Q = R = I)")
 
     sl = sub.add_parser(
         "learn",
@@ -197,6 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--out", type=Path, default=None, help="report directory (default: report, unless --json)")
     sr.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     sr.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+
+    from solvers.tradeoff_cli import add_tradeoff_parser
+
+    add_tradeoff_parser(sub)
     return p
 
 
@@ -237,6 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "learn": cmd_learn,
         "check": cmd_check,
         "reproduce": cmd_reproduce,
+        "tradeoff": cmd_tradeoff,
     }[args.command]
     try:
         return handler(args)
@@ -378,9 +386,15 @@ def cmd_solve(args: argparse.Namespace) -> int:
         key, d, ok = _solve_one(spec, b, options)
         table[key] = d
         any_ok |= ok
+    comparison = None
+    if args.compare == "lqr":
+        from solvers.tradeoff_cli import format_comparison, lqr_comparison
+
+        comparison = lqr_comparison(spec, table)
     if args.json:
         _emit_json({"file": str(spec.path), "objective": repr(spec.objective),
-                    "budgets": [repr(b) for b in spec.budgets], "backends": table}, sys.stdout)
+                    "budgets": [repr(b) for b in spec.budgets], "backends": table,
+                    **({"compare": comparison} if comparison is not None else {})}, sys.stdout)
         return EXIT_OK if any_ok else EXIT_GOAL
     print(f"{spec.path}: maximise {spec.objective!r}" + (f" s.t. {', '.join(map(repr, spec.budgets))}" if spec.budgets else "")
           + f" over C ({spec.loop.m} x {spec.loop.n})")
@@ -397,6 +411,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(f"\n[{k}] {table[k].get('message', '')}")
         if table[k].get("C") is not None:
             print("C =\n" + np.array2string(np.asarray(table[k]["C"]), precision=6, suppress_small=True))
+    if comparison is not None:
+        print("\n" + format_comparison(comparison))
     return EXIT_OK if any_ok else EXIT_GOAL
 
 
@@ -412,6 +428,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     from solvers._report_learning import run_check_command
 
     return run_check_command(args)
+
+
+def cmd_tradeoff(args: argparse.Namespace) -> int:
+    """``pictl tradeoff``: see :mod:`solvers.tradeoff_cli`."""
+    from solvers.tradeoff_cli import run_tradeoff
+
+    return run_tradeoff(args)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
