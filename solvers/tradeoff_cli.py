@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import PI, MotorPower, PictlError, StatePower
+from pictl import MotorPower, PictlError, StatePower
 
 if TYPE_CHECKING:  # pragma: no cover
     from pictl.loopfile import LoopSpec
@@ -45,7 +45,7 @@ def add_tradeoff_parser(subparsers: Any) -> argparse.ArgumentParser:
             "DIR/tradeoff.png (with the LQR gain of the file's [lqr] weights, default Q = I, R = I, marked), "
             "DIR/tradeoff.json and DIR/tradeoff.csv. Exit code 1 when a point found no controller."
         ),
-        epilog="example:\n  pictl tradeoff examples/loops/arm.toml --term motor-power --levels 10 --out arm-curve",
+        epilog="example:\n  pictl tradeoff examples/loops/underactuated.toml --term motor-power --levels 10 --out curve",
         formatter_class=_formatter,
     )
     st.add_argument("file", type=Path, help="loop file (TOML) with [loop] (and optionally [lqr])")

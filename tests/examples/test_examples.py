@@ -96,15 +96,32 @@ def test_underactuated_arm() -> None:
 @needs_backends
 def test_parameter_sweep(tmp_path: Path) -> None:
     out = run_example("parameter_sweep.py", str(tmp_path))
+    assert grab(rf"fully actuated {NUM}", out) == pytest.approx(3.0, rel=1e-9)  # min Tr Sigma = Tr D
     rows = [line.split() for line in out.splitlines() if re.match(r"^\d", line)]
     assert len(rows) == 5
-    for lam, kf, pf, closed, tf, ku, pu, tu in (map(float, r) for r in rows):
-        assert pf == pytest.approx(closed, abs=1e-5)  # full actuation: PI* = (n/2) ln(1/(2 lam sigma^2))
-        assert tf == pytest.approx(3.0 / (2.0 * lam), rel=1e-5)  # Sigma* = I/(2 lam)
-        assert kf == pytest.approx(pf - lam * tf, abs=1e-5)
-        assert ku <= kf + 1e-6  # same noise, fewer motors: never a higher optimum
-        assert ku == pytest.approx(pu - lam * tu, abs=1e-5)
+    prev = -np.inf
+    for P, pf, closed, pu, cert in rows:
+        assert cert == "True"
+        assert float(pf) == pytest.approx(float(closed), abs=1e-5)  # PI* = (n/2) ln(P / (n sigma^2))
+        assert float(pu) <= float(pf) + 1e-6  # fewer motors: never a higher optimum at the same budget
+        assert float(pu) > prev  # PI increases with the budget
+        prev = float(pu)
     assert (tmp_path / "parameter_sweep.png").stat().st_size > 10_000
+
+
+@needs_backends
+def test_continuous_arm(tmp_path: Path) -> None:
+    out = run_example("continuous_arm.py", str(tmp_path))
+    assert "loop: n = 4, m = 1, dt = 0.1" in out
+    lqr_pi = grab(rf"LQR: PI = {NUM} nats", out)
+    lqr_tr = grab(rf"Tr Sigma = {NUM}, motor power", out)
+    assert grab(rf"\(({NUM[1:-1]}) nats/s\)", out) == pytest.approx(lqr_pi / 0.1, rel=1e-5)
+    best = grab(rf"status = optimal, PI = {NUM} nats", out)
+    assert best >= lqr_pi - 1e-6  # the certified maximum at the LQR's state power
+    assert grab(rf"bound = {NUM}", out) == pytest.approx(best, abs=1e-5)
+    assert grab(rf"H2 norm\^2 = {NUM}", out) == pytest.approx(lqr_tr, rel=1e-4)  # the budget binds
+    assert "certified = 6" in out
+    assert (tmp_path / "continuous_arm.png").stat().st_size > 10_000
 
 
 def test_loop_files_load_and_evaluate() -> None:
