@@ -17,3 +17,15 @@ def test_readme_example_runs() -> None:
     assert first[0] == "optimal"
     assert abs(float(first[1]) - 0.22154) < 1e-5 and abs(float(first[2]) - float(first[1])) < 1e-6
     assert "NOT stationary" in out and "verdict                       | not stationary" in out
+
+
+def test_readme_continuous_time_script_runs() -> None:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    script = next(b for b in blocks if "from_continuous_statespace" in b)
+    assert len(script.strip().splitlines()) <= 10
+    out = subprocess.run([sys.executable, "-W", "error", "-c", script], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    status, beats_lqr, rate = out[0].split()
+    assert status == "optimal" and beats_lqr == "True" and float(rate) > 0
+    assert out[1] == "True True"
