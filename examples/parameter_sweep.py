@@ -29,7 +29,8 @@ from pictl import learning
 def main(out: Path | None) -> None:
     sigma2 = 1.0
     under = learning.under_actuated_loop()
-    full = pictl.LinearLoop(np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.1], [0.1, 0.0, 0.1]]), np.eye(3), sigma2 * np.eye(3))
+    T = np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.1], [0.1, 0.0, 0.1]])
+    full = pictl.LinearLoop(T, np.eye(3), sigma2 * np.eye(3))
     cu = solvers.tradeoff(under, pictl.StatePower(), levels=5)
     cf = solvers.tradeoff(full, pictl.StatePower(), levels=cu.levels)
     print(f"least feasible Tr Sigma: under-actuated {cu.minimum:.6f}, fully actuated {cf.minimum:.6f}")

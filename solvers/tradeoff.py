@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term
+from pictl._validation import as_real_array, check_int, check_loop, check_positive, check_tau
 from solvers._front import maximize
 from solvers._registry import backend_module
 from solvers._result import Result, Status
@@ -118,7 +119,7 @@ def minimum_budget(loop: LinearLoop, term: Term) -> tuple[float, Array]:
     unstable poles into the unit disc). With an eigenvalue of ``T`` on the unit circle the
     infimum is not attained; a tiny state weight (1e-9) then gives a controller just above it.
     """
-    loop = pictl._validation.check_loop(loop)
+    loop = check_loop(loop)
     term = _check_term(term)
     if not pictl.stabilizable(loop):
         raise InvalidParameterError(
@@ -163,10 +164,10 @@ def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0)
     ndarray, shape (count,)
         Increasing budgets.
     """
-    count = pictl._validation.check_int("levels", count, 1)
+    count = check_int("levels", count, 1)
     if count > MAX_LEVELS:
         raise InvalidParameterError(f"levels must be at most {MAX_LEVELS} (each is a solve), got {count}")
-    span = pictl._validation.check_positive("span", span)
+    span = check_positive("span", span)
     if span <= 1.0:
         raise InvalidParameterError(f"span must be > 1 (the upper end is span times a scale), got {span!r}")
     term = _check_term(term)
@@ -189,7 +190,7 @@ def _check_levels(levels: object) -> Array | int:
     if isinstance(levels, (str, bytes)) or not isinstance(levels, (Sequence, np.ndarray)):
         raise InvalidParameterError(f"levels must be a count (int >= 1) or a sequence of budgets, got {levels!r:.60}")
     try:
-        arr = pictl._validation.as_real_array("levels", levels)
+        arr = as_real_array("levels", levels)
     except PictlError as exc:
         raise InvalidParameterError(str(exc)) from None
     if arr.ndim != 1 or arr.size == 0:
@@ -411,9 +412,9 @@ def tradeoff(
     >>> curve = solvers.tradeoff(loop, pictl.StatePower(), levels=3)   # doctest: +SKIP
     >>> curve.values                                                   # doctest: +SKIP
     """
-    loop = pictl._validation.check_loop(loop)
+    loop = check_loop(loop)
     term = _check_term(term)
-    tau = pictl._validation.check_tau(tau)
+    tau = check_tau(tau)
     if not isinstance(warm_start, (bool, np.bool_)):
         raise InvalidParameterError(f"warm_start must be True or False, got {warm_start!r:.40}")
     lv = _check_levels(levels)

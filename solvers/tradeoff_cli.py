@@ -45,7 +45,7 @@ def add_tradeoff_parser(subparsers: Any) -> argparse.ArgumentParser:
             "DIR/tradeoff.png (with the LQR gain of the file's [lqr] weights, default Q = I, R = I, marked), "
             "DIR/tradeoff.json and DIR/tradeoff.csv. Exit code 1 when a point found no controller."
         ),
-        epilog="example:\n  pictl tradeoff examples/loops/underactuated.toml --term motor-power --levels 10 --out curve",
+        epilog="example:\n  pictl tradeoff examples/loops/underactuated.toml --term motor-power --levels 8 --out curve",
         formatter_class=_formatter,
     )
     st.add_argument("file", type=Path, help="loop file (TOML) with [loop] (and optionally [lqr])")
@@ -161,12 +161,13 @@ def run_tradeoff(args: argparse.Namespace) -> int:
         raise PictlError(f"{spec.path}: [loop]: {exc}") from None
     out = args.out if args.out is not None else Path(f"tradeoff-{Path(args.file).stem}")
     out.mkdir(parents=True, exist_ok=True)
-    ax = curve.plot(controllers={"LQR": comp["controllers"]["lqr"]["C"]})
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    curve.plot(ax, controllers={"LQR": comp["controllers"]["lqr"]["C"]})
     ax.set_title(f"{spec.title}: PI({tau}) vs {'Tr Sigma' if args.term == 'state-power' else 'E|a|^2'}",
                  fontsize=10)
-    ax.figure.tight_layout()
-    ax.figure.savefig(out / "tradeoff.png", dpi=120)
-    plt.close(ax.figure)
+    fig.tight_layout()
+    fig.savefig(out / "tradeoff.png", dpi=120)
+    plt.close(fig)
     doc = {"file": str(spec.path), "title": spec.title, **curve.to_dict(), "lqr": comp}
     from solvers._report_types import jsonable
 

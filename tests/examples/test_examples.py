@@ -100,7 +100,7 @@ def test_parameter_sweep(tmp_path: Path) -> None:
     rows = [line.split() for line in out.splitlines() if re.match(r"^\d", line)]
     assert len(rows) == 5
     prev = -np.inf
-    for P, pf, closed, pu, cert in rows:
+    for _P, pf, closed, pu, cert in rows:
         assert cert == "True"
         assert float(pf) == pytest.approx(float(closed), abs=1e-5)  # PI* = (n/2) ln(P / (n sigma^2))
         assert float(pu) <= float(pf) + 1e-6  # fewer motors: never a higher optimum at the same budget
