@@ -56,6 +56,8 @@ class LoopEvaluation:
         ``I(S_{t+tau}; S_t)``, ``H(S)`` and ``H(S_{t+tau} | S_t)`` in nats (Eq. 15/16, 35/36).
     spectral_radius, stability_margin : float
         Largest eigenvalue modulus of ``R`` and ``1 -`` it.
+    pi_rate : float or None
+        ``pi / (tau dt)`` in nats per second when ``loop.dt`` is known.
 
     Raises
     ------
@@ -74,6 +76,12 @@ class LoopEvaluation:
         self.C: Array = loop.check_controller(C)
         self.R: Array = loop.T + loop.V @ self.C
         self.lyap = SchurLyapunov(self.R)
+
+    @property
+    def pi_rate(self) -> float | None:
+        """``pi / (tau dt)`` in nats per second where the loop's sampling interval ``dt`` is known."""
+        dt = self.loop.dt
+        return None if dt is None else self.pi / (self.tau * dt)
 
     @property
     def spectral_radius(self) -> float:

@@ -7,6 +7,7 @@ A loop file has one required table and three optional ones::
     V = [[1.0, 0.0], [0.0, 1.0]]             # n x m motor response
     sensor_noise = [[1.0, 0.0], [0.0, 1.0]]  # n x n covariance of rho (or a number s: s * I)
     motor_noise = [[0.0, 0.0], [0.0, 0.0]]   # m x m covariance of kappa, optional
+    dt = 0.01                                # optional: seconds per step (PI rates in nats/s)
 
     [controller]                             # optional: C (m x n), or c and phi for C = c U(phi)
     C = [[0.5, 0.0], [0.0, 0.5]]
@@ -23,6 +24,10 @@ A loop file has one required table and three optional ones::
     name = "eq29"
     eps = 0.01
     lam = 0.002
+
+    [lqr]                                    # optional: LQR weights for comparisons (default I, I)
+    Q = [[1.0, 0.0], [0.0, 1.0]]             # n x n state weight (or a number q: q * I)
+    R = [[1.0, 0.0], [0.0, 1.0]]             # m x m motor weight (or a number r: r * I)
 
 :func:`load_loop` reads a file with :mod:`tomllib` and returns a :class:`LoopSpec`
 holding the objects the API uses. Every problem is a :class:`pictl.LoopFileError`
@@ -44,20 +49,21 @@ import os
 import tomllib
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._errors import AllocationError, LoopFileError, PictlError
+from pictl._errors import LoopFileError, PictlError
 from pictl._loopfile_text import MAX_FILE_BYTES, describe, is_number, quoted_key, read_regular_file, shape_text, short
 from pictl._validation import MAX_ABS, MAX_TAU
 from pictl.controllers import Rotation, rotation
 from pictl.learning.parameterizations import FixedGainRotation
 from pictl.learning.rules import RULES, make_rule
 from pictl.loop import LinearLoop
+from pictl.loopspec import LoopSpec, RuleSpec
+from pictl.lqr import check_lqr_weights
 from pictl.lyapunov import check_stable, spectral_radius
 from pictl.objectives import PI, Budget, MotorPower, Objective, StatePower, WeightDecay
 
@@ -105,8 +111,9 @@ def _rule_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
 _RULE_KEYS: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[0] for name in RULES}
 _RULE_REQUIRED: dict[str, tuple[str, ...]] = {name: _rule_keys(name)[1] for name in RULES}
 
-_TOP = {"loop", "controller", "objective", "rule", "title", "description"}
-_LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise")
+_TOP = {"loop", "controller", "objective", "rule", "lqr", "title", "description"}
+_LOOP_KEYS = ("T", "V", "sensor_noise", "motor_noise", "dt")
+_LQR_KEYS = ("Q", "R")
 _CONTROLLER_KEYS = ("C", "c", "phi")
 _OBJECTIVE_KEYS = (
     "pi_tau",
@@ -116,114 +123,6 @@ _OBJECTIVE_KEYS = (
     "state_power_budget",
     "motor_power_budget",
 )
-
-
-@dataclass(frozen=True)
-class RuleSpec:
-    """The ``[rule]`` table of a loop file: which rule, with which parameters.
-
-    Attributes
-    ----------
-    name : str
-        One of :data:`RULE_NAMES` (``"eq29"`` is Eq. 29, ``"gradient"`` exact gradient ascent
-        on the file's objective).
-    params : dict
-        Every other key of the table (for example ``eps`` and ``lam``), numbers or matrices as
-        given in the file; passed to the rule's constructor by the command line.
-    """
-
-    name: str
-    params: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def eps(self) -> float | None:
-        """Learning rate ``eps`` if given."""
-        v = self.params.get("eps")
-        return None if v is None else float(v)
-
-    @property
-    def lam(self) -> float | None:
-        """Penalty weight ``lambda`` if given (Eq. 28, 29, 32)."""
-        v = self.params.get("lam")
-        return None if v is None else float(v)
-
-
-@dataclass(frozen=True)
-class LoopSpec:
-    """Everything a loop file describes.
-
-    Attributes
-    ----------
-    path : pathlib.Path
-        The file (or a pseudo name such as ``"<string>"``).
-    loop : pictl.LinearLoop
-        ``s' = T s + V a + rho``, ``a = C s + kappa`` (Eq. 6-10).
-    C : ndarray of shape (m, n) or None
-        The ``[controller]``, if any.
-    objective : pictl.Objective or None
-        ``PI(pi_tau) - state_power * StatePower() - motor_power * MotorPower()
-        - weight_decay * WeightDecay()`` if an ``[objective]`` table is present.
-    budgets : tuple of pictl.Budget
-        ``StatePower() <= state_power_budget`` and ``MotorPower() <= motor_power_budget``
-        where given.
-    rule : RuleSpec or None
-        The ``[rule]``, if any.
-    tau : int
-        ``pi_tau`` of the objective (1 without one): the lead time ``pictl pi`` reports.
-    title : str
-        The optional top-level ``title`` (else the file name).
-    """
-
-    path: Path
-    loop: LinearLoop
-    C: Array | None = None
-    objective: Objective | None = None
-    budgets: tuple[Budget, ...] = ()
-    rule: RuleSpec | None = None
-    tau: int = 1
-    title: str = ""
-
-    @contextmanager
-    def blame(self, where: str) -> Iterator[None]:
-        """Report a :class:`pictl.PictlError` raised inside as a :class:`pictl.LoopFileError` on ``where``.
-
-        For the errors that only show when the file's objects are used (an unstable closed
-        loop, a stationary covariance beyond double precision): the message becomes
-        ``"<file>: <where>: <original reason>"``. A :class:`pictl.LoopFileError` and an
-        :class:`pictl.AllocationError` (a count from the command line) pass unchanged.
-
-        Parameters
-        ----------
-        where : str
-            The key(s) to blame, e.g. ``"[controller] C"``.
-
-        Examples
-        --------
-        >>> with spec.blame("[controller] C"):                 # doctest: +SKIP
-        ...     pictl.analyze(spec.loop, spec.C, spec.tau)
-        """
-        try:
-            yield
-        except (LoopFileError, AllocationError):
-            raise
-        except PictlError as exc:
-            raise LoopFileError(f"{self.path}: {where}: {exc}") from None
-
-    def initial_controller(self) -> Array:
-        """The file's ``C``, or ``C = 0`` without ``[controller]``, checked to give a stable loop (Eq. 13).
-
-        Raises
-        ------
-        LoopFileError
-            ``R = T + V C`` has spectral radius >= 1 (naming ``[controller] C``, or ``[controller]``
-            when the table is missing and the open loop ``T`` is unstable).
-        """
-        C = self.C if self.C is not None else np.zeros((self.loop.m, self.loop.n))
-        where = "[controller] C" if self.C is not None else "[controller]"
-        with self.blame(where):
-            what = "closed loop R = T + V C" if self.C is not None else "open loop T (no [controller], so C = 0)"
-            check_stable(spectral_radius(self.loop.closed_loop(C)), what)
-        return C
 
 
 def load_loop(path: str | os.PathLike[str]) -> LoopSpec:
@@ -387,7 +286,7 @@ class _Parser:
             if key not in _TOP:
                 raise self.fail(
                     quoted_key(key) if not isinstance(data[key], Mapping) else f"[{quoted_key(key)}]",
-                    "unknown key; expected the tables [loop], [controller], [objective], [rule] "
+                    "unknown key; expected the tables [loop], [controller], [objective], [rule], [lqr] "
                     "(and optional title, description strings)",
                 )
         if "loop" not in data:
@@ -412,7 +311,11 @@ class _Parser:
         if "rule" in data:
             with self.api("[rule]"):
                 rule = self.rule(data["rule"])
-        return LoopSpec(self.path, loop, C, objective, budgets, rule, tau, title or self.path.name)
+        lqr = None
+        if "lqr" in data:
+            with self.api("[lqr]"):
+                lqr = self.lqr(self.table(data, "lqr", set(_LQR_KEYS)), loop)
+        return LoopSpec(self.path, loop, C, objective, budgets, rule, tau, title or self.path.name, lqr)
 
     def loop(self, tab: Mapping[str, Any]) -> LinearLoop:
         for key in ("T", "V", "sensor_noise"):
@@ -428,12 +331,28 @@ class _Parser:
         Sk = None
         if "motor_noise" in tab:
             Sk = self.covariance("[loop] motor_noise", tab["motor_noise"], m, f" (m x m with m = {m} columns of V)")
+        dt = None
+        if "dt" in tab:
+            dt = self.number("[loop] dt", tab["dt"])
+            if dt <= 0:
+                raise self.fail("[loop] dt", f"expected a sampling interval > 0 (seconds per step), got {tab['dt']!r}")
         try:
-            return LinearLoop(T, V, Sr, Sk)
+            return LinearLoop(T, V, Sr, Sk, dt=dt)
         except PictlError as exc:  # covariance not symmetric / not PSD / D singular
             msg = str(exc)
             culprit = next((k for k in ("sensor_noise", "motor_noise") if msg.startswith(k + " ")), None)
             raise self.fail("[loop]" if culprit is None else f"[loop] {culprit}", msg) from None
+
+    def lqr(self, tab: Mapping[str, Any], loop: LinearLoop) -> tuple[Array, Array]:
+        n, m = loop.n, loop.m
+        Q = self.covariance("[lqr] Q", tab["Q"], n, f" (n x n with n = {n} from T)") if "Q" in tab else None
+        R = self.covariance("[lqr] R", tab["R"], m, f" (m x m with m = {m} columns of V)") if "R" in tab else None
+        for key in ("Q", "R"):
+            try:
+                check_lqr_weights(loop, Q if key == "Q" else None, R if key == "R" else None)
+            except PictlError as exc:
+                raise self.fail(f"[lqr] {key}", str(exc)) from None
+        return check_lqr_weights(loop, Q, R)
 
     def controller(self, tab: Mapping[str, Any], loop: LinearLoop) -> Array:
         n, m = loop.n, loop.m

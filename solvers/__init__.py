@@ -25,6 +25,7 @@ from solvers._registry import BACKENDS, available
 from solvers._result import LocalOptimum, Result, Status
 from solvers.crosscheck import Conclusion, CrossCheck, crosscheck
 from solvers.study import sweep  # dask and pyarrow are imported only inside sweep
+from solvers.tradeoff import Tradeoff, tradeoff
 
 __all__ = [
     "BACKENDS",
@@ -38,4 +39,6 @@ __all__ = [
     "crosscheck",
     "maximize",
     "sweep",
+    "Tradeoff",
+    "tradeoff",
 ]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -19,8 +18,13 @@ import pictl
 from pictl import PictlError
 from pictl._errors import AllocationError
 from solvers.app._report_types import CASE_TITLES
-from solvers.app.commands import EXIT_GOAL, EXIT_INPUT, EXIT_OK, cmd_check, cmd_learn, cmd_pi, cmd_reproduce, cmd_solve
+from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time
+from solvers.app.arguments import formatter as _formatter
+from solvers.app.arguments import positive_int as _positive_int
+from solvers.app.arguments import wrap as _wrap
+from solvers.app.commands import cmd_check, cmd_learn, cmd_pi, cmd_reproduce, cmd_solve
 from solvers.app.sweep_command import add_sweep_parser, run_sweep
+from solvers.app.tradeoff_command import add_tradeoff_parser, run_tradeoff
 
 __all__ = ["EXIT_GOAL", "EXIT_INPUT", "EXIT_OK", "build_parser", "main"]
 
@@ -52,6 +56,7 @@ examples:
   pictl solve examples/loops/underactuated.toml --backend all
   pictl learn examples/loops/oscillator.toml --steps 2000 --out learn-out
   pictl check examples/loops/underactuated.toml
+  pictl tradeoff examples/loops/underactuated.toml --term state-power --levels 8 --out curve
   pictl reproduce --out report
 
 exit codes: 0 success, 1 a solve/check that did not reach its goal, 2 bad input.
@@ -65,24 +70,6 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise _UsageError(f"{self.prog}: error: {message}")
-
-
-def _formatter(prog: str) -> argparse.HelpFormatter:
-    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=30, width=100)
-
-
-def _wrap(text: str) -> str:
-    return textwrap.fill(" ".join(text.split()), width=96, break_on_hyphens=False)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
 
 
 def _nonneg_int(text: str) -> int:
@@ -114,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_formatter,
     )
     sp.add_argument("file", type=Path, help="loop file (TOML) with [loop] and [controller]")
-    sp.add_argument("--tau", type=_positive_int, default=None, help="lead time (default: the file's pi_tau, else 1)")
+    sp.add_argument("--tau", type=lead_time, default=None, help="lead time (default: the file's pi_tau, else 1)")
     sp.add_argument("--json", action="store_true", help="print the results as JSON")
 
     ss = sub.add_parser(
@@ -139,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--solver", choices=("clarabel", "scs"), default=None,
                     help="conic solver of the cvxpy backend (default clarabel)")
     ss.add_argument("--json", action="store_true", help='print {"backends": {name: {status, value, bound, C}}}')
+    ss.add_argument("--compare", choices=("lqr",), default=None,
+                    help="also show PI, Tr Sigma and motor power at the LQR gain (the file's [lqr], else Q = R = I)")
 
     sl = sub.add_parser(
         "learn",
@@ -196,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     sr.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     add_sweep_parser(sub)
+    add_tradeoff_parser(sub)
     return p
 
 
@@ -230,6 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "check": cmd_check,
         "reproduce": cmd_reproduce,
         "sweep": run_sweep,
+        "tradeoff": run_tradeoff,
     }[args.command]
     try:
         return handler(args)

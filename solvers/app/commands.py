@@ -24,9 +24,11 @@ from pictl.loopfile import LoopSpec, build_rule, load_loop
 from solvers import Conclusion, Result, Status, available, maximize
 from solvers._registry import BACKENDS, choose
 from solvers.app._report_types import CaseResult
+from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK
 from solvers.app.checks import cross_check
 from solvers.app.formatting import num, text_table
 from solvers.app.jsonio import emit_json
+from solvers.app.tradeoff_command import format_comparison, lqr_comparison
 
 __all__ = [
     "BACKEND_OPTIONS",
@@ -41,7 +43,6 @@ __all__ = [
     "cmd_solve",
 ]
 
-EXIT_OK, EXIT_GOAL, EXIT_INPUT = 0, 1, 2
 
 #: Options of ``pictl solve`` each backend takes (``--starts``/``--seed`` CasADi, ``--method``/``--solver`` cvxpy).
 BACKEND_OPTIONS: dict[str, tuple[str, ...]] = {"casadi": ("starts", "seed"), "cvxpy": ("method", "solver")}
@@ -56,17 +57,21 @@ def cmd_pi(args: argparse.Namespace) -> int:
             f"(an {spec.loop.m} x {spec.loop.n} matrix; C = zeros gives the open loop)"
         )
     tau = args.tau if args.tau is not None else spec.tau
-    a = pictl.analyze(spec.loop, spec.C, tau)
-    obj_val = None if spec.objective is None else spec.objective.value(spec.loop, spec.C)
-    budgets: list[dict[str, Any]] = [
-        {"budget": repr(b), "value": b.value(spec.loop, spec.C), "limit": b.limit} for b in spec.budgets
-    ]
+    C = spec.initial_controller()  # "<file>: [controller] C: closed loop R = T + V C is unstable ..."
+    with spec.blame("[controller] C"):  # errors of the API on the file's C name the file and key
+        a = pictl.analyze(spec.loop, C, tau)
+        obj_val = None if spec.objective is None else spec.objective.value(spec.loop, C)
+        budgets: list[dict[str, Any]] = [
+            {"budget": repr(b), "value": b.value(spec.loop, C), "limit": b.limit} for b in spec.budgets
+        ]
     out = {
         "file": str(spec.path),
         "n": spec.loop.n,
         "m": spec.loop.m,
         "tau": tau,
         "pi": a.pi,
+        "dt": spec.loop.dt,
+        "pi_rate": a.pi_rate,
         "state_entropy": a.state_entropy,
         "conditional_entropy": a.conditional_entropy,
         "spectral_radius": a.spectral_radius,
@@ -80,6 +85,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
         return EXIT_OK
     rows = [
         (f"PI I(S_t+{tau}; S_t)", f"{a.pi:.6f} nats"),
+        *([("PI rate", f"{a.pi_rate:.6f} nats/s (dt = {spec.loop.dt:g} s)")] if a.pi_rate is not None else []),
         ("state entropy H(S)", f"{a.state_entropy:.6f} nats"),
         (f"conditional H(S_t+{tau} | S_t)", f"{a.conditional_entropy:.6f} nats"),
         ("spectral radius of R", f"{a.spectral_radius:.6f}"),
@@ -133,9 +139,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
         key, d, ok = _solve_one(spec, spec.objective, b, options)
         table[key] = d
         any_ok |= ok
+    comparison = lqr_comparison(spec, table) if args.compare == "lqr" else None
     if args.json:
         emit_json({"file": str(spec.path), "objective": repr(spec.objective),
-                    "budgets": [repr(b) for b in spec.budgets], "backends": table}, sys.stdout)
+                    "budgets": [repr(b) for b in spec.budgets], "backends": table,
+                    **({"compare": comparison} if comparison is not None else {})}, sys.stdout)
         return EXIT_OK if any_ok else EXIT_GOAL
     print(
         f"{spec.path}: maximise {spec.objective!r}"
@@ -156,6 +164,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(f"\n[{k}] {table[k].get('message', '')}")
         if table[k].get("C") is not None:
             print("C =\n" + np.array2string(np.asarray(table[k]["C"]), precision=6, suppress_small=True))
+    if comparison is not None:
+        print("\n" + format_comparison(comparison))
     return EXIT_OK if any_ok else EXIT_GOAL
 
 
