@@ -40,8 +40,8 @@ from pictl.information import (
     whitened_operator,
 )
 from pictl.loop import LinearLoop
-from pictl.lqr import lqr_controller
 from pictl.loopfile import LoopSpec, load_loop
+from pictl.lqr import lqr_controller
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
 from pictl.paper import cases

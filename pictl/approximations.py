@@ -110,7 +110,7 @@ def isotropic_state_covariance(R: ArrayLike, sigma2: float = 1.0) -> Array:
     """
     s2 = check_positive("sigma2", sigma2)
     R = as_square_stack("R", R)
-    return s2 * np.linalg.inv(_i_minus_rrt(R))
+    return np.asarray(s2 * np.linalg.inv(_i_minus_rrt(R)), dtype=np.float64)
 
 
 def isotropic_state_power(R: ArrayLike, sigma2: float = 1.0) -> Array | float:

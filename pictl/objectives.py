@@ -232,10 +232,10 @@ class Term(Objective):
     @abstractmethod
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution: ...
 
-    def __le__(self, limit: object) -> Budget:  # type: ignore[override]
+    def __le__(self, limit: object) -> Budget:
         return Budget(self, check_positive(f"budget on {self!r}", limit))
 
-    def __ge__(self, other: object) -> Budget:  # type: ignore[override]
+    def __ge__(self, other: object) -> Budget:
         raise InvalidParameterError("budgets are upper limits: write term <= P")
 
     def __eq__(self, other: object) -> bool:

@@ -74,12 +74,12 @@ def check_ranges(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
                     "precision of 1. Use a larger penalty or a budget."
                 )
     for c in constraints:
-        scale = loop.n * s if isinstance(c.term, StatePower) else ms if isinstance(c.term, MotorPower) else None
-        if scale is not None and c.limit / scale > RESOLVABLE:
+        budget_scale = loop.n * s if isinstance(c.term, StatePower) else ms if isinstance(c.term, MotorPower) else None
+        if budget_scale is not None and c.limit / budget_scale > RESOLVABLE:
             raise InvalidParameterError(
-                f"constraints: the budget {c.term!r} <= {c.limit:.6g} is {c.limit / scale:.3g} times the loop's "
-                f"own scale ({scale:.3g}), above {RESOLVABLE:.0e}: the optimum would put the spectral radius of "
-                "R within double precision of 1. Give a budget within that range."
+                f"constraints: the budget {c.term!r} <= {c.limit:.6g} is {c.limit / budget_scale:.3g} times the "
+                f"loop's own scale ({budget_scale:.3g}), above {RESOLVABLE:.0e}: the optimum would put the spectral "
+                "radius of R within double precision of 1. Give a budget within that range."
             )
 
 

@@ -208,11 +208,11 @@ def test_reference_kronecker_matches_doubling_series(rho):
 
 def test_known_reference_values():
     # notes: AR(1) a = 0.9 and R = 0.9 U(pi/6), D = 0.01 I
-    for k, v in zip((1, 2, 3), (0.830366, 0.533702, 0.379047)):
+    for k, v in zip((1, 2, 3), (0.830366, 0.533702, 0.379047), strict=True):
         assert abs(ref_pi(np.array([[0.9]]), np.eye(1), k) - v) < 1e-6
         assert abs(pictl.predictive_information([[0.9]], [[1.0]], k) - v) < 1e-6
     U = np.array([[np.cos(np.pi / 6), -np.sin(np.pi / 6)], [np.sin(np.pi / 6), np.cos(np.pi / 6)]])
-    for k, v in zip((1, 2, 3), (1.660731, 1.067404, 0.758093)):
+    for k, v in zip((1, 2, 3), (1.660731, 1.067404, 0.758093), strict=True):
         assert abs(ref_pi(0.9 * U, 0.01 * np.eye(2), k) - v) < 1e-6
         assert abs(pictl.predictive_information(0.9 * U, 0.01 * np.eye(2), k) - v) < 1e-6
     # erratum counterexample (non-normal R)

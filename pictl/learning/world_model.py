@@ -379,10 +379,10 @@ def fit_world_model(s: ArrayLike, a: ArrayLike, s_next: ArrayLike, *, rcond: flo
     low = float(sv[-1])
     cond = _COND_CAP if low <= top / np.sqrt(_COND_CAP) else min((top / low) ** 2, _COND_CAP)
     return WorldModelFit(
-        theta[:, :n].copy(),
-        theta[:, n:].copy(),
-        0.5 * (Dhat + Dhat.T),
-        sv,
+        np.array(theta[:, :n], dtype=np.float64),
+        np.array(theta[:, n:], dtype=np.float64),
+        np.asarray(0.5 * (Dhat + Dhat.T), dtype=np.float64),
+        np.asarray(sv, dtype=np.float64),
         float(cond),
         int(rank),
         bool(rank == n + m),

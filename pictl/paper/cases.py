@@ -311,7 +311,7 @@ def landscape_maxima(
                 out.append((float(x[i]), float(y[i])))
             else:
                 res = sopt.minimize_scalar(
-                    lambda p: -float(f(p)),  # type: ignore[operator]
+                    lambda p: -float(f(p)),
                     bounds=(x[i - 1], x[i + 1]),
                     method="bounded",
                     options={"xatol": xtol},

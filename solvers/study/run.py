@@ -78,7 +78,7 @@ class SweepStats:
     worker_of: dict[int, str] = field(default_factory=dict, repr=False)
 
 
-class SweepResults(list):  # type: ignore[type-arg]
+class SweepResults(list):
     """The results of :func:`sweep` in input order (a ``list``), with :attr:`stats` (:class:`SweepStats`)."""
 
     stats: SweepStats

@@ -370,7 +370,7 @@ class _Reader:
         elif file_spec is not None and file_spec.objective is not None:
             obj, budgets, given = file_spec.objective, tuple(file_spec.budgets), file_spec.objective
         else:
-            obj, budgets, given = None, (), None  # type: ignore[assignment]
+            obj, budgets, given = None, (), None
         opts = dict(point.get(kind, {}))
         if kind == "solve":
             if obj is None:
