@@ -10,6 +10,7 @@ package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 from pictl import learning, paper
 from pictl._errors import (
     DivergenceError,
+    IdentifiabilityWarning,
     InvalidParameterError,
     LoopFileError,
     NoiseCovarianceError,
@@ -59,6 +60,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "IdentifiabilityWarning",
     "LinearLoop",
     "random_loop",
     "controllable",

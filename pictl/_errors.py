@@ -17,6 +17,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "IdentifiabilityWarning",
 ]
 
 
@@ -74,3 +75,11 @@ class LoopFileError(PictlError):
 
 class DivergenceError(PictlError):
     """A simulation or learning run left the stable region or produced non-finite values."""
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The online world model cannot identify ``T`` and ``V`` from the data the run produces.
+
+    Without motor noise ``a = C s`` exactly, so ``(s, a, s')`` never separates ``T`` from
+    ``V C``: a least-squares model sees a wrong world and the rule follows it.
+    """

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError, UnstableLoopError
-from pictl._validation import check_loop, check_positive
+from pictl._validation import check_int, check_loop, check_positive
 from pictl.learning import FixedPoint, Rule, Verdict, find_fixed_point, judge
 from pictl.lyapunov import spectral_radius, stationary_covariance
 from solvers._front import maximize
@@ -233,6 +233,8 @@ def crosscheck(
     """
     check_loop(loop)
     tol = check_positive("tol", tol)
+    fixed_point_tol = check_positive("fixed_point_tol", fixed_point_tol)
+    max_steps = check_int("max_steps", max_steps, 1)
     if not isinstance(rule, Rule):
         raise InvalidParameterError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
     if isinstance(backends, (str, bytes)) or not isinstance(backends, Sequence):

@@ -53,7 +53,7 @@ from pictl.learning.rules import (
     normalized,
 )
 from pictl.learning.simulation import SimulationOptions, simulate
-from pictl.learning.trajectory import DivergenceInfo, Trajectory
+from pictl.learning.trajectory import DivergenceInfo, SimulationInterrupted, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, condition_numbers, fit_world_model
 
 __all__ = [
@@ -78,6 +78,7 @@ __all__ = [
     # simulation
     "simulate",
     "Trajectory",
+    "SimulationInterrupted",
     "DivergenceInfo",
     "SimulationOptions",
     # world model

@@ -124,6 +124,10 @@ def _check_start(rule: Rule, loop: LinearLoop, C0: ArrayLike) -> RuleState:
     return state
 
 
+#: Initial length of the step record of :func:`find_fixed_point` (it doubles as needed).
+_RECORD_CHUNK = 4096
+
+
 def _iterate(
     rule: Rule,
     loop: LinearLoop,
@@ -133,9 +137,8 @@ def _iterate(
     window: int,
     on_step: Callable[[int, RuleState], str | None] | None = None,
 ) -> tuple[RuleState, Array, StopReason | str, str, int | None]:
-    check_allocation("the step record (max_steps / steps)", max_steps)
     check_allocation("the cycle window (cycle_window x C)", window * int(state.C.size))
-    norms = np.empty(max_steps)
+    norms = np.empty(min(max_steps, _RECORD_CHUNK))  # grown on demand: max_steps is only a limit
     ring = np.empty((window,) + state.C.shape)  # the last iterates, most recent at pos - 1
     ring[0] = state.C
     pos, filled = 1 % window, 1
@@ -160,6 +163,8 @@ def _iterate(
             message = f"step {k}: the closed loop became unstable (spectral radius {rho:.6g} >= 1)"
             break
         state = new
+        if k == norms.size:
+            norms = np.concatenate([norms, np.empty(min(norms.size, max_steps - norms.size))])
         norms[k] = nrm
         if nrm < tol:
             reason = StopReason.CONVERGED
@@ -285,6 +290,7 @@ def expected_path(
     if stop is not None and not callable(stop):
         raise InvalidParameterError(f"stop must be a callable stop(state) -> str | None, got {type(stop).__name__}")
     state = _check_start(rule, loop, C0)
+    check_allocation("the recorded path (steps / record_every x C)", (steps // every + 2) * int(state.C.size))
     times = [0]
     Cs = [state.C.copy()]
     ths = [None if state.theta is None else state.theta.copy()]

@@ -12,20 +12,21 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import check_allocation
+from pictl._errors import IdentifiabilityWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._validation import as_real_array, check_allocation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_forgetting, check_int, check_loop, check_positive
 from pictl.learning._progress import RunProgress
 from pictl.learning.observation import Observation, RuleState
 from pictl.learning.rules import Rule
-from pictl.learning.trajectory import DivergenceInfo, Trajectory
+from pictl.learning.trajectory import DivergenceInfo, SimulationInterrupted, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares
 from pictl.loop import LinearLoop
 from pictl.lyapunov import spectral_radius, stable_mask, stationary_covariance
@@ -87,13 +88,11 @@ def _initial_state(
         raise InvalidParameterError(
             f"initial_state must be 'stationary', 'zero' or an array of shape ({K}, {n}), got {initial_state!r}"
         )
-    arr = np.asarray(initial_state, dtype=float)
+    arr = as_real_array("initial_state", initial_state)  # finite, magnitude <= 1e100, named
     if arr.shape == (n,):
         arr = np.broadcast_to(arr, (K, n)).copy()
     if arr.shape != (K, n):
         raise ShapeError(f"initial_state must have shape ({n},) or ({K}, {n}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidParameterError("initial_state contains NaN or infinite entries")
     return arr
 
 
@@ -210,6 +209,14 @@ def _world_model(
             )
         return model, "rls"
     if isinstance(model, str) and model == "rls":
+        if float(np.trace(loop.motor_noise)) == 0.0:
+            warnings.warn(
+                "model='rls' on a loop without motor noise: a = C s exactly, so T and V are not identifiable "
+                "online and the rule follows a wrong world model (C often stays near C0). Give the loop "
+                "motor_noise, or pass model='true'.",
+                IdentifiabilityWarning,
+                stacklevel=3,
+            )
         return RecursiveLeastSquares(n, m, opts.forgetting, opts.model_delta, ensemble=K), "rls"
     if isinstance(model, str) and model == "true":
         return None, "true"
@@ -229,6 +236,13 @@ class _Recorder:
         self.err: list[Array] = []
         self.cond: list[Array] = []
         self.states: list[Array] = []
+
+    def trim(self) -> None:
+        """Drop a record that was left half-written (all lists to the same length)."""
+        lists = [self.times, self.C, self.states, self.pi, self.err] + ([self.cond] if self.rls is not None else [])
+        keep = min(len(x) for x in lists)
+        for x in lists:
+            del x[keep:]
 
     def __call__(self, t: int, s: Array, C: Array) -> None:
         self.times.append(t)
@@ -349,15 +363,20 @@ def simulate(
     recorder(0, s, state.C)
     bar = RunProgress(opts.steps, progress, f"simulate {getattr(rule, 'name', 'rule')}")
     t0 = time.perf_counter()
+    interrupted = False
     try:
         state, s, done, diverged = _run(loop, rule, state, s, rls, rng, opts, recorder, bar.update)
+    except KeyboardInterrupt:  # keep what was recorded: the record ends at the last recorded step
+        recorder.trim()  # Ctrl-C may have landed inside a record
+        interrupted, diverged, done = True, None, recorder.times[-1]
+        s = recorder.states[-1]
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    C = state.C
+    C = recorder.C[-1] if interrupted else state.C
     if not recorder.times or recorder.times[-1] != done:
         recorder(done, s, C)
-    return Trajectory(
+    traj = Trajectory(
         times=np.asarray(recorder.times, dtype=np.int64),
         C=np.stack(recorder.C),
         pi=np.stack(recorder.pi),
@@ -380,8 +399,12 @@ def simulate(
         model_T=None if rls is None else rls.T.copy(),
         model_V=None if rls is None else rls.V.copy(),
         model_D=None if rls is None else rls.noise_covariance.copy(),
-        rule_state=state,
+        rule_state=None if interrupted else state,
+        interrupted=interrupted,
     )
+    if interrupted:
+        raise SimulationInterrupted(traj)
+    return traj
 
 
 def _run(

@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 from pictl._errors import InvalidParameterError
 from pictl.learning.observation import RuleState
 
-__all__ = ["DivergenceInfo", "Trajectory"]
+__all__ = [
+    "SimulationInterrupted","DivergenceInfo", "Trajectory"]
 
 Array = NDArray[np.float64]
 
@@ -99,6 +100,9 @@ class Trajectory:
         Final learned model, shapes (K, n, n), (K, n, m), (K, n, n).
     rule_state : RuleState or None
         Final state of the rule (not saved to disk).
+    interrupted : bool
+        The run was stopped by Ctrl-C: the record ends at the last recorded step
+        (``steps_done``), see :class:`SimulationInterrupted`.
     """
 
     times: Array
@@ -124,6 +128,7 @@ class Trajectory:
     model_V: Array | None = None
     model_D: Array | None = None
     rule_state: RuleState | None = field(default=None, compare=False, repr=False)
+    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
@@ -174,6 +179,7 @@ class Trajectory:
             "elapsed": self.elapsed,
             "skipped": self.skipped,
             "warmup": self.warmup,
+            "interrupted": self.interrupted,
             "diverged": None,
         }
         if self.diverged is not None:
@@ -240,11 +246,25 @@ class Trajectory:
             elapsed=float(meta["elapsed"]),
             skipped=int(meta["skipped"]),
             warmup=int(meta["warmup"]),
+            interrupted=bool(meta.get("interrupted", False)),
             model_T=get.get("model_T"),
             model_V=get.get("model_V"),
             model_D=get.get("model_D"),
         )
 
+
+
+class SimulationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`pictl.learning.simulate`, carrying what was recorded until then.
+
+    A :class:`KeyboardInterrupt`, so it stops a design script as Ctrl-C does; a caller that
+    wants to keep the partial run catches it and reads :attr:`trajectory` (marked
+    ``interrupted``, ending at the last recorded step).
+    """
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        super().__init__(f"interrupted after {trajectory.steps_done} of {trajectory.steps} steps")
+        self.trajectory = trajectory
 
 def _check_path(path: object) -> Path:
     if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):

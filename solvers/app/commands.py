@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +20,13 @@ import pictl
 from pictl import LinearLoop, Objective, PictlError
 from pictl.learning.rules import frozen
 from pictl.learning.simulation import simulate
+from pictl.learning.trajectory import SimulationInterrupted
 from pictl.learning.world_model import RecursiveLeastSquares
 from pictl.loopfile import LoopSpec, build_rule, load_loop
 from solvers import Conclusion, Result, Status, available, maximize
 from solvers._registry import BACKENDS, choose
 from solvers.app._report_types import CaseResult
-from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK
+from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK
 from solvers.app.checks import cross_check
 from solvers.app.formatting import num, text_table
 from solvers.app.jsonio import emit_json
@@ -181,12 +183,21 @@ def cmd_learn(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path(f"learn-{Path(args.file).stem}")
     show = (not args.quiet) and sys.stderr.isatty()
     model: Any = kind
-    if kind == "rls" and args.warmup > 0:
-        model = RecursiveLeastSquares(loop.n, loop.m, 0.999, 100.0, ensemble=args.ensemble)
-        simulate(loop, frozen(), C0, args.warmup, ensemble=args.ensemble, seed=args.seed + 1, model=model,
+    with warnings.catch_warnings():  # the identifiability warning is printed below, once
+        warnings.simplefilter("ignore", pictl.IdentifiabilityWarning)
+        if kind == "rls" and args.warmup > 0:
+            model = RecursiveLeastSquares(loop.n, loop.m, 0.999, 100.0, ensemble=args.ensemble)
+            simulate(loop, frozen(), C0, args.warmup, ensemble=args.ensemble, seed=args.seed + 1, model=model,
                      progress=False)
-    traj = simulate(loop, rule, C0, args.steps, ensemble=args.ensemble, seed=args.seed, model=model,
-                        progress=show)
+        try:
+            traj = simulate(loop, rule, C0, args.steps, ensemble=args.ensemble, seed=args.seed, model=model,
+                            progress=show)
+        except SimulationInterrupted as stop:  # keep what was recorded, marked as interrupted
+            out.mkdir(parents=True, exist_ok=True)
+            npz = stop.trajectory.save(out / "trajectory.npz")
+            sys.stderr.write(f"pictl learn: interrupted after {stop.trajectory.steps_done} of {args.steps} steps; "
+                             f"the record so far is in {npz} (meta: interrupted = true)\n")
+            return EXIT_INTERRUPTED
     out.mkdir(parents=True, exist_ok=True)
     npz = traj.save(out / "trajectory.npz")
     png = trajectory_figure(

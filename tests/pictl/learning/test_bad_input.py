@@ -81,6 +81,7 @@ def test_unstable_C0_rejected() -> None:
         L.expected_path(L.eq29(0.01, 0.001), LOOP, 0.6 * np.eye(2), 10)
 
 
+@pytest.mark.filterwarnings("ignore::pictl.IdentifiabilityWarning")  # LOOP has no motor noise
 def test_other_simulation_arguments() -> None:
     C0 = np.zeros((2, 2))
     with pytest.raises(pictl.ShapeError, match="C0"):

@@ -74,6 +74,7 @@ def test_shapes_single_and_ensemble(name: str, make: RuleFactory) -> None:
 
 
 @pytest.mark.parametrize("name, make", ALL_RULES, ids=[r[0] for r in ALL_RULES])
+@pytest.mark.filterwarnings("ignore::pictl.IdentifiabilityWarning")  # some loops have no motor noise
 def test_deterministic_under_a_seed(name: str, make: RuleFactory) -> None:
     loop, C = _loop_and_C(name)
     C0 = np.array([0.4, 0.2]) if name == "gradient-rotation" else C

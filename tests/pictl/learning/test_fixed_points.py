@@ -164,9 +164,11 @@ def test_fixed_point_arguments_raise_pictl_errors() -> None:
             L.find_fixed_point(rule, loop, bad)
         with pytest.raises(pictl.PictlError, match="optimum_sigma"):
             L.judge(loop, K, C, optimum_sigma=bad)
-    for kw in ({"max_steps": 10**12}, {"cycle_window": 10**9}, {"max_steps": 10**400}):
-        with pytest.raises(pictl.PictlError, match="would need"):
-            L.find_fixed_point(rule, loop, C, **kw)
+    with pytest.raises(pictl.PictlError, match="would need"):
+        L.find_fixed_point(rule, loop, C, cycle_window=10**9)
+    for huge in (10**9, 10**12, 10**400):  # a limit, not an allocation: the record grows as steps are taken
+        fp = L.find_fixed_point(rule, loop, C, max_steps=huge)
+        assert fp.reason == "converged" and fp.steps < 10**4
     with pytest.raises(pictl.PictlError, match="would need"):
         L.expected_path(rule, loop, C, 10**12)
     for bad in ("3", None, 1 + 2j, [1], -1.0):

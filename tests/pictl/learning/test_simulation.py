@@ -165,6 +165,7 @@ def test_stacked_pi_and_stable_mask() -> None:
         np.testing.assert_allclose(pictl.predictive_information(ok, D), exact, rtol=1e-9)
 
 
+@pytest.mark.filterwarnings("ignore::pictl.IdentifiabilityWarning")  # loops without motor noise
 def test_simulation_helpers_and_trajectory_files_raise_pictl_errors(tmp_path: pathlib.Path) -> None:
     for bad in ("3", None, np.ones((2, 3)), np.zeros(0), [[["a"]]]):
         with pytest.raises(pictl.PictlError, match="R must"):

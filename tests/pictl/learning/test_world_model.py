@@ -74,7 +74,8 @@ def test_simulation_reports_the_identifiability() -> None:
     loop_on = pictl.LinearLoop(T_TRUE, V_TRUE, 0.25 * np.eye(2), 0.5 * np.eye(2))
     loop_off = pictl.LinearLoop(T_TRUE, V_TRUE, 0.25 * np.eye(2))
     on = L.simulate(loop_on, L.frozen(), C_FIX, 3000, ensemble=4, model="rls")
-    off = L.simulate(loop_off, L.frozen(), C_FIX, 3000, ensemble=4, model="rls")
+    with pytest.warns(pictl.IdentifiabilityWarning, match="not identifiable"):
+        off = L.simulate(loop_off, L.frozen(), C_FIX, 3000, ensemble=4, model="rls")
     assert on.model_condition is not None and off.model_condition is not None
     assert np.all(on.model_error[-1] < 0.1) and np.all(on.model_condition[-1] < 1e3)
     assert np.all(off.model_error[-1] > 0.2) and np.all(off.model_condition[-1] > 1e12)

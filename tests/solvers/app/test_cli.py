@@ -155,6 +155,31 @@ def test_learn_writes_trajectory_and_plot(capsys: pytest.CaptureFixture[str], sm
     assert f"final {pi_final:.6f} nats" in out
 
 
+def test_learn_interrupted_keeps_the_record_and_exits_130(
+    capsys: pytest.CaptureFixture[str], small: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import dataclasses
+
+    import solvers.app.commands as commands
+    from pictl.learning import SimulationInterrupted
+
+    real = commands.simulate
+
+    def ctrl_c_at_the_end(*args: object, **kwargs: object) -> object:
+        traj = real(*args, **kwargs)
+        if getattr(args[1], "name", "") != "frozen":  # the learning run itself, not the warm-up
+            raise SimulationInterrupted(dataclasses.replace(traj, interrupted=True))
+        return traj
+
+    monkeypatch.setattr(commands, "simulate", ctrl_c_at_the_end)
+    out_dir = tmp_path / "run"
+    code, _, err = run(capsys, ["learn", str(small), "--steps", "300", "--out", str(out_dir)])
+    assert code == 130
+    assert "interrupted after 300 of 300 steps" in err
+    again = pictl.learning.Trajectory.load(out_dir / "trajectory.npz")
+    assert again.interrupted and again.steps_done == 300
+
+
 def test_learn_divergence_exits_1(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     p = tmp_path / "eq27.toml"  # Eq. 27 has no penalty: the PI grows until the loop goes unstable
     p.write_text(SMALL.split("[rule]")[0] + '[rule]\nname = "eq27"\neps = 0.5\n')
