@@ -7,6 +7,7 @@ rules. The numerical optimisation backends live in the separate package ``solver
 """
 
 from pictl._errors import (
+    AccuracyWarning,
     DivergenceError,
     InvalidParameterError,
     LoopFileError,
@@ -58,6 +59,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "AccuracyWarning",
     "LinearLoop",
     "random_loop",
     "controllable",

@@ -17,6 +17,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "AccuracyWarning",
 ]
 
 
@@ -74,3 +75,23 @@ class LoopFileError(PictlError):
 
 class DivergenceError(PictlError):
     """A simulation or learning run left the stable region or produced non-finite values."""
+
+
+class AccuracyWarning(UserWarning):
+    """A result is less accurate than pictl's target (relative error 1e-9).
+
+    Issued with the estimated relative error when the conditioning of a problem
+    (for example a closed loop with spectral radius within about 1e-7 of 1) makes the
+    target unreachable in double precision even after iterative refinement.
+
+    Parameters
+    ----------
+    message : str
+        Human readable description.
+    estimated_error : float
+        Estimated relative error of the result.
+    """
+
+    def __init__(self, message: str, estimated_error: float) -> None:
+        super().__init__(message)
+        self.estimated_error = float(estimated_error)

@@ -13,18 +13,28 @@ Everything can stay in Schur coordinates, where ``Sigma = U Y U^T``:
 log-determinants and traces are invariant, so objectives and their gradients never
 leave them until the final gradient.
 
+Accuracy near the stability boundary: the Cayley transform is ill-conditioned when
+an eigenvalue of ``R`` is close to -1 while the Stein operator is ill-conditioned
+(an eigenvalue close to the unit circle); its error then grows like
+``eps / ((1 - |lambda_-|) (1 - rho^2))``. When an a-priori estimate of that error
+exceeds ``1e-12``, every solve is refined on the same Schur factors (residual of the
+Stein equation in Schur coordinates, solved again for the correction). The size of
+the last correction estimates the remaining error; above ``1e-9`` an
+:class:`~pictl.AccuracyWarning` says so.
+
 Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack.
 """
 
 from __future__ import annotations
 
+import warnings
 from functools import lru_cache
 
 import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
+from pictl._errors import AccuracyWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
 from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack
 
 __all__ = [
@@ -40,6 +50,18 @@ Array = NDArray[np.float64]
 
 #: Diagonal blocks up to this size are handed to LAPACK ``trsyl`` directly.
 _LEAF = 64
+
+_EPS = float(np.finfo(float).eps)
+
+#: Solves are refined on the Schur factors when the a-priori error estimate of the
+#: Cayley route exceeds this.
+REFINE_ABOVE = 1e-12
+
+#: Relative accuracy pictl aims at; an :class:`AccuracyWarning` is issued above it.
+ACCURACY_TARGET = 1e-9
+
+#: At most this many refinement steps per solve.
+_MAX_REFINE = 4
 
 
 def spectral_radius(R: ArrayLike) -> Array | float:
@@ -315,6 +337,15 @@ class SchurLyapunov:
         self._fwd = _BlockedSylvester(eye - 2.0 * Minv)
         self._adj: _BlockedSylvester | None = None
         self._W: Array | None = None
+        # A-priori error of the Cayley route: eps |K| / sep, with |K| <= 1 + 2 |M^-1| and the
+        # separation of the Stein operator about 1 - rho^2 (both cheap: O(n^2)).
+        minv_norm = float(np.max(np.sum(np.abs(Minv), axis=1)))
+        rho = self.spectral_radius
+        gap = (1.0 - rho) * (1.0 + rho)
+        self.cayley_error_estimate = 10.0 * _EPS * (1.0 + 2.0 * minv_norm) / gap
+        self.refine = bool(self.cayley_error_estimate > REFINE_ABOVE)
+        #: Estimated relative error of the last solve (0 when it was not refined).
+        self.error_estimate = 0.0
 
     @property
     def _adjoint_solver(self) -> _BlockedSylvester:
@@ -330,6 +361,14 @@ class SchurLyapunov:
         (``U^T Q U`` for a right-hand side ``Q``).
         """
         F = as_matrix("F", F, self.n, self.n)
+        X = self._cayley(F, adjoint)
+        if self.refine:
+            Q = self.U @ F @ self.U.T
+            X = self._refined(0.5 * (Q + Q.T), X, adjoint)
+        return X
+
+    def _cayley(self, F: Array, adjoint: bool) -> Array:
+        """One solve through the Cayley transform (no refinement)."""
         Mi = self._Minv
         if adjoint:
             C = -2.0 * (Mi.T @ F @ Mi)
@@ -337,6 +376,52 @@ class SchurLyapunov:
             return np.ascontiguousarray(X[::-1, ::-1])
         C = -2.0 * (Mi @ F @ Mi.T)
         return self._fwd.solve(C)
+
+    def _refined(self, Q: Array, X: Array, adjoint: bool) -> Array:
+        """Iterative refinement of ``X = S X S^T + U^T Q U`` (or the adjoint) on the same factors.
+
+        ``Q`` is the right-hand side in original coordinates, ``X`` the solution in
+        Schur ones. Each step forms the residual ``Q - Xo + R Xo R^T`` of the original
+        equation (``Xo = U X U^T``; forming it from ``R`` rather than ``S`` also removes
+        the backward error of the Schur factorisation) and solves for the correction on
+        the same factors. The Cayley route's relative error ``c`` shrinks the error by
+        about ``c`` per step until the rounding of the residual is reached; the norm of
+        the last correction estimates the remaining error (:attr:`error_estimate`).
+        """
+        R, U = self.R, self.U
+        xnorm = float(np.linalg.norm(X))
+        if xnorm == 0.0:  # F = 0
+            self.error_estimate = 0.0
+            return X
+        prev = float("inf")
+        est = float("inf")
+        for _ in range(_MAX_REFINE if np.isfinite(xnorm) else 0):
+            Xo = U @ X @ U.T
+            res = Q - Xo + (R.T @ Xo @ R if adjoint else R @ Xo @ R.T)
+            res = U.T @ res @ U
+            E = self._cayley(0.5 * (res + res.T), adjoint)
+            e = float(np.linalg.norm(E))
+            if not e < prev:  # no longer contracting: the rounding floor (or divergence)
+                est = e / xnorm
+                break
+            X = X + E
+            prev = e
+            est = e / xnorm  # the last correction bounds the remaining error (conservatively)
+            if est <= 1e-3 * ACCURACY_TARGET:
+                break
+        X = 0.5 * (X + X.T)
+        self.error_estimate = est
+        if est > ACCURACY_TARGET:
+            warnings.warn(
+                AccuracyWarning(
+                    f"the Lyapunov solve for R (spectral radius {self.spectral_radius:.12g}) has an estimated "
+                    f"relative error of {est:.1e} after iterative refinement (target {ACCURACY_TARGET:g}): "
+                    "the loop is too close to the stability boundary for double precision",
+                    est,
+                ),
+                stacklevel=3,
+            )
+        return X
 
     def solve_schur_from(self, Q: ArrayLike) -> Array:
         """Forward solve for a right-hand side ``Q`` in original coordinates, result in Schur ones.
@@ -347,8 +432,12 @@ class SchurLyapunov:
         if self._W is None:
             self._W = self._Minv @ self.U.T
         W = self._W
-        C = -2.0 * (W @ as_matrix("Q", Q, self.n, self.n) @ W.T)
-        return self._fwd.solve(C)
+        Q = as_matrix("Q", Q, self.n, self.n)
+        C = -2.0 * (W @ Q @ W.T)
+        X = self._fwd.solve(C)
+        if self.refine:
+            X = self._refined(0.5 * (Q + Q.T), X, False)
+        return X
 
     def to_schur(self, Q: ArrayLike) -> Array:
         """Express a symmetric matrix in Schur coordinates, ``U^T Q U``."""
