@@ -16,7 +16,13 @@ from numpy.typing import ArrayLike, NDArray
 from pictl._errors import InvalidParameterError, ShapeError
 from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
 from pictl.loop import LinearLoop
-from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stationary_covariance
+from pictl.lyapunov import (
+    _raise_unstable,
+    boundary_factors_2x2,
+    check_stable,
+    spectral_radius,
+    stationary_covariance,
+)
 
 __all__ = [
     "predictive_information",
@@ -132,6 +138,7 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
 # Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0.
 
 _CHUNK = 8192  # stack entries per block: keeps every temporary in cache
+_EPS = float(np.finfo(float).eps)
 
 
 def _whitening_coefficients(D: Array) -> tuple[Array | float, ...]:
@@ -143,8 +150,14 @@ def _whitening_coefficients(D: Array) -> tuple[Array | float, ...]:
     return tuple(float(k) if np.ndim(k) == 0 else np.ascontiguousarray(k).reshape(-1) for k in coeffs)
 
 
-def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stable: NDArray[np.bool_]) -> None:
-    """One-step PI of each row ``(a, b, c, d)`` of ``R4`` into ``out``; Jury test into ``stable``."""
+def _pi_2x2_flat(
+    R4: Array, coeffs: tuple[Array | float, ...], tau: int, out: Array, stable: NDArray[np.bool_]
+) -> None:
+    """``tau``-step PI of each row ``(a, b, c, d)`` of ``R4`` into ``out``; Jury test into ``stable``.
+
+    ``I_tau = 1/2 ln[(h + g2) / (h (1 - p)^2)] - 1/2 ln(det Om_tau / det D)`` (Eq. 16, 36),
+    evaluated with one logarithm per loop; see :func:`_omega_ratio_2x2` for the second term.
+    """
     N = R4.shape[0]
     per_entry = any(np.ndim(k) for k in coeffs)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -162,49 +175,85 @@ def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stab
             y = k2 * u
             y += k3 * b
             y += k4 * c  # Rw12 + Rw21
+            # 1 + det - tr, 1 + det + tr and 1 - det. Plainly they carry an absolute error of
+            # about eps * size (size bounds every product); where a factor of the chunk falls
+            # below 1e-6 size (near the stability boundary or strongly non-normal), the chunk is
+            # recomputed without cancellation (relative error 1e-13 instead of up to 1e-10).
+            am = a * d
+            am -= b * c  # det
+            q = 1.0 - am
+            am += 1.0
             t = a + d
-            p = a * d
-            p -= b * c
-            q = 1.0 - p
-            p += 1.0
-            hp = p + t
-            p -= t  # p now holds 1 + det - tr
+            ap = am + t
+            am -= t
+            lo = min(float(am.min()), float(ap.min()), float(q.min()))
+            big = max(float(blk.max()), -float(blk.min()))
+            if not lo >= 1e-6 * ((1.0 + 2.0 * big) ** 2 + big * big):  # also catches NaN
+                am, ap, q = boundary_factors_2x2(a, b, c, d)
             ok = stable[s:e]
-            np.greater(p, 0.0, out=ok)
-            ok &= hp > 0.0
-            ok &= q > 0.0
-            p *= hp  # h
+            np.greater(am, 0.0, out=ok)
+            ok &= ap > 0.0
+            ok &= q > _EPS  # |det| within rounding of 1: spectral radius 1 in double precision
+            am *= ap  # h
             x *= x
             y *= y
-            x += y
-            x += p  # h + g2
+            x += y  # g2
+            if tau > 1:
+                ratio = _omega_ratio_2x2(t, q, x, tau)
+            x += am  # h + g2
             q *= q
-            q *= p  # h (1 - det)^2
+            q *= am  # h (1 - det)^2
+            if tau > 1:
+                q *= ratio
             x /= q
             o = out[s:e]
             np.log(x, out=o)
             o *= 0.5
 
 
-def _logdet_ratio_2x2_flat(R4: Array, D4: Array, tau: int, out: Array) -> None:
-    """``ln(det Om_tau / det D)`` for each row, ``Om_tau = sum_{k<tau} R^k D R^kT`` (Eq. 34)."""
-    N = R4.shape[0]
-    per_entry = D4.shape[0] > 1
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for s in range(0, N, _CHUNK):
-            e = min(s + _CHUNK, N)
-            blk = R4[s:e]
-            a, b, c, d = blk[:, 0], blk[:, 1], blk[:, 2], blk[:, 3]
-            Db = D4[s:e] if per_entry else D4[0]
-            y11, y12, y22 = Db[..., 0], Db[..., 1], Db[..., 3]
-            o11, o12, o22 = y11, y12, y22
-            for _ in range(tau - 1):
-                x1 = a * o11 + b * o12
-                x2 = a * o12 + b * o22
-                z1 = c * o11 + d * o12
-                z2 = c * o12 + d * o22
-                o11, o12, o22 = y11 + a * x1 + b * x2, y12 + c * x1 + d * x2, y22 + c * z1 + d * z2
-            np.log((o11 * o22 - o12 * o12) / (y11 * y22 - y12 * y12), out=out[s:e])
+def _omega_ratio_2x2(t: Array, q: Array, g2: Array, tau: int) -> Array:
+    """``det Om_tau / det D`` for 2 x 2 loops, ``Om_tau = sum_{k<tau} R^k D R^kT`` (Eq. 34).
+
+    Closed form in the whitened coordinates (``Rw = L^{-1} R L``, ``D = L L^T``): by
+    Cayley-Hamilton ``Rw^k = f_k Rw - p f_{k-1} I`` with the Lucas sequence
+    ``f_0 = 0, f_1 = 1, f_{k+1} = t f_k - p f_{k-1}`` (``t = tr R``, ``p = det R = 1 - q``), and
+
+        det(Om_tau) / det(D) = alpha^2 + g2 W,   alpha = sum_{k<tau} p^k,
+        W = sum_{d=1}^{tau-1} f_d^2 sum_{j<tau-d} p^(2j),
+
+    where ``g2 = |Rw|_F^2 - 2 p`` (zero iff ``Rw`` is normal). Every term of ``W`` is
+    non-negative, so there is no cancellation near the stability boundary; for
+    ``tau = 2`` it is ``(1 + p)^2 + g2``. Larger ``tau`` take ``tau - 1`` steps of a few
+    vector operations (``W_{k+1} = F_k + p^2 W_k``, ``F_k = sum_{d<=k} f_d^2``).
+    """
+    p = 1.0 - q
+    if tau == 2:
+        out = p + 1.0
+        out *= out
+        out += g2
+        return out
+    p2 = p * p
+    f_prev = np.zeros_like(t)
+    f = np.ones_like(t)
+    F = np.zeros_like(t)  # sum of f_d^2 for d <= k
+    W = np.zeros_like(t)
+    alpha = np.ones_like(t)
+    tmp = np.empty_like(t)
+    for _ in range(tau - 1):
+        np.multiply(f, f, out=tmp)
+        F += tmp
+        W *= p2
+        W += F
+        alpha *= p
+        alpha += 1.0
+        np.multiply(t, f, out=tmp)
+        f_prev *= p
+        tmp -= f_prev
+        f_prev, f, tmp = f, tmp, f_prev  # recycle the buffers
+    alpha *= alpha
+    W *= g2
+    alpha += W
+    return alpha
 
 
 def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
@@ -218,20 +267,19 @@ def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
     coeffs = _whitening_coefficients(D4.reshape(-1, 2, 2) if D4.shape[0] > 1 else D4[0].reshape(2, 2))
     if N == 1 and tau == 1:  # a single loop: plain floats, no array overhead
         (a, b, c, d), (k1, k2, k3, k4) = R4[0].tolist(), (float(k) for k in coeffs)
-        t, p = a + d, a * d - b * c
-        hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
-        if hm > 0.0 and hp > 0.0 and q > 0.0:
+        bc = b * c
+        hm, hp, q = (1.0 - a) * (1.0 - d) - bc, (1.0 + a) * (1.0 + d) - bc, 1.0 - a * d + bc
+        big = max(abs(a), abs(d), abs(b), abs(c))
+        if not min(hm, hp, q) >= 1e-6 * ((1.0 + 2.0 * big) ** 2 + big * big):  # near the boundary
+            hm, hp, q = (float(v) for v in boundary_factors_2x2(a, b, c, d))
+        if hm > 0.0 and hp > 0.0 and q > _EPS:
             x, y = (a - d) + k1 * b, k2 * (a - d) + k3 * b + k4 * c
             h = hm * hp
             val = 0.5 * math.log((h + x * x + y * y) / (h * q * q))
             return val if not batch else np.full(batch, val)
     out = np.empty(N)
     stable = np.empty(N, dtype=bool)
-    _pi1_2x2_flat(R4, coeffs, out, stable)
-    if tau > 1:
-        ratio = np.empty(N)
-        _logdet_ratio_2x2_flat(R4, D4, tau, ratio)
-        out -= 0.5 * ratio
+    _pi_2x2_flat(R4, coeffs, tau, out, stable)
     if not stable.all():
         if on_unstable == "raise":
             bad = ~stable
