@@ -37,6 +37,7 @@ __all__ = [
     "MAX_ELEMENTS",
     "check_allocation",
     "check_real",
+    "broadcast_batch",
 ]
 
 #: Relative tolerance under which an asymmetric covariance is symmetrised silently.
@@ -62,6 +63,7 @@ def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """
     if isinstance(value, (str, bytes)):
         raise ShapeError(f"{name} must be a real numeric array, got a {type(value).__name__}: {value!r:.40}")
+    _refuse_masked(name, value)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged rows
@@ -82,6 +84,43 @@ def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     except (TypeError, ValueError, OverflowError) as exc:
         raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
     return arr
+
+
+def _refuse_masked(name: str, value: object) -> None:
+    """Refuse ``numpy.ma`` masked arrays (also inside lists): ``np.asarray`` would drop the mask."""
+    masked = isinstance(value, np.ma.MaskedArray)
+    if not masked and isinstance(value, (list, tuple)):
+        stack: list[object] = list(value)
+        seen = 0
+        while stack and seen < 10_000:  # rows of nested lists; bounded for huge inputs
+            x = stack.pop()
+            seen += 1
+            if isinstance(x, np.ma.MaskedArray):
+                masked = True
+                break
+            if isinstance(x, (list, tuple)):
+                stack.extend(x)
+    if masked:
+        raise ShapeError(
+            f"{name} must be a plain real numeric array, got a masked array (numpy.ma): pictl would ignore "
+            f"its mask; pass {name}.filled(...) or the unmasked data explicitly"
+        )
+
+
+def broadcast_batch(name_a: str, a: NDArray[np.float64], name_b: str, b: NDArray[np.float64]) -> tuple[int, ...]:
+    """Broadcast batch shape of two stacks ``(..., n, n)``, or a :class:`ShapeError` naming both.
+
+    Numpy's broadcasting rules apply to the leading (batch) axes: a single matrix, or a
+    stack with size 1 along an axis, pairs with any stack.
+    """
+    try:
+        return tuple(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]))
+    except ValueError:
+        raise ShapeError(
+            f"{name_a} and {name_b} have batch shapes that do not broadcast: {name_a} has shape {a.shape} "
+            f"(batch {a.shape[:-2]}), {name_b} has shape {b.shape} (batch {b.shape[:-2]}); along every batch "
+            "axis the sizes must be equal or 1"
+        ) from None
 
 
 def _check_entries(name: str, arr: NDArray[np.float64]) -> None:

@@ -14,7 +14,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_loop, check_tau
+from pictl._validation import (
+    _to_float_array,
+    as_square_stack,
+    broadcast_batch,
+    check_covariance,
+    check_loop,
+    check_tau,
+)
 from pictl.loop import LinearLoop
 from pictl.lyapunov import (
     _raise_unstable,
@@ -90,6 +97,7 @@ def _pair(R: ArrayLike, D: ArrayLike) -> tuple[Array, Array]:
     D = _check_noise(D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
+    broadcast_batch("R", R, "D", D)
     return R, D
 
 
@@ -459,6 +467,7 @@ def whitened_operator(R: ArrayLike, Sigma: ArrayLike, tau: int = 1) -> Array:
     Sigma = check_covariance("Sigma", as_square_stack("Sigma", Sigma), definite=True)
     if R.shape[-1] != Sigma.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but Sigma is {Sigma.shape[-2:]}: both must be n x n with the same n")
+    broadcast_batch("R", R, "Sigma", Sigma)
     sq, isq = _sym_sqrt(Sigma)
     return isq @ np.linalg.matrix_power(R, tau) @ sq
 

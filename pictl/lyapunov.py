@@ -35,7 +35,7 @@ import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import AccuracyWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack
+from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack, broadcast_batch
 
 __all__ = [
     "SchurLyapunov",
@@ -656,6 +656,7 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     D = as_square_stack("D", D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
+    broadcast_batch("R", R, "D", D)
     if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)

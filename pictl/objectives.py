@@ -192,6 +192,12 @@ class Objective(ABC):
         if isinstance(k, Objective):
             return NotImplemented
         kk = _check_weight(k)
+        for w, t in self.terms:
+            if not np.isfinite(kk * w):
+                raise InvalidParameterError(
+                    f"scaling the weight {w:g} of {t!r} by {kk:g} overflows to {kk * w}: weights must stay finite "
+                    f"(below about {np.finfo(float).max:.3g} in magnitude); rescale the objective"
+                )
         return Combination(tuple((kk * w, t) for w, t in self.terms))
 
     __rmul__ = __mul__
@@ -200,6 +206,8 @@ class Objective(ABC):
         kk = _check_weight(k)
         if kk == 0.0:
             raise InvalidParameterError("cannot divide an objective by zero")
+        if not np.isfinite(1.0 / kk):
+            raise InvalidParameterError(f"dividing an objective by {kk:g} overflows its weights to inf; rescale it")
         return self * (1.0 / kk)
 
     def __neg__(self) -> "Combination":
@@ -375,6 +383,12 @@ class Combination(Objective):
                 raise InvalidParameterError(f"Combination needs (weight, term) pairs, got {pair!r:.60}")
             w, t = pair
             merged[t] = merged.get(t, 0.0) + _check_weight(w)
+        for t, w in merged.items():
+            if not np.isfinite(w):  # finite weights whose sum (or product) overflows
+                raise InvalidParameterError(
+                    f"the weight of {t!r} in this objective overflows to {w}: weights must stay finite "
+                    f"(below about {np.finfo(float).max:.3g} in magnitude); rescale the objective"
+                )
         self._terms = tuple((w, t) for t, w in merged.items() if w != 0.0)
 
     @property
