@@ -38,7 +38,10 @@ __all__ = [
     "check_allocation",
     "check_real",
     "broadcast_batch",
+    "noise_scale",
 ]
+
+_TINY = float(np.finfo(float).tiny)
 
 #: Relative tolerance under which an asymmetric covariance is symmetrised silently.
 SYMMETRY_RTOL = 1e-8
@@ -104,6 +107,28 @@ def _refuse_masked(name: str, value: object) -> None:
         raise ShapeError(
             f"{name} must be a plain real numeric array, got a masked array (numpy.ma): pictl would ignore "
             f"its mask; pass {name}.filled(...) or the unmasked data explicitly"
+        )
+
+
+def noise_scale(value: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Power-of-two scale of each matrix of a stack ``(..., n, n)``: ``2^e`` with ``max |value| in [2^(e-1), 2^e)``.
+
+    Dividing by it is exact, so a covariance can be normalised to entries of order 1
+    before determinants or factorisations that would underflow or overflow (the
+    predictive information does not depend on the noise scale; covariances scale with
+    it). A zero matrix has scale 1.
+    """
+    amax = np.max(np.abs(value), axis=(-2, -1))
+    _, e = np.frexp(amax)
+    return np.ldexp(1.0, e)
+
+
+def _check_normal_scale(name: str, amax: float) -> None:
+    if 0.0 < amax < _TINY:
+        raise NoiseCovarianceError(
+            f"{name} has scale {amax:.3g}, below the smallest normal double {_TINY:.3g}: its entries have lost "
+            "precision. The predictive information does not depend on the noise scale: multiply the noise "
+            "covariances by a common factor"
         )
 
 
@@ -236,6 +261,16 @@ def check_covariance(
     if value.ndim == 2 and n == 2:  # one 2 x 2 matrix: plain floats, no array overhead
         return _check_covariance_2x2(name, value, definite, singular_error)
     scale = np.max(np.abs(value), axis=(-2, -1))  # per matrix
+    if definite:
+        _check_normal_scale(name, float(np.min(np.where(scale > 0, scale, np.inf))))
+    if n > 1 and np.any((scale < 2.0**-500) | (scale > 2.0**500)):
+        # scale-free: the eigenvalue tests below run on the matrices normalised by a power of two
+        s2 = noise_scale(value)
+        try:
+            sym = check_covariance(name, value / s2[..., None, None], definite=definite, singular_error=singular_error)
+        except NoiseCovarianceError as exc:
+            raise type(exc)(f"{exc} (of {name} normalised by its scale, about {float(np.max(s2)):.3g})") from None
+        return sym * s2[..., None, None]
     if n == 1:
         asym = np.zeros_like(scale)
         sym = value.copy()
@@ -291,6 +326,14 @@ def _check_covariance_2x2(
 ) -> NDArray[np.float64]:
     (a, b), (c, d) = value.tolist()
     scale = max(abs(a), abs(b), abs(c), abs(d))
+    if definite:
+        _check_normal_scale(name, scale)
+    if scale > 0.0 and not 2.0**-500 <= scale <= 2.0**500:  # scale-free: test the normalised matrix
+        f = math.ldexp(1.0, -math.frexp(scale)[1])
+        try:
+            return _check_covariance_2x2(name, value * f, definite, singular_error) / f
+        except NoiseCovarianceError as exc:
+            raise type(exc)(f"{exc} (of {name} normalised by its scale {scale:.3g})") from None
     safe = max(scale, 1e-300)
     if abs(b - c) > SYMMETRY_RTOL * safe:
         _raise_asymmetric(name, abs(b - c), abs(b - c) / safe)

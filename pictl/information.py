@@ -21,6 +21,7 @@ from pictl._validation import (
     check_covariance,
     check_loop,
     check_tau,
+    noise_scale,
 )
 from pictl.loop import LinearLoop
 from pictl.lyapunov import (
@@ -71,7 +72,16 @@ def logdet_spd(X: ArrayLike) -> Array | float:
         x = X[..., 0, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.log(np.where(x > 0, x, np.nan))
-    elif X.shape[-2:] == (2, 2):
+        return float(out) if np.ndim(out) == 0 else out
+    with np.errstate(invalid="ignore"):
+        amax = np.max(np.abs(X), axis=(-2, -1))
+        extreme = bool(np.any((amax < 2.0**-400) | (amax > 2.0**400)))
+    if extreme:  # scale-free: ln det X = ln det(X / s) + n ln s with s a power of two (exact)
+        s = np.where(np.isfinite(amax) & (amax > 0), noise_scale(np.where(np.isfinite(X), X, 0.0)), 1.0)
+        inner = np.asarray(logdet_spd(X / s[..., None, None]))
+        out = inner + X.shape[-1] * np.log(s)
+        return float(out) if np.ndim(out) == 0 else out
+    if X.shape[-2:] == (2, 2):
         det = X[..., 0, 0] * X[..., 1, 1] - X[..., 0, 1] * X[..., 1, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.log(np.where((det > 0) & (X[..., 0, 0] > 0), det, np.nan))
@@ -92,13 +102,22 @@ def _check_noise(D: ArrayLike, name: str = "D") -> Array:
     return check_covariance(name, as_square_stack(name, D), definite=True, singular_error=True)
 
 
-def _pair(R: ArrayLike, D: ArrayLike) -> tuple[Array, Array]:
+def _pair(R: ArrayLike, D: ArrayLike) -> tuple[Array, Array, Array]:
+    """``R``, ``D`` normalised by its power-of-two scale, and that scale (batch shape of ``D``).
+
+    The predictive information does not depend on the noise scale, and covariances are
+    linear in it: every routine works with the normalised ``D`` (entries of order 1), so
+    noise covariances of any scale (1e-300 or 1e100) neither underflow nor overflow.
+    """
     R = as_square_stack("R", R)
     D = _check_noise(D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
     broadcast_batch("R", R, "D", D)
-    return R, D
+    scale = noise_scale(D)
+    if np.all(scale == 1.0):
+        return R, D, scale
+    return R, D / scale[..., None, None], scale
 
 
 def _conditional(R: Array, D: Array, tau: int) -> Array:
@@ -131,8 +150,9 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
         Symmetric conditional covariance ``Sigma_{t+tau|t}``.
     """
     tau = check_tau(tau)
-    R, D = _pair(R, D)
-    return _conditional(R, D, tau)
+    R, D, scale = _pair(R, D)
+    Om = _conditional(R, D, tau)
+    return Om if np.all(scale == 1.0) else Om * scale[..., None, None]
 
 
 # -- closed forms for stacks of 2 x 2 loops ---------------------------------------
@@ -371,7 +391,7 @@ def predictive_information(
     tau = check_tau(tau)
     if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
-    R, D = _pair(R, D)
+    R, D, _ = _pair(R, D)  # scale-free: PI does not depend on the scale of D
     n = R.shape[-1]
     if n == 2:
         return _pi_2x2(R, D, tau, on_unstable)
@@ -417,8 +437,11 @@ def conditional_entropy(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array | flo
     float or ndarray of shape (...)
         In nats; ``tau = 1`` gives the entropy of the noise ``N(0, D)``.
     """
-    Om = conditional_covariance(R, D, tau)
-    out = 0.5 * np.asarray(logdet_spd(Om)) + Om.shape[-1] * _GAUSS
+    tau = check_tau(tau)
+    R, D, scale = _pair(R, D)
+    Om = _conditional(R, D, tau)  # of the normalised D: ln det Om_tau = ln det Om_n + n ln(scale)
+    n = Om.shape[-1]
+    out = 0.5 * (np.asarray(logdet_spd(Om)) + n * np.log(scale)) + n * _GAUSS
     return float(out) if np.ndim(out) == 0 else out
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import PictlError, ShapeError, SingularNoiseError
-from pictl._validation import as_matrix, check_covariance
+from pictl._validation import as_matrix, check_covariance, noise_scale
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
@@ -16,6 +16,12 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["LinearLoop"]
 
 Array = NDArray[np.float64]
+
+#: Smallest accepted scale (largest entry) of the noise covariance ``D``. Below it
+#: ``Sigma^{-1}`` (up to ``1e12 / scale`` for the most anisotropic accepted ``D``) and the
+#: adjoint solution built from it (larger again near the stability boundary) could overflow
+#: in the gradient computations. Every scale above it is handled scale-free.
+_MIN_NOISE_SCALE = 1e-250
 
 
 class LinearLoop:
@@ -83,19 +89,29 @@ class LinearLoop:
             Sk = check_covariance("motor_noise", as_matrix("motor_noise", motor_noise, m, m))
         D = V_arr @ Sk @ V_arr.T + Sr
         D = 0.5 * (D + D.T)
-        eig = np.linalg.eigvalsh(D)
+        # Scale-free test: the PI does not depend on the noise scale, so D is judged after
+        # normalising it by a power of two (exact); ln det D adds n ln(scale) back.
+        scale = float(noise_scale(D))
+        if not scale >= _MIN_NOISE_SCALE:
+            raise SingularNoiseError(
+                f"noise covariance D = V Sk V^T + Sr has scale {float(np.max(np.abs(D))):.3g} (largest entry), "
+                f"below {_MIN_NOISE_SCALE:g}: the stationary covariance's inverse would overflow double precision. "
+                "The predictive information does not depend on the noise scale: multiply sensor_noise and "
+                "motor_noise by a common factor"
+            )
+        eig = np.linalg.eigvalsh(D / scale)
         if eig[0] <= 1e-12 * max(float(eig[-1]), 1e-300):
             raise SingularNoiseError(
                 "noise covariance D = V Sk V^T + Sr is singular (smallest eigenvalue "
-                f"{eig[0]:.3g}): the predictive information is infinite. Give sensor_noise "
-                "full rank, or motor noise that V spreads over every sensor."
+                f"{eig[0] * scale:.3g}, largest {eig[-1] * scale:.3g}): the predictive information is infinite. "
+                "Give sensor_noise full rank, or motor noise that V spreads over every sensor."
             )
         # own copies: freezing them must not make the caller's arrays read-only
         T_arr, V_arr, Sr, Sk = T_arr.copy(), V_arr.copy(), Sr.copy(), Sk.copy()
         for arr in (T_arr, V_arr, Sr, Sk, D):
             arr.setflags(write=False)
         self._T, self._V, self._Sr, self._Sk, self._D = T_arr, V_arr, Sr, Sk, D
-        self._logdet_D = float(np.sum(np.log(eig)))
+        self._logdet_D = float(np.sum(np.log(eig)) + n * np.log(scale))
 
     # -- data ---------------------------------------------------------------
     @property

@@ -34,8 +34,22 @@ import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import AccuracyWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack, broadcast_batch
+from pictl._errors import (
+    AccuracyWarning,
+    InvalidParameterError,
+    NonFiniteError,
+    PictlError,
+    ShapeError,
+    UnstableLoopError,
+)
+from pictl._validation import (
+    _check_entries,
+    _to_float_array,
+    as_matrix,
+    as_square_stack,
+    broadcast_batch,
+    noise_scale,
+)
 
 __all__ = [
     "SchurLyapunov",
@@ -266,6 +280,16 @@ class _BlockedSylvester:
         return 0.5 * (X + X.T)
 
 
+def _as_rhs(name: str, F: ArrayLike, n: int) -> Array:
+    """A finite ``(n, n)`` right-hand side; any magnitude (the solves normalise it by a power of two)."""
+    F = _to_float_array(name, F)
+    if F.shape != (n, n):
+        raise ShapeError(f"{name} must have shape ({n}, {n}), got {F.shape}")
+    if not np.all(np.isfinite(F)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return F
+
+
 class SchurLyapunov:
     """One real Schur factorisation of ``R`` serving forward and adjoint Lyapunov solves.
 
@@ -360,7 +384,10 @@ class SchurLyapunov:
         ``F`` must be symmetric and already expressed in Schur coordinates
         (``U^T Q U`` for a right-hand side ``Q``).
         """
-        F = as_matrix("F", F, self.n, self.n)
+        F = _as_rhs("F", F, self.n)
+        scale = float(noise_scale(F))
+        if not 2.0**-100 <= scale <= 2.0**100:  # linear in F: solve for F / scale (exact), scale back
+            return self.solve_schur(F / scale, adjoint) * scale
         X = self._cayley(F, adjoint)
         if self.refine:
             Q = self.U @ F @ self.U.T
@@ -561,7 +588,8 @@ def stein_2x2(R: Array, D: Array) -> Array:
     Parameters
     ----------
     R, D : ndarray, shape (..., 2, 2)
-        Broadcastable stacks; ``D`` symmetric positive definite.
+        Broadcastable stacks; ``D`` symmetric. Where ``D`` is not positive definite (no
+        whitening exists), Cramer's rule on the 3 x 3 system of ``(s11, s12, s22)`` is used.
 
     Returns
     -------
@@ -571,6 +599,13 @@ def stein_2x2(R: Array, D: Array) -> Array:
     a, b = R[..., 0, 0], R[..., 0, 1]
     c, d = R[..., 1, 0], R[..., 1, 1]
     d11, d12, d22 = D[..., 0, 0], 0.5 * (D[..., 0, 1] + D[..., 1, 0]), D[..., 1, 1]
+    definite = (d11 > 0.0) & (d11 * d22 - d12 * d12 > 1e-12 * d11 * d22)
+    if not np.all(definite):  # the whitening needs D > 0; Cramer's rule takes any D
+        cr = _stein_2x2_cramer(R, D)
+        if not np.any(definite):
+            return cr
+        wh = stein_2x2(R, np.where(definite[..., None, None], D, np.eye(2)))
+        return np.where(np.broadcast_to(definite[..., None, None], shape), wh, cr)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         l1 = np.sqrt(d11)
         l2 = d12 / l1
@@ -598,6 +633,30 @@ def stein_2x2(R: Array, D: Array) -> Array:
         x2 = l1 * (l2 * s11 + l3 * s12)
         x3 = l2 * l2 * s11 + 2.0 * l2 * l3 * s12 + l3 * l3 * s22
     out = np.empty(shape, dtype=float)
+    out[..., 0, 0] = x1
+    out[..., 0, 1] = x2
+    out[..., 1, 0] = x2
+    out[..., 1, 1] = x3
+    return out
+
+
+def _stein_2x2_cramer(R: Array, D: Array) -> Array:
+    """Cramer's rule on the 3 x 3 system of ``(s11, s12, s22)``: any symmetric ``D`` (also singular)."""
+    a, b = R[..., 0, 0], R[..., 0, 1]
+    c, d = R[..., 1, 0], R[..., 1, 1]
+    # M = I - A with A acting on (s11, s12, s22)
+    m11, m12, m13 = (1.0 - a) * (1.0 + a), -2.0 * a * b, -b * b
+    m21, m22, m23 = -a * c, 1.0 - (a * d + b * c), -b * d
+    m31, m32, m33 = -c * c, -2.0 * c * d, (1.0 - d) * (1.0 + d)
+    y1, y2, y3 = D[..., 0, 0], D[..., 0, 1], D[..., 1, 1]
+    c11 = m22 * m33 - m23 * m32
+    c12 = m23 * m31 - m21 * m33
+    c13 = m21 * m32 - m22 * m31
+    det = m11 * c11 + m12 * c12 + m13 * c13
+    x1 = (y1 * c11 + m12 * (y3 * m23 - y2 * m33) + m13 * (y2 * m32 - y3 * m22)) / det
+    x2 = (m11 * (y2 * m33 - m23 * y3) + y1 * (m23 * m31 - m21 * m33) + m13 * (m21 * y3 - y2 * m31)) / det
+    x3 = (m11 * (m22 * y3 - y2 * m32) + m12 * (y2 * m31 - m21 * y3) + y1 * (m21 * m32 - m22 * m31)) / det
+    out = np.empty(np.broadcast_shapes(R.shape, D.shape), dtype=float)
     out[..., 0, 0] = x1
     out[..., 0, 1] = x2
     out[..., 1, 0] = x2
@@ -661,9 +720,17 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)
     stable = np.asarray(rho) < 1.0
+    # Sigma is linear in D: solve for D normalised by a power of two (exact) and scale back,
+    # so that noise of any scale neither underflows nor overflows in the closed forms
+    scale = noise_scale(D)[..., None, None]
+    unit = bool(np.all(scale == 1.0))
+    Dn = D if unit else D / scale
     if on_unstable == "raise" or bool(np.all(stable)):
         check_stable(rho)
-        return _stationary_stack(R, D)
+        out = _stationary_stack(R, Dn)
+        return out if unit else out * scale
     Rs = np.where(stable[..., None, None], R, 0.0)
-    out = _stationary_stack(Rs, D)
+    out = _stationary_stack(Rs, Dn)
+    if not unit:
+        out = out * scale
     return np.where(np.broadcast_to(stable[..., None, None], out.shape), out, np.nan)
