@@ -6,7 +6,8 @@ median of several repeats is reported.
 
 (a) ``pictl.predictive_information(R_stack, D)`` on 10^6 2 x 2 loops, against a
     Python loop over ``scipy.linalg.solve_discrete_lyapunov`` on a subsample.
-    Targets: under 2 s, and at least 1000x faster per point.
+    Targets: under 2 s, and at least 1000x faster per point. The same for ``tau = 2``
+    (closed form of Eq. 34/36): under 2 s and at least 1000x (aim 2000x, as for tau = 1).
 (b) ``(pictl.PI() - lam * pictl.StatePower()).value_and_gradient(loop, C)`` at
     n = 10, 50, 200, 500, against ONE ``scipy.linalg.solve_discrete_lyapunov(R, D)``
     at the same n. Target: ratio <= 1.5 at n = 200.
@@ -47,6 +48,7 @@ N_BATCH = 10**6
 N_SUBSAMPLE = 2000
 BATCH_LIMIT_S = 2.0
 SPEEDUP_TARGET = 1000.0
+TAU2_AIM = 2000.0
 SIZES = (10, 50, 200, 500)
 RATIO_TARGET_N = 200
 RATIO_TARGET = 1.5
@@ -75,8 +77,8 @@ def interleaved(
     return statistics.median(tb), statistics.median(tc)
 
 
-def batch_case() -> tuple[float, float, float]:
-    """(batch seconds, scipy seconds per point, max |error| on the subsample)."""
+def batch_case() -> tuple[float, float, float, float, float, float]:
+    """Batch seconds, scipy seconds per point, max |error| on the subsample; then the same for tau = 2."""
     rng = np.random.default_rng(2012)
     c = rng.uniform(0.0, 0.95, N_BATCH)
     phi = rng.uniform(-np.pi, np.pi, N_BATCH)
@@ -97,13 +99,22 @@ def batch_case() -> tuple[float, float, float]:
     def batch() -> None:
         pictl.predictive_information(R, D)
 
+    def batch2() -> None:
+        pictl.predictive_information(R, D, 2)
+
     t_loop, t_batch = interleaved(scipy_loop, batch, repeats=5)
+    t_loop2, t_batch2 = interleaved(scipy_loop, batch2, repeats=5)
     out = np.asarray(pictl.predictive_information(R, D))
-    ref = np.array(
-        [0.5 * (np.linalg.slogdet(sla.solve_discrete_lyapunov(Rk, D))[1] - np.linalg.slogdet(D)[1]) for Rk in Rsub]
-    )
-    err = float(np.max(np.abs(out[sub] - ref)))
-    return t_batch, t_loop / N_SUBSAMPLE, err
+    out2 = np.asarray(pictl.predictive_information(R, D, 2))
+    ref, ref2 = [], []
+    for Rk in Rsub:
+        Sig = sla.solve_discrete_lyapunov(Rk, D)
+        ld = np.linalg.slogdet(Sig)[1]
+        ref.append(0.5 * (ld - np.linalg.slogdet(D)[1]))
+        ref2.append(0.5 * (ld - np.linalg.slogdet(D + Rk @ D @ Rk.T)[1]))  # Eq. 34 with tau = 2
+    err = float(np.max(np.abs(out[sub] - np.array(ref))))
+    err2 = float(np.max(np.abs(out2[sub] - np.array(ref2))))
+    return t_batch, t_loop / N_SUBSAMPLE, err, t_batch2, t_loop2 / N_SUBSAMPLE, err2
 
 
 def make_loop(n: int) -> tuple[pictl.LinearLoop, np.ndarray]:
@@ -171,7 +182,7 @@ def main(argv: list[str]) -> int:
     )
     failed: list[str] = []
 
-    t_batch, t_point, err = batch_case()
+    t_batch, t_point, err, t_batch2, t_point2, err2 = batch_case()
     speedup = t_point / (t_batch / N_BATCH)
     ok_time = t_batch < BATCH_LIMIT_S
     ok_speed = speedup >= SPEEDUP_TARGET
@@ -187,6 +198,17 @@ def main(argv: list[str]) -> int:
         f"max |PI - scipy PI| on the subsample {err:.1e}",
         flush=True,
     )
+    speedup2 = t_point2 / (t_batch2 / N_BATCH)
+    ok2 = t_batch2 < BATCH_LIMIT_S and speedup2 >= SPEEDUP_TARGET and err2 < 1e-9
+    print(
+        f"core: 2x2 batch, tau = 2: {t_batch2:.3f} s = {1e9 * t_batch2 / N_BATCH:.1f} ns/point; per-point speedup "
+        f"{speedup2:.0f}x over the scipy loop ({1e6 * t_point2:.1f} us/point) (target >= {SPEEDUP_TARGET:.0f}x, "
+        f"aim {TAU2_AIM:.0f}x) [{'ok' if ok2 else 'MISSED'}{'' if speedup2 >= TAU2_AIM else ', below the aim'}]; "
+        f"max |PI_2 - scipy PI_2| {err2:.1e}",
+        flush=True,
+    )
+    if not ok2:
+        failed.append("tau = 2 batch")
     if not ok_time:
         failed.append("batch time")
     if not ok_speed:

@@ -17,7 +17,7 @@ Accuracy near the stability boundary: the Cayley transform is ill-conditioned wh
 an eigenvalue of ``R`` is close to -1 while the Stein operator is ill-conditioned
 (an eigenvalue close to the unit circle); its error then grows like
 ``eps / ((1 - |lambda_-|) (1 - rho^2))``. When an a-priori estimate of that error
-exceeds ``1e-12``, every solve is refined on the same Schur factors (residual of the
+exceeds ``1e-10``, every solve is refined on the same Schur factors (residual of the
 Stein equation in Schur coordinates, solved again for the correction). The size of
 the last correction estimates the remaining error; above ``1e-9`` an
 :class:`~pictl.AccuracyWarning` says so.
@@ -69,7 +69,7 @@ _EPS = float(np.finfo(float).eps)
 
 #: Solves are refined on the Schur factors when the a-priori error estimate of the
 #: Cayley route exceeds this.
-REFINE_ABOVE = 1e-12
+REFINE_ABOVE = 1e-10
 
 #: Relative accuracy pictl aims at; an :class:`AccuracyWarning` is issued above it.
 ACCURACY_TARGET = 1e-9
