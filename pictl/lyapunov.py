@@ -27,6 +27,7 @@ Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack.
 
 from __future__ import annotations
 
+import math
 import warnings
 from functools import lru_cache
 
@@ -282,10 +283,11 @@ class _BlockedSylvester:
 
 def _as_rhs(name: str, F: ArrayLike, n: int) -> Array:
     """A finite ``(n, n)`` right-hand side; any magnitude (the solves normalise it by a power of two)."""
-    F = _to_float_array(name, F)
+    if type(F) is not np.ndarray or F.dtype != np.float64:
+        F = _to_float_array(name, F)
     if F.shape != (n, n):
         raise ShapeError(f"{name} must have shape ({n}, {n}), got {F.shape}")
-    if not np.all(np.isfinite(F)):
+    if not np.isfinite(F).all():
         raise NonFiniteError(f"{name} contains NaN or infinite entries")
     return F
 
@@ -385,8 +387,10 @@ class SchurLyapunov:
         (``U^T Q U`` for a right-hand side ``Q``).
         """
         F = _as_rhs("F", F, self.n)
-        scale = float(noise_scale(F))
-        if not 2.0**-100 <= scale <= 2.0**100:  # linear in F: solve for F / scale (exact), scale back
+        amax = float(np.max(np.abs(F)))
+        if not 2.0**-100 <= amax <= 2.0**100 and amax > 0.0:
+            # linear in F: solve for F / scale with scale a power of two (exact), scale back
+            scale = math.ldexp(1.0, math.frexp(amax)[1])
             return self.solve_schur(F / scale, adjoint) * scale
         X = self._cayley(F, adjoint)
         if self.refine:
