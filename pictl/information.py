@@ -178,9 +178,7 @@ def _whitening_coefficients(D: Array) -> tuple[Array | float, ...]:
     return tuple(float(k) if np.ndim(k) == 0 else np.ascontiguousarray(k).reshape(-1) for k in coeffs)
 
 
-def _pi_2x2_flat(
-    R4: Array, coeffs: tuple[Array | float, ...], tau: int, out: Array, stable: NDArray[np.bool_]
-) -> None:
+def _pi_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], tau: int, out: Array, stable: NDArray[np.bool_]) -> None:
     """``tau``-step PI of each row ``(a, b, c, d)`` of ``R4`` into ``out``; Jury test into ``stable``.
 
     ``I_tau = 1/2 ln[(h + g2) / (h (1 - p)^2)] - 1/2 ln(det Om_tau / det D)`` (Eq. 16, 36),

@@ -44,7 +44,9 @@ def _solve(A: Matrix, b: list[Fraction]) -> list[Fraction]:
 
 
 def _matmul(A: Matrix, B: Matrix) -> Matrix:
-    return [[sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))] for i in range(len(A))]
+    return [
+        [sum((A[i][k] * B[k][j] for k in range(len(B))), Fraction(0)) for j in range(len(B[0]))] for i in range(len(A))
+    ]
 
 
 def _transpose(A: Matrix) -> Matrix:
