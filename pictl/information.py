@@ -23,14 +23,9 @@ from pictl._validation import (
     check_tau,
     noise_scale,
 )
+from pictl.closed_forms_2x2 import boundary_factors_2x2
 from pictl.loop import LinearLoop
-from pictl.lyapunov import (
-    _raise_unstable,
-    boundary_factors_2x2,
-    check_stable,
-    spectral_radius,
-    stationary_covariance,
-)
+from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stationary_covariance
 
 __all__ = [
     "predictive_information",
