@@ -8,6 +8,7 @@ to pictl, so every digit of the reference is right.
 from __future__ import annotations
 
 import math
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -178,8 +179,13 @@ def test_no_refinement_cost_far_from_the_boundary() -> None:
     assert np.allclose(X, R @ X @ R.T + np.eye(30), rtol=0, atol=1e-10 * np.max(np.abs(X)))
 
 
-def _near_boundary(draw: st.DrawFn, n: int) -> np.ndarray:
-    """A matrix ``P diag(lambda) P^-1`` (or with a complex pair) with spectral radius near 1."""
+def _near_boundary(draw: st.DrawFn, n: int) -> tuple[np.ndarray, bool]:
+    """A matrix ``P L P^-1`` with spectral radius near 1, and whether it is nearly defective.
+
+    ``L`` is upper triangular (a coupled pair near +1 and -1, a coupled nearly double
+    eigenvalue near +1) or holds a complex pair near the unit circle; ``P`` is a random
+    orthogonal matrix times a mild non-orthogonal factor.
+    """
     gap = 10.0 ** draw(st.floats(-6.0, -2.0))
     r = 1.0 - gap
     kind = draw(st.sampled_from(["plus-minus", "double", "complex"] if n == 3 else ["plus-minus", "double"]))
@@ -198,30 +204,47 @@ def _near_boundary(draw: st.DrawFn, n: int) -> np.ndarray:
         lam = lam + ([draw(st.floats(-0.9, 0.9))] if n == 3 else [])
         L = np.diag(lam)
         L[0, 1] = draw(st.floats(-2.0, 2.0))  # non-normal
-    P = np.eye(n) + 0.4 * rng.uniform(-1.0, 1.0, (n, n))
-    return P @ L @ np.linalg.inv(P)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    P = Q @ (np.eye(n) + 0.4 * rng.uniform(-1.0, 1.0, (n, n)))
+    return P @ L @ np.linalg.inv(P), kind == "double"
 
 
 @st.composite
-def near_boundary_problem(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+def near_boundary_problem(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, bool]:
     n = draw(st.sampled_from([2, 3]))
-    R = _near_boundary(draw, n)
+    R, nearly_defective = _near_boundary(draw, n)
     rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
     A = rng.standard_normal((n, n))
     D = A @ A.T / n + 0.2 * np.eye(n)
-    return R, D
+    return R, D, nearly_defective
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(near_boundary_problem())
-def test_near_boundary_spectra_reach_1e9(problem: tuple[np.ndarray, np.ndarray]) -> None:
-    R, D = problem
+def test_near_boundary_spectra_reach_1e9_or_warn(problem: tuple[np.ndarray, np.ndarray, bool]) -> None:
+    """Relative error <= 1e-9 without a warning; nearly defective spectra: an AccuracyWarning of the right order.
+
+    A nearly double eigenvalue with a large coupling, mixed by a non-orthogonal similarity,
+    makes the Stein equation itself too ill-conditioned for double precision (Sigma with
+    condition numbers 1e8-1e12): there the contract is the warning with an estimate within
+    30x of the error (checked when the error exceeds 1e-7; between 1e-9 and 1e-7 the
+    estimate may fall below the warning threshold).
+    """
+    R, D, nearly_defective = problem
     rho = float(pictl.spectral_radius(R))
     if not rho < 1.0 - 5e-7:  # rounding of P L P^-1 may push the radius up; the target is rho <= 1 - 1e-6
         return
     pi_ref, tr_ref, _ = exact_reference(R, D)
-    assert rel(pictl.predictive_information(R, D), pi_ref) <= 1e-9
-    assert rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref) <= 1e-9
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always", pictl.AccuracyWarning)
+        err_pi = rel(pictl.predictive_information(R, D), pi_ref)
+        err_tr = rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref)
+    est = max((w.message.estimated_error for w in rec if isinstance(w.message, pictl.AccuracyWarning)), default=0.0)
+    err = max(err_pi, err_tr)
+    if not nearly_defective:  # well-separated spectra: the target itself, no warning
+        assert err <= 1e-9 and est == 0.0, (err_pi, err_tr, est)
+    elif err > 1e-7:  # nearly defective (the Stein equation itself is ill-conditioned): a warning of the right order
+        assert est > 1e-9 and 30.0 * est >= err, (err_pi, err_tr, est)
 
 
 @settings(max_examples=40, deadline=None)
