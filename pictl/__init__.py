@@ -9,6 +9,7 @@ package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 
 from pictl import learning, paper
 from pictl._errors import (
+    AccuracyWarning,
     DivergenceError,
     IdentifiabilityWarning,
     InvalidParameterError,
@@ -60,6 +61,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "AccuracyWarning",
     "IdentifiabilityWarning",
     "LinearLoop",
     "random_loop",

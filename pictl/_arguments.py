@@ -35,7 +35,11 @@ __all__ = [
     "MAX_ELEMENTS",
     "check_allocation",
     "check_real",
+    "broadcast_batch",
+    "noise_scale",
 ]
+
+_TINY = float(np.finfo(float).tiny)
 
 #: Relative tolerance under which an asymmetric covariance is symmetrised silently.
 SYMMETRY_RTOL = 1e-8
@@ -60,6 +64,7 @@ def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """
     if isinstance(value, (str, bytes)):
         raise ShapeError(f"{name} must be a real numeric array, got a {type(value).__name__}: {value!r:.40}")
+    _refuse_masked(name, value)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged rows
@@ -80,6 +85,65 @@ def _to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     except (TypeError, ValueError, OverflowError) as exc:
         raise ShapeError(f"{name} must be a real numeric array, got {type(value).__name__}: {exc}") from None
     return arr
+
+
+def _refuse_masked(name: str, value: object) -> None:
+    """Refuse ``numpy.ma`` masked arrays (also inside lists): ``np.asarray`` would drop the mask."""
+    masked = isinstance(value, np.ma.MaskedArray)
+    if not masked and isinstance(value, (list, tuple)):
+        stack: list[object] = list(value)
+        seen = 0
+        while stack and seen < 10_000:  # rows of nested lists; bounded for huge inputs
+            x = stack.pop()
+            seen += 1
+            if isinstance(x, np.ma.MaskedArray):
+                masked = True
+                break
+            if isinstance(x, (list, tuple)):
+                stack.extend(x)
+    if masked:
+        raise ShapeError(
+            f"{name} must be a plain real numeric array, got a masked array (numpy.ma): pictl would ignore "
+            f"its mask; pass {name}.filled(...) or the unmasked data explicitly"
+        )
+
+
+def noise_scale(value: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Power-of-two scale of each matrix of a stack ``(..., n, n)``: ``2^e`` with ``max |value| in [2^(e-1), 2^e)``.
+
+    Dividing by it is exact, so a covariance can be normalised to entries of order 1
+    before determinants or factorisations that would underflow or overflow (the
+    predictive information does not depend on the noise scale; covariances scale with
+    it). A zero matrix has scale 1.
+    """
+    amax = np.max(np.abs(value), axis=(-2, -1))
+    _, e = np.frexp(amax)
+    return np.ldexp(1.0, e)
+
+
+def _check_normal_scale(name: str, amax: float) -> None:
+    if 0.0 < amax < _TINY:
+        raise NoiseCovarianceError(
+            f"{name} has scale {amax:.3g}, below the smallest normal double {_TINY:.3g}: its entries have lost "
+            "precision. The predictive information does not depend on the noise scale: multiply the noise "
+            "covariances by a common factor"
+        )
+
+
+def broadcast_batch(name_a: str, a: NDArray[np.float64], name_b: str, b: NDArray[np.float64]) -> tuple[int, ...]:
+    """Broadcast batch shape of two stacks ``(..., n, n)``, or a :class:`ShapeError` naming both.
+
+    Numpy's broadcasting rules apply to the leading (batch) axes: a single matrix, or a
+    stack with size 1 along an axis, pairs with any stack.
+    """
+    try:
+        return tuple(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]))
+    except ValueError:
+        raise ShapeError(
+            f"{name_a} and {name_b} have batch shapes that do not broadcast: {name_a} has shape {a.shape} "
+            f"(batch {a.shape[:-2]}), {name_b} has shape {b.shape} (batch {b.shape[:-2]}); along every batch "
+            "axis the sizes must be equal or 1"
+        ) from None
 
 
 def _check_entries(name: str, arr: NDArray[np.float64]) -> None:
@@ -195,6 +259,16 @@ def check_covariance(
     if value.ndim == 2 and n == 2:  # one 2 x 2 matrix: plain floats, no array overhead
         return _check_covariance_2x2(name, value, definite, singular_error)
     scale = np.max(np.abs(value), axis=(-2, -1))  # per matrix
+    if definite:
+        _check_normal_scale(name, float(np.min(np.where(scale > 0, scale, np.inf))))
+    if n > 1 and np.any(((scale > 0) & (scale < 2.0**-500)) | (scale > 2.0**500)):  # zero matrices stay
+        # scale-free: the eigenvalue tests below run on the matrices normalised by a power of two
+        s2 = noise_scale(value)
+        try:
+            sym = check_covariance(name, value / s2[..., None, None], definite=definite, singular_error=singular_error)
+        except NoiseCovarianceError as exc:
+            raise type(exc)(f"{exc} (of {name} normalised by its scale, about {float(np.max(s2)):.3g})") from None
+        return sym * s2[..., None, None]
     if n == 1:
         asym = np.zeros_like(scale)
         sym = value.copy()
@@ -250,6 +324,14 @@ def _check_covariance_2x2(
 ) -> NDArray[np.float64]:
     (a, b), (c, d) = value.tolist()
     scale = max(abs(a), abs(b), abs(c), abs(d))
+    if definite:
+        _check_normal_scale(name, scale)
+    if scale > 0.0 and not 2.0**-500 <= scale <= 2.0**500:  # scale-free: test the normalised matrix
+        f = math.ldexp(1.0, -math.frexp(scale)[1])
+        try:
+            return _check_covariance_2x2(name, value * f, definite, singular_error) / f
+        except NoiseCovarianceError as exc:
+            raise type(exc)(f"{exc} (of {name} normalised by its scale {scale:.3g})") from None
     safe = max(scale, 1e-300)
     if abs(b - c) > SYMMETRY_RTOL * safe:
         _raise_asymmetric(name, abs(b - c), abs(b - c) / safe)

@@ -13,8 +13,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import _to_float_array, as_square_stack, check_covariance, check_tau
-from pictl.lyapunov import _raise_unstable, check_stable, spectral_radius, stable_2x2, stationary_covariance
+from pictl._validation import (
+    _to_float_array,
+    as_square_stack,
+    broadcast_batch,
+    check_covariance,
+    check_tau,
+    noise_scale,
+)
+from pictl.closed_forms_2x2 import boundary_factors_2x2
+from pictl.lyapunov import stationary_covariance
+from pictl.stability import _raise_unstable, check_stable, spectral_radius
 
 __all__ = [
     "predictive_information",
@@ -54,7 +63,16 @@ def logdet_spd(X: ArrayLike) -> Array | float:
         x = X[..., 0, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.log(np.where(x > 0, x, np.nan))
-    elif X.shape[-2:] == (2, 2):
+        return float(out) if np.ndim(out) == 0 else out
+    with np.errstate(invalid="ignore"):
+        amax = np.max(np.abs(X), axis=(-2, -1))
+        extreme = bool(np.any((amax < 2.0**-400) | (amax > 2.0**400)))
+    if extreme:  # scale-free: ln det X = ln det(X / s) + n ln s with s a power of two (exact)
+        s = np.where(np.isfinite(amax) & (amax > 0), noise_scale(np.where(np.isfinite(X), X, 0.0)), 1.0)
+        inner = np.asarray(logdet_spd(X / s[..., None, None]))
+        out = inner + X.shape[-1] * np.log(s)
+        return float(out) if np.ndim(out) == 0 else out
+    if X.shape[-2:] == (2, 2):
         det = X[..., 0, 0] * X[..., 1, 1] - X[..., 0, 1] * X[..., 1, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.log(np.where((det > 0) & (X[..., 0, 0] > 0), det, np.nan))
@@ -75,12 +93,22 @@ def _check_noise(D: ArrayLike, name: str = "D") -> Array:
     return check_covariance(name, as_square_stack(name, D), definite=True, singular_error=True)
 
 
-def _pair(R: ArrayLike, D: ArrayLike) -> tuple[Array, Array]:
+def _pair(R: ArrayLike, D: ArrayLike) -> tuple[Array, Array, Array]:
+    """``R``, ``D`` normalised by its power-of-two scale, and that scale (batch shape of ``D``).
+
+    The predictive information does not depend on the noise scale, and covariances are
+    linear in it: every routine works with the normalised ``D`` (entries of order 1), so
+    noise covariances of any scale (1e-300 or 1e100) neither underflow nor overflow.
+    """
     R = as_square_stack("R", R)
     D = _check_noise(D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
-    return R, D
+    broadcast_batch("R", R, "D", D)
+    scale = noise_scale(D)
+    if np.all(scale == 1.0):
+        return R, D, scale
+    return R, D / scale[..., None, None], scale
 
 
 def _conditional(R: Array, D: Array, tau: int) -> Array:
@@ -113,8 +141,9 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
         Symmetric conditional covariance ``Sigma_{t+tau|t}``.
     """
     tau = check_tau(tau)
-    R, D = _pair(R, D)
-    return _conditional(R, D, tau)
+    R, D, scale = _pair(R, D)
+    Om = _conditional(R, D, tau)
+    return Om if np.all(scale == 1.0) else Om * scale[..., None, None]
 
 
 # -- closed forms for stacks of 2 x 2 loops ---------------------------------------
@@ -128,6 +157,7 @@ def conditional_covariance(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array:
 # Stability (spectral radius < 1) is the Jury test 1 + p - |t| > 0, 1 - p > 0 (lyapunov.stable_2x2).
 
 _CHUNK = 8192  # stack entries per block: keeps every temporary in cache
+_EPS = float(np.finfo(float).eps)
 
 
 def _whitening_coefficients(D: Array) -> tuple[Array | float, ...]:
@@ -139,8 +169,12 @@ def _whitening_coefficients(D: Array) -> tuple[Array | float, ...]:
     return tuple(float(k) if np.ndim(k) == 0 else np.ascontiguousarray(k).reshape(-1) for k in coeffs)
 
 
-def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stable: NDArray[np.bool_]) -> None:
-    """One-step PI of each row ``(a, b, c, d)`` of ``R4`` into ``out``; Jury test into ``stable``."""
+def _pi_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], tau: int, out: Array, stable: NDArray[np.bool_]) -> None:
+    """``tau``-step PI of each row ``(a, b, c, d)`` of ``R4`` into ``out``; Jury test into ``stable``.
+
+    ``I_tau = 1/2 ln[(h + g2) / (h (1 - p)^2)] - 1/2 ln(det Om_tau / det D)`` (Eq. 16, 36),
+    evaluated with one logarithm per loop; see :func:`_omega_ratio_2x2` for the second term.
+    """
     N = R4.shape[0]
     per_entry = any(np.ndim(k) for k in coeffs)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -158,46 +192,85 @@ def _pi1_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], out: Array, stab
             y = k2 * u
             y += k3 * b
             y += k4 * c  # Rw12 + Rw21
+            # 1 + det - tr, 1 + det + tr and 1 - det. Plainly they carry an absolute error of
+            # about eps * size (size bounds every product); where a factor of the chunk falls
+            # below 1e-6 size (near the stability boundary or strongly non-normal), the chunk is
+            # recomputed without cancellation (relative error 1e-13 instead of up to 1e-10).
+            am = a * d
+            am -= b * c  # det
+            q = 1.0 - am
+            am += 1.0
             t = a + d
-            p = a * d
-            p -= b * c
-            stable[s:e] = stable_2x2(t, p)
-            q = 1.0 - p
-            p += 1.0
-            hp = p + t
-            p -= t  # p now holds 1 + det - tr
-            p *= hp  # h
+            ap = am + t
+            am -= t
+            lo = min(float(am.min()), float(ap.min()), float(q.min()))
+            big = max(float(blk.max()), -float(blk.min()))
+            if not lo >= 1e-6 * ((1.0 + 2.0 * big) ** 2 + big * big):  # also catches NaN
+                am, ap, q = boundary_factors_2x2(a, b, c, d)
+            ok = stable[s:e]
+            np.greater(am, 0.0, out=ok)
+            ok &= ap > 0.0
+            ok &= q > _EPS  # |det| within rounding of 1: spectral radius 1 in double precision
+            am *= ap  # h
             x *= x
             y *= y
-            x += y
-            x += p  # h + g2
+            x += y  # g2
+            if tau > 1:
+                ratio = _omega_ratio_2x2(t, q, x, tau)
+            x += am  # h + g2
             q *= q
-            q *= p  # h (1 - det)^2
+            q *= am  # h (1 - det)^2
+            if tau > 1:
+                q *= ratio
             x /= q
             o = out[s:e]
             np.log(x, out=o)
             o *= 0.5
 
 
-def _logdet_ratio_2x2_flat(R4: Array, D4: Array, tau: int, out: Array) -> None:
-    """``ln(det Om_tau / det D)`` for each row, ``Om_tau = sum_{k<tau} R^k D R^kT`` (Eq. 34)."""
-    N = R4.shape[0]
-    per_entry = D4.shape[0] > 1
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for s in range(0, N, _CHUNK):
-            e = min(s + _CHUNK, N)
-            blk = R4[s:e]
-            a, b, c, d = blk[:, 0], blk[:, 1], blk[:, 2], blk[:, 3]
-            Db = D4[s:e] if per_entry else D4[0]
-            y11, y12, y22 = Db[..., 0], Db[..., 1], Db[..., 3]
-            o11, o12, o22 = y11, y12, y22
-            for _ in range(tau - 1):
-                x1 = a * o11 + b * o12
-                x2 = a * o12 + b * o22
-                z1 = c * o11 + d * o12
-                z2 = c * o12 + d * o22
-                o11, o12, o22 = y11 + a * x1 + b * x2, y12 + c * x1 + d * x2, y22 + c * z1 + d * z2
-            np.log((o11 * o22 - o12 * o12) / (y11 * y22 - y12 * y12), out=out[s:e])
+def _omega_ratio_2x2(t: Array, q: Array, g2: Array, tau: int) -> Array:
+    """``det Om_tau / det D`` for 2 x 2 loops, ``Om_tau = sum_{k<tau} R^k D R^kT`` (Eq. 34).
+
+    Closed form in the whitened coordinates (``Rw = L^{-1} R L``, ``D = L L^T``): by
+    Cayley-Hamilton ``Rw^k = f_k Rw - p f_{k-1} I`` with the Lucas sequence
+    ``f_0 = 0, f_1 = 1, f_{k+1} = t f_k - p f_{k-1}`` (``t = tr R``, ``p = det R = 1 - q``), and
+
+        det(Om_tau) / det(D) = alpha^2 + g2 W,   alpha = sum_{k<tau} p^k,
+        W = sum_{d=1}^{tau-1} f_d^2 sum_{j<tau-d} p^(2j),
+
+    where ``g2 = |Rw|_F^2 - 2 p`` (zero iff ``Rw`` is normal). Every term of ``W`` is
+    non-negative, so there is no cancellation near the stability boundary; for
+    ``tau = 2`` it is ``(1 + p)^2 + g2``. Larger ``tau`` take ``tau - 1`` steps of a few
+    vector operations (``W_{k+1} = F_k + p^2 W_k``, ``F_k = sum_{d<=k} f_d^2``).
+    """
+    p = 1.0 - q
+    if tau == 2:
+        out = p + 1.0
+        out *= out
+        out += g2
+        return out
+    p2 = p * p
+    f_prev = np.zeros_like(t)
+    f = np.ones_like(t)
+    F = np.zeros_like(t)  # sum of f_d^2 for d <= k
+    W = np.zeros_like(t)
+    alpha = np.ones_like(t)
+    tmp = np.empty_like(t)
+    for _ in range(tau - 1):
+        np.multiply(f, f, out=tmp)
+        F += tmp
+        W *= p2
+        W += F
+        alpha *= p
+        alpha += 1.0
+        np.multiply(t, f, out=tmp)
+        f_prev *= p
+        tmp -= f_prev
+        f_prev, f, tmp = f, tmp, f_prev  # recycle the buffers
+    alpha *= alpha
+    W *= g2
+    alpha += W
+    return alpha
 
 
 def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
@@ -211,20 +284,19 @@ def _pi_2x2(R: Array, D: Array, tau: int, on_unstable: str) -> Array | float:
     coeffs = _whitening_coefficients(D4.reshape(-1, 2, 2) if D4.shape[0] > 1 else D4[0].reshape(2, 2))
     if N == 1 and tau == 1:  # a single loop: plain floats, no array overhead
         (a, b, c, d), (k1, k2, k3, k4) = R4[0].tolist(), (float(k) for k in coeffs)
-        t, p = a + d, a * d - b * c
-        if stable_2x2(t, p):
-            hm, hp, q = 1.0 + p - t, 1.0 + p + t, 1.0 - p
+        bc = b * c
+        hm, hp, q = (1.0 - a) * (1.0 - d) - bc, (1.0 + a) * (1.0 + d) - bc, 1.0 - a * d + bc
+        big = max(abs(a), abs(d), abs(b), abs(c))
+        if not min(hm, hp, q) >= 1e-6 * ((1.0 + 2.0 * big) ** 2 + big * big):  # near the boundary
+            hm, hp, q = (float(v) for v in boundary_factors_2x2(a, b, c, d))
+        if hm > 0.0 and hp > 0.0 and q > _EPS:
             x, y = (a - d) + k1 * b, k2 * (a - d) + k3 * b + k4 * c
             h = hm * hp
             val = 0.5 * math.log((h + x * x + y * y) / (h * q * q))
             return val if not batch else np.full(batch, val)
     out = np.empty(N)
     stable = np.empty(N, dtype=bool)
-    _pi1_2x2_flat(R4, coeffs, out, stable)
-    if tau > 1:
-        ratio = np.empty(N)
-        _logdet_ratio_2x2_flat(R4, D4, tau, ratio)
-        out -= 0.5 * ratio
+    _pi_2x2_flat(R4, coeffs, tau, out, stable)
     if not stable.all():
         if on_unstable == "raise":
             bad = ~stable
@@ -308,7 +380,7 @@ def predictive_information(
     tau = check_tau(tau)
     if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
-    R, D = _pair(R, D)
+    R, D, _ = _pair(R, D)  # scale-free: PI does not depend on the scale of D
     n = R.shape[-1]
     if n == 2:
         return _pi_2x2(R, D, tau, on_unstable)
@@ -354,8 +426,11 @@ def conditional_entropy(R: ArrayLike, D: ArrayLike, tau: int = 1) -> Array | flo
     float or ndarray of shape (...)
         In nats; ``tau = 1`` gives the entropy of the noise ``N(0, D)``.
     """
-    Om = conditional_covariance(R, D, tau)
-    out = 0.5 * np.asarray(logdet_spd(Om)) + Om.shape[-1] * _GAUSS
+    tau = check_tau(tau)
+    R, D, scale = _pair(R, D)
+    Om = _conditional(R, D, tau)  # of the normalised D: ln det Om_tau = ln det Om_n + n ln(scale)
+    n = Om.shape[-1]
+    out = 0.5 * (np.asarray(logdet_spd(Om)) + n * np.log(scale)) + n * _GAUSS
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -404,6 +479,7 @@ def whitened_operator(R: ArrayLike, Sigma: ArrayLike, tau: int = 1) -> Array:
     Sigma = check_covariance("Sigma", as_square_stack("Sigma", Sigma), definite=True)
     if R.shape[-1] != Sigma.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but Sigma is {Sigma.shape[-2:]}: both must be n x n with the same n")
+    broadcast_batch("R", R, "Sigma", Sigma)
     sq, isq = _sym_sqrt(Sigma)
     return isq @ np.linalg.matrix_power(R, tau) @ sq
 

@@ -13,24 +13,50 @@ Everything can stay in Schur coordinates, where ``Sigma = U Y U^T``:
 log-determinants and traces are invariant, so objectives and their gradients never
 leave them until the final gradient.
 
+Accuracy near the stability boundary: the Cayley transform is ill-conditioned when
+an eigenvalue of ``R`` is close to -1 while the Stein operator is ill-conditioned
+(an eigenvalue close to the unit circle); its error then grows like
+``eps / ((1 - |lambda_-|) (1 - rho^2))``. When an estimate of that error (a-priori, or
+with the amplification ``|X| / |F|`` a solve observes) exceeds ``1e-10``, the solve is
+refined on the same Schur factors: the residual of the original equation (formed with
+``R``, which also removes the backward error of the Schur factorisation) is solved again
+for a correction. The corrections estimate the remaining error; above ``1e-9`` an
+:class:`~pictl.AccuracyWarning` says so, with the estimate.
+
 Stacks of 1 x 1 and 2 x 2 loops take closed forms, vectorised over the stack; larger
 stacks are summed by doubling, all loops at once.
 
-This module is the one home of the stability tests: :func:`spectral_radius`,
-:func:`stable_mask` (with the Jury test :func:`stable_2x2`) and :func:`check_stable`.
+The stability tests (:func:`spectral_radius`, :func:`stable_mask`, :func:`check_stable`) live
+in :mod:`pictl.stability` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from functools import lru_cache
 
 import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import _check_entries, _to_float_array, as_matrix, as_square_stack
+from pictl._errors import (
+    AccuracyWarning,
+    InvalidParameterError,
+    NonFiniteError,
+    PictlError,
+    ShapeError,
+)
+from pictl._validation import (
+    _check_entries,
+    _to_float_array,
+    as_matrix,
+    as_square_stack,
+    broadcast_batch,
+    noise_scale,
+)
+from pictl.closed_forms_2x2 import stein_2x2
+from pictl.stability import check_stable, spectral_radius, stable_2x2, stable_mask
 
 __all__ = [
     "SchurLyapunov",
@@ -47,122 +73,20 @@ Array = NDArray[np.float64]
 #: Diagonal blocks up to this size are handed to LAPACK ``trsyl`` directly.
 _LEAF = 64
 
+_EPS = float(np.finfo(float).eps)
 
-def spectral_radius(R: ArrayLike) -> Array | float:
-    """Largest eigenvalue modulus of ``R`` (or of each matrix of a stack ``(..., n, n)``).
+#: Solves are refined on the Schur factors when the a-priori error estimate of the
+#: Cayley route exceeds this.
+REFINE_ABOVE = 1e-10
 
-    The loop has a stationary distribution (Eq. 12, 13) iff this is below 1.
+#: Relative accuracy pictl aims at; an :class:`AccuracyWarning` is issued above it.
+ACCURACY_TARGET = 1e-9
 
-    Parameters
-    ----------
-    R : array_like, shape (..., n, n)
-        Closed-loop operator(s).
+#: An estimated relative error at or above this is an error, not a warning: no digit is left.
+UNUSABLE_ERROR = 1e-2
 
-    Returns
-    -------
-    float or ndarray of shape (...)
-
-    Notes
-    -----
-    1 x 1 and 2 x 2 stacks use closed forms (the roots of ``z^2 - tr R z + det R``),
-    larger ones ``numpy.linalg.eigvals``.
-    """
-    R = as_square_stack("R", R)
-    if R.shape[-2:] == (1, 1):
-        out = np.abs(R[..., 0, 0])
-    elif R.shape[-2:] == (2, 2):
-        tr = R[..., 0, 0] + R[..., 1, 1]
-        det = R[..., 0, 0] * R[..., 1, 1] - R[..., 0, 1] * R[..., 1, 0]
-        disc = tr * tr / 4.0 - det
-        sq = np.sqrt(np.abs(disc))
-        real_rad = np.abs(tr) / 2.0 + sq  # max(|tr/2 + sq|, |tr/2 - sq|)
-        cplx_rad = np.sqrt(np.abs(det))
-        out = np.where(disc >= 0, real_rad, cplx_rad)
-    else:
-        out = np.max(np.abs(np.linalg.eigvals(R)), axis=-1)
-    return float(out) if np.ndim(out) == 0 else out
-
-
-def stable_2x2(t: Array | float, p: Array | float) -> NDArray[np.bool_] | bool:
-    """Jury test: both roots of ``z^2 - t z + p`` lie strictly inside the unit circle.
-
-    For a 2 x 2 matrix with trace ``t`` and determinant ``p`` this is
-    ``|p| < 1`` and ``|t| < 1 + p``, i.e. spectral radius < 1, without square roots.
-    """
-    e = 1.0 + p
-    return (e - t > 0.0) & (e + t > 0.0) & (1.0 - p > 0.0)
-
-
-def stable_mask(R: ArrayLike) -> NDArray[np.bool_]:
-    """Which matrices of ``R`` (one ``(n, n)`` or a stack ``(..., n, n)``) have spectral radius < 1.
-
-    Parameters
-    ----------
-    R : array_like, shape (..., n, n)
-        Closed-loop operator(s).
-
-    Returns
-    -------
-    ndarray of bool, shape (...)
-
-    Notes
-    -----
-    1 x 1: ``|r| < 1``; 2 x 2: the Jury test :func:`stable_2x2` (no square roots);
-    larger: ``|R|_F < 1`` suffices, :func:`spectral_radius` is computed only for the rest.
-    """
-    R = as_square_stack("R", R)
-    n = R.shape[-1]
-    if n == 1:
-        return np.asarray(np.abs(R[..., 0, 0]) < 1.0)
-    if n == 2:
-        tr = R[..., 0, 0] + R[..., 1, 1]
-        det = R[..., 0, 0] * R[..., 1, 1] - R[..., 0, 1] * R[..., 1, 0]
-        return np.asarray(stable_2x2(tr, det))
-    ok = np.asarray(np.sum(R * R, axis=(-2, -1)) < 1.0)
-    if not np.all(ok):
-        rest = ~ok
-        ok[rest] = np.asarray(spectral_radius(R[rest])) < 1.0
-    return ok
-
-
-def check_stable(rho: Array | float, what: str = "closed loop R") -> None:
-    """Raise :class:`UnstableLoopError` if any spectral radius in ``rho`` is >= 1.
-
-    Parameters
-    ----------
-    rho : float or ndarray
-        Spectral radius (or radii of a stack).
-    what : str
-        What the radius belongs to, for the message.
-
-    Raises
-    ------
-    UnstableLoopError
-        Carrying the largest radius; for a stack the message gives the count and the
-        index of the first unstable matrix.
-    """
-    rho_arr = np.asarray(rho, dtype=float)
-    if rho_arr.size and not np.all(rho_arr < 1.0):
-        _raise_unstable(rho_arr, ~(rho_arr < 1.0), what)
-
-
-def _raise_unstable(rho: ArrayLike, bad: ArrayLike, what: str = "closed loop R") -> None:
-    bad = np.asarray(bad, dtype=bool)
-    rho = np.asarray(rho, dtype=float)
-    worst = float(np.max(np.where(np.isnan(rho), np.inf, rho)[bad])) if bad.ndim else float(rho)
-    if rho.ndim == 0:
-        raise UnstableLoopError(
-            f"{what} is unstable: spectral radius {worst:.6g} >= 1, so no stationary covariance exists (Eq. 13)",
-            worst,
-        )
-    count = int(np.count_nonzero(bad))
-    first = tuple(int(i) for i in np.argwhere(bad)[0])
-    raise UnstableLoopError(
-        f"{what}: {count} of {bad.size} matrices are unstable (first at index {first}); "
-        f"largest spectral radius {worst:.6g} >= 1, so no stationary covariance exists (Eq. 13). "
-        "Pass on_unstable='nan' to mark them NaN instead.",
-        worst,
-    )
+#: At most this many refinement steps per solve.
+_MAX_REFINE = 4
 
 
 _LWORK: dict[tuple[str, int], int] = {}
@@ -282,6 +206,17 @@ class _BlockedSylvester:
         return 0.5 * (X + X.T)
 
 
+def _as_rhs(name: str, F: ArrayLike, n: int) -> Array:
+    """A finite ``(n, n)`` right-hand side; any magnitude (the solves normalise it by a power of two)."""
+    if type(F) is not np.ndarray or F.dtype != np.float64:
+        F = _to_float_array(name, F)
+    if F.shape != (n, n):
+        raise ShapeError(f"{name} must have shape ({n}, {n}), got {F.shape}")
+    if not np.isfinite(F).all():
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return F
+
+
 class SchurLyapunov:
     """One real Schur factorisation of ``R`` serving forward and adjoint Lyapunov solves.
 
@@ -353,6 +288,18 @@ class SchurLyapunov:
         self._fwd = _BlockedSylvester(eye - 2.0 * Minv)
         self._adj: _BlockedSylvester | None = None
         self._W: Array | None = None
+        # A-priori error of the Cayley route: eps |K| / sep, with |K| <= 1 + 2 |M^-1| and the
+        # separation of the Stein operator at most 1 - rho^2 (both cheap: O(n^2)). Each solve
+        # also measures its amplification |X| / |F| (a lower bound on 1 / sep that sees
+        # non-normal, nearly defective spectra) and refines when that raises the estimate.
+        minv_norm = float(np.max(np.sum(np.abs(Minv), axis=1)))
+        rho = self.spectral_radius
+        gap = (1.0 - rho) * (1.0 + rho)
+        self._cayley_factor = 10.0 * _EPS * (1.0 + 2.0 * minv_norm)
+        self.cayley_error_estimate = self._cayley_factor / gap
+        self.refine = bool(self.cayley_error_estimate > REFINE_ABOVE)
+        #: Estimated relative error of the last solve (0 when it was not refined).
+        self.error_estimate = 0.0
 
     @property
     def _adjoint_solver(self) -> _BlockedSylvester:
@@ -367,7 +314,27 @@ class SchurLyapunov:
         ``F`` must be symmetric and already expressed in Schur coordinates
         (``U^T Q U`` for a right-hand side ``Q``).
         """
-        F = as_matrix("F", F, self.n, self.n)
+        F = _as_rhs("F", F, self.n)
+        amax = float(np.max(np.abs(F)))
+        if not 2.0**-100 <= amax <= 2.0**100 and amax > 0.0:
+            # linear in F: solve for F / scale with scale a power of two (exact), scale back
+            scale = math.ldexp(1.0, math.frexp(amax)[1])
+            return self.solve_schur(F / scale, adjoint) * scale
+        X = self._cayley(F, adjoint)
+        if self._needs_refinement(F, X):
+            Q = self.U @ F @ self.U.T
+            X = self._refined(0.5 * (Q + Q.T), X, adjoint)
+        return X
+
+    def _needs_refinement(self, F: Array, X: Array) -> bool:
+        """A-priori estimate above :data:`REFINE_ABOVE`, or the observed amplification pushes it there."""
+        if self.refine:
+            return True
+        f = float(np.linalg.norm(F))
+        return f > 0.0 and self._cayley_factor * float(np.linalg.norm(X)) > REFINE_ABOVE * f
+
+    def _cayley(self, F: Array, adjoint: bool) -> Array:
+        """One solve through the Cayley transform (no refinement)."""
         Mi = self._Minv
         if adjoint:
             C = -2.0 * (Mi.T @ F @ Mi)
@@ -375,6 +342,55 @@ class SchurLyapunov:
             return np.ascontiguousarray(X[::-1, ::-1])
         C = -2.0 * (Mi @ F @ Mi.T)
         return self._fwd.solve(C)
+
+    def _refined(self, Q: Array, X: Array, adjoint: bool) -> Array:
+        """Iterative refinement of ``X = S X S^T + U^T Q U`` (or the adjoint) on the same factors.
+
+        ``Q`` is the right-hand side in original coordinates, ``X`` the solution in
+        Schur ones. Each step forms the residual ``Q - Xo + R Xo R^T`` of the original
+        equation (``Xo = U X U^T``; forming it from ``R`` rather than ``S`` also removes
+        the backward error of the Schur factorisation) and solves for the correction on
+        the same factors. The Cayley route's relative error ``c`` shrinks the error by
+        about ``c`` per step until the rounding of the residual is reached; the smallest
+        correction (relative to ``X``) estimates the remaining error (:attr:`error_estimate`).
+        """
+        R, U = self.R, self.U
+        xnorm = float(np.linalg.norm(X))
+        if xnorm == 0.0:  # F = 0
+            self.error_estimate = 0.0
+            return X
+        prev = float("inf")
+        est = float("inf")
+        for _ in range(_MAX_REFINE if np.isfinite(xnorm) else 0):
+            Xo = U @ X @ U.T
+            res = Q - Xo + (R.T @ Xo @ R if adjoint else R @ Xo @ R.T)
+            res = U.T @ res @ U
+            E = self._cayley(0.5 * (res + res.T), adjoint)
+            e = float(np.linalg.norm(E))
+            # Once the rounding floor of the residual is reached, successive corrections are that
+            # noise, of about the size of the remaining error: the smallest one, times 3 (measured:
+            # the error of the trace is up to 3-7x the smallest relative correction), is the estimate.
+            est = min(est, 3.0 * e / xnorm)
+            if not e < prev:  # no longer contracting: the rounding floor (or divergence)
+                break
+            X = X + E
+            prev = e
+            if est <= 3e-3 * ACCURACY_TARGET:
+                break
+        X = 0.5 * (X + X.T)
+        self.error_estimate = est
+        why = (
+            "the loop is too close to the stability boundary for double precision"
+            if self.spectral_radius > 0.9
+            else f"R is far from normal (entries up to {float(np.max(np.abs(self.R))):.3g}), beyond double precision"
+        )
+        what = (f"the Lyapunov solve for R (spectral radius {self.spectral_radius:.12g}) has an estimated relative "
+                f"error of {est:.1e} after iterative refinement (target {ACCURACY_TARGET:g}): {why}")
+        if not est < UNUSABLE_ERROR:  # the digits are gone: a number here would be silently wrong
+            raise PictlError(what)
+        if est > ACCURACY_TARGET:
+            warnings.warn(AccuracyWarning(what, est), stacklevel=3)
+        return X
 
     def solve_schur_from(self, Q: ArrayLike) -> Array:
         """Forward solve for a right-hand side ``Q`` in original coordinates, result in Schur ones.
@@ -385,8 +401,12 @@ class SchurLyapunov:
         if self._W is None:
             self._W = self._Minv @ self.U.T
         W = self._W
-        C = -2.0 * (W @ as_matrix("Q", Q, self.n, self.n) @ W.T)
-        return self._fwd.solve(C)
+        Q = as_matrix("Q", Q, self.n, self.n)
+        C = -2.0 * (W @ Q @ W.T)
+        X = self._fwd.solve(C)
+        if self._needs_refinement(Q, X):  # |U^T Q U| = |Q| in the Frobenius norm
+            X = self._refined(0.5 * (Q + Q.T), X, False)
+        return X
 
     def to_schur(self, Q: ArrayLike) -> Array:
         """Express a symmetric matrix in Schur coordinates, ``U^T Q U``."""
@@ -405,43 +425,6 @@ class SchurLyapunov:
         """Solve the adjoint equation ``X = R^T X R + Q``."""
         X = self.from_schur(self.solve_schur(self.to_schur(Q), adjoint=True))
         return 0.5 * (X + X.T)
-
-
-def stein_2x2(R: Array, D: Array) -> Array:
-    """Closed-form stationary covariance for a stack of 2 x 2 loops (Eq. 13).
-
-    Solves ``Sigma = R Sigma R^T + D`` for each ``R[..., :, :]`` by Cramer's rule on
-    the 3 x 3 system of the independent entries ``(s11, s12, s22)``.
-
-    Parameters
-    ----------
-    R, D : ndarray, shape (..., 2, 2)
-        Broadcastable stacks; ``D`` symmetric.
-
-    Returns
-    -------
-    ndarray, shape (..., 2, 2)
-    """
-    a, b = R[..., 0, 0], R[..., 0, 1]
-    c, d = R[..., 1, 0], R[..., 1, 1]
-    # M = I - A with A acting on (s11, s12, s22)
-    m11, m12, m13 = 1.0 - a * a, -2.0 * a * b, -b * b
-    m21, m22, m23 = -a * c, 1.0 - (a * d + b * c), -b * d
-    m31, m32, m33 = -c * c, -2.0 * c * d, 1.0 - d * d
-    y1, y2, y3 = D[..., 0, 0], D[..., 0, 1], D[..., 1, 1]
-    c11 = m22 * m33 - m23 * m32
-    c12 = m23 * m31 - m21 * m33
-    c13 = m21 * m32 - m22 * m31
-    det = m11 * c11 + m12 * c12 + m13 * c13
-    x1 = (y1 * c11 + m12 * (y3 * m23 - y2 * m33) + m13 * (y2 * m32 - y3 * m22)) / det
-    x2 = (m11 * (y2 * m33 - m23 * y3) + y1 * (m23 * m31 - m21 * m33) + m13 * (m21 * y3 - y2 * m31)) / det
-    x3 = (m11 * (m22 * y3 - y2 * m32) + m12 * (y2 * m31 - m21 * y3) + y1 * (m21 * m32 - m22 * m31)) / det
-    out = np.empty(np.broadcast_shapes(R.shape, D.shape), dtype=float)
-    out[..., 0, 0] = x1
-    out[..., 0, 1] = x2
-    out[..., 1, 0] = x2
-    out[..., 1, 1] = x3
-    return out
 
 
 #: Stacks of n x n loops (n > 2) with at least this many entries are summed by doubling, all at once.
@@ -518,13 +501,22 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     D = as_square_stack("D", D)
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
+    broadcast_batch("R", R, "D", D)
     if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)
     stable = np.asarray(rho) < 1.0
+    # Sigma is linear in D: solve for D normalised by a power of two (exact) and scale back,
+    # so that noise of any scale neither underflows nor overflows in the closed forms
+    scale = noise_scale(D)[..., None, None]
+    unit = bool(np.all(scale == 1.0))
+    Dn = D if unit else D / scale
     if on_unstable == "raise" or bool(np.all(stable)):
         check_stable(rho)
-        return _stationary_stack(R, D)
+        out = _stationary_stack(R, Dn)
+        return out if unit else out * scale
     Rs = np.where(stable[..., None, None], R, 0.0)
-    out = _stationary_stack(Rs, D)
+    out = _stationary_stack(Rs, Dn)
+    if not unit:
+        out = out * scale
     return np.where(np.broadcast_to(stable[..., None, None], out.shape), out, np.nan)

@@ -361,7 +361,7 @@ def test_blame_names_the_file_for_errors_of_the_api() -> None:
             "sensor_noise = 1.0\n[controller]\nC = [[0.0, 0.0, 0.0]]\n")
     spec = loads_loop(text, "big.toml")
     assert spec.initial_controller().shape == (1, 3)  # nilpotent R: stable, but Sigma is beyond double precision
-    with pytest.raises(pictl.LoopFileError, match=r"^big.toml: \[controller\] C: .*magnitude"), \
+    with pytest.raises(pictl.LoopFileError, match=r"^big.toml: \[controller\] C: .*(magnitude|entries up to)"), \
             spec.blame("[controller] C"):
         pictl.analyze(spec.loop, spec.C)
     with pytest.raises(AllocationError, match="^too many$"), spec.blame("[controller] C"):  # a count: unchanged
