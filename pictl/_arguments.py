@@ -290,8 +290,8 @@ def check_covariance(
         # smallest eigenvalue det / hi avoids the cancellation of half - sqrt(...)
         lo = np.where(hi > 0, det / np.where(hi > 0, hi, 1.0), half - np.sqrt(np.maximum(half * half - det, 0.0)))
     else:
-        sym = 0.5 * (value + np.swapaxes(value, -1, -2))
-        lo = np.linalg.eigvalsh(sym)[..., 0]
+        sym = np.asarray(0.5 * (value + np.swapaxes(value, -1, -2)), dtype=np.float64)
+        lo = np.asarray(np.linalg.eigvalsh(sym)[..., 0], dtype=np.float64)
     tol = 1e-12 * safe
     if np.any(lo < -tol) or (definite and np.any(lo <= tol)):
         k = int(np.argmin(np.ravel(lo / safe)))

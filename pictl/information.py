@@ -183,7 +183,7 @@ def _pi_2x2_flat(R4: Array, coeffs: tuple[Array | float, ...], tau: int, out: Ar
             blk = R4[s:e]
             a, b, c, d = blk[:, 0], blk[:, 1], blk[:, 2], blk[:, 3]
             if per_entry:
-                k1, k2, k3, k4 = (k[s:e] if np.ndim(k) else k for k in coeffs)
+                k1, k2, k3, k4 = (k[s:e] if isinstance(k, np.ndarray) else k for k in coeffs)
             else:
                 k1, k2, k3, k4 = coeffs
             u = a - d

@@ -15,6 +15,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -88,7 +89,7 @@ def _initial_state(
         raise InvalidParameterError(
             f"initial_state must be 'stationary', 'zero' or an array of shape ({K}, {n}), got {initial_state!r}"
         )
-    arr = as_real_array("initial_state", initial_state)  # finite, magnitude <= 1e100, named
+    arr = as_real_array("initial_state", initial_state)  # type: ignore[arg-type]  # checked: finite, named
     if arr.shape == (n,):
         arr = np.broadcast_to(arr, (K, n)).copy()
     if arr.shape != (K, n):
@@ -239,7 +240,9 @@ class _Recorder:
 
     def trim(self) -> None:
         """Drop a record that was left half-written (all lists to the same length)."""
-        lists = [self.times, self.C, self.states, self.pi, self.err] + ([self.cond] if self.rls is not None else [])
+        lists: list[list[Any]] = [self.times, self.C, self.states, self.pi, self.err]
+        if self.rls is not None:
+            lists.append(self.cond)
         keep = min(len(x) for x in lists)
         for x in lists:
             del x[keep:]
