@@ -1,0 +1,500 @@
+"""Local optima in controller space: the ``n m`` entries of C (or a parameterisation's parameters).
+
+The lifted routes optimise over ``Sigma`` (``n(n+1)/2`` unknowns, cost ~ n^6); here the
+decision variables are the entries of ``C`` and every objective is evaluated with pictl's
+exact adjoint route (one real Schur factorisation of ``R = T + V C`` for the forward
+Lyapunov equation, Eq. 13, and the adjoint one; O(n^3) per evaluation):
+
+* no budget: scipy L-BFGS-B with tight tolerances;
+* budgets ``term <= limit`` (:class:`pictl.Budget`): an augmented Lagrangian whose inner
+  problems are L-BFGS-B runs (``method="auglag"``, default) or SLSQP with the budgets'
+  exact gradients (``method="slsqp"``, for small ``n m``).
+
+Leaving the stable region (spectral radius of R >= 1, Eq. 13 has no solution) returns a
+huge finite value to the line search, which then backtracks.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize as so
+from numpy.typing import ArrayLike, NDArray
+
+from pictl import (
+    Budget,
+    Combination,
+    InvalidParameterError,
+    LinearLoop,
+    LoopEvaluation,
+    Objective,
+    Parameterization,
+    PictlError,
+    spectral_radius,
+    stabilizing_controller,
+)
+
+__all__ = [
+    "CSpaceOutcome",
+    "Evaluator",
+    "local_optimum",
+    "random_stabilizing_starts",
+]
+
+Array = NDArray[np.float64]
+
+#: Value handed to the line search outside the stable region (times ``1 + |f(start)|``).
+BAD_VALUE = 1e10
+#: Largest penalty parameter of the augmented Lagrangian (relative budgets ``term / limit - 1``).
+RHO_MAX = 1e7
+#: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems).
+SLSQP_MAX_SIZE = 400
+METHODS = ("auto", "lbfgs", "auglag", "slsqp")
+
+
+@dataclass(frozen=True)
+class CSpaceOutcome:
+    """Outcome of a local solve in controller space.
+
+    Attributes
+    ----------
+    C : ndarray (m, n)
+        The controller found (``parameterization.matrix(theta)`` when parameterised).
+    theta : ndarray or None
+        The parameters, when a parameterisation was given.
+    value : float
+        Exact pictl objective at ``C`` (recomputed, not the optimiser's number).
+    iterations : int
+        Optimiser iterations (summed over the augmented-Lagrangian rounds).
+    evaluations : int
+        Objective-and-gradient evaluations.
+    converged : bool
+        The optimiser reported convergence and every budget holds within ``feas_tol``.
+    message : str
+        Readable summary (the optimiser's own message included).
+    seconds : float
+        Wall time.
+    grad_norm : float
+        Max-norm of the gradient of the (Lagrangian of the) objective at the end.
+    violation : float
+        Largest relative budget violation ``max(0, term - limit) / limit`` (0 without budgets).
+    multipliers : tuple of float
+        Budget multipliers (augmented Lagrangian or SLSQP estimate), one per budget.
+    """
+
+    C: Array
+    theta: Array | None
+    value: float
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str
+    seconds: float
+    grad_norm: float = float("nan")
+    violation: float = 0.0
+    multipliers: tuple[float, ...] = ()
+
+
+class Evaluator:
+    """Exact values and gradients over a flat decision vector, with one Schur factorisation per point.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        To maximise.
+    constraints : sequence of pictl.Budget
+    parameterization : pictl.Parameterization, optional
+        ``C = parameterization.matrix(x)``; else ``x`` is ``C.ravel()``.
+
+    Notes
+    -----
+    :meth:`at` caches the last point: asking for the objective and the budget terms at the
+    same ``x`` (as SLSQP and IPOPT do) costs one forward Lyapunov solve; each gradient one
+    adjoint solve on the same factorisation.
+    """
+
+    def __init__(
+        self,
+        loop: LinearLoop,
+        objective: Objective,
+        constraints: Sequence[Budget] = (),
+        parameterization: Parameterization | None = None,
+    ) -> None:
+        self.loop = loop
+        self.objective = objective
+        self.constraints = tuple(constraints)
+        self.par = parameterization
+        self.count = 0
+        self._x: Array | None = None
+        self._ev: LoopEvaluation | None = None
+        self._err: Exception | None = None
+
+    @property
+    def size(self) -> int:
+        """Number of decision variables (``m n``, or the parameter count)."""
+        if self.par is None:
+            return self.loop.m * self.loop.n
+        return len(self.par.names)
+
+    def matrix(self, x: Array) -> Array:
+        """The controller at ``x``."""
+        if self.par is None:
+            return np.asarray(x, dtype=float).reshape(self.loop.m, self.loop.n)
+        return self.par.matrix(x)
+
+    def at(self, x: Array) -> LoopEvaluation | None:
+        """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""
+        x = np.asarray(x, dtype=float)
+        if self._x is not None and self._x.shape == x.shape and np.array_equal(self._x, x):
+            return self._ev
+        self._x = x.copy()
+        try:
+            ev = LoopEvaluation(self.loop, self.matrix(x))
+            _ = ev.logdet_Sigma  # forces the forward solve and the Cholesky factor
+            self._ev, self._err = ev, None
+        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            self._ev, self._err = None, exc
+        return self._ev
+
+    def _chain(self, g: Array) -> Array:
+        if self.par is None:
+            return g.ravel()
+        J = self.par.jacobian(self._x)
+        return np.einsum("pij,ij->p", J, g)
+
+    def value_grad(self, x: Array, objective: Objective | None = None) -> tuple[float, Array] | None:
+        """Value and gradient of ``objective`` (default: the problem's) at ``x``; None if unstable."""
+        ev = self.at(x)
+        if ev is None:
+            return None
+        obj = self.objective if objective is None else objective
+        self.count += 1
+        try:
+            val, sb, rb, cb = obj._contribute(ev, True)
+            g = ev.gradient_C(sb, rb, cb)
+        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError):
+            return None
+        if not (np.isfinite(val) and np.all(np.isfinite(g))):
+            return None
+        return float(val), self._chain(g)
+
+    def value(self, x: Array, objective: Objective | None = None) -> float | None:
+        """Value of ``objective`` (default: the problem's) at ``x``; None if unstable."""
+        ev = self.at(x)
+        if ev is None:
+            return None
+        obj = self.objective if objective is None else objective
+        try:
+            v = float(obj.evaluate(ev))
+        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError):
+            return None
+        return v if np.isfinite(v) else None
+
+    def budget_values(self, x: Array) -> Array | None:
+        """``term_i(x)`` for every budget; None if unstable."""
+        out = []
+        for b in self.constraints:
+            v = self.value(x, b.term)
+            if v is None:
+                return None
+            out.append(v)
+        return np.asarray(out)
+
+    def violation(self, x: Array) -> float:
+        """Largest relative budget violation at ``x`` (inf when unstable)."""
+        if not self.constraints:
+            return 0.0 if self.at(x) is not None else float("inf")
+        vals = self.budget_values(x)
+        if vals is None:
+            return float("inf")
+        lim = np.array([b.limit for b in self.constraints])
+        return float(np.max(np.maximum(vals - lim, 0.0) / lim))
+
+
+def random_stabilizing_starts(
+    loop: LinearLoop, count: int, *, seed: int, scale: float = 1.0, C0: ArrayLike | None = None
+) -> list[Array]:
+    """Random controllers with a stable closed loop, around a stabilising ``C0``.
+
+    Each start is ``C0 + t E`` with ``E`` Gaussian (entries of size ``scale / sqrt(n)``) and
+    ``t`` halved from 1 until ``T + V (C0 + t E)`` has spectral radius < 0.999.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    count : int
+        Number of starts.
+    seed : int
+        Seed of ``numpy.random.default_rng``.
+    scale : float
+        Size of the perturbation.
+    C0 : array_like, optional
+        Centre (default :func:`pictl.stabilizing_controller`).
+
+    Returns
+    -------
+    list of ndarray (m, n)
+
+    Raises
+    ------
+    InvalidParameterError
+        The loop is not stabilisable.
+    """
+    centre = stabilizing_controller(loop) if C0 is None else np.asarray(C0, dtype=float)
+    if centre is None:
+        raise InvalidParameterError("loop: no controller makes T + V C stable (not stabilisable)")
+    rng = np.random.default_rng(seed)
+    n = loop.n
+    out = []
+    for _ in range(count):
+        E = rng.standard_normal(centre.shape) * scale / np.sqrt(n)
+        t = 1.0
+        C = centre + E
+        while float(spectral_radius(loop.T + loop.V @ C)) >= 0.999 and t > 1e-6:
+            t *= 0.5
+            C = centre + t * E
+        out.append(C)
+    return out
+
+
+def _start(loop: LinearLoop, ev: Evaluator, C0: ArrayLike | None, theta0: ArrayLike | None) -> Array:
+    if ev.par is not None:
+        if theta0 is None:
+            raise InvalidParameterError("theta0: a parameterised solve needs its starting parameters")
+        return ev.par.check_params(theta0).astype(float)
+    if C0 is None:
+        C = stabilizing_controller(loop)
+        if C is None:
+            raise InvalidParameterError("loop: no controller makes T + V C stable (not stabilisable)")
+    else:
+        C = loop.check_controller(C0)
+    return np.array(C, dtype=float).ravel()
+
+
+def _lbfgs(
+    fun: Callable[[Array], tuple[float, Array]], x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
+) -> so.OptimizeResult:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return so.minimize(
+            fun, x0, jac=True, method="L-BFGS-B",
+            options={"maxiter": max_iter, "maxfun": 4 * max_iter, "gtol": gtol, "ftol": ftol, "maxcor": maxcor},
+        )
+
+
+def local_optimum(
+    loop: LinearLoop,
+    objective: Objective,
+    constraints: Sequence[Budget] = (),
+    *,
+    C0: ArrayLike | None = None,
+    parameterization: Parameterization | None = None,
+    theta0: ArrayLike | None = None,
+    method: str = "auto",
+    gtol: float = 1e-9,
+    ftol: float = 1e-15,
+    max_iter: int = 20000,
+    maxcor: int = 20,
+    feas_tol: float = 1e-9,
+    multipliers: Sequence[float] | None = None,
+) -> CSpaceOutcome:
+    """Maximise ``objective`` over controllers C locally, subject to budgets.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        Any pictl objective (PI of any tau, StatePower, MotorPower, WeightDecay, combinations).
+    constraints : sequence of pictl.Budget
+        ``term <= limit``.
+    C0 : array_like (m, n), optional
+        Start; default :func:`pictl.stabilizing_controller` (C = 0 when T is stable).
+    parameterization : pictl.Parameterization, optional
+        Optimise over ``theta`` with ``C = parameterization.matrix(theta)``; needs ``theta0``.
+    theta0 : array_like, optional
+        Start of a parameterised solve.
+    method : {"auto", "lbfgs", "auglag", "slsqp"}
+        ``lbfgs``: no budgets. ``auglag``: augmented Lagrangian with L-BFGS-B inner solves.
+        ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets,
+        with budgets ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50, m = 2 in
+        0.6 s where the augmented Lagrangian takes 5 s), ``auglag`` above.
+    gtol, ftol : float
+        L-BFGS-B tolerances (projected-gradient max-norm; relative decrease).
+    max_iter : int
+        Iteration limit per inner solve.
+    maxcor : int
+        L-BFGS memory.
+    feas_tol : float
+        Relative budget violation accepted as feasible.
+    multipliers : sequence of float, optional
+        Initial budget multipliers (a warm start from a related problem).
+
+    Returns
+    -------
+    CSpaceOutcome
+
+    Raises
+    ------
+    InvalidParameterError
+        Unknown ``method``, missing ``theta0``, or a loop that cannot be stabilised.
+    """
+    t0 = time.perf_counter()
+    cons = tuple(constraints)
+    if method not in METHODS:
+        raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
+    if method == "lbfgs" and cons:
+        raise InvalidParameterError("method 'lbfgs' takes no budgets: use 'auglag' or 'slsqp'")
+    ev = Evaluator(loop, objective, cons, parameterization)
+    x0 = _start(loop, ev, C0, theta0)
+    if ev.at(x0) is None:
+        raise InvalidParameterError(f"C0: the start does not give a stable loop ({ev._err})")
+    if method == "auto" and cons:
+        method = "slsqp" if ev.size <= SLSQP_MAX_SIZE else "auglag"
+    if method == "slsqp":
+        x, iters, msg, ok, mult = _solve_slsqp(ev, x0, gtol, max_iter)
+    elif cons:
+        x, iters, msg, ok, mult = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
+    else:
+        x, iters, msg, ok, mult = _solve_free(ev, x0, gtol, ftol, max_iter, maxcor)
+    vg = ev.value_grad(x)
+    if vg is None:  # pragma: no cover - every method returns a stable point
+        raise PictlError("the controller-space solve ended outside the stable region")
+    lag = objective - Combination(tuple((mu, b.term) for mu, b in zip(mult, cons, strict=True))) if cons else None
+    g = ev.value_grad(x, lag)[1] if lag is not None else vg[1]  # type: ignore[index]
+    viol = ev.violation(x)
+    ok = ok and viol <= feas_tol
+    if viol > feas_tol:
+        msg += f"; budget violated by {viol:.3g} (relative)"
+    C = ev.matrix(x)
+    return CSpaceOutcome(
+        C=np.array(C), theta=None if parameterization is None else np.array(x), value=vg[0],
+        iterations=iters, evaluations=ev.count, converged=bool(ok), message=msg,
+        seconds=time.perf_counter() - t0, grad_norm=float(np.max(np.abs(g))) if g.size else 0.0,
+        violation=viol, multipliers=tuple(float(u) for u in mult),
+    )
+
+
+def _negated(ev: Evaluator, objective: Objective, bad: float) -> Callable[[Array], tuple[float, Array]]:
+    def fun(x: Array) -> tuple[float, Array]:
+        r = ev.value_grad(x, objective)
+        if r is None:
+            return bad, np.zeros_like(x)
+        return -r[0], -r[1]
+
+    return fun
+
+
+def _solve_free(
+    ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    f0 = ev.value(x0)
+    bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))
+    res = _lbfgs(_negated(ev, ev.objective, bad), x0, gtol, ftol, max_iter, maxcor)
+    x = res.x if ev.at(res.x) is not None else x0
+    return x, int(res.nit), f"L-BFGS-B: {res.message}", bool(res.success), ()
+
+
+def _solve_auglag(
+    ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int,
+    feas_tol: float, multipliers: Sequence[float] | None,
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    """Augmented Lagrangian (Powell-Hestenes-Rockafellar) for ``term_i <= limit_i``, L-BFGS-B inside.
+
+    Each inner problem maximises ``f - sum_i psi(g_i, y_i, rho)`` with ``g_i = term_i / limit_i - 1``
+    and ``psi = (rho/2) max(0, g + y/rho)^2 - y^2/(2 rho)``; its gradient is that of the pictl
+    combination ``f - sum_i max(0, y_i + rho g_i) / limit_i * term_i`` at the point.
+    """
+    cons = ev.constraints
+    lim = np.array([b.limit for b in cons])
+    y = np.zeros(len(cons)) if multipliers is None else np.asarray(multipliers, float) * lim
+    rho = 10.0
+    f0 = ev.value(x0)
+    bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))
+    x = x0
+    iters = 0
+    msg = ""
+    prev_viol = np.inf
+    inner_ok = False
+    kkt_tol = 1e-6 * (1.0 + abs(f0 if f0 is not None else 0.0))
+    for _ in range(40):
+        def fun(z: Array, y: Array = y, rho: float = rho) -> tuple[float, Array]:
+            e = ev.at(z)
+            vals = ev.budget_values(z) if e is not None else None
+            if vals is None:
+                return bad, np.zeros_like(z)
+            gv = vals / lim - 1.0
+            c = np.maximum(0.0, y + rho * gv)
+            obj = ev.objective - Combination(tuple((ci / li, b.term) for ci, li, b in zip(c, lim, cons, strict=True)))
+            r = ev.value_grad(z, obj) if np.any(c > 0) else ev.value_grad(z)
+            if r is None:
+                return bad, np.zeros_like(z)
+            fval = ev.value(z)
+            assert fval is not None
+            psi = float(np.sum(c**2 - y**2) / (2.0 * rho))
+            return -(fval - psi), -r[1]
+
+        res = _lbfgs(fun, x, gtol, ftol, max_iter, maxcor)
+        iters += int(res.nit)
+        inner_ok = bool(res.success)
+        if ev.at(res.x) is not None:
+            x = res.x
+        vals = ev.budget_values(x)
+        if vals is None:  # pragma: no cover - x is stable
+            break
+        gv = vals / lim - 1.0
+        y = np.maximum(0.0, y + rho * gv)
+        viol = float(np.max(np.maximum(gv, 0.0)))
+        # complementarity: an inactive budget must have a zero multiplier
+        comp = float(np.max(np.abs(np.minimum(-gv, y))))
+        msg = f"augmented Lagrangian: {iters} L-BFGS-B iterations, violation {viol:.2e}, rho {rho:g}"
+        if viol <= feas_tol and comp <= max(feas_tol, 1e-9) and (inner_ok or _kkt(ev, x, y / lim) <= kkt_tol):
+            return x, iters, msg, True, tuple(y / lim)
+        if viol > 0.25 * prev_viol and rho < RHO_MAX:
+            rho *= 10.0
+        prev_viol = viol
+    return x, iters, msg + " (did not converge)", False, tuple(y / lim)
+
+
+def _kkt(ev: Evaluator, x: Array, mu: Array) -> float:
+    """Max-norm of the gradient of the Lagrangian ``f - sum mu_i term_i`` at ``x``."""
+    lag = ev.objective - Combination(tuple((float(u), b.term) for u, b in zip(mu, ev.constraints, strict=True)))
+    r = ev.value_grad(x, lag)
+    return float("inf") if r is None else float(np.max(np.abs(r[1])))
+
+
+def _solve_slsqp(ev: Evaluator, x0: Array, gtol: float, max_iter: int) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    cons = ev.constraints
+    f0 = ev.value(x0)
+    bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))
+    fun = _negated(ev, ev.objective, bad)
+
+    def cfun(x: Array) -> Array:
+        vals = ev.budget_values(x)
+        if vals is None:
+            return -np.ones(len(cons))
+        return np.array([1.0 - v / b.limit for v, b in zip(vals, cons, strict=True)])
+
+    def cjac(x: Array) -> Array:
+        rows = []
+        for b in cons:
+            r = ev.value_grad(x, b.term)
+            rows.append(np.zeros(x.size) if r is None else -r[1] / b.limit)
+        return np.array(rows)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = so.minimize(fun, x0, jac=True, method="SLSQP",
+                          constraints=[{"type": "ineq", "fun": cfun, "jac": cjac}],
+                          options={"maxiter": max_iter, "ftol": max(gtol, 1e-15) ** 1.5})
+    x = res.x if ev.at(res.x) is not None else x0
+    mult = getattr(res, "multipliers", None)
+    mu: tuple[float, ...] = tuple(0.0 for _ in cons)
+    if mult is not None:
+        mult = mult.get("ineq", []) if isinstance(mult, dict) else mult
+        mu = tuple(float(u) / b.limit for u, b in zip(np.atleast_1d(mult), cons, strict=False))
+    return x, int(res.nit), f"SLSQP: {res.message}", bool(res.success), mu
