@@ -1,0 +1,551 @@
+"""Lagrange dual certificate of the convex program, for a candidate controller from any method.
+
+For ``f = w PI() - lam StatePower()`` (tau = 1, ``w > 0``, ``lam >= 0``), optionally with a
+budget ``Tr Sigma <= P``, the global maximum over C equals that of the concave program
+(``notes/math.md``, "Exact convex reformulation")
+
+    maximise  f(S) = w/2 log det S - w/2 log det D - lam Tr S
+    s.t.      S - D >= 0,   W (S - D - T S T^T) W^T = 0,   [Tr S <= P].
+
+Multipliers: ``K = W^T Lam W`` (any symmetric K with ``K = P K P``, P the projector onto
+range(V)^perp), ``Z >= 0`` for ``S >= D`` and ``eta >= 0`` for the budget. With
+``M = (lam + eta) I - K + T^T K T - Z > 0`` weak duality gives, for every feasible S,
+
+    f(S) <= g(K, Z, eta) = -w/2 log det(2 M / w) - w n / 2 - <K + Z, D> - w/2 log det D + eta P.
+
+So ANY such (K, Z, eta) certifies an upper bound; a good one is built from the candidate's
+Sigma: stationarity ``M = w/2 Sigma^{-1}`` turns into the Stein equation
+``K - T^T K T = (lam + eta) I - w/2 Sigma^{-1} - Z`` (linear in Z and eta). With few motors
+the optimum has a singular R, ``Sigma - D = R Sigma R^T`` is singular and Z lives on its
+null space N: ``Z = N Y N^T``. Y and eta are fitted by least squares to ``K V = 0``, Y is
+projected onto the PSD cone, K onto ``P K P``, and the bound is then minimised over
+(Y, eta) by a few damped Newton steps (g is convex in them).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from pictl import (
+    Budget,
+    LinearLoop,
+    LoopEvaluation,
+    Objective,
+    PictlError,
+    SchurLyapunov,
+    UnstableLoopError,
+    spectral_radius,
+)
+from solvers._cspace import CSpaceOutcome, local_optimum
+from solvers._cvx_problem import analyse
+from solvers._result import Status
+
+__all__ = ["Certificate", "CertifiedOutcome", "WarmStart", "certified_optimum", "certify", "dual_bound"]
+
+Array = NDArray[np.float64]
+
+#: Largest null-space dimension fitted with a dense basis (d(d+1)/2 Stein solves).
+MAX_NULL_DIM = 12
+#: Eigenvalues of Sigma - D below this (relative to the largest) are null-space candidates.
+NULL_RTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A dual point and the upper bound it certifies.
+
+    Attributes
+    ----------
+    bound : float
+        ``g(K, Z, eta)``: an upper bound on ``w PI() - lam StatePower()`` over every feasible
+        controller (inf when no valid dual point was found).
+    value : float
+        The primal value ``f(Sigma(C))`` of the candidate.
+    gap : float
+        ``bound - value`` (>= 0 up to rounding when the candidate is feasible).
+    valid : bool
+        Whether the dual point passed the checks (``M > 0``, ``Z >= 0``, ``eta >= 0``).
+    reason : str
+        Why the certificate failed, or a summary when it holds.
+    K, Z : ndarray or None
+        The multipliers (``K = P K P``, ``Z >= 0``).
+    eta : float
+        Budget multiplier.
+    null_dim : int
+        Dimension of the null space of ``Sigma - D`` used for Z.
+    stein_solves : int
+    seconds : float
+    """
+
+    bound: float
+    value: float
+    gap: float
+    valid: bool
+    reason: str
+    K: Array | None = None
+    Z: Array | None = None
+    eta: float = 0.0
+    null_dim: int = 0
+    stein_solves: int = 0
+    seconds: float = 0.0
+
+
+def dual_bound(
+    loop: LinearLoop, K: ArrayLike, Z: ArrayLike, *, w: float, lam: float, eta: float = 0.0,
+    budget: float | None = None,
+) -> tuple[float, str]:
+    """The Lagrange dual value ``g(K, Z, eta)`` for any dual point, with its validity checks.
+
+    ``K`` is projected onto ``P K P`` (P the orthogonal projector onto range(V)^perp) and
+    symmetrised, ``Z`` symmetrised; the bound is returned only when ``Z >= 0``, ``eta >= 0``
+    and ``M = (lam + eta) I - K + T^T K T - Z`` is positive definite (weak duality then makes
+    it an upper bound on the convex program, hence on the objective over every C).
+
+    Returns
+    -------
+    (bound, reason)
+        ``bound = inf`` and a reason when the point is not dual feasible.
+    """
+    T, D = loop.T, loop.noise_covariance
+    n = T.shape[0]
+    P = _projector(loop.V)
+    K = np.asarray(K, dtype=float)
+    K = P @ (0.5 * (K + K.T)) @ P
+    Z = np.asarray(Z, dtype=float)
+    Z = 0.5 * (Z + Z.T)
+    if eta < 0 or (eta > 0 and budget is None):
+        return float("inf"), f"eta = {eta:g}: a budget multiplier must be >= 0 and needs a budget"
+    if n and float(np.linalg.eigvalsh(Z)[0]) < 0.0:
+        return float("inf"), "Z is not positive semidefinite"
+    M = (lam + eta) * np.eye(n) - K + T.T @ K @ T - Z
+    M = 0.5 * (M + M.T)
+    return _g(M, K, Z, D, w, eta, budget, float(loop.noise_logdet))
+
+
+def _g(M: Array, K: Array, Z: Array, D: Array, w: float, eta: float, budget: float | None,
+       logdet_D: float) -> tuple[float, str]:
+    n = M.shape[0]
+    try:
+        L = np.linalg.cholesky(2.0 * M / w)
+    except np.linalg.LinAlgError:
+        return float("inf"), "M = (lam + eta) I - K + T^T K T - Z is not positive definite"
+    logdet = 2.0 * float(np.sum(np.log(np.diag(L))))
+    g = -0.5 * w * logdet - 0.5 * w * n - float(np.sum((K + Z) * D)) - 0.5 * w * logdet_D
+    if budget is not None:
+        g += eta * budget
+    return g, ""
+
+
+def _projector(V: Array) -> Array:
+    """Orthogonal projector onto the orthogonal complement of range(V)."""
+    n = V.shape[0]
+    U, s, _ = np.linalg.svd(V, full_matrices=True)
+    tol = max(V.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+    r = int(np.sum(s > tol))
+    Up = U[:, r:]
+    return Up @ Up.T if r < n else np.zeros((n, n))
+
+
+class _Stein:
+    """``K = T^T K T + F`` (the adjoint Stein equation of the world matrix T)."""
+
+    def __init__(self, T: Array) -> None:
+        self.T = T
+        self.count = 0
+        try:
+            self._lyap: SchurLyapunov | None = SchurLyapunov(T)
+        except UnstableLoopError:
+            self._lyap = None
+
+    def __call__(self, F: Array) -> Array:
+        self.count += 1
+        F = 0.5 * (F + F.T)
+        if self._lyap is not None:
+            return self._lyap.solve_adjoint(F)
+        X = sla.solve_discrete_lyapunov(self.T.T, F)
+        return 0.5 * (X + X.T)
+
+
+def certify(
+    loop: LinearLoop,
+    C: ArrayLike,
+    *,
+    w: float = 1.0,
+    lam: float = 0.0,
+    budget: float | None = None,
+    refine_steps: int = 8,
+    null_rtol: float = NULL_RTOL,
+) -> Certificate:
+    """Certify a candidate controller: a dual point built from ``Sigma(C)`` and its bound.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    C : array_like (m, n)
+        Candidate (any method); must give a stable loop.
+    w : float
+        Weight of PI (> 0).
+    lam : float
+        State-power penalty (>= 0).
+    budget : float, optional
+        ``Tr Sigma <= budget``; its multiplier is fitted when the candidate is on the budget.
+    refine_steps : int
+        Damped Newton steps minimising the bound over (Y, eta).
+    null_rtol : float
+        Eigenvalues of ``Sigma - D`` below ``null_rtol * max`` are candidates for Z's support.
+
+    Returns
+    -------
+    Certificate
+        ``valid`` False with a reason when no dual feasible point was found (then the
+        bound is inf). The bound is rigorous (weak duality) for whatever dual point was found.
+    """
+    t0 = time.perf_counter()
+    if not w > 0 or lam < 0:
+        return Certificate(float("inf"), float("nan"), float("inf"), False,
+                           f"the certificate needs w > 0 and lam >= 0, got w = {w:g}, lam = {lam:g}")
+    try:
+        ev = LoopEvaluation(loop, C)
+        S = ev.Sigma
+        value = 0.5 * w * (ev.logdet_Sigma - ev.logdet_D) - lam * float(np.trace(S))
+    except (PictlError, np.linalg.LinAlgError) as exc:
+        return Certificate(float("inf"), float("nan"), float("inf"), False, f"C: {exc}")
+    T, V, D = loop.T, loop.V, loop.noise_covariance
+    n = loop.n
+    I = np.eye(n)
+    Pj = _projector(V)
+    logdet_D = float(loop.noise_logdet)
+    stein = _Stein(T)
+    Sinv = np.linalg.inv(S)
+    Sinv = 0.5 * (Sinv + Sinv.T)
+    # null space of S - D (= R S R^T), the support of Z
+    X = S - D
+    ev_x, U_x = np.linalg.eigh(0.5 * (X + X.T))
+    scale = max(float(abs(ev_x[-1])), 1e-300)
+    dmax = int(min(np.sum(ev_x <= null_rtol * scale), MAX_NULL_DIM, V.shape[1]))
+    N = U_x[:, :dmax]
+    trS = float(np.trace(S))
+    use_eta = budget is not None and trS >= budget * (1.0 - 1e-6)
+    # affine family: K = K0 + sum_j theta_j K_j, Z = sum_j theta_j Z_j, M = M0 + sum_j theta_j M_j
+    K0 = stein(lam * I - 0.5 * w * Sinv)
+    dirs_K: list[Array] = []
+    dirs_Z: list[Array] = []
+    pairs: list[tuple[int, int]] = []
+    for i in range(dmax):
+        for j in range(i + 1):
+            E = np.outer(N[:, i], N[:, j])
+            Zij = E + E.T if i != j else E  # Z = N Y N^T with Y[i, j] = Y[j, i] = theta
+            dirs_Z.append(Zij)
+            dirs_K.append(-stein(Zij))
+            pairs.append((i, j))
+    if use_eta:
+        dirs_Z.append(np.zeros((n, n)))
+        dirs_K.append(stein(I))
+    best: tuple[float, Array, Array, float, int] | None = None
+    reasons: list[str] = []
+    ndir_y = len(pairs)
+    for d in range(dmax + 1):
+        idx = [k for k, (i, j) in enumerate(pairs) if i < d] + ([ndir_y] if use_eta else [])
+        theta = _fit_kv(K0, [dirs_K[k] for k in idx], V)
+        theta = _project_theta(theta, [pairs[k] for k in idx if k < ndir_y], d, use_eta)
+        out = _refine(K0, [dirs_K[k] for k in idx], [dirs_Z[k] for k in idx], theta, T, D, Pj, w, lam,
+                      budget if use_eta else None, logdet_D, [pairs[k] for k in idx if k < ndir_y], d, use_eta,
+                      refine_steps)
+        if out is None:
+            reasons.append(f"null dim {d}: M not positive definite")
+            continue
+        g, K, Z, eta = out
+        if best is None or g < best[0]:
+            best = (g, K, Z, eta, d)
+    secs = time.perf_counter() - t0
+    if best is None:
+        return Certificate(float("inf"), value, float("inf"), False,
+                           "no dual feasible point: " + "; ".join(reasons), null_dim=dmax,
+                           stein_solves=stein.count, seconds=secs)
+    g, K, Z, eta, d = best
+    return Certificate(g, value, g - value, True,
+                       f"dual bound with null-space dimension {d} (of {dmax} candidates), eta = {eta:.6g}",
+                       K=K, Z=Z, eta=eta, null_dim=d, stein_solves=stein.count, seconds=secs)
+
+
+def _fit_kv(K0: Array, dirs: list[Array], V: Array) -> Array:
+    """Least-squares ``theta`` making ``(K0 + sum theta_j K_j) V`` smallest."""
+    if not dirs:
+        return np.zeros(0)
+    A = np.column_stack([(Kj @ V).ravel() for Kj in dirs])
+    b = -(K0 @ V).ravel()
+    theta, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return theta
+
+
+def _y_matrix(theta: Array, pairs: list[tuple[int, int]], d: int) -> Array:
+    Y = np.zeros((d, d))
+    for t, (i, j) in zip(theta, pairs, strict=False):
+        Y[i, j] = Y[j, i] = t
+    return Y
+
+
+def _project_theta(theta: Array, pairs: list[tuple[int, int]], d: int, use_eta: bool) -> Array:
+    """Project Y onto the PSD cone and eta onto eta >= 0."""
+    out = theta.copy()
+    if d:
+        Y = _y_matrix(theta, pairs, d)
+        lam_y, U = np.linalg.eigh(Y)
+        Yp = (U * np.clip(lam_y, 0.0, None)) @ U.T
+        for k, (i, j) in enumerate(pairs):
+            out[k] = Yp[i, j]
+    if use_eta:
+        out[-1] = max(out[-1], 0.0)
+    return out
+
+
+def _refine(
+    K0: Array, dK: list[Array], dZ: list[Array], theta: Array, T: Array, D: Array, Pj: Array,
+    w: float, lam: float, budget: float | None, logdet_D: float, pairs: list[tuple[int, int]],
+    d: int, use_eta: bool, steps: int,
+) -> tuple[float, Array, Array, float] | None:
+    """Minimise ``g`` over the projected affine family by damped Newton; None if never dual feasible."""
+    n = T.shape[0]
+    I = np.eye(n)
+    PK0 = Pj @ K0 @ Pj
+    Kd = [Pj @ Kj @ Pj for Kj in dK]
+    Md = [-Kj + T.T @ Kj @ T - Zj for Kj, Zj in zip(Kd, dZ, strict=True)]
+    if use_eta:
+        Md[-1] = Md[-1] + I
+    M0 = lam * I - PK0 + T.T @ PK0 @ T
+    lin = np.array([-float(np.sum((Kj + Zj) * D)) for Kj, Zj in zip(Kd, dZ, strict=True)])
+    if use_eta:
+        assert budget is not None
+        lin[-1] += budget
+
+    def assemble(th: Array) -> tuple[Array, Array, Array, float]:
+        K = PK0 + sum((t * Kj for t, Kj in zip(th, Kd, strict=True)), np.zeros((n, n)))
+        Z = sum((t * Zj for t, Zj in zip(th, dZ, strict=True)), np.zeros((n, n)))
+        M = M0 + sum((t * Mj for t, Mj in zip(th, Md, strict=True)), np.zeros((n, n)))
+        eta = float(th[-1]) if use_eta else 0.0
+        return 0.5 * (K + K.T), 0.5 * (Z + Z.T), 0.5 * (M + M.T), eta
+
+    def gval(th: Array) -> tuple[float, Array, Array, float, Array | None]:
+        K, Z, M, eta = assemble(th)
+        g, _ = _g(M, K, Z, D, w, eta, budget if use_eta else None, logdet_D)
+        return g, K, Z, eta, M
+
+    def feasible(th: Array) -> bool:
+        if d and float(np.linalg.eigvalsh(_y_matrix(th, pairs, d))[0]) < 0.0:
+            return False
+        return not (use_eta and th[-1] < 0.0)
+
+    g, K, Z, eta, M = gval(theta)
+    if not np.isfinite(g):
+        # shrink the fitted Z/eta towards 0 until M > 0
+        for s in (0.5, 0.25, 0.1, 0.0):
+            g, K, Z, eta, M = gval(s * theta)
+            if np.isfinite(g):
+                theta = s * theta
+                break
+        else:
+            return None
+    for _ in range(steps if theta.size else 0):
+        Minv = np.linalg.inv(M)
+        A = [Minv @ Mj for Mj in Md]
+        grad = np.array([-0.5 * w * float(np.trace(Aj)) for Aj in A]) + lin
+        H = np.array([[0.5 * w * float(np.sum(Ai * Aj.T)) for Aj in A] for Ai in A])
+        try:
+            step = -np.linalg.solve(H + 1e-14 * np.trace(H) * np.eye(len(A)), grad)
+        except np.linalg.LinAlgError:
+            break
+        dec = -float(grad @ step)
+        if not dec > 1e-16 * (1.0 + abs(g)):
+            break
+        t = 1.0
+        while t > 1e-8:
+            th = theta + t * step
+            if feasible(th):
+                g2, K2, Z2, eta2, M2 = gval(th)
+                if np.isfinite(g2) and g2 <= g - 0.25 * t * dec:
+                    theta, g, K, Z, eta, M = th, g2, K2, Z2, eta2, M2
+                    break
+            t *= 0.5
+        else:
+            break
+    return g, K, Z, eta
+
+
+# -- local solve + certificate -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """What a solve hands to the next, related one (budget sweep, new T, V, D).
+
+    Attributes
+    ----------
+    C : ndarray (m, n)
+        The previous optimum (used as the start when it stabilises the new loop).
+    multipliers : tuple of float
+        The previous budget multipliers (augmented-Lagrangian start).
+    """
+
+    C: Array
+    multipliers: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class CertifiedOutcome:
+    """Local optimum in controller space and its dual certificate.
+
+    Attributes
+    ----------
+    status : solvers.Status
+        ``OPTIMAL`` only with a valid bound within ``verify_tol * (1 + |value|)`` of the exact
+        value at a feasible C; ``LOCAL_OPTIMUM`` when the local solve worked but the gap did not
+        close (or the problem is outside the certificate's reach); ``UNBOUNDED``; ``FAILED``.
+    message : str
+    C : ndarray or None
+    value : float or None
+        Exact pictl objective at C.
+    bound : float or None
+        Best certified upper bound (weak duality), None when none was found.
+    gap : float or None
+        ``bound - value``.
+    local : CSpaceOutcome or None
+        The last local solve.
+    certificate : Certificate or None
+        The certificate giving ``bound``.
+    rounds : int
+        Local solve + certify rounds (1 = no polish was needed).
+    seconds : float
+    timings : dict
+        ``{"local": s, "certify": s}`` summed over rounds.
+    """
+
+    status: Status
+    message: str
+    C: Array | None = None
+    value: float | None = None
+    bound: float | None = None
+    gap: float | None = None
+    local: CSpaceOutcome | None = None
+    certificate: Certificate | None = None
+    rounds: int = 0
+    seconds: float = 0.0
+    timings: dict[str, float] | None = None
+
+    @property
+    def warm(self) -> WarmStart | None:
+        """The warm start for a related problem (None without a controller)."""
+        if self.C is None:
+            return None
+        return WarmStart(self.C, self.local.multipliers if self.local is not None else ())
+
+
+def certified_optimum(
+    loop: LinearLoop,
+    objective: Objective,
+    constraints: tuple[Budget, ...] | list[Budget] = (),
+    *,
+    C0: ArrayLike | None = None,
+    verify_tol: float = 1e-6,
+    warm: WarmStart | None = None,
+    gtol: float = 1e-6,
+    max_rounds: int = 3,
+) -> CertifiedOutcome:
+    """Global optimum by a local solve over C plus the Lagrange dual certificate.
+
+    1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
+       this loop, else :func:`pictl.stabilizing_controller`), L-BFGS-B with ``gtol``;
+    2. :func:`certify` at the result;
+    3. if the gap exceeds ``verify_tol * (1 + |value|)``: polish (the local solve again from
+       its end point with a 100x tighter ``gtol`` and the dual refined by more Newton steps)
+       and certify again, up to ``max_rounds`` rounds.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        ``w PI() - lam StatePower()`` (tau = 1, ``w > 0``, ``lam >= 0``) can be certified; any
+        other objective gets the local solve only (status ``LOCAL_OPTIMUM``, no bound).
+    constraints : sequence of pictl.Budget
+        A ``StatePower() <= P`` budget is certified with its multiplier.
+    C0 : array_like, optional
+    verify_tol : float
+    warm : WarmStart, optional
+        From :attr:`CertifiedOutcome.warm` of a related solve.
+    gtol : float
+        First-round L-BFGS-B tolerance.
+    max_rounds : int
+
+    Returns
+    -------
+    CertifiedOutcome
+    """
+    t0 = time.perf_counter()
+    cons = tuple(constraints)
+    spec = analyse(loop, objective, cons)
+    timings = {"local": 0.0, "certify": 0.0}
+    why_not: str | None = None
+    if spec.reason is not None:
+        why_not = spec.reason
+    elif spec.motor:
+        why_not = "the dual certificate covers state-power terms and budgets only (motor power: relaxation)"
+    elif not spec.w > 0:
+        why_not = "the certificate needs a positive weight on PI()"
+    elif spec.unbounded:
+        return CertifiedOutcome(Status.UNBOUNDED, "PI without a state-power penalty or budget is unbounded "
+                                "(rho(R) -> 1 drives log det Sigma to infinity)", seconds=time.perf_counter() - t0)
+    start = C0
+    if start is None and warm is not None and warm.C.shape == (loop.m, loop.n):
+        if float(spectral_radius(loop.T + loop.V @ warm.C)) < 1.0:
+            start = warm.C
+    mult = warm.multipliers if warm is not None and len(warm.multipliers) == len(cons) else None
+    best_cert: Certificate | None = None
+    local: CSpaceOutcome | None = None
+    rounds = 0
+    g = gtol
+    x_start = start
+    try:
+        for rounds in range(1, max_rounds + 1):  # noqa: B007 - rounds is reported
+            t1 = time.perf_counter()
+            local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
+                                  multipliers=mult)
+            timings["local"] += time.perf_counter() - t1
+            if why_not is not None:
+                break
+            t1 = time.perf_counter()
+            cert = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
+                           refine_steps=8 * rounds)
+            timings["certify"] += time.perf_counter() - t1
+            if cert.valid and (best_cert is None or cert.bound < best_cert.bound):
+                best_cert = cert
+            tol_abs = verify_tol * (1.0 + abs(local.value))
+            if best_cert is not None and best_cert.bound - local.value <= tol_abs and local.violation <= 1e-9:
+                break
+            x_start, mult, g = local.C, local.multipliers or None, g * 1e-2
+    except PictlError as exc:
+        return CertifiedOutcome(Status.FAILED, f"local solve failed: {exc}", seconds=time.perf_counter() - t0,
+                                timings=timings)
+    assert local is not None
+    secs = time.perf_counter() - t0
+    if why_not is not None:
+        return CertifiedOutcome(Status.LOCAL_OPTIMUM if local.converged else Status.FAILED,
+                                f"local optimum only, not certified: {why_not}; {local.message}", C=local.C,
+                                value=local.value, local=local, rounds=rounds, seconds=secs, timings=timings)
+    bound = None if best_cert is None else best_cert.bound
+    gap = None if bound is None else bound - local.value
+    tol_abs = verify_tol * (1.0 + abs(local.value))
+    feasible = local.violation <= 1e-9
+    if gap is not None and gap <= tol_abs and feasible:
+        status, msg = Status.OPTIMAL, (f"certified: dual bound within {gap:.2e} of the exact value "
+                                       f"(tolerance {tol_abs:.2e}); {rounds} round(s); {local.message}")
+    else:
+        status = Status.LOCAL_OPTIMUM
+        why = ("no dual feasible point" if gap is None else f"gap {gap:.2e} > {tol_abs:.2e}") + (
+            "" if feasible else f", budget violated by {local.violation:.2e}")
+        msg = f"not certified after {rounds} round(s) ({why}); {local.message}"
+    return CertifiedOutcome(status, msg, C=local.C, value=local.value, bound=bound, gap=gap, local=local,
+                            certificate=best_cert, rounds=rounds, seconds=secs, timings=timings)
