@@ -367,6 +367,10 @@ def local_optimum(
     lag = objective - Combination(tuple((mu, b.term) for mu, b in zip(mult, cons, strict=True))) if cons else None
     g = ev.value_grad(x, lag)[1] if lag is not None else vg[1]  # type: ignore[index]
     viol = ev.violation(x)
+    gmax = float(np.max(np.abs(g))) if g.size else 0.0
+    if not ok and gmax <= 10.0 * max(gtol, 1e-8) * (1.0 + abs(vg[0])):
+        ok = True  # e.g. L-BFGS-B's ABNORMAL line-search exit at a point that is stationary to tolerance
+        msg += f" (accepted: gradient max-norm {gmax:.2e})"
     ok = ok and viol <= feas_tol
     if viol > feas_tol:
         msg += f"; budget violated by {viol:.3g} (relative)"
@@ -374,7 +378,7 @@ def local_optimum(
     return CSpaceOutcome(
         C=np.array(C), theta=None if parameterization is None else np.array(x), value=vg[0],
         iterations=iters, evaluations=ev.count, converged=bool(ok), message=msg,
-        seconds=time.perf_counter() - t0, grad_norm=float(np.max(np.abs(g))) if g.size else 0.0,
+        seconds=time.perf_counter() - t0, grad_norm=gmax,
         violation=viol, multipliers=tuple(float(u) for u in mult),
     )
 

@@ -1,0 +1,323 @@
+"""CasADi + IPOPT in controller space: the ``n m`` entries of C with pictl's exact derivatives.
+
+The lifted CasADi model (:mod:`solvers._casadi_model`) carries ``Sigma`` as ``n(n+1)/2``
+extra unknowns with the Lyapunov equation as constraints. Here IPOPT sees only the entries
+of C (or a parameterisation's ``theta``): a :class:`casadi.Callback` evaluates the objective
+and the budget terms with pictl's Schur-Lyapunov route (Eq. 13, 16, 36), and its Jacobian
+is a second Callback returning pictl's exact adjoint gradients (one Schur factorisation
+serves value and gradients at a point). IPOPT runs with
+``hessian_approximation = limited-memory``; budgets ``term <= limit`` are IPOPT inequality
+constraints with their exact gradients.
+
+Outside the stable region (spectral radius of R >= 1) the callbacks return NaN, which IPOPT
+treats as an evaluation error at a trial point and answers by shortening the step.
+IPOPT's output goes to a captured log (printed only with ``verbose=True``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
+from solvers._cspace import Evaluator, random_stabilizing_starts
+
+__all__ = ["CasadiCSpaceOutcome", "StartOutcome", "SUCCESS_STATUSES", "solve_cspace"]
+
+Array = NDArray[np.float64]
+
+#: IPOPT return statuses counted as a successful start.
+SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """One IPOPT run.
+
+    Attributes
+    ----------
+    value : float or None
+        Exact pictl objective at the end point (None if it is not a stable loop).
+    C : ndarray
+    x : ndarray
+        The decision vector at the end (``C.ravel()`` or ``theta``).
+    return_status : str
+        IPOPT's ``return_status``.
+    success : bool
+        ``return_status`` in :data:`SUCCESS_STATUSES`, a stable end point and feasible budgets.
+    iterations : int
+    seconds : float
+    """
+
+    value: float | None
+    C: Array
+    x: Array
+    return_status: str
+    success: bool
+    iterations: int
+    seconds: float
+
+
+@dataclass(frozen=True)
+class CasadiCSpaceOutcome:
+    """Best of a multistart IPOPT run in controller space.
+
+    Attributes
+    ----------
+    C : ndarray or None
+        Best successful controller (None when every start failed).
+    theta : ndarray or None
+        Its parameters when a parameterisation was given.
+    value : float or None
+        Exact pictl objective at ``C``.
+    success : bool
+        At least one start succeeded.
+    message : str
+    starts : tuple of StartOutcome
+    failed_starts : int
+    seconds : float
+    log : str
+        IPOPT's captured output (empty unless ``capture_log=True``).
+    """
+
+    C: Array | None
+    theta: Array | None
+    value: float | None
+    success: bool
+    message: str
+    starts: tuple[StartOutcome, ...]
+    failed_starts: int
+    seconds: float
+    log: str = ""
+
+
+class _Values(ca.Callback):
+    """``x -> (-f(x), term_1(x), ..., term_b(x))``; NaN outside the stable region."""
+
+    def __init__(self, name: str, ev: Evaluator) -> None:
+        ca.Callback.__init__(self)
+        self._ev = ev
+        self._nx = ev.size
+        self._nb = len(ev.constraints)
+        self._jac: _Jacobian | None = None
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 2
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._nx, 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(1, 1) if i == 0 else ca.Sparsity.dense(self._nb, 1)
+
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
+        x = np.asarray(arg[0], dtype=float).reshape(-1)
+        f = self._ev.value(x)
+        b = self._ev.budget_values(x) if f is not None else None
+        if f is None or b is None:
+            return [ca.DM(np.nan), ca.DM(np.full((self._nb, 1), np.nan))]
+        return [ca.DM(-f), ca.DM(np.asarray(b).reshape(-1, 1))]
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name: str, inames: Sequence[str], onames: Sequence[str], opts: Mapping[str, Any]) -> Any:
+        self._jac = _Jacobian(name, self._ev, list(inames), list(onames), dict(opts))
+        return self._jac
+
+
+class _Jacobian(ca.Callback):
+    """``(x, f, g) -> (d(-f)/dx, dg/dx)`` from pictl's adjoint gradients."""
+
+    def __init__(self, name: str, ev: Evaluator, inames: list[str], onames: list[str], opts: dict[str, Any]) -> None:
+        ca.Callback.__init__(self)
+        self._ev = ev
+        self._nx = ev.size
+        self._nb = len(ev.constraints)
+        self._inames, self._onames = inames, onames
+        self.construct(name, {**opts, "enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return 3
+
+    def get_n_out(self) -> int:
+        return 2
+
+    def get_name_in(self, i: int) -> str:
+        return self._inames[i]
+
+    def get_name_out(self, i: int) -> str:
+        return self._onames[i]
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return [ca.Sparsity.dense(self._nx, 1), ca.Sparsity.dense(1, 1), ca.Sparsity.dense(self._nb, 1)][i]
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        # one block per (output, input) pair: (-f, x) and (g, x)
+        return ca.Sparsity.dense(1 if i == 0 else self._nb, self._nx)
+
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
+        x = np.asarray(arg[0], dtype=float).reshape(-1)
+        nan_f = ca.DM(np.full((1, self._nx), np.nan))
+        nan_g = ca.DM(np.full((self._nb, self._nx), np.nan))
+        r = self._ev.value_grad(x)
+        if r is None:
+            return [nan_f, nan_g]
+        rows = []
+        for b in self._ev.constraints:
+            rb = self._ev.value_grad(x, b.term)
+            if rb is None:
+                return [nan_f, nan_g]
+            rows.append(rb[1])
+        jg = np.array(rows).reshape(self._nb, self._nx)
+        return [ca.DM(-r[1].reshape(1, -1)), ca.DM(jg)]
+
+
+@contextlib.contextmanager
+def _captured(enabled: bool) -> Iterator[io.StringIO]:
+    """Capture IPOPT's output (CasADi routes it through Python's ``sys.stdout``)."""
+    buf = io.StringIO()
+    if not enabled:
+        yield buf
+        return
+    with contextlib.redirect_stdout(buf):
+        yield buf
+
+
+def solve_cspace(
+    loop: LinearLoop,
+    objective: Objective,
+    constraints: Sequence[Budget] = (),
+    *,
+    C0: ArrayLike | None = None,
+    parameterization: Parameterization | None = None,
+    theta0: ArrayLike | None = None,
+    starts: int = 1,
+    seed: int = 0,
+    tol: float = 1e-9,
+    max_iter: int = 3000,
+    memory: int = 20,
+    verbose: bool = False,
+    capture_log: bool = False,
+    ipopt: Mapping[str, Any] | None = None,
+) -> CasadiCSpaceOutcome:
+    """Maximise ``objective`` over C with IPOPT (exact first derivatives, L-BFGS Hessian).
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        Any pictl objective.
+    constraints : sequence of pictl.Budget
+        ``term <= limit`` as IPOPT inequalities.
+    C0 : array_like, optional
+        First start (default :func:`pictl.stabilizing_controller`).
+    parameterization : pictl.Parameterization, optional
+        Optimise ``theta`` (``theta0`` is then the only start used).
+    theta0 : array_like, optional
+    starts : int
+        Number of starts: ``C0`` and ``starts - 1`` random stabilising perturbations of it
+        (:func:`solvers._cspace.random_stabilizing_starts`, seeded with ``seed``).
+    seed : int
+    tol : float
+        IPOPT ``tol``.
+    max_iter : int
+        IPOPT ``max_iter`` per start.
+    memory : int
+        ``limited_memory_max_history``.
+    verbose : bool
+        Let IPOPT print (``print_level`` 5).
+    capture_log : bool
+        Keep IPOPT's output in :attr:`CasadiCSpaceOutcome.log` (printed at ``print_level`` 5).
+    ipopt : mapping, optional
+        Further IPOPT options (override the defaults).
+
+    Returns
+    -------
+    CasadiCSpaceOutcome
+        ``success`` False when every start failed; each start's IPOPT status is kept.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``starts < 1``, a missing ``theta0``, or a loop that cannot be stabilised.
+    """
+    t0 = time.perf_counter()
+    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
+        raise InvalidParameterError(f"starts must be an integer >= 1, got {starts!r:.40}")
+    cons = tuple(constraints)
+    ev = Evaluator(loop, objective, cons, parameterization)
+    if parameterization is not None:
+        if theta0 is None:
+            raise InvalidParameterError("theta0: a parameterised solve needs its starting parameters")
+        x_starts = [parameterization.check_params(theta0).astype(float)]
+    else:
+        base = None if C0 is None else loop.check_controller(C0)
+        cs = random_stabilizing_starts(loop, starts - 1, seed=seed, C0=base) if starts > 1 else []
+        if base is None:
+            base = random_stabilizing_starts(loop, 1, seed=seed, scale=0.0)[0]
+        x_starts = [np.asarray(C, dtype=float).ravel() for C in [base, *cs]]
+    opts: dict[str, Any] = {
+        "hessian_approximation": "limited-memory",
+        "limited_memory_max_history": memory,
+        "tol": tol,
+        "acceptable_tol": max(tol, 1e-7),
+        "max_iter": max_iter,
+        "print_level": 5 if (verbose or capture_log) else 0,
+        "sb": "yes",
+    }
+    if ipopt:
+        opts.update({k.removeprefix("ipopt."): v for k, v in ipopt.items()})
+    cb = _Values("pictl_cspace", ev)
+    x = ca.MX.sym("x", ev.size)
+    fg = cb(x)
+    solver = ca.nlpsol("pictl_cspace_nlp", "ipopt", {"x": x, "f": fg[0], "g": fg[1]},
+                       {"ipopt": opts, "print_time": False, "error_on_fail": False,
+                        "show_eval_warnings": False, "calc_lam_p": False})
+    ubg = np.array([b.limit for b in cons])
+    lbg = np.full(len(cons), -np.inf)
+    results: list[StartOutcome] = []
+    log_parts: list[str] = []
+    for xs in x_starts:
+        t1 = time.perf_counter()
+        with _captured(not verbose) as buf:
+            try:
+                sol = solver(x0=xs, lbg=lbg, ubg=ubg)
+                xf = np.asarray(sol["x"], dtype=float).reshape(-1)
+                stats = dict(solver.stats())
+                status = str(stats.get("return_status", "unknown"))
+                iters = int(stats.get("iter_count", 0))
+            except RuntimeError as exc:  # CasADi wraps callback/IPOPT errors
+                xf, status, iters = xs, f"exception: {exc}", 0
+        if capture_log:
+            log_parts.append(buf.getvalue())
+        value = ev.value(xf)
+        ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 1e-7
+        results.append(StartOutcome(value, np.array(ev.matrix(xf)), xf.copy(), status, bool(ok), iters,
+                                    time.perf_counter() - t1))
+    good = [r for r in results if r.success and r.value is not None]
+    failed = len(results) - len(good)
+    secs = time.perf_counter() - t0
+    statuses = ", ".join(sorted({r.return_status for r in results}))
+    log = "".join(log_parts)
+    if not good:
+        return CasadiCSpaceOutcome(None, None, None, False,
+                                   f"every IPOPT start failed ({statuses})", tuple(results), failed, secs, log)
+    best = max(good, key=lambda r: r.value)  # type: ignore[arg-type, return-value]
+    theta = None if parameterization is None else best.x
+    msg = (f"IPOPT in controller space (limited-memory Hessian): best of {len(results)} start(s), "
+           f"{failed} failed; statuses: {statuses}")
+    return CasadiCSpaceOutcome(best.C, theta, best.value, True, msg, tuple(results), failed, secs, log)
+

@@ -1,0 +1,72 @@
+"""CasADi + IPOPT in controller space (solvers._casadi_cspace): agreement with the L-BFGS route for tau >= 2,
+budgets as IPOPT constraints, parameterisations, captured output, honest statuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+from solvers._casadi_cspace import solve_cspace
+from solvers._cspace import local_optimum, random_stabilizing_starts
+
+
+def loop_of(n: int, m: int, seed: int) -> pictl.LinearLoop:
+    return pictl.random_loop(n, m, seed=seed, spectral_radius=0.6)
+
+
+@pytest.mark.parametrize(("n", "m", "tau", "seed", "k"), [(4, 2, 2, 0, 8), (6, 2, 3, 1, 3), (6, 3, 1, 2, 3)])
+def test_agrees_with_lbfgs(n: int, m: int, tau: int, seed: int, k: int) -> None:
+    # (4, 2, tau = 2) has two local optima (-0.7428 and -0.6897): both routes must find the better one
+    loop = loop_of(n, m, seed)
+    obj = pictl.PI(tau) - 0.2 * pictl.StatePower()
+    out = solve_cspace(loop, obj, starts=k, seed=seed)
+    # the L-BFGS route from the same starts (C = 0 and seeded perturbations of it)
+    C0 = np.zeros((m, n))
+    starts = [C0, *random_stabilizing_starts(loop, k - 1, seed=seed, C0=C0)]
+    ref = max(local_optimum(loop, obj, C0=C).value for C in starts)
+    assert out.success and out.failed_starts == 0, out.message
+    assert out.value == pytest.approx(ref, abs=1e-7)
+    assert out.value == pytest.approx(obj.value(loop, out.C), abs=1e-14)
+
+
+def test_budget_constraint_with_exact_gradient() -> None:
+    loop = loop_of(4, 2, 1)
+    P = 0.95 * pictl.StatePower().value(loop, local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower()).C)
+    cons = (pictl.StatePower() <= P,)
+    ref = local_optimum(loop, pictl.PI(), cons, method="slsqp")
+    out = solve_cspace(loop, pictl.PI(), cons)
+    assert out.success, out.message
+    assert out.C is not None and pictl.StatePower().value(loop, out.C) <= P * (1 + 1e-7)
+    assert out.value == pytest.approx(ref.value, abs=1e-6)
+
+
+def test_parameterization() -> None:
+    w, omega = 0.4, 0.8
+    loop = pictl.LinearLoop(w * pictl.rotation(omega), np.eye(2), np.eye(2))
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    out = solve_cspace(loop, obj, parameterization=pictl.Rotation(), theta0=[0.1, 0.3])
+    ref = local_optimum(loop, obj, parameterization=pictl.Rotation(), theta0=[0.1, 0.3])
+    assert out.success and out.theta is not None
+    assert out.value == pytest.approx(ref.value, abs=1e-8)
+
+
+def test_output_is_captured(capfd: pytest.CaptureFixture[str]) -> None:
+    loop = loop_of(3, 1, 0)
+    out = solve_cspace(loop, pictl.PI() - 0.2 * pictl.StatePower(), capture_log=True)
+    printed = capfd.readouterr()
+    assert "Ipopt" not in printed.out and "EXIT" not in printed.out
+    assert "EXIT" in out.log
+
+
+def test_iteration_limit_is_reported_as_failure() -> None:
+    loop = loop_of(5, 2, 3)
+    out = solve_cspace(loop, pictl.PI(2) - 0.2 * pictl.StatePower(), max_iter=2)
+    assert not out.success and out.C is None
+    assert out.starts[0].return_status == "Maximum_Iterations_Exceeded"
+    assert "failed" in out.message
+
+
+def test_bad_starts() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="starts"):
+        solve_cspace(loop_of(3, 1, 0), pictl.PI(), starts=0)

@@ -1,0 +1,118 @@
+"""Lagrange dual certificate (solvers._certificate): bounds checked independently by weak duality against
+random multistarts, agreement with the lifted convex route, the singular-R trap, warm starts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+import solvers
+import solvers._certificate as certmod
+from solvers import Status
+from solvers._certificate import certified_optimum, certify, dual_bound
+from solvers._cspace import local_optimum, random_stabilizing_starts
+
+LAM = 0.2
+
+
+def loop_of(n: int, m: int, seed: int) -> pictl.LinearLoop:
+    return pictl.random_loop(n, m, seed=seed, spectral_radius=0.6)
+
+
+def independent_values(loop: pictl.LinearLoop, obj: pictl.Objective, count: int, seed: int) -> list[float]:
+    """Values at random stabilising controllers and at local optima from random starts (no certificate)."""
+    vals = []
+    for i, C in enumerate(random_stabilizing_starts(loop, count, seed=seed, scale=2.0)):
+        vals.append(obj.value(loop, C))
+        if i < 3:
+            vals.append(local_optimum(loop, obj, C0=C, gtol=1e-7).value)
+    return vals
+
+
+@pytest.mark.parametrize(("n", "m", "seed"), [(3, 1, 0), (4, 2, 1), (5, 3, 2), (8, 2, 3)])
+def test_certified_optimum_equals_the_lifted_route_and_bounds_every_multistart_value(n: int, m: int, seed: int) -> None:
+    loop = loop_of(n, m, seed)
+    obj = pictl.PI() - LAM * pictl.StatePower()
+    out = certified_optimum(loop, obj)
+    ref = solvers.maximize(loop, obj, "cvxpy")
+    assert out.status is Status.OPTIMAL, out.message
+    assert out.value == pytest.approx(ref.value, abs=1e-7)
+    assert out.bound is not None and out.gap is not None and 0.0 <= out.gap + 1e-10 <= 1e-6 * (1 + abs(out.value))
+    for v in independent_values(loop, obj, 12, seed):
+        assert v <= out.bound + 1e-9  # weak duality
+
+
+def test_budget_certificate_and_multiplier() -> None:
+    loop = loop_of(5, 2, 4)
+    C_pen = local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower()).C
+    P = 0.97 * pictl.StatePower().value(loop, C_pen)
+    cons = (pictl.StatePower() <= P,)
+    out = certified_optimum(loop, pictl.PI(), cons)
+    ref = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=cons)
+    assert out.status is Status.OPTIMAL, out.message
+    assert out.value == pytest.approx(ref.value, abs=1e-6)
+    assert out.certificate is not None and out.certificate.eta > 0
+    # weak duality against feasible random points (inside the budget)
+    for C in random_stabilizing_starts(loop, 30, seed=1, scale=1.0, C0=out.C):
+        if pictl.StatePower().value(loop, C) <= P:
+            assert pictl.PI().value(loop, C) <= out.bound + 1e-9
+
+
+def test_singular_optimum_needs_z_on_the_null_space(monkeypatch: pytest.MonkeyPatch) -> None:
+    loop = pictl.random_loop(10, 2, seed=1)  # its optimum has a singular R
+    C = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower()).C
+    full = certify(loop, C, lam=0.1)
+    assert full.valid and full.null_dim >= 1 and full.gap < 1e-8
+    monkeypatch.setattr(certmod, "MAX_NULL_DIM", 0)  # Z = 0: the trap of notes/math.md
+    no_z = certify(loop, C, lam=0.1, refine_steps=0)
+    assert not no_z.valid or no_z.gap > 100 * max(full.gap, 1e-12)
+
+
+def test_any_dual_feasible_point_bounds_the_optimum() -> None:
+    loop = loop_of(5, 2, 6)
+    lam = 0.3
+    opt = certified_optimum(loop, pictl.PI() - lam * pictl.StatePower())
+    assert opt.value is not None
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(40):
+        X = rng.standard_normal((5, 5))
+        K = 0.05 * (X + X.T)
+        Y = rng.standard_normal((5, 5))
+        Z = 0.02 * Y @ Y.T
+        g, why = dual_bound(loop, K, Z, w=1.0, lam=lam)
+        if np.isfinite(g):
+            checked += 1
+            assert g >= opt.value - 1e-10
+        else:
+            assert why
+    assert checked > 10
+
+
+def test_dual_bound_rejects_infeasible_points() -> None:
+    loop = loop_of(3, 1, 0)
+    assert dual_bound(loop, np.zeros((3, 3)), -np.eye(3), w=1.0, lam=0.2)[0] == float("inf")
+    assert dual_bound(loop, np.zeros((3, 3)), np.zeros((3, 3)), w=1.0, lam=-1.0)[0] == float("inf")
+
+
+def test_not_certifiable_and_unbounded_problems() -> None:
+    loop = loop_of(4, 2, 1)
+    out = certified_optimum(loop, pictl.PI(2) - LAM * pictl.StatePower())
+    assert out.status is Status.LOCAL_OPTIMUM and out.bound is None and "not certified" in out.message
+    assert certified_optimum(loop, pictl.PI()).status is Status.UNBOUNDED
+
+
+def test_warm_start_budget_sweep_and_new_world() -> None:
+    loop = loop_of(10, 3, 7)
+    first = certified_optimum(loop, pictl.PI() - 0.2 * pictl.StatePower())
+    assert first.status is Status.OPTIMAL and first.warm is not None
+    # a nearby penalty and a perturbed world, from the previous optimum
+    for lam, lp in ((0.21, loop), (0.2, pictl.LinearLoop(loop.T * 1.02, loop.V, loop.noise_covariance))):
+        obj = pictl.PI() - lam * pictl.StatePower()
+        warm = certified_optimum(lp, obj, warm=first.warm)
+        cold = certified_optimum(lp, obj)
+        assert warm.status is Status.OPTIMAL
+        assert warm.value == pytest.approx(cold.value, abs=1e-7)
+        assert warm.local is not None and cold.local is not None
+        assert warm.local.iterations < cold.local.iterations

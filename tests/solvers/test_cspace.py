@@ -1,0 +1,116 @@
+"""Local optima in controller space (solvers._cspace): agreement with the lifted convex route, budgets,
+parameterisations, robustness at the edge of the stable region."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+import solvers
+from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
+
+
+def under_actuated(n: int, m: int, seed: int) -> pictl.LinearLoop:
+    return pictl.random_loop(n, m, seed=seed, spectral_radius=0.6)
+
+
+@pytest.mark.parametrize(("n", "m", "seed"), [(3, 1, 0), (4, 2, 1), (5, 3, 2)])
+def test_lbfgs_reaches_the_certified_convex_optimum(n: int, m: int, seed: int) -> None:
+    loop = under_actuated(n, m, seed)
+    obj = pictl.PI() - 0.2 * pictl.StatePower()
+    ref = solvers.maximize(loop, obj, "cvxpy")
+    assert ref.status is solvers.Status.OPTIMAL
+    out = local_optimum(loop, obj)
+    assert out.converged
+    assert out.value == pytest.approx(ref.value, abs=1e-8)
+    assert out.value == pytest.approx(obj.value(loop, out.C), abs=1e-14)
+    assert out.grad_norm < 1e-5
+
+
+def test_full_actuation_closed_form() -> None:
+    # V = I: Sigma* = 1/(2 lam) I, value n/2 ln(1/(2 lam sigma^2)) - n/2
+    n, lam = 4, 0.2
+    loop = pictl.LinearLoop(0.3 * np.eye(n), np.eye(n), np.eye(n))
+    out = local_optimum(loop, pictl.PI() - lam * pictl.StatePower())
+    assert out.value == pytest.approx(0.5 * n * np.log(1 / (2 * lam)) - n / 2, abs=1e-9)
+
+
+@pytest.mark.parametrize("method", ["slsqp", "auglag"])
+def test_state_budget_matches_the_convex_route(method: str) -> None:
+    loop = under_actuated(4, 2, 1)
+    P = 0.95 * pictl.StatePower().value(loop, local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower()).C)
+    cons = (pictl.StatePower() <= P,)
+    ref = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=cons)
+    out = local_optimum(loop, pictl.PI(), cons, method=method)
+    assert out.converged, out.message
+    assert out.violation <= 1e-9
+    assert out.value == pytest.approx(ref.value, abs=1e-6)
+    assert len(out.multipliers) == 1 and out.multipliers[0] > 0  # the budget is active
+
+
+def test_motor_power_and_weight_decay_gradients_drive_a_stationary_point() -> None:
+    loop = under_actuated(5, 2, 3)
+    obj = pictl.PI(2) - 0.1 * pictl.StatePower() - 0.05 * pictl.MotorPower() - 0.01 * pictl.WeightDecay()
+    out = local_optimum(loop, obj)
+    assert out.converged
+    g = obj.gradient(loop, out.C)
+    assert float(np.max(np.abs(g))) < 1e-6
+    # no random perturbation of a local maximum is better
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        C = out.C + 1e-3 * rng.standard_normal(out.C.shape)
+        assert obj.value(loop, C) <= out.value + 1e-12
+
+
+def test_parameterization_rotation_controller() -> None:
+    # C = c U(phi) on the resonance world T = w U(omega) (Sec 4.2.1), penalised: a stationary point in (c, phi)
+    # that beats a grid over (c, phi) and is below the optimum over the full C.
+    w, omega = 0.4, 0.8
+    loop = pictl.LinearLoop(w * pictl.rotation(omega), np.eye(2), np.eye(2))
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    par = pictl.Rotation()
+    out = local_optimum(loop, obj, parameterization=par, theta0=[0.1, 0.3])
+    assert out.theta is not None and out.converged
+    assert np.allclose(out.C, par.matrix(out.theta))
+    _, g = obj.parameter_gradient(loop, par, out.theta)
+    assert float(np.max(np.abs(g))) < 1e-6
+    grid = [obj.value(loop, par.matrix([c, p])) for c in np.linspace(0.0, 0.5, 11) for p in np.linspace(-np.pi, np.pi, 25)
+            if pictl.spectral_radius(loop.T + par.matrix([c, p])) < 1]
+    assert out.value >= max(grid) - 1e-12
+    assert out.value <= local_optimum(loop, obj).value + 1e-10
+
+
+def test_start_near_the_edge_of_the_stable_region_stays_stable() -> None:
+    loop = under_actuated(6, 2, 4)
+    C0 = random_stabilizing_starts(loop, 1, seed=5, scale=30.0)[0]  # pushed until rho just below 0.999
+    out = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower(), C0=C0)
+    assert float(pictl.spectral_radius(loop.T + loop.V @ out.C)) < 1.0
+    assert out.converged
+    ref = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower())
+    assert out.value == pytest.approx(ref.value, abs=1e-7)
+
+
+def test_unstable_world_starts_from_a_stabilising_controller() -> None:
+    loop = pictl.random_loop(5, 3, seed=2, spectral_radius=1.3)
+    out = local_optimum(loop, pictl.PI() - 0.2 * pictl.StatePower())
+    assert out.converged and float(pictl.spectral_radius(loop.T + loop.V @ out.C)) < 1.0
+
+
+def test_evaluator_returns_none_outside_the_stable_region() -> None:
+    loop = under_actuated(3, 1, 0)
+    ev = Evaluator(loop, pictl.PI())
+    assert ev.value_grad(np.full(3, 50.0)) is None
+    assert ev.violation(np.full(3, 50.0)) == float("inf")
+
+
+def test_bad_arguments() -> None:
+    loop = under_actuated(3, 1, 0)
+    with pytest.raises(pictl.InvalidParameterError, match="method"):
+        local_optimum(loop, pictl.PI(), method="newton")
+    with pytest.raises(pictl.InvalidParameterError, match="budgets"):
+        local_optimum(loop, pictl.PI(), (pictl.StatePower() <= 10.0,), method="lbfgs")
+    with pytest.raises(pictl.InvalidParameterError, match="theta0"):
+        local_optimum(loop, pictl.PI(), parameterization=pictl.Rotation())
+    with pytest.raises(pictl.InvalidParameterError, match="C0"):
+        local_optimum(loop, pictl.PI(), C0=np.full((1, 3), 50.0))
