@@ -1,0 +1,211 @@
+"""Benchmark of the controller-space routes of issue 9: optima at n = 100-200.
+
+Baseline, measured in the same run for every problem: scipy L-BFGS-B over the entries of C
+on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memory,
+``gtol = 1e-9``, ``ftol = 1e-15``); it finds a local optimum and certifies nothing.
+
+Routes (all figures are ratios against that baseline):
+
+* certified: ``solvers._certificate.certified_optimum`` (L-BFGS-B over C, then the Lagrange
+  dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
+* casadi-C: ``solvers._casadi_cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
+  through casadi Callbacks, limited-memory Hessian), one start, tau = 1 and 2; casadi-C+ the
+  same with ``presolve=True`` (L-BFGS-B first, IPOPT from its end point); and the failed
+  starts over 3 multistarts at tau = 2 (pure IPOPT);
+* in the scaling sweep also the lifted routes of today (``solvers.maximize`` with the cvxpy
+  backend's Newton route and the lifted CasADi backend) while they are still fast.
+
+Targets (issue 9): certified optimum for n = 100 (m = 5, 50) and n = 200 (m = 10, 100) in at
+most 2x the baseline time (goal 0.5x) with value >= the baseline's; CasADi one start at
+n = 100, m in {5, 50}, tau in {1, 2} within 2x of the baseline, value >= the baseline's;
+fewer than 5 % failed starts over tau = 2 and 3 multistarts. "Value >= baseline" is judged
+with a tolerance of 1e-9 (1 + |value|) (both are local solves stopped by tolerances).
+
+One BLAS thread (``threadpoolctl.threadpool_limits(1)``). ``--quick``: small sizes only.
+Exits with status 1 if a target is missed (full run only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.optimize as so
+from threadpoolctl import threadpool_limits
+
+import pictl
+import solvers
+from solvers._casadi_cspace import solve_cspace
+from solvers._certificate import certified_optimum
+
+LAM = 0.1
+SEED = 2012
+RADIUS = 0.8
+VALUE_TOL = 1e-9
+
+
+def make_loop(n: int, m: int) -> pictl.LinearLoop:
+    """Random stable world, random V, anisotropic D (pictl.random_loop)."""
+    return pictl.random_loop(n, m, seed=SEED, spectral_radius=RADIUS)
+
+
+def baseline(loop: pictl.LinearLoop, obj: pictl.Objective) -> tuple[float, float]:
+    """(seconds, value) of plain scipy L-BFGS-B over C from C = 0."""
+    m, n = loop.m, loop.n
+    big = 1e10
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        try:
+            v, g = obj.value_and_gradient(loop, x.reshape(m, n))
+        except pictl.PictlError:
+            return big, np.zeros_like(x)
+        return -v, -g.ravel()
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = so.minimize(fun, np.zeros(m * n), jac=True, method="L-BFGS-B",
+                          options={"maxiter": 20000, "maxfun": 80000, "gtol": 1e-9, "ftol": 1e-15})
+    return time.perf_counter() - t0, float(obj.value(loop, res.x.reshape(m, n)))
+
+
+def timed(f: Callable[[], Any]) -> tuple[float, Any]:
+    t0 = time.perf_counter()
+    out = f()
+    return time.perf_counter() - t0, out
+
+
+def ok_value(v: float | None, ref: float) -> bool:
+    return v is not None and v >= ref - VALUE_TOL * (1.0 + abs(ref))
+
+
+def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -> None:
+    print("scale: table (PI(tau) - 0.1 StatePower(), random loops, seed 2012, rho(T) = 0.8)", flush=True)
+    print(f"scale: {'n':>4} {'m':>4} {'tau':>3}  {'route':<10} {'status':<22} {'gap':>9} {'time':>8} "
+          f"{'ratio':>6} {'value - baseline':>17}", flush=True)
+    for n, m in cases:
+        loop = make_loop(n, m)
+        for tau in (1, 2):
+            obj = pictl.PI(tau) - LAM * pictl.StatePower()
+            if tau == 2 and n not in casadi_n:
+                continue
+            tb, vb = baseline(loop, obj)
+            print(f"scale: {n:>4} {m:>4} {tau:>3}  {'baseline':<10} {'L-BFGS-B (no bound)':<22} {'-':>9} "
+                  f"{tb:>7.2f}s {1.0:>6.2f} {0.0:>17.1e}  value {vb:.10f}", flush=True)
+            if tau == 1:
+                tc, out = timed(lambda lp=loop, ob=obj: certified_optimum(lp, ob))
+                gap = "-" if out.gap is None else f"{out.gap:.1e}"
+                dv = (out.value - vb) if out.value is not None else float("nan")
+                good = out.status is solvers.Status.OPTIMAL and tc <= 2.0 * tb and ok_value(out.value, vb)
+                print(f"scale: {n:>4} {m:>4} {tau:>3}  {'certified':<10} {out.status.value:<22} {gap:>9} "
+                      f"{tc:>7.2f}s {tc / tb:>6.2f} {dv:>17.1e}  rounds {out.rounds}, local "
+                      f"{out.timings['local']:.2f}s, certify {out.timings['certify']:.2f}s "
+                      f"[{'ok' if good else 'MISSED'}]", flush=True)
+                if not good:
+                    failed.append(f"certified n={n} m={m}")
+            if n in casadi_n:
+                for label, pre in (("casadi-C", False), ("casadi-C+", True)):
+                    tk, ko = timed(lambda lp=loop, ob=obj, pr=pre: solve_cspace(lp, ob, presolve=pr))
+                    st = ko.starts[0]
+                    dv = (ko.value - vb) if ko.value is not None else float("nan")
+                    good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
+                    print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
+                          f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
+                          f"{' after L-BFGS-B presolve' if pre else ''} [{'ok' if good else 'MISSED'}]", flush=True)
+                    if not good:
+                        failed.append(f"{label} n={n} m={m} tau={tau}")
+
+
+def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None:
+    total = bad = 0
+    statuses: dict[str, int] = {}
+    for n, m in cases:
+        obj = pictl.PI(2) - LAM * pictl.StatePower()
+        ko = solve_cspace(make_loop(n, m), obj, starts=3, seed=7)
+        total += len(ko.starts)
+        bad += ko.failed_starts
+        for s in ko.starts:
+            statuses[s.return_status] = statuses.get(s.return_status, 0) + 1
+    frac = bad / max(total, 1)
+    good = frac < 0.05
+    print(f"scale: casadi-C tau = 2, 3 starts on {cases}: {bad}/{total} failed starts ({100 * frac:.0f} %, "
+          f"target < 5 %), statuses {statuses} [{'ok' if good else 'MISSED'}]", flush=True)
+    if not good:
+        failed.append("casadi multistart failures")
+
+
+def fit(ns: list[int], ts: list[float]) -> float:
+    """Least-squares slope of log t against log n (points with n >= 20 when there are >= 2 of them)."""
+    pts = [(n, t) for n, t in zip(ns, ts, strict=True) if n >= 20 and t > 0]
+    if len(pts) < 2:
+        pts = [(n, t) for n, t in zip(ns, ts, strict=True) if t > 0]
+    if len(pts) < 2:
+        return float("nan")
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: int) -> None:
+    print("scale: sweep, m = max(2, n // 10) (the under-actuated case), PI() - 0.1 StatePower()", flush=True)
+    routes: dict[str, tuple[list[int], list[float]]] = {}
+
+    def add(name: str, n: int, t: float) -> None:
+        routes.setdefault(name, ([], []))
+        routes[name][0].append(n)
+        routes[name][1].append(t)
+
+    obj = pictl.PI() - LAM * pictl.StatePower()
+    for n in ns:
+        m = max(2, n // 10)
+        loop = make_loop(n, m)
+        tb, vb = baseline(loop, obj)
+        add("baseline L-BFGS-B", n, tb)
+        tc, out = timed(lambda lp=loop: certified_optimum(lp, obj))
+        add("certified (C space)", n, tc)
+        line = f"scale: n = {n:>3}, m = {m:>2}: baseline {tb:.3f}s; certified {tc:.3f}s ({tc / tb:.2f}x, {out.status.value})"
+        if n <= casadi_max:
+            tk, ko = timed(lambda lp=loop: solve_cspace(lp, obj))
+            add("casadi-C (IPOPT over C)", n, tk)
+            line += f"; casadi-C {tk:.3f}s ({tk / tb:.2f}x)"
+        if n <= lifted_max:
+            tl, rl = timed(lambda lp=loop: solvers.maximize(lp, obj, "cvxpy"))
+            add("lifted cvxpy Newton", n, tl)
+            line += f"; lifted cvxpy {tl:.3f}s ({tl / tb:.2f}x, {rl.status.value})"
+        if n <= lifted_casadi_max:
+            tlc, rlc = timed(lambda lp=loop: solvers.maximize(lp, obj, "casadi", starts=1))
+            add("lifted casadi", n, tlc)
+            line += f"; lifted casadi {tlc:.3f}s ({tlc / tb:.2f}x, {rlc.status.value})"
+        print(line, flush=True)
+    print("scale: fitted log-log exponents (time ~ n^k, points with n >= 20):", flush=True)
+    for name, (nn, tt) in routes.items():
+        print(f"scale:   {name:<26} k = {fit(nn, tt):.2f} over n = {nn[0]}..{nn[-1]}", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes only (about a minute)")
+    args = ap.parse_args(argv)
+    failed: list[str] = []
+    with threadpool_limits(limits=1, user_api="blas"):
+        if args.quick:
+            table([(30, 3), (30, 15)], {30}, failed)
+            multistart_failures([(20, 2), (20, 10)], failed)
+            sweep([10, 20, 30, 40], lifted_max=30, casadi_max=40, lifted_casadi_max=20)
+            print("scale: quick run: targets refer to the full run", flush=True)
+            return 0
+        table([(100, 5), (100, 50), (200, 10), (200, 100)], {100}, failed)
+        multistart_failures([(100, 5), (100, 50)], failed)
+        sweep([10, 20, 30, 50, 100, 150, 200], lifted_max=30, casadi_max=100, lifted_casadi_max=20)
+    if failed:
+        print(f"scale: MISSED: {', '.join(failed)}", flush=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
