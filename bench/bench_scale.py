@@ -88,37 +88,49 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
     print("scale: table (PI(tau) - 0.1 StatePower(), random loops, seed 2012, rho(T) = 0.8)", flush=True)
     print(f"scale: {'n':>4} {'m':>4} {'tau':>3}  {'route':<10} {'status':<22} {'gap':>9} {'time':>8} "
           f"{'ratio':>6} {'value - baseline':>17}", flush=True)
+    base: dict[tuple[int, int, int], tuple[float, float]] = {}
+
+    def base_row(n: int, m: int, tau: int) -> tuple[float, float]:
+        obj = pictl.PI(tau) - LAM * pictl.StatePower()
+        tb, vb = baseline(make_loop(n, m), obj)
+        base[n, m, tau] = (tb, vb)
+        print(f"scale: {n:>4} {m:>4} {tau:>3}  {'baseline':<10} {'L-BFGS-B (no bound)':<22} {'-':>9} "
+              f"{tb:>7.2f}s {1.0:>6.2f} {0.0:>17.1e}  value {vb:.10f}", flush=True)
+        return tb, vb
+
+    # certified route first (tau = 1), all sizes
     for n, m in cases:
+        loop = make_loop(n, m)
+        obj = pictl.PI() - LAM * pictl.StatePower()
+        tb, vb = base_row(n, m, 1)
+        tc, out = timed(lambda lp=loop, ob=obj: certified_optimum(lp, ob))
+        gap = "-" if out.gap is None else f"{out.gap:.1e}"
+        dv = (out.value - vb) if out.value is not None else float("nan")
+        good = out.status is solvers.Status.OPTIMAL and tc <= 2.0 * tb and ok_value(out.value, vb)
+        print(f"scale: {n:>4} {m:>4} {1:>3}  {'certified':<10} {out.status.value:<22} {gap:>9} "
+              f"{tc:>7.2f}s {tc / tb:>6.2f} {dv:>17.1e}  rounds {out.rounds}, local "
+              f"{out.timings['local']:.2f}s, certify {out.timings['certify']:.2f}s "
+              f"[{'ok' if good else 'MISSED'}]", flush=True)
+        if not good:
+            failed.append(f"certified n={n} m={m}")
+    # CasADi over C, one start, tau = 1 and 2
+    for n, m in cases:
+        if n not in casadi_n:
+            continue
         loop = make_loop(n, m)
         for tau in (1, 2):
             obj = pictl.PI(tau) - LAM * pictl.StatePower()
-            if tau == 2 and n not in casadi_n:
-                continue
-            tb, vb = baseline(loop, obj)
-            print(f"scale: {n:>4} {m:>4} {tau:>3}  {'baseline':<10} {'L-BFGS-B (no bound)':<22} {'-':>9} "
-                  f"{tb:>7.2f}s {1.0:>6.2f} {0.0:>17.1e}  value {vb:.10f}", flush=True)
-            if tau == 1:
-                tc, out = timed(lambda lp=loop, ob=obj: certified_optimum(lp, ob))
-                gap = "-" if out.gap is None else f"{out.gap:.1e}"
-                dv = (out.value - vb) if out.value is not None else float("nan")
-                good = out.status is solvers.Status.OPTIMAL and tc <= 2.0 * tb and ok_value(out.value, vb)
-                print(f"scale: {n:>4} {m:>4} {tau:>3}  {'certified':<10} {out.status.value:<22} {gap:>9} "
-                      f"{tc:>7.2f}s {tc / tb:>6.2f} {dv:>17.1e}  rounds {out.rounds}, local "
-                      f"{out.timings['local']:.2f}s, certify {out.timings['certify']:.2f}s "
-                      f"[{'ok' if good else 'MISSED'}]", flush=True)
+            tb, vb = base[n, m, tau] if (n, m, tau) in base else base_row(n, m, tau)
+            for label, pre in (("casadi-C", False), ("casadi-C+", True)):
+                tk, ko = timed(lambda lp=loop, ob=obj, pr=pre: solve_cspace(lp, ob, presolve=pr))
+                st = ko.starts[0]
+                dv = (ko.value - vb) if ko.value is not None else float("nan")
+                good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
+                print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
+                      f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
+                      f"{' after L-BFGS-B presolve' if pre else ''} [{'ok' if good else 'MISSED'}]", flush=True)
                 if not good:
-                    failed.append(f"certified n={n} m={m}")
-            if n in casadi_n:
-                for label, pre in (("casadi-C", False), ("casadi-C+", True)):
-                    tk, ko = timed(lambda lp=loop, ob=obj, pr=pre: solve_cspace(lp, ob, presolve=pr))
-                    st = ko.starts[0]
-                    dv = (ko.value - vb) if ko.value is not None else float("nan")
-                    good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
-                    print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
-                          f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
-                          f"{' after L-BFGS-B presolve' if pre else ''} [{'ok' if good else 'MISSED'}]", flush=True)
-                    if not good:
-                        failed.append(f"{label} n={n} m={m} tau={tau}")
+                    failed.append(f"{label} n={n} m={m} tau={tau}")
 
 
 def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None:
@@ -137,6 +149,32 @@ def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None
           f"target < 5 %), statuses {statuses} [{'ok' if good else 'MISSED'}]", flush=True)
     if not good:
         failed.append("casadi multistart failures")
+
+
+def warm_sweep(n: int, m: int, lams: list[float]) -> None:
+    """Issue item 5: a penalty sweep and a perturbed world, each re-solved from the previous optimum."""
+    loop = make_loop(n, m)
+    t_cold = t_warm = 0.0
+    it_cold = it_warm = 0
+    prev = None
+    worlds = [loop] * len(lams) + [pictl.LinearLoop(loop.T * (1 + 0.01 * k), loop.V, loop.noise_covariance)
+                                   for k in (1, 2)]
+    for lam, lp in zip([*lams, lams[-1], lams[-1]], worlds, strict=True):
+        obj = pictl.PI() - lam * pictl.StatePower()
+        tc, cold = timed(lambda lp=lp, ob=obj: certified_optimum(lp, ob))
+        tw, warm = timed(lambda lp=lp, ob=obj, pv=prev: certified_optimum(lp, ob, warm=pv))
+        assert cold.value is not None and warm.value is not None
+        if abs(cold.value - warm.value) > 1e-7 * (1 + abs(cold.value)) or warm.status is not solvers.Status.OPTIMAL:
+            print(f"scale:   warm start lam = {lam:g}: {warm.status.value}, value {warm.value} vs cold {cold.value}",
+                  flush=True)
+        t_cold += tc
+        t_warm += tw
+        it_cold += cold.local.iterations if cold.local else 0
+        it_warm += warm.local.iterations if warm.local else 0
+        prev = warm.warm
+    print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02: cold {t_cold:.2f}s "
+          f"({it_cold} L-BFGS-B iterations), warm {t_warm:.2f}s ({it_warm}): {t_warm / t_cold:.2f}x of cold",
+          flush=True)
 
 
 def fit(ns: list[int], ts: list[float]) -> float:
@@ -163,13 +201,13 @@ def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: in
     for n in ns:
         m = max(2, n // 10)
         loop = make_loop(n, m)
-        tb, vb = baseline(loop, obj)
+        tb, _ = baseline(loop, obj)
         add("baseline L-BFGS-B", n, tb)
         tc, out = timed(lambda lp=loop: certified_optimum(lp, obj))
         add("certified (C space)", n, tc)
         line = f"scale: n = {n:>3}, m = {m:>2}: baseline {tb:.3f}s; certified {tc:.3f}s ({tc / tb:.2f}x, {out.status.value})"
         if n <= casadi_max:
-            tk, ko = timed(lambda lp=loop: solve_cspace(lp, obj))
+            tk, _ = timed(lambda lp=loop: solve_cspace(lp, obj))
             add("casadi-C (IPOPT over C)", n, tk)
             line += f"; casadi-C {tk:.3f}s ({tk / tb:.2f}x)"
         if n <= lifted_max:
@@ -188,19 +226,37 @@ def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: in
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="small sizes only (about a minute)")
+    ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
+    ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm"), help="run one part")
     args = ap.parse_args(argv)
     failed: list[str] = []
+    if args.only is not None:
+        with threadpool_limits(limits=1, user_api="blas"):
+            small = args.quick
+            if args.only == "table":
+                table([(30, 3), (30, 15)] if small else [(100, 5), (100, 50), (200, 10), (200, 100)],
+                      {30} if small else {100}, failed)
+            elif args.only == "multistart":
+                multistart_failures([(20, 2), (20, 10)] if small else [(100, 5), (100, 50)], failed)
+            elif args.only == "sweep":
+                sweep([10, 20, 30, 40] if small else [10, 20, 30, 50, 100, 150, 200], lifted_max=30,
+                      casadi_max=40 if small else 100, lifted_casadi_max=20)
+            else:
+                warm_sweep(20 if small else 50, 2 if small else 5, [0.1, 0.12, 0.15, 0.2])
+        print(f"scale: MISSED: {', '.join(failed)}" if failed else "scale: done", flush=True)
+        return 1 if failed else 0
     with threadpool_limits(limits=1, user_api="blas"):
         if args.quick:
             table([(30, 3), (30, 15)], {30}, failed)
             multistart_failures([(20, 2), (20, 10)], failed)
             sweep([10, 20, 30, 40], lifted_max=30, casadi_max=40, lifted_casadi_max=20)
+            warm_sweep(20, 2, [0.1, 0.12, 0.15, 0.2])
             print("scale: quick run: targets refer to the full run", flush=True)
             return 0
         table([(100, 5), (100, 50), (200, 10), (200, 100)], {100}, failed)
         multistart_failures([(100, 5), (100, 50)], failed)
         sweep([10, 20, 30, 50, 100, 150, 200], lifted_max=30, casadi_max=100, lifted_casadi_max=20)
+        warm_sweep(50, 5, [0.1, 0.12, 0.15, 0.2])
     if failed:
         print(f"scale: MISSED: {', '.join(failed)}", flush=True)
         return 1

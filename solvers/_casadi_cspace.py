@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
 from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
 
-__all__ = ["CasadiCSpaceOutcome", "StartOutcome", "SUCCESS_STATUSES", "solve_cspace"]
+__all__ = ["SUCCESS_STATUSES", "CasadiCSpaceOutcome", "StartOutcome", "solve_cspace"]
 
 Array = NDArray[np.float64]
 
@@ -297,6 +297,8 @@ def solve_cspace(
         "print_level": 5 if (verbose or capture_log) else 0,
         "sb": "yes",
     }
+    if presolve and not cons:
+        opts["acceptable_iter"] = 3  # IPOPT starts at an L-BFGS-B optimum: confirm it, do not grind on
     if ipopt:
         opts.update({k.removeprefix("ipopt."): v for k, v in ipopt.items()})
     cb = _Values("pictl_cspace", ev)

@@ -114,17 +114,17 @@ def dual_bound(
     T, D = loop.T, loop.noise_covariance
     n = T.shape[0]
     P = _projector(loop.V)
-    K = np.asarray(K, dtype=float)
-    K = P @ (0.5 * (K + K.T)) @ P
-    Z = np.asarray(Z, dtype=float)
-    Z = 0.5 * (Z + Z.T)
+    Ka: Array = np.asarray(K, dtype=float)
+    Kp: Array = P @ (0.5 * (Ka + Ka.T)) @ P
+    Za: Array = np.asarray(Z, dtype=float)
+    Zs: Array = 0.5 * (Za + Za.T)
     if eta < 0 or (eta > 0 and budget is None):
         return float("inf"), f"eta = {eta:g}: a budget multiplier must be >= 0 and needs a budget"
-    if n and float(np.linalg.eigvalsh(Z)[0]) < 0.0:
+    if n and float(np.linalg.eigvalsh(Zs)[0]) < 0.0:
         return float("inf"), "Z is not positive semidefinite"
-    M = (lam + eta) * np.eye(n) - K + T.T @ K @ T - Z
+    M = (lam + eta) * np.eye(n) - Kp + T.T @ Kp @ T - Zs
     M = 0.5 * (M + M.T)
-    return _g(M, K, Z, D, w, eta, budget, float(loop.noise_logdet))
+    return _g(M, Kp, Zs, D, w, eta, budget, float(loop.noise_logdet))
 
 
 def _g(M: Array, K: Array, Z: Array, D: Array, w: float, eta: float, budget: float | None,
@@ -279,8 +279,8 @@ def _fit_kv(K0: Array, dirs: list[Array], V: Array) -> Array:
         return np.zeros(0)
     A = np.column_stack([(Kj @ V).ravel() for Kj in dirs])
     b = -(K0 @ V).ravel()
-    theta, *_ = np.linalg.lstsq(A, b, rcond=None)
-    return theta
+    theta = np.linalg.lstsq(A, b, rcond=None)[0]
+    return np.asarray(theta, dtype=np.float64)
 
 
 def _y_matrix(theta: Array, pairs: list[tuple[int, int]], d: int) -> Array:
@@ -330,7 +330,7 @@ def _refine(
         eta = float(th[-1]) if use_eta else 0.0
         return 0.5 * (K + K.T), 0.5 * (Z + Z.T), 0.5 * (M + M.T), eta
 
-    def gval(th: Array) -> tuple[float, Array, Array, float, Array | None]:
+    def gval(th: Array) -> tuple[float, Array, Array, float, Array]:
         K, Z, M, eta = assemble(th)
         g, _ = _g(M, K, Z, D, w, eta, budget if use_eta else None, logdet_D)
         return g, K, Z, eta, M
@@ -499,9 +499,9 @@ def certified_optimum(
         return CertifiedOutcome(Status.UNBOUNDED, "PI without a state-power penalty or budget is unbounded "
                                 "(rho(R) -> 1 drives log det Sigma to infinity)", seconds=time.perf_counter() - t0)
     start = C0
-    if start is None and warm is not None and warm.C.shape == (loop.m, loop.n):
-        if float(spectral_radius(loop.T + loop.V @ warm.C)) < 1.0:
-            start = warm.C
+    if (start is None and warm is not None and warm.C.shape == (loop.m, loop.n)
+            and float(spectral_radius(loop.T + loop.V @ warm.C)) < 1.0):
+        start = warm.C
     mult = warm.multipliers if warm is not None and len(warm.multipliers) == len(cons) else None
     best_cert: Certificate | None = None
     local: CSpaceOutcome | None = None
@@ -509,7 +509,7 @@ def certified_optimum(
     g = gtol
     x_start = start
     try:
-        for rounds in range(1, max_rounds + 1):  # noqa: B007 - rounds is reported
+        for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
                                   multipliers=mult)

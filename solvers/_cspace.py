@@ -164,6 +164,7 @@ class Evaluator:
     def _chain(self, g: Array) -> Array:
         if self.par is None:
             return g.ravel()
+        assert self._x is not None  # set by at(), which every caller runs first
         J = self.par.jacobian(self._x)
         return np.einsum("pij,ij->p", J, g)
 

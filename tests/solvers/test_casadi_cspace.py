@@ -70,3 +70,13 @@ def test_iteration_limit_is_reported_as_failure() -> None:
 def test_bad_starts() -> None:
     with pytest.raises(pictl.InvalidParameterError, match="starts"):
         solve_cspace(loop_of(3, 1, 0), pictl.PI(), starts=0)
+
+
+def test_presolve_reaches_the_same_optimum_with_few_ipopt_iterations() -> None:
+    loop = loop_of(6, 2, 5)
+    obj = pictl.PI(2) - 0.2 * pictl.StatePower()
+    plain = solve_cspace(loop, obj)
+    pre = solve_cspace(loop, obj, presolve=True)
+    assert plain.success and pre.success
+    assert pre.value == pytest.approx(plain.value, abs=1e-8)
+    assert pre.starts[0].iterations < plain.starts[0].iterations
