@@ -49,8 +49,9 @@ __all__ = ["Certificate", "CertifiedOutcome", "WarmStart", "certified_optimum", 
 
 Array = NDArray[np.float64]
 
-#: Largest null-space dimension fitted with a dense basis (d(d+1)/2 Stein solves).
-MAX_NULL_DIM = 12
+#: Largest null-space dimension fitted with a dense basis (d(d+1)/2 Stein solves). Measured at
+#: n = 200, m = 20: 14 candidates are needed (gap 1.8e-9 in 11 s; capped at 12 the gap stays 4e-4).
+MAX_NULL_DIM = 24
 #: Eigenvalues of Sigma - D below this (relative to the largest) are null-space candidates.
 NULL_RTOL = 1e-3
 
@@ -249,7 +250,13 @@ def certify(
     best: tuple[float, Array, Array, float, int] | None = None
     reasons: list[str] = []
     ndir_y = len(pairs)
-    for d in range(dmax + 1):
+    # null-space dimensions tried: none, all candidates, and every place where the spectrum of
+    # Sigma - D jumps by more than 10x (each is a valid bound; the smallest is kept)
+    dims = {0, dmax}
+    for k in range(1, dmax + 1):
+        if k < ev_x.size and ev_x[k] > 10.0 * max(ev_x[k - 1], 1e-300 * scale):
+            dims.add(k)
+    for d in sorted(dims):
         idx = [k for k, (i, j) in enumerate(pairs) if i < d] + ([ndir_y] if use_eta else [])
         theta = _fit_kv(K0, [dirs_K[k] for k in idx], V)
         theta = _project_theta(theta, [pairs[k] for k in idx if k < ndir_y], d, use_eta)
