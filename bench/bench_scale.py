@@ -40,8 +40,8 @@ from threadpoolctl import threadpool_limits
 
 import pictl
 import solvers
-from solvers._casadi_cspace import solve_cspace
-from solvers._certificate import certified_optimum
+from solvers.casadi.cspace import solve_cspace
+from solvers.convex.certificate import certified_optimum
 
 LAM = 0.1
 SEED = 2012
@@ -205,7 +205,8 @@ def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: in
         add("baseline L-BFGS-B", n, tb)
         tc, out = timed(lambda lp=loop: certified_optimum(lp, obj))
         add("certified (C space)", n, tc)
-        line = f"scale: n = {n:>3}, m = {m:>2}: baseline {tb:.3f}s; certified {tc:.3f}s ({tc / tb:.2f}x, {out.status.value})"
+        line = (f"scale: n = {n:>3}, m = {m:>2}: baseline {tb:.3f}s; certified {tc:.3f}s "
+                f"({tc / tb:.2f}x, {out.status.value})")
         if n <= casadi_max:
             tk, _ = timed(lambda lp=loop: solve_cspace(lp, obj))
             add("casadi-C (IPOPT over C)", n, tk)

@@ -472,7 +472,9 @@ def _kkt(ev: Evaluator, x: Array, mu: Array) -> float:
     return float("inf") if r is None else float(np.max(np.abs(r[1])))
 
 
-def _solve_slsqp(ev: Evaluator, x0: Array, gtol: float, max_iter: int) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+def _solve_slsqp(
+    ev: Evaluator, x0: Array, gtol: float, max_iter: int
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
     cons = ev.constraints
     f0 = ev.value(x0)
     bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))

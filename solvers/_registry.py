@@ -59,8 +59,11 @@ def choose(
         convex = BACKENDS["cvxpy"]
         names = {f for f in convex.Options.__dataclass_fields__}
         if set(options) <= names and available()["cvxpy"]:
-            opts = parse_options(convex.name, convex.Options, options)
-            if convex.can_pose(loop, objective, constraints, opts) is None:
+            try:
+                opts = parse_options(convex.name, convex.Options, options)
+            except InvalidParameterError:  # e.g. method="lifted": an option value only CasADi takes
+                opts = None
+            if opts is not None and convex.can_pose(loop, objective, constraints, opts) is None:
                 return convex, opts
         backend = "casadi"
     be = get_backend(backend)

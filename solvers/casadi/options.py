@@ -181,6 +181,13 @@ class CasadiOptions:
         Let IPOPT print its iterations (otherwise its output is captured, never printed).
     warm : bool
         The starts are close to an optimum: run IPOPT in warm-start mode first.
+    method : {"auto", "lifted", "cspace"}
+        ``lifted``: C and Sigma as variables, the Lyapunov equation as constraints, exact
+        Hessians (route ``"ipopt"``). ``cspace``: only C, pictl's exact values and gradients
+        through CasADi callbacks, a limited-memory Hessian, an L-BFGS-B presolve without
+        budgets (route ``"ipopt-cspace"``); it needs the full C without bounds. ``auto``
+        (default): lifted up to n = 24 sensors, controller space above (measured in
+        bench/bench_scale.py).
     """
 
     starts: int = option(8, "total number of starts (int >= 1, default 8)", Integer(1, MAX_STARTS))
@@ -201,6 +208,10 @@ class CasadiOptions:
     )
     verbose: bool = option(False, "bool: let IPOPT print its iterations", Flag())
     warm: bool = option(False, "bool: warm-start mode (starts close to an optimum)", Flag())
+    method: str = option(
+        "auto", "'auto' (default: 'lifted' for n <= 24, else 'cspace'), 'lifted' or 'cspace'",
+        Choice(("auto", "lifted", "cspace")),
+    )
 
     @property
     def ipopt_max_iter(self) -> int:

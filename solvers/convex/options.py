@@ -5,9 +5,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from pictl._validation import as_matrix
 from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option
 
 __all__ = ["ConvexOptions"]
+
+
+def _initial(name: str, value: Any) -> Any:
+    """None, or a finite real matrix (its shape is checked against the loop when the route runs)."""
+    return None if value is None else as_matrix(name, value)
 
 
 def _no_parameterization(name: str, value: Any) -> Any:
@@ -21,9 +27,15 @@ class ConvexOptions:
 
     Attributes
     ----------
-    method : {"auto", "newton", "conic"}
-        ``auto`` (default): the barrier Newton method on the exact program, then cvxpy if
-        Newton cannot certify its answer. Motor-power problems always use cvxpy.
+    method : {"auto", "cspace", "newton", "conic"}
+        ``auto`` (default): by size, the certified controller-space route (a local solve over
+        C with a Lagrange dual certificate, route ``"cspace+dual"``) when the lifted program
+        has more than 105 equality rows, else the barrier Newton method on the exact program;
+        each falls back to the next (Newton, then cvxpy) when it cannot certify. ``cspace``,
+        ``newton``, ``conic`` run that route first. Motor-power problems always use cvxpy.
+    initial : array_like or None
+        A start for the controller-space route (for example the previous optimum of a
+        related problem: a warm start).
     solver : {"clarabel", "scs"}
         Conic solver used through cvxpy (default Clarabel).
     tol : float or None
@@ -45,9 +57,11 @@ class ConvexOptions:
 
     method: str = option(
         "auto",
-        "'auto' (default: certified barrier Newton method, cvxpy conic fallback), 'newton' or 'conic'",
-        Choice(("auto", "newton", "conic")),
+        "'auto' (default: certified route chosen by size, with fallbacks), 'cspace', 'newton' or 'conic'",
+        Choice(("auto", "cspace", "newton", "conic")),
     )
+    initial: Any = option(None, "None or an (m, n) controller: start of the controller-space route (a warm start)",
+                          Custom(_initial, "None or an (m, n) real array"))
     solver: str = option("clarabel", "conic solver used by cvxpy: 'clarabel' (default) or 'scs'",
                          Choice(("clarabel", "scs")))
     tol: float | None = option(

@@ -25,6 +25,7 @@ A motor-power penalty or budget is handled by a convex relaxation (an upper boun
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -32,6 +33,7 @@ import numpy as np
 from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
 from solvers._blas_threads import single_blas_thread
 from solvers._result import Result, Status
+from solvers.convex.cspace_route import LIFTED_MAX_ROWS, lifted_rows, solve_cspace_route, use_cspace
 from solvers.convex.exact import solve_state
 from solvers.convex.motor import solve_motor
 from solvers.convex.options import ConvexOptions
@@ -88,8 +90,21 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
     if spec.unbounded and np.any(loop.V != 0):  # with V = 0 the loop is fixed and so is its PI
         return Result(Status.UNBOUNDED, UNBOUNDED_MESSAGE, BACKEND, solve_time=time.perf_counter() - t0,
                       stats={"spec": spec_stats(spec)})
-    coords = v_coordinates(loop)
     with single_blas_thread():
         if spec.motor:
-            return solve_motor(loop, objective, constraints, spec, coords, opts, t0)
-        return solve_state(loop, objective, constraints, spec, coords, opts, t0)
+            return solve_motor(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
+        first = None
+        if use_cspace(loop, opts):
+            first, _ = solve_cspace_route(loop, objective, constraints, opts, t0)
+            if first.status is Status.OPTIMAL or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
+                return first
+        lifted = solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
+        if first is None:
+            return lifted
+        return _after(first, lifted) if lifted.ok or not first.ok else first
+
+
+def _after(first: Result, lifted: Result) -> Result:
+    """The lifted fallback's result, saying that the controller-space route ran first."""
+    note = f"the controller-space route did not certify ({first.status.value}); then: "
+    return dataclasses.replace(lifted, message=note + lifted.message, route=f"{first.route}->{lifted.route}")

@@ -1,4 +1,4 @@
-"""CasADi + IPOPT in controller space (solvers._casadi_cspace): agreement with the L-BFGS route for tau >= 2,
+"""CasADi + IPOPT in controller space (solvers/casadi/cspace.py): agreement with the L-BFGS route for tau >= 2,
 budgets as IPOPT constraints, parameterisations, captured output, honest statuses."""
 
 from __future__ import annotations
@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 import pictl
-from solvers._casadi_cspace import solve_cspace
+import solvers
 from solvers._cspace import local_optimum, random_stabilizing_starts
+from solvers.casadi.cspace import solve_cspace
 
 
 def loop_of(n: int, m: int, seed: int) -> pictl.LinearLoop:
@@ -80,3 +81,31 @@ def test_presolve_reaches_the_same_optimum_with_few_ipopt_iterations() -> None:
     assert plain.success and pre.success
     assert pre.value == pytest.approx(plain.value, abs=1e-8)
     assert pre.starts[0].iterations < plain.starts[0].iterations
+
+
+# -- the route inside the casadi backend -----------------------------------------------------------
+
+
+def test_casadi_backend_picks_the_controller_space_by_size_and_agrees_with_the_certified_optimum() -> None:
+    loop = pictl.random_loop(26, 3, seed=7, spectral_radius=0.8)
+    obj = pictl.PI() - 0.1 * pictl.StatePower()
+    res = solvers.maximize(loop, obj, backend="casadi", starts=1)
+    assert res.route == "ipopt-cspace" and res.status is solvers.Status.LOCAL_OPTIMUM
+    best = solvers.maximize(loop, obj, backend="cvxpy")
+    assert best.status is solvers.Status.OPTIMAL
+    assert res.value == pytest.approx(best.value, abs=1e-6 * (1 + abs(best.value)))
+    assert res.value <= best.bound + 1e-9 * (1 + abs(best.bound))
+    small = solvers.maximize(pictl.random_loop(4, 2, seed=1), obj, backend="casadi", starts=2)
+    assert small.route == "ipopt"
+
+
+def test_casadi_cspace_method_refuses_bounds_and_tau2_agrees_with_lifted() -> None:
+    loop = pictl.random_loop(4, 2, seed=2, spectral_radius=0.6)
+    obj = pictl.PI(2) - 0.2 * pictl.StatePower()
+    lifted = solvers.maximize(loop, obj, backend="casadi", method="lifted", starts=8)
+    cspace = solvers.maximize(loop, obj, backend="casadi", method="cspace", starts=8)
+    assert cspace.route == "ipopt-cspace" and lifted.route == "ipopt"
+    assert cspace.value == pytest.approx(lifted.value, abs=1e-6)
+    with pytest.raises(pictl.InvalidParameterError, match="cspace"):
+        solvers.maximize(pictl.random_loop(2, 2, seed=0), obj, backend="casadi", method="cspace",
+                         fixed={"c": 0.1}, parameterization=pictl.Rotation())

@@ -8,10 +8,10 @@ import pytest
 
 import pictl
 import solvers
-import solvers._certificate as certmod
+import solvers.convex.certificate as certmod
 from solvers import Status
-from solvers._certificate import certified_optimum, certify, dual_bound
 from solvers._cspace import local_optimum, random_stabilizing_starts
+from solvers.convex.certificate import certified_optimum, certify, dual_bound
 
 LAM = 0.2
 
@@ -116,3 +116,34 @@ def test_warm_start_budget_sweep_and_new_world() -> None:
         assert warm.value == pytest.approx(cold.value, abs=1e-7)
         assert warm.local is not None and cold.local is not None
         assert warm.local.iterations < cold.local.iterations
+
+
+# -- the route inside the cvxpy backend ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("n", "m", "budget"), [(24, 2, None), (20, 3, 90.0)])
+def test_auto_takes_the_certified_cspace_route_by_size_and_agrees_with_newton(
+    n: int, m: int, budget: float | None
+) -> None:
+    loop = pictl.random_loop(n, m, seed=n + m, spectral_radius=0.8)
+    obj = pictl.PI() - (0.0 if budget else 0.1) * pictl.StatePower()
+    cons = [pictl.StatePower() <= budget] if budget else []
+    auto = solvers.maximize(loop, obj, backend="cvxpy", constraints=cons)
+    newton = solvers.maximize(loop, obj, backend="cvxpy", constraints=cons, method="newton")
+    assert auto.route == "cspace+dual" and newton.route == "newton"
+    assert auto.status is Status.OPTIMAL and newton.status is Status.OPTIMAL
+    assert auto.value == pytest.approx(newton.value, abs=1e-6 * (1 + abs(newton.value)))
+    assert auto.bound >= newton.value - 1e-6 * (1 + abs(newton.value))  # weak duality against the other route
+    assert auto.value == pytest.approx(obj.value(loop, auto.C), rel=1e-12)
+
+
+def test_cspace_route_takes_a_warm_start_and_small_problems_keep_newton() -> None:
+    loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
+    obj = pictl.PI() - 0.2 * pictl.StatePower()
+    small = solvers.maximize(loop, obj, backend="cvxpy")
+    assert small.route == "newton"
+    warm = solvers.maximize(loop, obj, backend="cvxpy", method="cspace", initial=small.C)
+    assert warm.route == "cspace+dual" and warm.status is Status.OPTIMAL
+    assert warm.value == pytest.approx(small.value, abs=1e-7)
+    with pytest.raises(pictl.PictlError, match="initial"):
+        solvers.maximize(loop, obj, backend="cvxpy", initial="C")

@@ -75,7 +75,8 @@ def test_parameterization_rotation_controller() -> None:
     assert np.allclose(out.C, par.matrix(out.theta))
     _, g = obj.parameter_gradient(loop, par, out.theta)
     assert float(np.max(np.abs(g))) < 1e-6
-    grid = [obj.value(loop, par.matrix([c, p])) for c in np.linspace(0.0, 0.5, 11) for p in np.linspace(-np.pi, np.pi, 25)
+    grid = [obj.value(loop, par.matrix([c, p]))
+            for c in np.linspace(0.0, 0.5, 11) for p in np.linspace(-np.pi, np.pi, 25)
             if pictl.spectral_radius(loop.T + par.matrix([c, p])) < 1]
     assert out.value >= max(grid) - 1e-12
     assert out.value <= local_optimum(loop, obj).value + 1e-10

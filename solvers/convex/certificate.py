@@ -42,8 +42,8 @@ from pictl import (
     spectral_radius,
 )
 from solvers._cspace import CSpaceOutcome, local_optimum
-from solvers._cvx_problem import analyse
 from solvers._result import Status
+from solvers.convex.problem import analyse
 
 __all__ = ["Certificate", "CertifiedOutcome", "WarmStart", "certified_optimum", "certify", "dual_bound"]
 
@@ -536,10 +536,12 @@ def certified_optimum(
     except PictlError as exc:
         return CertifiedOutcome(Status.FAILED, f"local solve failed: {exc}", seconds=time.perf_counter() - t0,
                                 timings=timings)
-    assert local is not None
+    if local is None:  # pragma: no cover - max_rounds >= 1 runs the loop at least once
+        return CertifiedOutcome(Status.FAILED, "no local solve ran", seconds=time.perf_counter() - t0)
     secs = time.perf_counter() - t0
     if why_not is not None:
-        return CertifiedOutcome(Status.LOCAL_OPTIMUM if local.converged else Status.FAILED,
+        ok = local.converged and local.violation <= verify_tol
+        return CertifiedOutcome(Status.LOCAL_OPTIMUM if ok else Status.FAILED,
                                 f"local optimum only, not certified: {why_not}; {local.message}", C=local.C,
                                 value=local.value, local=local, rounds=rounds, seconds=secs, timings=timings)
     bound = None if best_cert is None else best_cert.bound
@@ -549,8 +551,8 @@ def certified_optimum(
     if gap is not None and gap <= tol_abs and feasible:
         status, msg = Status.OPTIMAL, (f"certified: dual bound within {gap:.2e} of the exact value "
                                        f"(tolerance {tol_abs:.2e}); {rounds} round(s); {local.message}")
-    else:
-        status = Status.LOCAL_OPTIMUM
+    else:  # a controller that breaks a budget is no optimum of the problem posed
+        status = Status.LOCAL_OPTIMUM if feasible or local.violation <= verify_tol else Status.FAILED
         why = ("no dual feasible point" if gap is None else f"gap {gap:.2e} > {tol_abs:.2e}") + (
             "" if feasible else f", budget violated by {local.violation:.2e}")
         msg = f"not certified after {rounds} round(s) ({why}); {local.message}"

@@ -16,10 +16,8 @@ IPOPT's output goes to a captured log (printed only with ``verbose=True``).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
 from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
+from solvers._native import captured_output, interrupts_noted
 
 __all__ = ["SUCCESS_STATUSES", "CasadiCSpaceOutcome", "StartOutcome", "solve_cspace"]
 
@@ -195,17 +194,6 @@ def _presolved(loop: LinearLoop, objective: Objective, par: Parameterization | N
     return np.asarray(out.theta, dtype=float)
 
 
-@contextlib.contextmanager
-def _captured(enabled: bool) -> Iterator[io.StringIO]:
-    """Capture IPOPT's output (CasADi routes it through Python's ``sys.stdout``)."""
-    buf = io.StringIO()
-    if not enabled:
-        yield buf
-        return
-    with contextlib.redirect_stdout(buf):
-        yield buf
-
-
 def solve_cspace(
     loop: LinearLoop,
     objective: Objective,
@@ -311,25 +299,27 @@ def solve_cspace(
     lbg = np.full(len(cons), -np.inf)
     results: list[StartOutcome] = []
     log_parts: list[str] = []
-    for xs in x_starts:
-        t1 = time.perf_counter()
-        if presolve and not cons:
-            xs = _presolved(loop, objective, parameterization, xs)
-        with _captured(not verbose) as buf:
-            try:
-                sol = solver(x0=xs, lbg=lbg, ubg=ubg)
-                xf = np.asarray(sol["x"], dtype=float).reshape(-1)
-                stats = dict(solver.stats())
-                status = str(stats.get("return_status", "unknown"))
-                iters = int(stats.get("iter_count", 0))
-            except RuntimeError as exc:  # CasADi wraps callback/IPOPT errors
-                xf, status, iters = xs, f"exception: {exc}", 0
-        if capture_log:
-            log_parts.append(buf.getvalue())
-        value = ev.value(xf)
-        ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 1e-7
-        results.append(StartOutcome(value, np.array(ev.matrix(xf)), xf.copy(), status, bool(ok), iters,
-                                    time.perf_counter() - t1))
+    with interrupts_noted() as interrupts:  # IPOPT swallows Ctrl-C as a failed start: raised after each one
+        for xs in x_starts:
+            t1 = time.perf_counter()
+            if presolve and not cons:
+                xs = _presolved(loop, objective, parameterization, xs)
+            with captured_output(not verbose) as printed:
+                try:
+                    sol = solver(x0=xs, lbg=lbg, ubg=ubg)
+                    xf = np.asarray(sol["x"], dtype=float).reshape(-1)
+                    stats = dict(solver.stats())
+                    status = str(stats.get("return_status", "unknown"))
+                    iters = int(stats.get("iter_count", 0))
+                except RuntimeError as exc:  # CasADi wraps callback/IPOPT errors
+                    xf, status, iters = xs, f"exception: {exc}", 0
+            interrupts.check()
+            if capture_log:
+                log_parts.append(printed.text)
+            value = ev.value(xf)
+            ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 1e-7
+            results.append(StartOutcome(value, np.array(ev.matrix(xf)), xf.copy(), status, bool(ok), iters,
+                                        time.perf_counter() - t1))
     good = [r for r in results if r.success and r.value is not None]
     failed = len(results) - len(good)
     secs = time.perf_counter() - t0
