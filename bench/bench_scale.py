@@ -134,21 +134,25 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
 
 
 def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None:
-    total = bad = 0
-    statuses: dict[str, int] = {}
-    for n, m in cases:
-        obj = pictl.PI(2) - LAM * pictl.StatePower()
-        ko = solve_cspace(make_loop(n, m), obj, starts=3, seed=7)
-        total += len(ko.starts)
-        bad += ko.failed_starts
-        for s in ko.starts:
-            statuses[s.return_status] = statuses.get(s.return_status, 0) + 1
-    frac = bad / max(total, 1)
-    good = frac < 0.05
-    print(f"scale: casadi-C tau = 2, 3 starts on {cases}: {bad}/{total} failed starts ({100 * frac:.0f} %, "
-          f"target < 5 %), statuses {statuses} [{'ok' if good else 'MISSED'}]", flush=True)
-    if not good:
-        failed.append("casadi multistart failures")
+    """Failed starts over tau = 2 and 3 multistarts: pure IPOPT over C, and the backend's route (presolved)."""
+    for presolve in (False, True):
+        total = bad = 0
+        statuses: dict[str, int] = {}
+        for n, m in cases:
+            for tau in (2, 3):
+                obj = pictl.PI(tau) - LAM * pictl.StatePower()
+                ko = solve_cspace(make_loop(n, m), obj, starts=3, seed=7, presolve=presolve)
+                total += len(ko.starts)
+                bad += ko.failed_starts
+                for s in ko.starts:
+                    statuses[s.return_status] = statuses.get(s.return_status, 0) + 1
+        frac = bad / max(total, 1)
+        good = frac < 0.05
+        what = "casadi backend route (L-BFGS-B presolve + IPOPT)" if presolve else "pure IPOPT over C"
+        print(f"scale: {what}, tau = 2 and 3, 3 starts on {cases}: {bad}/{total} failed starts "
+              f"({100 * frac:.0f} %, target < 5 %), statuses {statuses} [{'ok' if good else 'MISSED'}]", flush=True)
+        if presolve and not good:  # the target is judged on the route the backend runs
+            failed.append("casadi multistart failures")
 
 
 def warm_sweep(n: int, m: int, lams: list[float]) -> None:
