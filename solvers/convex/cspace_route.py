@@ -21,7 +21,7 @@ from solvers.convex.certificate import CertifiedOutcome, certified_optimum
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import result
 
-__all__ = ["LIFTED_MAX_ROWS", "ROUTE", "lifted_rows", "solve_cspace_route", "use_cspace"]
+__all__ = ["LIFTED_MAX_ROWS", "MOTOR_LIFTED_MAX_ROWS", "ROUTE", "lifted_rows", "solve_cspace_route", "use_cspace"]
 
 ROUTE = "cspace+dual"
 
@@ -32,6 +32,9 @@ AUTO_CSPACE_ROWS = 105
 #: The lifted Newton method is tried as a fallback only up to this many rows (its dense
 #: ``q x q`` factorisation costs ``q^3``).
 LIFTED_MAX_ROWS = 2500
+#: Motor-power problems keep the lifted relaxation (a cvxpy program with a 2n x 2n cone, which
+#: gives the upper bound) up to this many rows; above it they get the local route over C only.
+MOTOR_LIFTED_MAX_ROWS = 400
 
 
 def lifted_rows(loop: LinearLoop) -> int:

@@ -33,7 +33,7 @@ import numpy as np
 from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
 from solvers._blas_threads import single_blas_thread
 from solvers._result import Result, Status
-from solvers.convex.cspace_route import LIFTED_MAX_ROWS, lifted_rows, solve_cspace_route, use_cspace
+from solvers.convex.cspace_route import LIFTED_MAX_ROWS, MOTOR_LIFTED_MAX_ROWS, lifted_rows, solve_cspace_route, use_cspace
 from solvers.convex.exact import solve_state
 from solvers.convex.motor import solve_motor
 from solvers.convex.options import ConvexOptions
@@ -91,7 +91,9 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         return Result(Status.UNBOUNDED, UNBOUNDED_MESSAGE, BACKEND, solve_time=time.perf_counter() - t0,
                       stats={"spec": spec_stats(spec)})
     with single_blas_thread():
-        if spec.motor:
+        if spec.motor:  # at scale the lifted relaxation does not fit: the local route in C (no bound)
+            if use_cspace(loop, opts) and (opts.method == "cspace" or lifted_rows(loop) > MOTOR_LIFTED_MAX_ROWS):
+                return solve_cspace_route(loop, objective, constraints, opts, t0)[0]
             return solve_motor(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
         first = None
         if use_cspace(loop, opts):

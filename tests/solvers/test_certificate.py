@@ -147,3 +147,17 @@ def test_cspace_route_takes_a_warm_start_and_small_problems_keep_newton() -> Non
     assert warm.value == pytest.approx(small.value, abs=1e-7)
     with pytest.raises(pictl.PictlError, match="initial"):
         solvers.maximize(loop, obj, backend="cvxpy", initial="C")
+
+
+def test_motor_power_at_scale_gets_the_local_route_without_a_bound() -> None:
+    loop = pictl.random_loop(32, 2, seed=5, spectral_radius=0.7)
+    obj = pictl.PI() - 0.05 * pictl.MotorPower() - 0.05 * pictl.StatePower()
+    res = solvers.maximize(loop, obj, backend="cvxpy")
+    assert res.route == "cspace+dual" and res.status is Status.LOCAL_OPTIMUM and res.bound is None
+    assert res.value == pytest.approx(obj.value(loop, res.C), rel=1e-12)
+    grad = obj.gradient(loop, res.C)
+    assert float(np.max(np.abs(grad))) < 1e-4  # a stationary point of the exact objective
+    rng = np.random.default_rng(0)
+    for _ in range(5):  # no nearby controller does better
+        C = res.C + 1e-3 * rng.standard_normal(res.C.shape)
+        assert obj.value(loop, C) <= res.value + 1e-9
