@@ -32,6 +32,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -216,17 +217,39 @@ def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: in
             add("casadi-C (IPOPT over C)", n, tk)
             line += f"; casadi-C {tk:.3f}s ({tk / tb:.2f}x)"
         if n <= lifted_max:
-            tl, rl = timed(lambda lp=loop: solvers.maximize(lp, obj, "cvxpy"))
+            tl, rl = timed(lambda lp=loop: solvers.maximize(lp, obj, "cvxpy", method="newton"))
             add("lifted cvxpy Newton", n, tl)
             line += f"; lifted cvxpy {tl:.3f}s ({tl / tb:.2f}x, {rl.status.value})"
         if n <= lifted_casadi_max:
-            tlc, rlc = timed(lambda lp=loop: solvers.maximize(lp, obj, "casadi", starts=1))
+            tlc, rlc = timed(lambda lp=loop: solvers.maximize(lp, obj, "casadi", starts=1, method="lifted"))
             add("lifted casadi", n, tlc)
             line += f"; lifted casadi {tlc:.3f}s ({tlc / tb:.2f}x, {rlc.status.value})"
         print(line, flush=True)
     print("scale: fitted log-log exponents (time ~ n^k, points with n >= 20):", flush=True)
     for name, (nn, tt) in routes.items():
         print(f"scale:   {name:<26} k = {fit(nn, tt):.2f} over n = {nn[0]}..{nn[-1]}", flush=True)
+    scaling_figure(routes, Path(__file__).with_name("scaling.png"))
+
+
+def scaling_figure(routes: dict[str, tuple[list[int], list[float]]], path: Path) -> None:
+    """Time against n, log-log, one line per route with its fitted exponent (for BENCHMARKS.md)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name, (nn, tt) in routes.items():
+        ax.loglog(nn, tt, "o-", label=f"{name} (k = {fit(nn, tt):.2f})")
+    ax.set_xlabel("n (sensors), m = max(2, n // 10) motors")
+    ax.set_ylabel("seconds (one BLAS thread)")
+    ax.set_title("PI() - 0.1 StatePower(): time to the optimum", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"scale: wrote {path}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,7 +33,13 @@ import numpy as np
 from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
 from solvers._blas_threads import single_blas_thread
 from solvers._result import Result, Status
-from solvers.convex.cspace_route import LIFTED_MAX_ROWS, MOTOR_LIFTED_MAX_ROWS, lifted_rows, solve_cspace_route, use_cspace
+from solvers.convex.cspace_route import (
+    LIFTED_MAX_ROWS,
+    MOTOR_LIFTED_MAX_ROWS,
+    lifted_rows,
+    solve_cspace_route,
+    use_cspace,
+)
 from solvers.convex.exact import solve_state
 from solvers.convex.motor import solve_motor
 from solvers.convex.options import ConvexOptions
