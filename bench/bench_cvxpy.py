@@ -1,12 +1,13 @@
 """Benchmark of the cvxpy backend: certified global optimum of PI - lam * StatePower.
 
-Baselines, measured in the same run: the naive cvxpy formulation of ``notes/math.md``
+Baselines, measured in the same run: the naive cvxpy formulation of ``docs/math.md``
 (original coordinates, ``W`` from an SVD of V, upper-triangle equalities, ``log_det``)
 solved with Clarabel and with SCS, at n = 20 (m = 10) and n = 50 (m = 25).
 
-Candidate: ``solvers.maximize(loop, K, "cvxpy")`` end to end (the default barrier Newton
-solver with the log-determinant handled natively, Gram completion of C, exact
-re-evaluation of K at C, verification against the dual bound). Also shown, for
+Candidate: ``solvers.maximize(loop, K, "cvxpy")`` end to end on its default route, chosen by
+size and printed: ``newton`` (barrier Newton on the lifted program, Gram completion of C, exact
+re-evaluation, verification against the dual bound) or ``cspace+dual`` (L-BFGS-B over C and
+the Lagrange dual certificate). Also shown, for
 information: the backend's own cvxpy route (``method="conic"``, V-coordinates, Clarabel).
 
 Targets (absolute, this machine): the backend's global solve under 1 s at n = 20, m = 10
@@ -110,9 +111,9 @@ def main() -> int:
               flush=True)
         print(f"cvxpy:   backend method='conic' (Clarabel): {t_conic:.3f} s ({t_conic / t_cl:.3f}x), status "
               f"{res_c.status.value}, value {res_c.value}", flush=True)
-        print(f"cvxpy:   backend default (Newton + Gram completion + exact check): {t_bk:.3f} s "
+        print(f"cvxpy:   backend default (route {res.route}): {t_bk:.3f} s "
               f"({t_bk / t_cl:.4f}x of Clarabel, {t_bk / t_scs:.3f}x of SCS), status {res.status.value}, "
-              f"value {value:.8f}, bound {bound:.8f}, {res.iterations} Newton steps "
+              f"value {value:.8f}, bound {bound:.8f}, {res.iterations} iterations "
               f"(target < {target:g} s) [{'ok' if ok_time and ok_status else 'MISSED'}]", flush=True)
         print(f"cvxpy:   largest disagreement between the routes {spread:.1e} (target < {AGREE:g}) "
               f"[{'ok' if ok_agree else 'MISSED'}]", flush=True)
