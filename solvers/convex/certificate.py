@@ -2,7 +2,7 @@
 
 For ``f = w PI() - lam StatePower()`` (tau = 1, ``w > 0``, ``lam >= 0``), optionally with a
 budget ``Tr Sigma <= P``, the global maximum over C equals that of the concave program
-(``notes/math.md``, "Exact convex reformulation")
+(``docs/math.md``, Sec 6-7)
 
     maximise  f(S) = w/2 log det S - w/2 log det D - lam Tr S
     s.t.      S - D >= 0,   W (S - D - T S T^T) W^T = 0,   [Tr S <= P].

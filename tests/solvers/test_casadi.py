@@ -237,7 +237,7 @@ def test_mixed_objective_motor_power_weight_decay_tau3() -> None:
 
 
 def test_under_actuated_optimum_is_stationary() -> None:
-    """The n = 3, m = 1, D = I loop kind of notes/math.md: IPOPT reaches a KKT point of the exact objective."""
+    """The n = 3, m = 1, D = I loop kind of docs/math.md (Sec 5): IPOPT reaches a KKT point of the exact objective."""
     loop = random_loop(3, 1, seed=13)
     K = pictl.PI() - 0.2 * pictl.StatePower()
     r = solvers.maximize(loop, K, "casadi", starts=6)

@@ -64,7 +64,7 @@ def test_singular_optimum_needs_z_on_the_null_space(monkeypatch: pytest.MonkeyPa
     C = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower()).C
     full = certify(loop, C, lam=0.1)
     assert full.valid and full.null_dim >= 1 and full.gap < 1e-8
-    monkeypatch.setattr(certmod, "MAX_NULL_DIM", 0)  # Z = 0: the trap of notes/math.md
+    monkeypatch.setattr(certmod, "MAX_NULL_DIM", 0)  # Z = 0: the trap of docs/math.md, Sec 7
     no_z = certify(loop, C, lam=0.1, refine_steps=0)
     assert not no_z.valid or no_z.gap > 100 * max(full.gap, 1e-12)
 
