@@ -7,7 +7,17 @@ import textwrap
 
 from pictl._validation import MAX_TAU
 
-__all__ = ["EXIT_GOAL", "EXIT_INPUT", "EXIT_INTERRUPTED", "EXIT_OK", "formatter", "lead_time", "positive_int", "wrap"]
+__all__ = [
+    "EXIT_GOAL",
+    "EXIT_INPUT",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "formatter",
+    "lead_time",
+    "nonneg_int",
+    "positive_int",
+    "wrap",
+]
 
 #: 0 success; 1 a solve or check that did not reach its goal; 2 bad input; 130 Ctrl-C.
 EXIT_OK, EXIT_GOAL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -23,15 +33,24 @@ def wrap(text: str) -> str:
     return textwrap.fill(" ".join(text.split()), width=96, break_on_hyphens=False)
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+def _integer_at_least(text: str, minimum: int) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    if v < minimum:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {v}")
     return v
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _integer_at_least(text, 1)
+
+
+def nonneg_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _integer_at_least(text, 0)
 
 
 def lead_time(text: str) -> int:

@@ -18,7 +18,7 @@ import pictl
 from pictl import PictlError
 from pictl._errors import AllocationError
 from solvers.app._report_types import CASE_TITLES
-from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time
+from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time, nonneg_int
 from solvers.app.arguments import formatter as _formatter
 from solvers.app.arguments import positive_int as _positive_int
 from solvers.app.arguments import wrap as _wrap
@@ -70,16 +70,6 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise _UsageError(f"{self.prog}: error: {message}")
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -142,14 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_formatter,
     )
     sl.add_argument("file", type=Path, help="loop file (TOML) with [loop] and [rule]")
-    sl.add_argument("--steps", type=_nonneg_int, default=2000, help="learning steps (default 2000)")
+    sl.add_argument("--steps", type=nonneg_int, default=2000, help="learning steps (default 2000)")
     sl.add_argument("--ensemble", type=_positive_int, default=1, help="independent robots run at once (default 1)")
     sl.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     sl.add_argument("--out", type=Path, default=None, help="output directory (default: learn-<file stem>)")
     sl.add_argument("--model", choices=("auto", "rls", "true"), default="auto",
                     help="world model: rls = learned online, true = given; auto = rls when the loop has motor "
                     "noise (T, V identifiable), else true")
-    sl.add_argument("--warmup", type=_nonneg_int, default=2000,
+    sl.add_argument("--warmup", type=nonneg_int, default=2000,
                     help="steps of model learning with C frozen before the rule starts (rls only, default 2000)")
     sl.add_argument("--quiet", action="store_true", help="no progress bar")
 

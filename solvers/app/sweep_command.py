@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import PictlError
+from solvers.app.arguments import nonneg_int, positive_int
 from solvers.crosscheck import Conclusion
 from solvers.study.run import sweep
 from solvers.study.spec import load_spec
@@ -34,26 +35,6 @@ row per task) with DIR/summary.json; rerunning the same spec into the same DIR c
 tasks not yet there. Exit code 1 when a task failed, 130 when interrupted (rerun to resume)."""
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
-
-
 def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``sweep`` subcommand to ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
     p = subparsers.add_parser(
@@ -68,9 +49,9 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="address of a running dask scheduler, e.g. tcp://10.0.0.5:8786")
-    where.add_argument("--workers", type=_positive_int, default=None,
+    where.add_argument("--workers", type=positive_int, default=None,
                        help="worker processes of the local cluster (default: the core count)")
-    p.add_argument("--retries", type=_nonneg_int, default=3, help="retries of tasks whose worker died (default 3)")
+    p.add_argument("--retries", type=nonneg_int, default=3, help="retries of tasks whose worker died (default 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
