@@ -23,12 +23,11 @@ import numpy as np
 
 import pictl
 import solvers
-from pictl import learning
 
 
 def main(out: Path | None) -> None:
     sigma2 = 1.0
-    under = learning.under_actuated_loop()
+    under = pictl.paper.under_actuated_loop()
     T = np.array([[0.3, 0.1, 0.0], [0.0, 0.2, 0.1], [0.1, 0.0, 0.1]])
     full = pictl.LinearLoop(T, np.eye(3), sigma2 * np.eye(3))
     cu = solvers.tradeoff(under, pictl.StatePower(), levels=5)

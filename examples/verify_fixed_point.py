@@ -40,7 +40,7 @@ def main() -> None:
     full = pictl.LinearLoop(np.array([[0.2, -0.1], [0.1, 0.2]]), np.eye(2), np.eye(2))
     verify("full actuation", full, rule)
     print(f"predicted PI (n/2) ln(eps/lam) = {pictl.cases.isotropic_fixed_point_pi(2, 0.01, 0.002):.6f}")
-    verify("under-actuated", learning.under_actuated_loop(), rule)
+    verify("under-actuated", pictl.paper.under_actuated_loop(), rule)
 
 
 if __name__ == "__main__":

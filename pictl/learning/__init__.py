@@ -30,9 +30,6 @@ Example
 (True, 1.609438)
 """
 
-import importlib
-from typing import Any
-
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
@@ -100,32 +97,3 @@ __all__ = [
     "StopReason",
     "StationaryKind",
 ]
-
-#: Names of :mod:`pictl.paper.experiments` still reachable as ``pictl.learning.<name>`` (compatibility aliases).
-_PAPER_ALIASES = frozenset(
-    {
-        "FrequencySweep",
-        "ResonancePath",
-        "ResonanceRecord",
-        "Sec6Record",
-        "UnderActuatedRecord",
-        "sec41_frequency_sweep",
-        "sec63_resonance",
-        "sec6_learning",
-        "sec6_under_actuated",
-        "under_actuated_loop",
-        "rotation_part",
-    }
-)
-
-
-def __getattr__(name: str) -> Any:
-    """Resolve the compatibility aliases of :data:`_PAPER_ALIASES` in :mod:`pictl.paper.experiments`.
-
-    ``pictl.paper.experiments`` builds on this package, so it cannot be imported here at
-    module level without an import cycle; ``import pictl`` has loaded it by the time an
-    alias is read.
-    """
-    if name in _PAPER_ALIASES:
-        return getattr(importlib.import_module("pictl.paper.experiments"), name)
-    raise AttributeError(f"module 'pictl.learning' has no attribute {name!r}")

@@ -3,7 +3,7 @@
 - :mod:`~pictl.paper.cases`: the case studies of Sec 4.1-4.3, 5, 6 as functions, with closed forms
   (also reachable as ``pictl.cases``).
 - :mod:`~pictl.paper.experiments`: the learning experiments of Sec 4.1, 4.2, 6.1, 6.3 as
-  functions returning records (also reachable from ``pictl.learning``).
+  functions returning records.
 """
 
 from pictl.paper import cases, experiments

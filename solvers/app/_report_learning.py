@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 import pictl
-from pictl import LinearLoop
+from pictl import LinearLoop, paper
 from pictl import learning as L
 from solvers import Conclusion
 from solvers.app import figures
@@ -27,10 +27,10 @@ def learning_case(ctx: CaseContext) -> CaseResult:
     Runs the deterministic (mean) learning dynamics with the true world model
     (:mod:`pictl.learning.experiments`), so every number is exact and reproducible.
     """
-    sweep = L.sec41_frequency_sweep(m=0.5)
-    sweep0 = L.sec41_frequency_sweep(m=0.0)
-    res = L.sec63_resonance()
-    s6 = L.sec6_learning(n=2, eps=0.01, lam=0.002, seed=ctx.seed)
+    sweep = paper.sec41_frequency_sweep(m=0.5)
+    sweep0 = paper.sec41_frequency_sweep(m=0.0)
+    res = paper.sec63_resonance()
+    s6 = paper.sec6_learning(n=2, eps=0.01, lam=0.002, seed=ctx.seed)
     P = res.paths
     om = res.omega
 
@@ -248,7 +248,7 @@ def crosscheck_loops() -> list[tuple[str, LinearLoop, Any, np.ndarray]]:
     res = pictl.LinearLoop(0.5 * pictl.rotation(1.0), np.eye(2), np.eye(2))
     return [
         ("full actuation, n = m = 2, D = I", full, L.eq29(0.01, 0.002), np.zeros((2, 2))),
-        ("under-actuated, n = 3, m = 1, D = I", L.under_actuated_loop(), L.eq29(0.01, 0.002), np.zeros((1, 3))),
+        ("under-actuated, n = 3, m = 1, D = I", paper.under_actuated_loop(), L.eq29(0.01, 0.002), np.zeros((1, 3))),
         ("resonance T = 0.5 U(1), weight decay", res, L.eq32(0.01, 0.1), 0.1 * pictl.rotation(0.0)),
     ]
 

@@ -49,7 +49,7 @@ def random_loop(n: int, m: int, seed: int) -> pictl.LinearLoop:
 
 
 def notes_loop() -> pictl.LinearLoop:
-    """The n = 3, m = 1, D = I under-actuated loop (pictl.learning.under_actuated_loop,
+    """The n = 3, m = 1, D = I under-actuated loop (pictl.paper.under_actuated_loop,
     examples/loops/underactuated.toml)."""
     T = np.array([[-0.3, -0.1, 0.7], [0.3, -0.6, 0.0], [-0.2, 0.1, -0.6]])
     V = np.array([[0.2], [0.2], [1.6]])

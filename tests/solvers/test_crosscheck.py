@@ -34,7 +34,7 @@ def test_eq29_full_actuation_isotropic_is_the_global_optimum() -> None:
 
 
 def test_eq29_under_actuated_is_not_stationary_and_below_the_optimum() -> None:
-    loop = learning.under_actuated_loop()  # n = 3, m = 1, D = I
+    loop = pictl.paper.under_actuated_loop()  # n = 3, m = 1, D = I
     rule = learning.eq29(eps=0.01, lam=0.002)
     cc = crosscheck(loop, rule, starts=3, seed=0)
     assert cc.fixed_point.converged

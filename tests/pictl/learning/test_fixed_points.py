@@ -39,7 +39,7 @@ def test_eq29_full_actuation_converges_to_sqrt_gamma_orthogonal(n: int, sigma2: 
 
 def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
     """docs/math.md (must pass): n = 3, m = 1, D = I: Eq. 29 converges, judge says NOT stationary."""
-    loop = L.under_actuated_loop()
+    loop = pictl.paper.under_actuated_loop()
     assert (loop.n, loop.m) == (3, 1)
     np.testing.assert_array_equal(loop.noise_covariance, np.eye(3))
     rule = L.eq29(0.01, 0.002)
@@ -53,7 +53,7 @@ def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
 
 
 def test_under_actuated_record_shows_the_gap() -> None:
-    rec = L.sec6_under_actuated()
+    rec = pictl.paper.sec6_under_actuated()
     assert rec.fixed_point.converged and not rec.verdict.stationary
     assert rec.local_optimum_verdict.stationary and rec.local_optimum_verdict.kind == "maximum"
     assert rec.verdict.gap is not None and rec.verdict.gap > 0.05

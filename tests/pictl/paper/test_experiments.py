@@ -106,8 +106,8 @@ def test_experiment_arguments_raise_pictl_errors() -> None:
         rec.gap("x")
 
 
-def test_old_names_are_aliases_of_the_paper_package() -> None:
+def test_the_paper_package_holds_the_experiments() -> None:
     assert pictl.cases is pictl.paper.cases
-    assert L.sec6_learning is P.sec6_learning and L.under_actuated_loop is P.under_actuated_loop
+    assert P.sec6_learning is pictl.paper.experiments.sec6_learning
     with pytest.raises(AttributeError):
-        L.no_such_experiment  # noqa: B018
+        L.sec6_learning  # noqa: B018 - the experiments live in pictl.paper only

@@ -148,11 +148,10 @@ def test_errata_counterexample_is_live() -> None:
 
 
 def test_learning_json_matches_library(capsys: pytest.CaptureFixture[str]) -> None:
-    from pictl import learning
 
     data = _json(capsys, ["reproduce", "learning", "--json"])
     got = data["learning"]
-    rec = learning.sec6_learning(n=2, eps=0.01, lam=0.002, seed=0)
+    rec = pictl.paper.sec6_learning(n=2, eps=0.01, lam=0.002, seed=0)
     assert got["gamma"] == pytest.approx(1 - 0.002 / 0.01)
     assert got["pi_final"] == pytest.approx(rec.pi_final, abs=1e-12)
     assert got["pi_predicted"] == pytest.approx(np.log(5.0), abs=1e-12)  # (n/2) ln(eps/lam), n = 2
