@@ -8,6 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from helpers import random_spd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -18,11 +19,6 @@ from pictl.lyapunov import _LEAF, _split, stable_2x2, stein_2x2
 def random_stable(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
     R = rng.standard_normal((n, n))
     return R * (rho / np.max(np.abs(np.linalg.eigvals(R))))
-
-
-def random_spd(rng: np.random.Generator, n: int, spread: float = 1.0) -> np.ndarray:
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    return (Q * np.exp(rng.uniform(-spread, spread, n))) @ Q.T
 
 
 def rel_residual(R: np.ndarray, D: np.ndarray, X: np.ndarray) -> float:

@@ -5,16 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from helpers import random_spd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
 from pictl.lyapunov import _LEAF
-
-
-def random_spd(rng: np.random.Generator, n: int, spread: float = 1.0) -> np.ndarray:
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    return (Q * np.exp(rng.uniform(-spread, spread, n))) @ Q.T
 
 
 def random_loop(seed: int, n: int, m: int, rho: float = 0.7) -> tuple[pictl.LinearLoop, np.ndarray]:

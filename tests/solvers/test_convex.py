@@ -48,14 +48,6 @@ def random_loop(n: int, m: int, seed: int) -> pictl.LinearLoop:
     return pictl.LinearLoop(T, V, D)
 
 
-def notes_loop() -> pictl.LinearLoop:
-    """The n = 3, m = 1, D = I under-actuated loop (pictl.paper.under_actuated_loop,
-    examples/loops/underactuated.toml)."""
-    T = np.array([[-0.3, -0.1, 0.7], [0.3, -0.6, 0.0], [-0.2, 0.1, -0.6]])
-    V = np.array([[0.2], [0.2], [1.6]])
-    return pictl.LinearLoop(T, V, np.eye(3))
-
-
 def lqr(loop: pictl.LinearLoop) -> np.ndarray:
     X = sla.solve_discrete_are(loop.T, loop.V, np.eye(loop.n), np.eye(loop.m))
     return -np.linalg.solve(np.eye(loop.m) + loop.V.T @ X @ loop.V, loop.V.T @ X @ loop.T)
@@ -174,7 +166,7 @@ def test_scs_solver() -> None:
 
 
 def test_notes_under_actuated_loop() -> None:
-    loop = notes_loop()
+    loop = pictl.paper.under_actuated_loop()  # n = 3, m = 1, D = I (docs/math.md, Sec 5)
     obj = pictl.PI() - 0.1 * pictl.StatePower()
     r = solvers.maximize(loop, obj, "cvxpy")
     assert r.status is Status.OPTIMAL, r.message
