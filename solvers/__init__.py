@@ -1,14 +1,15 @@
 """Optimisation backends for pictl, behind one contract (:class:`solvers.Backend`).
 
 - ``"cvxpy"`` (:mod:`solvers.convex`): certified global optima of one-step PI with
-  state/motor-power terms. By default it runs a barrier Newton method on the exact
-  log-det program with a duality-gap certificate (``Result.route == "newton"``);
+  state/motor-power terms. By default, by size: a barrier Newton method on the exact
+  log-det program with a duality-gap certificate (``Result.route == "newton"``), or for
+  larger loops a local solve over C certified by the Lagrange dual (``"cspace+dual"``);
   cvxpy + Clarabel (or SCS) is the conic route (``method="conic"``), the fallback when
   Newton cannot certify (``"newton->clarabel"``) and the reference the tests cross-check.
   Motor-power terms go through a convex relaxation (``"lifted+clarabel"``, polished locally).
 - ``"casadi"`` (:mod:`solvers.casadi`): exact local optima of any pictl objective
   (``PI(tau)``, penalties, budgets, parameterised controllers) by multistart CasADi + IPOPT
-  (``"ipopt"``).
+  (``"ipopt"`` on the lifted NLP; above n = 24 ``"ipopt-cspace"``, IPOPT over C only).
 
 :func:`maximize` picks a backend (``auto``: cvxpy where it can pose the problem, else
 CasADi), validates the options against the backend's ``Options`` dataclass and returns a
