@@ -6,12 +6,13 @@ on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memo
 
 Routes (all figures are ratios against that baseline):
 
-* certified: ``solvers._certificate.certified_optimum`` (L-BFGS-B over C, then the Lagrange
+* certified: ``solvers.convex.certificate.certified_optimum`` (the cvxpy backend's ``cspace+dual`` route) (L-BFGS-B over C, then the Lagrange
   dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
-* casadi-C: ``solvers._casadi_cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
+* casadi-C: ``solvers.casadi.cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
   through casadi Callbacks, limited-memory Hessian), one start, tau = 1 and 2; casadi-C+ the
-  same with ``presolve=True`` (L-BFGS-B first, IPOPT from its end point); and the failed
-  starts over 3 multistarts at tau = 2 (pure IPOPT);
+  same with ``presolve=True`` (L-BFGS-B first, IPOPT from its end point: the CasADi backend's
+  ``ipopt-cspace`` route, on which the targets are judged); and the failed starts over 3
+  multistarts at tau = 2 and 3 (pure IPOPT for reference, and the backend's route);
 * in the scaling sweep also the lifted routes of today (``solvers.maximize`` with the cvxpy
   backend's Newton route and the lifted CasADi backend) while they are still fast.
 
@@ -127,10 +128,12 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
                 st = ko.starts[0]
                 dv = (ko.value - vb) if ko.value is not None else float("nan")
                 good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
+                # the target is judged on the route the backend runs (presolved); pure IPOPT is shown for reference
+                verdict = ("ok" if good else "MISSED") if pre else ("info, within 2x" if good else "info, not within 2x")
                 print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
                       f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
-                      f"{' after L-BFGS-B presolve' if pre else ''} [{'ok' if good else 'MISSED'}]", flush=True)
-                if not good:
+                      f"{' after L-BFGS-B presolve' if pre else ''} [{verdict}]", flush=True)
+                if pre and not good:
                     failed.append(f"{label} n={n} m={m} tau={tau}")
 
 
@@ -213,8 +216,8 @@ def sweep(ns: list[int], lifted_max: int, casadi_max: int, lifted_casadi_max: in
         line = (f"scale: n = {n:>3}, m = {m:>2}: baseline {tb:.3f}s; certified {tc:.3f}s "
                 f"({tc / tb:.2f}x, {out.status.value})")
         if n <= casadi_max:
-            tk, _ = timed(lambda lp=loop: solve_cspace(lp, obj))
-            add("casadi-C (IPOPT over C)", n, tk)
+            tk, _ = timed(lambda lp=loop: solve_cspace(lp, obj, presolve=True))
+            add("casadi-C+ (backend route)", n, tk)
             line += f"; casadi-C {tk:.3f}s ({tk / tb:.2f}x)"
         if n <= lifted_max:
             tl, rl = timed(lambda lp=loop: solvers.maximize(lp, obj, "cvxpy", method="newton"))
