@@ -6,7 +6,8 @@ on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memo
 
 Routes (all figures are ratios against that baseline):
 
-* certified: ``solvers.convex.certificate.certified_optimum`` (the cvxpy backend's ``cspace+dual`` route) (L-BFGS-B over C, then the Lagrange
+* certified: ``solvers.convex.certificate.certified_optimum``, the cvxpy backend's
+  ``cspace+dual`` route (L-BFGS-B over C, then the Lagrange
   dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
 * casadi-C: ``solvers.casadi.cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
   through casadi Callbacks, limited-memory Hessian), one start, tau = 1 and 2; casadi-C+ the
@@ -129,7 +130,7 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
                 dv = (ko.value - vb) if ko.value is not None else float("nan")
                 good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
                 # the target is judged on the route the backend runs (presolved); pure IPOPT is shown for reference
-                verdict = ("ok" if good else "MISSED") if pre else ("info, within 2x" if good else "info, not within 2x")
+                verdict = ("ok" if good else "MISSED") if pre else ("info: within 2x" if good else "info: over 2x")
                 print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
                       f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
                       f"{' after L-BFGS-B presolve' if pre else ''} [{verdict}]", flush=True)
