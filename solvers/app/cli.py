@@ -73,7 +73,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``pictl`` with its five subcommands."""
+    """The argument parser of ``pictl`` with its subcommands (pi, solve, learn, check, reproduce, sweep, tradeoff)."""
     cases = tuple(CASE_TITLES)
     p = _Parser(prog="pictl", description=_DESCRIPTION, epilog=_EPILOG, formatter_class=_formatter)
     p.add_argument("-V", "--version", action="version", version=f"pictl {pictl.__version__}")
