@@ -155,7 +155,9 @@ def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None
         good = frac < 0.05
         what = "casadi backend route (L-BFGS-B presolve + IPOPT)" if presolve else "pure IPOPT over C"
         print(f"scale: {what}, tau = 2 and 3, 3 starts on {cases}: {bad}/{total} failed starts "
-              f"({100 * frac:.0f} %, target < 5 %), statuses {statuses} [{'ok' if good else 'MISSED'}]", flush=True)
+              f"({100 * frac:.0f} %, target < 5 %), statuses {statuses} "
+              f"[{('ok' if good else 'MISSED') if presolve else 'info: the target is judged on the backend route'}]",
+              flush=True)
         if presolve and not good:  # the target is judged on the route the backend runs
             failed.append("casadi multistart failures")
 
