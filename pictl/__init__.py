@@ -41,6 +41,7 @@ from pictl.information import (
     state_entropy,
     whitened_operator,
 )
+from pictl.least_power import least_power
 from pictl.loop import LinearLoop
 from pictl.loopfile import LoopSpec, load_loop
 from pictl.lqr import lqr_controller
@@ -68,6 +69,7 @@ __all__ = [
     "controllable",
     "stabilizable",
     "stabilizing_controller",
+    "least_power",
     "lqr_controller",
     "uncontrollable_modes",
     "SchurLyapunov",

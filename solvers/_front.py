@@ -7,7 +7,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from pictl import Budget, LinearLoop, Objective
+from pictl import Budget, LinearLoop, MotorPower, Objective, PictlError, StatePower, least_power
 from solvers._checks import check_problem
 from solvers._registry import choose
 from solvers._result import Result, Status
@@ -58,6 +58,9 @@ def maximize(
     cons = check_problem(loop, objective, constraints)
     check_ranges(loop, objective, cons)
     be, opts = choose(backend, loop, objective, cons, options)
+    below = _below_floor(loop, cons)
+    if below is not None:
+        return Result(Status.INFEASIBLE, below, be.name, route="none")
     scaled, k = normalised(objective)
     return certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
 
@@ -70,3 +73,23 @@ def certified_or_demoted(result: Result) -> Result:
             message=result.message + "; no finite bound certifies it, so it is reported as a local optimum",
         )
     return result
+
+
+#: A budget this far (relative) below the least achievable value is infeasible (the Riccati floor
+#: of :func:`pictl.least_power` is exact to far better than this).
+_FLOOR_RTOL = 1e-6
+
+
+def _below_floor(loop: LinearLoop, constraints: tuple[Budget, ...]) -> str | None:
+    """Why a state- or motor-power budget cannot be met by any stabilising controller, or None."""
+    for c in constraints:
+        if not isinstance(c.term, StatePower | MotorPower):
+            continue
+        try:
+            floor, _ = least_power(loop, c.term)
+        except PictlError:  # not stabilisable, or no Riccati solution: the backend reports it
+            return None
+        if c.limit < floor * (1.0 - _FLOOR_RTOL):
+            return (f"budget {c.term!r} <= {c.limit:.6g} is below {floor:.6g}, the least value any stabilising "
+                    "controller achieves (pictl.least_power, a Riccati solution): no controller meets it")
+    return None

@@ -39,7 +39,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 import pictl
@@ -62,89 +61,16 @@ MAX_LEVELS = 1000
 FIRST_FRACTION = 1e-2
 
 
-def _check_term(term: object) -> Term:
+def _check_term(term: object) -> StatePower | MotorPower:
     if isinstance(term, (StatePower, MotorPower)):
         return term
     raise InvalidParameterError(f"term must be pictl.StatePower() or pictl.MotorPower(), got {term!r:.60}")
 
 
-def _range_basis(V: Array) -> Array:
-    """Orthonormal basis of range(V) (n x r)."""
-    U, s, _ = np.linalg.svd(V, full_matrices=False)
-    r = int(np.sum(s > 1e-12 * max(1.0, float(s[0]) if s.size else 1.0)))
-    return U[:, :r]
-
-
-def _riccati_gain(T: Array, B: Array, Q: Array, R: Array) -> Array | None:
-    """``-(R + B^T X B)^-1 B^T X T`` for the stabilising DARE solution, or None."""
-    try:
-        X = sla.solve_discrete_are(T, B, Q, R)
-        G = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ T)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    if not np.all(np.isfinite(G)) or float(pictl.spectral_radius(T + B @ G)) >= 1.0:
-        return None
-    return G
-
-
 def minimum_budget(loop: LinearLoop, term: Term) -> tuple[float, Array]:
-    """The smallest budget any stabilising controller meets, and a controller attaining it.
-
-    Parameters
-    ----------
-    loop : pictl.LinearLoop
-    term : pictl.StatePower or pictl.MotorPower
-
-    Returns
-    -------
-    P_min : float
-        ``min_C Tr Sigma(C)`` (the minimum-variance controller; Eq. 13) or
-        ``min_C E|a|^2 = Tr(C Sigma C^T) + Tr Sk`` over stabilising ``C``.
-    C : ndarray, shape (m, n)
-        The minimiser.
-
-    Raises
-    ------
-    InvalidParameterError
-        ``loop`` is not stabilisable (:func:`pictl.stabilizable`), so no budget is feasible, or
-        the Riccati equation could not be solved.
-
-    Notes
-    -----
-    ``StatePower``: with ``U`` an orthonormal basis of range(V), ``V C`` ranges over ``U G``, and
-    the stationary ``E|s|^2`` is the average cost of an LQR with state weight I and motor weight
-    0 on ``(T, U)``; its Riccati gain ``G`` gives ``C = V^+ U G``. ``MotorPower``: ``C = 0`` when
-    ``T`` is stable (then ``E|a|^2 = Tr Sk`` is the least possible), else the LQR with state
-    weight 0 and motor weight I: the minimal-energy stabilising controller (it mirrors the
-    unstable poles into the unit disc). With an eigenvalue of ``T`` on the unit circle the
-    infimum is not attained; a tiny state weight (1e-9) then gives a controller just above it.
-    """
-    loop = check_loop(loop)
-    term = _check_term(term)
-    if not pictl.stabilizable(loop):
-        raise InvalidParameterError(
-            "loop: (T, V) is not stabilisable (pictl.stabilizable): no controller gives a stationary loop, so no "
-            f"budget on {term!r} is feasible"
-        )
-    T, V, n, m = loop.T, loop.V, loop.n, loop.m
-    C: Array | None
-    if isinstance(term, StatePower):
-        U = _range_basis(V)
-        G = _riccati_gain(T, U, np.eye(n), np.zeros((U.shape[1], U.shape[1])))
-        if G is None:  # pragma: no cover - a tiny motor weight as a fallback
-            G = _riccati_gain(T, U, np.eye(n), 1e-9 * np.eye(U.shape[1]))
-        C = None if G is None else np.linalg.pinv(V) @ U @ G
-    elif float(pictl.spectral_radius(T)) < 1.0:
-        C = np.zeros((m, n))
-    else:
-        C = None
-        for q in (0.0, 1e-9, 1e-6):
-            C = _riccati_gain(T, V, q * np.eye(n), np.eye(m))
-            if C is not None:
-                break
-    if C is None:
-        raise InvalidParameterError(f"loop: the Riccati equation for the least {term!r} could not be solved")
-    return float(term.value(loop, C)), C
+    """The smallest budget any stabilising controller meets, and a controller attaining it
+    (:func:`pictl.least_power`, for a ``term`` checked to be StatePower or MotorPower)."""
+    return pictl.least_power(check_loop(loop), _check_term(term))
 
 
 def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0) -> Array:

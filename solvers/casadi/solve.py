@@ -159,13 +159,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         user_starts.append(x)
     kinds, ub_budget = budget_rows(loop, constraints)
 
-    # -- decisions that need no solve ---------------------------------------------------------
-    for b in constraints:
-        floor, why = _budget_floor(loop, b)
-        if b.limit < floor:
-            return early(
-                Status.INFEASIBLE, f"budget {b!r} is below {floor:.6g}, the minimum over all controllers: {why}"
-            )
+    # -- decisions that need no solve (budgets below their floor: solvers.maximize, pictl.least_power) --
     pi_total = float(sum(weights.w_pi))
     bounded = weights.w_sp < 0 or weights.w_mp < 0 or any(k in ("state", "motor") for k in kinds)
     # A weight-decay budget may or may not keep C inside the stable region: solve and see.
@@ -236,15 +230,6 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         return early(Status.FAILED, f"building the CasADi model failed: {first_line(error)}", stats=output)
     cache = {"cache_hit": hit, "build_time": float(CACHE_STATS["build_time"] - built_before), **output}
     return aggregate(outcomes, loop, ctrl, opts, cache, bounded, missing, t0)
-
-
-def _budget_floor(loop: LinearLoop, b: Budget) -> tuple[float, str]:
-    """Smallest value the budgeted term takes over all controllers, and why."""
-    if isinstance(b.term, pictl.StatePower):
-        return float(np.trace(loop.noise_covariance)), "Tr Sigma >= Tr D because Sigma - D = R Sigma R^T >= 0 (Eq. 13)"
-    if isinstance(b.term, pictl.MotorPower):
-        return float(np.trace(loop.motor_noise)), "E|a|^2 = Tr(C Sigma C^T) + Tr Sk >= Tr Sk"
-    return 0.0, "Tr C^T C >= 0"
 
 
 def _unbounded_message(weights: Weights) -> str:

@@ -57,3 +57,17 @@ def test_unstabilisable_loop() -> None:
     loop = pictl.LinearLoop([[1.5, 0.0], [0.0, 0.4]], [[0.0], [1.0]], np.eye(2))
     with pytest.raises(pictl.UnstableLoopError, match="not stabilisable"):
         pictl.lqr_controller(loop)
+
+
+def test_least_power_is_a_minimum_over_stabilising_controllers() -> None:
+    loop = pictl.random_loop(4, 2, seed=3, spectral_radius=0.9)
+    rng = np.random.default_rng(0)
+    for term in (pictl.StatePower(), pictl.MotorPower()):
+        floor, C = pictl.least_power(loop, term)
+        assert term.value(loop, C) == pytest.approx(floor, rel=1e-12)
+        for _ in range(30):  # no random stabilising controller nearby does better
+            Cr = C + 0.05 * rng.standard_normal(C.shape)
+            if pictl.spectral_radius(loop.closed_loop(Cr)) < 1:
+                assert term.value(loop, Cr) >= floor - 1e-12
+    with pytest.raises(pictl.InvalidParameterError, match="term"):
+        pictl.least_power(loop, pictl.PI())

@@ -270,7 +270,9 @@ def test_budget_below_its_floor_is_infeasible() -> None:
     P = 0.5 * float(np.trace(loop.noise_covariance))
     r = solvers.maximize(loop, pictl.PI(), "casadi", constraints=[pictl.StatePower() <= P])
     assert r.status is Status.INFEASIBLE
-    assert "Tr D" in r.message and r.C is None and r.value is None
+    assert "least value" in r.message and r.C is None and r.value is None
+    floor = pictl.least_power(loop, pictl.StatePower())[0]
+    assert floor >= float(np.trace(loop.noise_covariance))  # the exact floor is above Tr D (Sigma - D >= 0)
 
 
 # -- multistart, starts, cache ------------------------------------------------------------------------------

@@ -64,3 +64,15 @@ def test_optimal_without_a_finite_bound_is_demoted() -> None:
         assert r.status is Status.LOCAL_OPTIMUM and "no finite bound" in r.message
     ok = Result(Status.OPTIMAL, "certified", "cvxpy", value=1.0, bound=1.0)
     assert certified_or_demoted(ok) is ok
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+@pytest.mark.parametrize("term", [pictl.StatePower(), pictl.MotorPower()])
+def test_a_budget_below_the_least_power_is_infeasible(backend: str, term: pictl.Term) -> None:
+    loop = pictl.random_loop(6, 2, seed=23, spectral_radius=1.2)  # unstable world: motor power is needed too
+    floor, C = pictl.least_power(loop, term)
+    assert term.value(loop, C) == pytest.approx(floor, rel=1e-12)
+    res = solvers.maximize(loop, pictl.PI(), backend=backend, constraints=[term <= 0.9 * floor])
+    assert res.status is Status.INFEASIBLE and "least value" in res.message
+    ok = solvers.maximize(loop, pictl.PI(), backend=backend, constraints=[term <= 1.5 * floor])
+    assert ok.ok and term.value(loop, ok.C) <= 1.5 * floor * (1 + 1e-6)
