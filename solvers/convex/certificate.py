@@ -461,6 +461,7 @@ def certified_optimum(
     warm: WarmStart | None = None,
     gtol: float = 1e-6,
     max_rounds: int = 3,
+    verbose: bool = False,
 ) -> CertifiedOutcome:
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
@@ -486,6 +487,8 @@ def certified_optimum(
     gtol : float
         First-round L-BFGS-B tolerance.
     max_rounds : int
+    verbose : bool
+        Print one line per round (local solve, gap, null-space dimension of the certificate).
 
     Returns
     -------
@@ -530,6 +533,11 @@ def certified_optimum(
             if cert.valid and (best_cert is None or cert.bound < best_cert.bound):
                 best_cert = cert
             tol_abs = verify_tol * (1.0 + abs(local.value))
+            if verbose:
+                gap_now = "no bound" if best_cert is None else f"gap {best_cert.bound - local.value:.3e}"
+                print(f"cspace+dual round {rounds}: L-BFGS-B {local.iterations} iterations, value "
+                      f"{local.value:.12g}, {gap_now} (tolerance {tol_abs:.1e}), null-space dimension "
+                      f"{cert.null_dim}", flush=True)
             if best_cert is not None and best_cert.bound - local.value <= tol_abs and local.violation <= 1e-9:
                 break
             x_start, mult, g = local.C, local.multipliers or None, g * 1e-2

@@ -53,7 +53,8 @@ def solve_cspace_route(
     loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], opts: ConvexOptions, t0: float
 ) -> tuple[Result, CertifiedOutcome]:
     """Run the certified controller-space route; the caller decides on a fallback from the status."""
-    out = certified_optimum(loop, objective, constraints, C0=opts.initial, verify_tol=opts.verify_tol)
+    out = certified_optimum(loop, objective, constraints, C0=opts.initial, verify_tol=opts.verify_tol,
+                            verbose=opts.verbose)
     stats: dict[str, Any] = {
         "formulation": "controller space + Lagrange dual certificate",
         "gap": out.gap,

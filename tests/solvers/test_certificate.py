@@ -161,3 +161,11 @@ def test_motor_power_at_scale_gets_the_local_route_without_a_bound() -> None:
     for _ in range(5):  # no nearby controller does better
         C = res.C + 1e-3 * rng.standard_normal(res.C.shape)
         assert obj.value(loop, C) <= res.value + 1e-9
+
+
+def test_verbose_reaches_the_cspace_route(capsys: pytest.CaptureFixture[str]) -> None:
+    loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
+    res = solvers.maximize(loop, pictl.PI() - 0.2 * pictl.StatePower(), backend="cvxpy", method="cspace",
+                           verbose=True)
+    out = capsys.readouterr().out
+    assert res.status is Status.OPTIMAL and "cspace+dual round 1: L-BFGS-B" in out and "gap" in out
