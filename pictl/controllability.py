@@ -21,6 +21,7 @@ __all__ = [
     "PBH_RTOL",
     "UNIT_CIRCLE_TOL",
     "controllable",
+    "riccati_gain",
     "stabilizable",
     "stabilizing_controller",
     "uncontrollable_modes",
@@ -81,6 +82,18 @@ def stabilizable(loop: LinearLoop) -> bool:
     return uncontrollable_modes(loop, unstable_only=True).size == 0
 
 
+def riccati_gain(T: Array, B: Array, Q: Array, R: Array) -> Array | None:
+    """The LQR gain ``G = -(R + B^T X B)^-1 B^T X T`` of the stabilising DARE solution (``T + B G`` stable), or None."""
+    try:
+        X = sla.solve_discrete_are(T, B, Q, R)
+        G = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ T)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(G)) or float(spectral_radius(T + B @ G)) >= 1.0:
+        return None
+    return G
+
+
 def stabilizing_controller(loop: LinearLoop) -> Array | None:
     """A controller ``C`` (shape (m, n)) with spectral radius of ``T + V C`` below 1.
 
@@ -100,11 +113,7 @@ def stabilizing_controller(loop: LinearLoop) -> Array | None:
     if not stabilizable(loop):
         return None
     for rho in (1.0, 1e-2, 1e2):
-        try:
-            X = sla.solve_discrete_are(T, V, np.eye(n), rho * np.eye(m))
-            C = -np.linalg.solve(rho * np.eye(m) + V.T @ X @ V, V.T @ X @ T)
-        except (np.linalg.LinAlgError, ValueError):
-            continue
-        if np.all(np.isfinite(C)) and float(spectral_radius(T + V @ C)) < 1.0:
+        C = riccati_gain(T, V, np.eye(n), rho * np.eye(m))
+        if C is not None:
             return C
     return None

@@ -8,11 +8,10 @@ solved by the discrete algebraic Riccati equation. They are the floors below whi
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError
-from pictl.controllability import stabilizable
+from pictl.controllability import riccati_gain, stabilizable
 from pictl.loop import LinearLoop, check_loop
 from pictl.objectives import MotorPower, StatePower
 from pictl.stability import spectral_radius
@@ -27,18 +26,6 @@ def _range_basis(V: Array) -> Array:
     U, s, _ = np.linalg.svd(V, full_matrices=False)
     r = int(np.sum(s > 1e-12 * max(1.0, float(s[0]) if s.size else 1.0)))
     return U[:, :r]
-
-
-def _riccati_gain(T: Array, B: Array, Q: Array, R: Array) -> Array | None:
-    """``-(R + B^T X B)^-1 B^T X T`` for the stabilising DARE solution, or None."""
-    try:
-        X = sla.solve_discrete_are(T, B, Q, R)
-        G = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ T)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    if not np.all(np.isfinite(G)) or float(spectral_radius(T + B @ G)) >= 1.0:
-        return None
-    return G
 
 
 def least_power(loop: LinearLoop, term: StatePower | MotorPower) -> tuple[float, Array]:
@@ -85,16 +72,16 @@ def least_power(loop: LinearLoop, term: StatePower | MotorPower) -> tuple[float,
     C: Array | None
     if isinstance(term, StatePower):
         U = _range_basis(V)
-        G = _riccati_gain(T, U, np.eye(n), np.zeros((U.shape[1], U.shape[1])))
+        G = riccati_gain(T, U, np.eye(n), np.zeros((U.shape[1], U.shape[1])))
         if G is None:  # pragma: no cover - a tiny motor weight as a fallback
-            G = _riccati_gain(T, U, np.eye(n), 1e-9 * np.eye(U.shape[1]))
+            G = riccati_gain(T, U, np.eye(n), 1e-9 * np.eye(U.shape[1]))
         C = None if G is None else np.linalg.pinv(V) @ U @ G
     elif float(spectral_radius(T)) < 1.0:
         C = np.zeros((m, n))
     else:
         C = None
         for q in (0.0, 1e-9, 1e-6):
-            C = _riccati_gain(T, V, q * np.eye(n), np.eye(m))
+            C = riccati_gain(T, V, q * np.eye(n), np.eye(m))
             if C is not None:
                 break
     if C is None:

@@ -41,18 +41,6 @@ def motor_scale(loop: LinearLoop) -> float:
     return float(np.trace(loop.motor_noise)) + loop.n * s / max(v2, 1e-300)
 
 
-def _weights(objective: Objective) -> tuple[float, float, float]:
-    w = lam = mu = 0.0
-    for weight, term in objective.terms:
-        if isinstance(term, PI):
-            w += weight
-        elif isinstance(term, StatePower):
-            lam -= weight
-        elif isinstance(term, MotorPower):
-            mu -= weight
-    return w, lam, mu
-
-
 def check_ranges(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...]) -> None:
     """Refuse penalties and budgets whose optimum lies beyond double precision.
 
@@ -63,7 +51,7 @@ def check_ranges(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     """
     s = float(np.trace(loop.noise_covariance)) / loop.n
     ms = motor_scale(loop)
-    w, lam, mu = _weights(objective)
+    w, lam, mu = objective.weight_of(PI), -objective.weight_of(StatePower), -objective.weight_of(MotorPower)
     if w > 0:
         for name, weight, scale in (("StatePower", lam, s), ("MotorPower", mu, ms)):
             if weight > 0 and weight * scale / w < 1.0 / RESOLVABLE:

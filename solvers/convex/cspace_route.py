@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pictl import Budget, LinearLoop, Objective
-from solvers._result import Result, Status
+from solvers._result import Result
 from solvers.convex.certificate import CertifiedOutcome, certified_optimum
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import result
@@ -64,8 +64,5 @@ def solve_cspace_route(
         "lifted_rows": lifted_rows(loop),
     }
     iterations = None if out.local is None else out.local.iterations
-    status = out.status
-    if status is Status.OPTIMAL and (out.bound is None or not np.isfinite(out.bound)):
-        status = Status.LOCAL_OPTIMUM
-    res = result(status, f"{ROUTE}: {out.message}", loop, out.C, out.value, out.bound, iterations, t0, stats, ROUTE)
+    res = result(out.status, f"{ROUTE}: {out.message}", loop, out.C, out.value, out.bound, iterations, t0, stats, ROUTE)
     return res, out
