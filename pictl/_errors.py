@@ -17,6 +17,7 @@ __all__ = [
     "InvalidParameterError",
     "LoopFileError",
     "DivergenceError",
+    "RuleDomainError",
     "AccuracyWarning",
     "IdentifiabilityWarning",
 ]
@@ -76,6 +77,25 @@ class LoopFileError(PictlError):
 
 class DivergenceError(PictlError):
     """A simulation or learning run left the stable region or produced non-finite values."""
+
+
+class RuleDomainError(DivergenceError):
+    """A controller lies outside a learning rule's domain (Eq. 27/29: ``R R^T`` has an eigenvalue >= 1, Sec 6.1).
+
+    Parameters
+    ----------
+    message : str
+        Human readable description.
+    largest : float
+        The largest eigenvalue of ``R R^T`` at the controller.
+    floor : float
+        The least largest eigenvalue any controller reaches on the loop (``>= 1``: the domain is empty).
+    """
+
+    def __init__(self, message: str, largest: float, floor: float) -> None:
+        super().__init__(message)
+        self.largest = float(largest)
+        self.floor = float(floor)
 
 
 class AccuracyWarning(UserWarning):

@@ -1,30 +1,48 @@
-"""Cross-check of a learning rule's fixed point against the exact optimum.
+"""Cross-check of a learning rule against the exact optimum: where can it settle, does it get there, is that optimal?
 
-The toolbox's "verifying learning-rule fixed points": run a rule (Eq. 27-32) to
-its fixed point, solve the rule's paired exact objective with both backends, and
-say what the fixed point is: the global optimum, a local optimum, stationary but
-not optimal, or not stationary at all (the paper's rules are gradients of Eq. 20,
-exact only where ``R`` is normal).
+The toolbox's "verifying learning-rule fixed points", answered from the rule's own stationary
+points rather than from an iteration that may never converge:
 
-PI is invariant under orthogonal changes of ``C`` that leave ``Sigma`` alone
-(Sec 6.3), so fixed point and optimum are compared on ``Sigma`` and ``R R^T``,
-never on ``C``.
+1. the rule's domain first (:func:`pictl.learning.rule_domain`): where Eq. 27/29 are undefined
+   for every controller, that is the answer, in milliseconds, and no backend runs unless asked;
+2. a short, time-bounded run of the mean iteration from the start;
+3. the paired exact objective solved by the backends (at scale the cvxpy certificate first,
+   then one CasADi start from its controller; multistarts only where no certificate exists);
+4. the rule's stationary points found directly (:func:`pictl.learning.stationary_points`, from
+   the iteration's end point, the optimum's controller and seeded starts inside the domain),
+   each with its stability under the rule and what it is for the exact objective;
+5. an attracting point is confirmed by a short iteration from nearby.
+
+PI is invariant under orthogonal changes of ``C`` that leave ``Sigma`` alone (Sec 6.3), so points
+and optimum are compared on ``Sigma`` and ``R R^T``, never on ``C``.
 """
 
 from __future__ import annotations
 
-import enum
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError, UnstableLoopError
+from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError
 from pictl._validation import check_int, check_loop, check_positive
-from pictl.learning import FixedPoint, Rule, Verdict, find_fixed_point, judge
-from pictl.lyapunov import spectral_radius, stationary_covariance
+from pictl.learning import (
+    FixedPoint,
+    Rule,
+    Stability,
+    StationaryPoints,
+    StopReason,
+    Verdict,
+    domain_margin,
+    find_fixed_point,
+    judge,
+    rule_domain,
+    stationary_points,
+)
+from pictl.lyapunov import stationary_covariance
+from solvers._crosscheck_result import Conclusion, CrossCheck, rel_distance
 from solvers._front import maximize
 from solvers._result import Result, Status
 
@@ -32,141 +50,8 @@ __all__ = ["Conclusion", "CrossCheck", "crosscheck"]
 
 Array = NDArray[np.float64]
 
-class Conclusion(enum.StrEnum):
-    """What a learning rule's fixed point is, best first (a string enum: ``== "global optimum"`` works)."""
-
-    GLOBAL_OPTIMUM = "global optimum"
-    LOCAL_OPTIMUM = "local optimum"
-    STATIONARY = "stationary but not optimal"
-    NOT_STATIONARY = "not stationary"
-    NOT_CONVERGED = "not converged"
-
-    @property
-    def good(self) -> bool:
-        """The fixed point is an optimum (global, or the best local one found)."""
-        return self in (Conclusion.GLOBAL_OPTIMUM, Conclusion.LOCAL_OPTIMUM)
-
-
-@dataclass(frozen=True)
-class CrossCheck:
-    """Outcome of :func:`crosscheck`.
-
-    Attributes
-    ----------
-    rule, objective : str
-        Names of the rule and of its paired objective.
-    fixed_point : FixedPoint
-        Where the rule's expected update ends.
-    verdict : Verdict
-        :func:`pictl.learning.judge` of the fixed point (gradient, Hessian, gap).
-    rule_value : float or None
-        Exact objective at the fixed point (None if it did not converge to a stable point).
-    casadi, cvxpy : Result or None
-        The backends' results (None when not run).
-    optimum_value : float or None
-        Reference optimum: cvxpy's certified optimum when it is ``optimal``, else
-        the best CasADi local optimum.
-    optimum_certified : bool
-        Whether :attr:`optimum_value` is a certified global optimum.
-    gradient_norm : float
-        Exact ``|dK/dC|`` at the fixed point.
-    sigma_distance, rrt_distance : float or None
-        ``|X_fp - X_opt|_F / |X_opt|_F`` for ``X = Sigma`` and ``X = R R^T``.
-    conclusion : Conclusion
-    message : str
-        Why.
-    parameterization : str or None
-        ``repr`` of the parameterisation the rule ascends (``C = C(theta)``), if any:
-        the fixed point is then judged in ``theta`` and CasADi optimises over ``theta``,
-        while cvxpy's optimum over all ``C`` stays the global reference.
-    """
-
-    rule: str
-    objective: str
-    fixed_point: FixedPoint
-    verdict: Verdict | None
-    rule_value: float | None
-    casadi: Result | None
-    cvxpy: Result | None
-    optimum_value: float | None
-    optimum_certified: bool
-    gradient_norm: float | None
-    sigma_distance: float | None
-    rrt_distance: float | None
-    conclusion: Conclusion
-    message: str
-    parameterization: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """The fixed point is the global optimum."""
-        return self.conclusion is Conclusion.GLOBAL_OPTIMUM
-
-    def rows(self) -> list[tuple[str, str]]:
-        """The table as ``(quantity, value)`` rows."""
-
-        def num(x: float | None, fmt: str = ".8g") -> str:
-            return "-" if x is None else format(x, fmt)
-
-        def res(r: Result | None) -> str:
-            if r is None:
-                return "not run"
-            v = "-" if r.value is None else f"{r.value:.8g}"
-            b = "" if r.bound is None else f", bound {r.bound:.8g}"
-            return f"{v} ({r.status.value}{b})"
-
-        fp = self.fixed_point
-        over = "" if self.parameterization is None else f" over {self.parameterization}"
-        return [
-            ("rule", self.rule),
-            ("paired objective K", self.objective + ("" if not over else f", judged{over}")),
-            ("fixed point", f"{fp.reason} after {fp.steps} steps (|dC| = {fp.step_norm:.3g})"),
-            ("K at the fixed point", num(self.rule_value)),
-            ("CasADi best" + over, res(self.casadi)),
-            ("cvxpy optimum" + (" over all C" if over else ""), res(self.cvxpy)),
-            ("|grad K| at the fixed point", num(self.gradient_norm, ".3g")),
-            ("Hessian at the fixed point", "-" if self.verdict is None else self.verdict.kind),
-            ("Sigma distance to the optimum", num(self.sigma_distance, ".3g")),
-            ("R R^T distance to the optimum", num(self.rrt_distance, ".3g")),
-            ("verdict", self.conclusion),
-        ]
-
-    def __str__(self) -> str:
-        rows = self.rows()
-        w = max(len(k) for k, _ in rows)
-        lines = [f"{k.ljust(w)} | {v}" for k, v in rows]
-        return "\n".join(lines + [f"{''.ljust(w)} | {self.message}"])
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
-        fp = self.fixed_point
-        return {
-            "rule": self.rule,
-            "objective": self.objective,
-            "fixed_point": {
-                "converged": fp.converged,
-                "reason": fp.reason,
-                "steps": fp.steps,
-                "step_norm": fp.step_norm,
-                "C": fp.C.tolist(),
-            },
-            "rule_value": self.rule_value,
-            "casadi": None if self.casadi is None else self.casadi.to_dict(),
-            "cvxpy": None if self.cvxpy is None else self.cvxpy.to_dict(),
-            "optimum_value": self.optimum_value,
-            "optimum_certified": self.optimum_certified,
-            "gradient_norm": self.gradient_norm,
-            "hessian": None if self.verdict is None else self.verdict.kind,
-            "sigma_distance": self.sigma_distance,
-            "rrt_distance": self.rrt_distance,
-            "verdict": self.conclusion,
-            "message": self.message,
-            "parameterization": self.parameterization,
-        }
-
-
-def _rel(a: Array, b: Array) -> float:
-    return float(np.linalg.norm(a - b)) / max(float(np.linalg.norm(b)), 1e-300)
+#: Share of the time limit the first run of the mean iteration may take.
+ITERATION_SHARE = 0.1
 
 
 def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None, bool]:
@@ -177,6 +62,102 @@ def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None
         if r is not None and r.ok and r.value is not None and (best is None or r.value > best.value):  # type: ignore[operator]
             best = r
     return best, False
+
+
+def _remaining(end: float | None) -> float | None:
+    return None if end is None else end - time.perf_counter()
+
+
+def _iteration_text(fp: FixedPoint) -> str:
+    """What the mean iteration did, in one phrase."""
+    if fp.reason == StopReason.CONVERGED:
+        return f"converged in {fp.steps} steps (|dC| = {fp.step_norm:.3g})"
+    if fp.reason == StopReason.DIVERGED:
+        return f"left the domain after {fp.steps} steps ({fp.message})"
+    if fp.reason == StopReason.CYCLING:
+        return f"cycles after {fp.steps} steps ({fp.message})"
+    h = fp.history
+    how = ""
+    if h.size >= 20 and h[-1] > 0 and h[h.size // 2] > 0:
+        k = h.size - 1 - h.size // 2
+        rate = float(np.exp(np.log(h[-1] / h[h.size // 2]) / k))
+        how = f", {'decaying' if rate < 1.0 else 'growing'} at rate {rate:.6g} per step"
+    stop = "the time limit" if fp.reason == StopReason.TIME else "max_steps"
+    return f"still moving after {fp.steps} steps ({stop}): |dC| = {fp.step_norm:.3g}{how}"
+
+
+def _classify(verdict: Verdict | None, opt: float | None, certified: bool, tol: float) -> Conclusion:
+    """What a stationary point of the rule is for the exact objective."""
+    if verdict is None:
+        return Conclusion.STATIONARY
+    if not verdict.stationary:
+        return Conclusion.NOT_STATIONARY
+    scale = max(1.0, abs(opt)) if opt is not None else 1.0
+    if opt is not None and verdict.value >= opt - tol * scale:
+        return Conclusion.GLOBAL_OPTIMUM if certified else Conclusion.LOCAL_OPTIMUM
+    if verdict.kind == "maximum":
+        return Conclusion.LOCAL_OPTIMUM
+    return Conclusion.STATIONARY
+
+
+def _class_text(cls: Conclusion, v: Verdict, opt: float | None, tol: float, where: str, objective: str) -> str:
+    """The sentence for what a stationary point of the rule is for the exact objective."""
+    if cls is Conclusion.NOT_STATIONARY:
+        return (
+            f"the rule's stationary point is not a stationary point of {objective}{where}: relative gradient "
+            f"{v.relative_gradient:.3g} (R normal: {v.normal}); the rule follows Eq. 20, exact only for normal R"
+        )
+    if cls is Conclusion.GLOBAL_OPTIMUM:
+        return "the rule's stationary point attains the certified global optimum"
+    if cls is Conclusion.LOCAL_OPTIMUM:
+        if opt is not None and v.value >= opt - tol * max(1.0, abs(opt)):
+            return "the rule's stationary point matches the best local optimum found (no certified bound available)"
+        below = "" if opt is None else f", {opt - v.value:.3g} below the optimum"
+        return f"the rule's stationary point is a local maximum{where}{below}"
+    if opt is None:
+        return f"the rule's stationary point is stationary ({v.kind}), not a maximum"
+    return f"the rule's stationary point is stationary ({v.kind}) but below the optimum"
+
+
+def _reach_text(p: Any, confirmation: str) -> str:
+    if p.stability is Stability.ATTRACTING:
+        neutral = f", {p.neutral_directions} neutral directions" if p.neutral_directions else ""
+        return f"it attracts the rule's mean iteration (rate {p.rate:.6g}{neutral}){confirmation}"
+    lead = p.eigenvalues[0]
+    text = (
+        f"it is a {'saddle' if p.stability is Stability.SADDLE else 'repelling point'} of the rule's mean iteration: {p.unstable_directions} unstable directions "
+        f"(leading eigenvalue {lead.real:.8g}{'' if abs(lead.imag) < 1e-12 else f'{lead.imag:+.3g}j'})"
+    )
+    if p.flow_stable:
+        text += (
+            f"; the rule's flow attracts there, so the rule with eps (and lam) scaled by less than "
+            f"{p.step_limit:.3g} would converge"
+        )
+    return text
+
+
+def _confirm(rule: Rule, loop: LinearLoop, p: Any, seed: int, tol: float, end: float | None) -> str:
+    """A short iteration from a small push off an attracting point: does it come back?"""
+    x = p.theta if p.theta is not None else p.C
+    rng = np.random.default_rng(seed)
+    d = rng.standard_normal(np.shape(x))
+    push = 1e-6 * max(1.0, float(np.linalg.norm(x))) / max(float(np.linalg.norm(d)), 1e-300)
+    start = x + push * d
+    if p.theta is None and domain_margin(rule, loop, start) <= 0.0:  # pragma: no cover - on the domain's edge
+        return ""
+    steps = int(min(2000, max(20, np.ceil(np.log(1e-3) / np.log(max(p.rate, 1e-12))) if 0 < p.rate < 1 else 20)))
+    limit = _remaining(end)
+    fp = find_fixed_point(rule, loop, start, tol=tol, max_steps=steps,
+                          time_limit=None if limit is None else max(limit, 0.05))
+    h = fp.history
+    if h.size < 2 or h[0] <= 0:
+        return f"; confirmed: a push of {push:.1e} returns in {fp.steps} steps"
+    observed = float(np.exp(np.log(max(h[-1], 1e-300) / h[0]) / (h.size - 1)))
+    verdict = "confirmed" if observed < 1.0 else "NOT confirmed"
+    return (
+        f"; {verdict} by {fp.steps} steps from a push of {push:.1e}: |dC| shrank by {h[-1] / h[0]:.3g} "
+        f"(observed rate {observed:.6g})"
+    )
 
 
 def crosscheck(
@@ -190,10 +171,13 @@ def crosscheck(
     seed: int = 0,
     tol: float = 1e-5,
     fixed_point_tol: float = 1e-10,
-    max_steps: int = 200000,
+    max_steps: int = 20000,
     parameterization: Parameterization | None = None,
+    time_limit: float | None = 60.0,
+    random_starts: int = 2,
+    solve_if_undefined: bool = False,
 ) -> CrossCheck:
-    """Run ``rule`` to its fixed point and compare it with the exact optimum of its objective.
+    """Where can ``rule`` settle on ``loop``, does its mean iteration get there, and is that the optimum?
 
     Parameters
     ----------
@@ -204,21 +188,31 @@ def crosscheck(
         The exact objective to judge against; default ``rule.paired_objective(loop)``
         (for Eq. 29: ``PI() - lam / (2 eps sigma^2) * StatePower()``).
     C0 : array_like, optional
-        Start of the rule; default ``C = 0`` (needs a stable ``T``).
+        Start of the mean iteration (must lie in the rule's domain). Default ``C = 0`` where it
+        does, else the domain's centre (``-V^+ T`` for Eq. 27/29, a stabilising controller
+        otherwise); :attr:`CrossCheck.start` says which.
     backends : sequence of {"casadi", "cvxpy"}
-        Which solvers to run; the CasADi run also starts from the fixed point.
+        Which solvers to run.
     starts : int, default 8
-        Random CasADi starts (plus the fixed point).
+        CasADi starts (the iteration's end point among them) where no certificate exists; with a
+        certified cvxpy optimum over all ``C``, CasADi starts once, from its controller.
     seed : int, default 0
     tol : float, default 1e-5
-        Relative tolerance for "the fixed point attains the optimum".
-    fixed_point_tol, max_steps
-        Passed to :func:`pictl.learning.find_fixed_point`.
+        Relative tolerance for "the point attains the optimum".
+    fixed_point_tol : float, default 1e-10
+        ``|dC|_F`` (``|F|_F``) below which the iteration has converged and a point is stationary.
+    max_steps : int, default 20000
+        Limit of the first run of the mean iteration (which also stops at ``0.1 time_limit``);
+        where it does not converge, the stationary points answer.
     parameterization : pictl.Parameterization, optional
-        Judge the fixed point in the parameters of ``C = C(theta)``; default the
-        rule's own ``parameterization`` attribute (a ``gradient`` rule on
-        ``pictl.Rotation()``), else the full ``C``. A fixed point of the parameter
-        dynamics need not be stationary over the full ``C``.
+        Judge in the parameters of ``C = C(theta)``; default the rule's own ``parameterization``.
+    time_limit : float or None, default 60
+        Seconds for the whole check (None: no limit). At the limit the check returns what it
+        knows; :attr:`CrossCheck.complete` is False and the message names what did not finish.
+    random_starts : int, default 2
+        Seeded random starts of the root finder inside the rule's domain.
+    solve_if_undefined : bool, default False
+        Run the backends even when the rule is undefined on every controller.
 
     Returns
     -------
@@ -228,13 +222,19 @@ def crosscheck(
     Raises
     ------
     PictlError
-        Bad arguments, a rule without a paired objective and none given, or an
-        unstable start.
+        Bad arguments or a rule without a paired objective and none given.
+    UnstableLoopError, RuleDomainError
+        ``C0`` lies outside the rule's domain.
     """
+    t0 = time.perf_counter()
     check_loop(loop)
     tol = check_positive("tol", tol)
     fixed_point_tol = check_positive("fixed_point_tol", fixed_point_tol)
     max_steps = check_int("max_steps", max_steps, 1)
+    starts = check_int("starts", starts, 1)
+    random_starts = check_int("random_starts", random_starts, 0)
+    if time_limit is not None:
+        time_limit = check_positive("time_limit", time_limit)
     if not isinstance(rule, Rule):
         raise InvalidParameterError(f"rule must be a pictl.learning rule (init/update/...), got {type(rule).__name__}")
     if isinstance(backends, (str, bytes)) or not isinstance(backends, Sequence):
@@ -250,84 +250,218 @@ def crosscheck(
             raise PictlError(f"rule {rule.name!r} has no paired exact objective: pass objective=")
     if not isinstance(objective, Objective):
         raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
-    if C0 is None:
-        if float(spectral_radius(loop.T)) >= 1.0:
-            raise UnstableLoopError(
-                "C0 = 0 does not stabilise the loop (T is unstable): pass a stabilising C0",
-                float(spectral_radius(loop.T)),
-            )
-        C0 = np.zeros((loop.m, loop.n))
     par = parameterization if parameterization is not None else getattr(rule, "parameterization", None)
-    fp = find_fixed_point(rule, loop, C0, tol=fixed_point_tol, max_steps=max_steps)
-    x_fp = fp.theta if par is not None and fp.theta is not None else fp.C
+    end = None if time_limit is None else t0 + time_limit
+    timings: dict[str, float] = {}
+    domain = rule_domain(rule, loop)
+    if domain.empty:
+        return _undefined(loop, rule, objective, domain, backends, solve_if_undefined, par, t0)
 
-    casadi_res = None
+    C_start: ArrayLike
+    if C0 is None:
+        zero = np.zeros((loop.m, loop.n))
+        if domain_margin(rule, loop, zero) > 0.0 or domain.center is None:
+            C_start, start = zero, "C = 0"
+        else:
+            C_start = domain.center
+            start = "-V^+ T (the least |R|_2; C = 0 lies outside the domain)" if domain.kind == "contractive loop" \
+                else "a stabilising controller (C = 0 does not stabilise the loop)"
+    else:
+        C_start, start = C0, "C0 given"
+
+    # 1. the mean iteration, time-bounded
+    t = time.perf_counter()
+    share = None if time_limit is None else ITERATION_SHARE * time_limit
+    fp = find_fixed_point(rule, loop, C_start, tol=fixed_point_tol, max_steps=max_steps, time_limit=share)
+    timings["iteration"] = time.perf_counter() - t
+    x_fp = fp.theta if par is not None and fp.theta is not None else fp.C
+    fp_inside = _inside(rule, loop, x_fp, par)
+    st0 = rule.init(C_start)
+    x_start = x_fp if fp_inside else (st0.theta if par is not None and st0.theta is not None else st0.C)
+    skipped: list[str] = []
+
+    # 2. the backends: the certificate first, then CasADi
+    t = time.perf_counter()
+    cvx_res = casadi_res = None
+    if "cvxpy" in backends:
+        if end is None or _remaining(end) > 0:  # type: ignore[operator]
+            cvx_res = _solve(loop, objective, "cvxpy")
+        else:
+            skipped.append("the cvxpy solve")
     if "casadi" in backends:
-        extra: dict[str, Any] = {} if par is None else {"parameterization": par}
-        casadi_res = maximize(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_fp], **extra)
-    cvx_res = maximize(loop, objective, "cvxpy") if "cvxpy" in backends else None
+        left = _remaining(end)
+        if left is None or left > 0:
+            extra: dict[str, Any] = {} if par is None else {"parameterization": par}
+            if left is not None:
+                extra["ipopt"] = {"max_wall_time": max(left, 0.1)}
+            C_cert = cvx_res.C if cvx_res is not None and cvx_res.status is Status.OPTIMAL else None
+            if C_cert is not None and par is None:
+                init = [np.asarray(C_cert)]
+                casadi_res = _solve(loop, objective, "casadi", starts=1, seed=seed, initial=init, **extra)
+            else:
+                casadi_res = _solve(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_start], **extra)
+        else:
+            skipped.append("the CasADi solve")
+    timings["backends"] = time.perf_counter() - t
     ref, certified = _reference(casadi_res, cvx_res)
     opt_value = None if ref is None else ref.value
     opt_sigma = None if ref is None or ref.Sigma is None else np.asarray(ref.Sigma)
 
-    try:
-        verdict = judge(
-            loop, objective, x_fp, optimum_value=opt_value, optimum_sigma=opt_sigma, parameterization=par
+    # 3. the rule's stationary points
+    sp: StationaryPoints | None = None
+    left = _remaining(end)
+    if left is None or left > 0:
+        given, labels = [], []
+        if fp_inside:
+            given.append(x_fp)
+            labels.append(f"the mean iteration's end point ({fp.steps} steps)")
+        if ref is not None and ref.C is not None and par is None and domain_margin(rule, loop, ref.C) > 0.0:
+            given.append(np.asarray(ref.C))
+            labels.append(f"the {'certified ' if certified else ''}optimum's controller ({ref.backend})")
+        ok = [(g, lab) for g, lab in zip(given, labels, strict=True) if _inside(rule, loop, g, par)]
+        sp = stationary_points(
+            rule, loop, starts=[g for g, _ in ok], labels=[lab for _, lab in ok], seed=seed, tol=fixed_point_tol,
+            time_limit=left, random_starts=random_starts, objective=objective, optimum_value=opt_value,
+            optimum_sigma=opt_sigma, iterate_steps=0,
         )
-    except UnstableLoopError:
-        verdict = None
-    rule_value = None if verdict is None else verdict.value
+        timings["root finding"] = sp.seconds - sp.stability_seconds
+        timings["stability"] = sp.stability_seconds
+        if not sp.complete:
+            skipped.append("the stationary-point search (" + sp.message.split("; ")[-1] + ")")
+    else:
+        skipped.append("the stationary-point search")
+
+    return _conclude(loop, rule, objective, fp, sp, casadi_res, cvx_res, ref, certified, opt_sigma, par, tol,
+                     fixed_point_tol, seed, end, timings, skipped, domain, start, t0)
+
+
+def _solve(loop: LinearLoop, objective: Objective, backend: str, **options: Any) -> Result:
+    """``maximize``, with a backend's refusal of the objective kept as a ``not_supported`` result."""
+    try:
+        return maximize(loop, objective, backend, **options)
+    except PictlError as exc:
+        return Result(Status.NOT_SUPPORTED, f"{backend} refused the problem: {exc}", backend)
+
+
+def _value_key(value: float | None) -> float:
+    return -np.inf if value is None else float(value)
+
+
+def _inside(rule: Rule, loop: LinearLoop, x: Array, par: Parameterization | None) -> bool:
+    C = np.asarray(par.matrix(x)) if par is not None else x
+    return bool(np.all(np.isfinite(C))) and domain_margin(rule, loop, C) > 0.0
+
+
+def _undefined(
+    loop: LinearLoop, rule: Rule, objective: Objective, domain: Any, backends: Sequence[str], solve: bool,
+    par: Parameterization | None, t0: float,
+) -> CrossCheck:
+    cvx_res = _solve(loop, objective, "cvxpy") if solve and "cvxpy" in backends else None
+    casadi_res = _solve(loop, objective, "casadi") if solve and "casadi" in backends else None
+    ref, certified = _reference(casadi_res, cvx_res)
+    fp = FixedPoint(False, np.zeros((loop.m, loop.n)), 0, StopReason.DIVERGED, float("inf"), np.empty(0),
+                    domain.message)
+    note = "" if solve else "; no backend was run (solve_if_undefined=True runs them)"
+    return CrossCheck(
+        rule=rule.name, objective=repr(objective), fixed_point=fp, verdict=None, rule_value=None,
+        casadi=casadi_res, cvxpy=cvx_res, optimum_value=None if ref is None else ref.value,
+        optimum_certified=certified, gradient_norm=None, sigma_distance=None, rrt_distance=None,
+        conclusion=Conclusion.RULE_UNDEFINED, message=domain.message + note,
+        parameterization=None if par is None else repr(par), iteration="not run: the rule is undefined on this loop",
+        domain=domain, start="none", timings={"total": time.perf_counter() - t0},
+    )
+
+
+def _conclude(
+    loop: LinearLoop, rule: Rule, objective: Objective, fp: FixedPoint, sp: StationaryPoints | None,
+    casadi_res: Result | None, cvx_res: Result | None, ref: Result | None, certified: bool,
+    opt_sigma: Array | None, par: Parameterization | None, tol: float, fixed_point_tol: float, seed: int,
+    end: float | None, timings: dict[str, float], skipped: list[str], domain: Any, start: str, t0: float,
+) -> CrossCheck:
+    opt_value = None if ref is None else ref.value
+    where = "" if par is None else f" over {par!r}"
+    iteration = _iteration_text(fp)
+    points = list(sp) if sp is not None else []
+    classes = tuple(_classify(p.verdict, opt_value, certified, tol) for p in points)
+    primary: int | None = None
+    nearest: int | None = None
+    if points:
+        Sfp = None
+        try:
+            Sfp = stationary_covariance(loop.closed_loop(fp.C), loop.noise_covariance)
+        except PictlError:
+            Sfp = None
+
+        def dist(k: int) -> float:
+            return float("inf") if Sfp is None else rel_distance(Sfp, points[k].Sigma)
+
+        attracting = [k for k, p in enumerate(points) if p.stability is Stability.ATTRACTING]
+        nearest = min(range(len(points)), key=dist) if Sfp is not None else None
+        if fp.converged and nearest is not None and points[nearest].stability is Stability.ATTRACTING:
+            primary = nearest
+        elif attracting:
+            primary = max(attracting, key=lambda k: _value_key(points[k].value))
+        else:
+            primary = min(range(len(points)), key=dist)
+    t = time.perf_counter()
+    confirmation = ""
+    p = None if primary is None else points[primary]
+    elsewhere = fp.converged and primary is not None and nearest is not None and nearest != primary
+    if elsewhere and nearest is not None:
+        iteration += f", at stationary point {nearest} ({points[nearest].stability}), not at point {primary}"
+    if p is not None and p.stability is Stability.ATTRACTING and (not fp.converged or elsewhere):
+        left = _remaining(end)
+        if left is None or left > 0:
+            confirmation = _confirm(rule, loop, p, seed, fixed_point_tol, end)
+        else:
+            skipped.append("the confirming iteration")
+    timings["confirmation"] = time.perf_counter() - t
+
+    verdict: Verdict | None
+    if p is not None:
+        verdict = p.verdict
+        if p.stability is Stability.ATTRACTING:
+            conclusion = classes[primary]  # type: ignore[index]
+        else:
+            conclusion = Conclusion.UNSTABLE
+        cls = classes[primary]  # type: ignore[index]
+        what = _class_text(cls, verdict, opt_value, tol, where, repr(objective)) if verdict else ""
+        message = f"{what}; {_reach_text(p, confirmation)}; the iteration from {start} {iteration}"
+        if p.stability is not Stability.ATTRACTING:
+            message += f"; none of the {len(points)} stationary points found attracts the iteration"
+        C_pt = p.C
+    else:
+        try:
+            verdict = judge(loop, objective, fp.theta if par is not None and fp.theta is not None else fp.C,
+                            optimum_value=opt_value, optimum_sigma=opt_sigma, parameterization=par)
+        except PictlError:
+            verdict = None
+        C_pt = fp.C
+        if sp is None or (not sp.points and not sp.complete and not sp.starts):
+            conclusion = Conclusion.NOT_CONVERGED
+            message = "the time limit stopped the check before any stationary point was found; "
+            message += f"the iteration {iteration}"
+        else:
+            conclusion = Conclusion.NO_STATIONARY_POINT
+            message = f"no stationary point of the rule found ({sp.evidence()}); the iteration from {start} {iteration}"
     sig_d = rrt_d = None
     if verdict is not None and ref is not None and ref.R is not None and opt_sigma is not None:
-        R_fp = loop.closed_loop(fp.C)
-        sig_d = _rel(stationary_covariance(R_fp, loop.noise_covariance), opt_sigma)
-        Ro = np.asarray(ref.R)
-        rrt_d = _rel(R_fp @ R_fp.T, Ro @ Ro.T)
-
-    scale = max(1.0, abs(opt_value)) if opt_value is not None else 1.0
-    if not fp.converged or verdict is None:
-        conclusion = Conclusion.NOT_CONVERGED
-        message = f"the rule did not reach a fixed point ({fp.reason}: {fp.message})"
-    elif not verdict.stationary:
-        conclusion = Conclusion.NOT_STATIONARY
-        where = "" if par is None else f" over {par!r}"
-        message = (
-            f"the rule's fixed point is not a stationary point of {objective!r}{where}: relative gradient "
-            f"{verdict.relative_gradient:.3g} (R normal: {verdict.normal}); the rule follows Eq. 20, "
-            "exact only for normal R"
-        )
-    elif opt_value is not None and rule_value is not None and rule_value >= opt_value - tol * scale:
-        conclusion = Conclusion.GLOBAL_OPTIMUM if certified else Conclusion.LOCAL_OPTIMUM
-        message = (
-            "the fixed point attains the certified global optimum"
-            if certified
-            else "the fixed point matches the best local optimum found (no certified bound available)"
-        )
-    elif verdict.kind == "maximum":
-        conclusion = Conclusion.LOCAL_OPTIMUM
-        where = "" if par is None else f" over {par!r}"
-        message = (
-            f"a local maximum{where}, {opt_value - rule_value:.3g} below the optimum"
-            if opt_value is not None and rule_value is not None
-            else f"a local maximum{where}"
-        )
-    else:
-        conclusion = Conclusion.STATIONARY
-        message = f"stationary ({verdict.kind}) but below the optimum"
+        try:
+            R_pt = loop.closed_loop(C_pt)
+            sig_d = rel_distance(stationary_covariance(R_pt, loop.noise_covariance), opt_sigma)
+            Ro = np.asarray(ref.R)
+            rrt_d = rel_distance(R_pt @ R_pt.T, Ro @ Ro.T)
+        except PictlError:
+            pass
+    if skipped:
+        message += "; time limit reached: " + ", ".join(skipped) + " did not finish"
+    timings["total"] = time.perf_counter() - t0
     return CrossCheck(
-        rule=rule.name,
-        objective=repr(objective),
-        fixed_point=fp,
-        verdict=verdict,
-        rule_value=rule_value,
-        casadi=casadi_res,
-        cvxpy=cvx_res,
-        optimum_value=opt_value,
-        optimum_certified=certified,
-        gradient_norm=None if verdict is None else verdict.gradient_norm,
-        sigma_distance=sig_d,
-        rrt_distance=rrt_d,
-        conclusion=conclusion,
-        message=message,
-        parameterization=None if par is None else repr(par),
+        rule=rule.name, objective=repr(objective), fixed_point=fp, verdict=verdict,
+        rule_value=None if verdict is None else verdict.value, casadi=casadi_res, cvxpy=cvx_res,
+        optimum_value=opt_value, optimum_certified=certified,
+        gradient_norm=None if verdict is None else verdict.gradient_norm, sigma_distance=sig_d, rrt_distance=rrt_d,
+        conclusion=conclusion, message=message, parameterization=None if par is None else repr(par),
+        stationary_points=sp, primary=primary, classes=classes, stability=None if p is None else p.stability,
+        iteration=iteration, domain=domain, start=start, timings=timings, complete=not skipped,
     )

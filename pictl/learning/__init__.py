@@ -15,8 +15,10 @@ whether that is really an optimum of the PI.
 - :mod:`~pictl.learning.estimation`: :func:`estimate_pi` from samples (the sampling problem).
 - :mod:`~pictl.learning.fixed_points`: :func:`find_fixed_point` and :func:`judge`, with
   their outcomes as enums in :mod:`~pictl.learning.outcomes`.
-- The paper's learning experiments live in :mod:`pictl.paper.experiments`; their names
-  (``sec6_learning`` ...) stay reachable here as aliases.
+- :mod:`~pictl.learning.stationary`: :func:`stationary_points`, the roots of a rule's mean
+  update found directly, with their stability under the rule (attracting, saddle, repelling);
+  :mod:`~pictl.learning.domain`: where a rule is defined (:func:`rule_domain`).
+- The paper's learning experiments live in :mod:`pictl.paper.experiments`.
 
 Example
 -------
@@ -30,6 +32,7 @@ Example
 (True, 1.609438)
 """
 
+from pictl.learning.domain import DomainKind, RuleDomain, domain_margin, rule_domain
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
@@ -50,6 +53,14 @@ from pictl.learning.rules import (
     normalized,
 )
 from pictl.learning.simulation import SimulationOptions, simulate
+from pictl.learning.stationary import (
+    RuleStationaryPoint,
+    Stability,
+    StartRecord,
+    StationaryPoints,
+    eq29_stationary_controller,
+    stationary_points,
+)
 from pictl.learning.trajectory import DivergenceInfo, SimulationInterrupted, Trajectory
 from pictl.learning.world_model import RecursiveLeastSquares, WorldModelFit, condition_numbers, fit_world_model
 
@@ -96,4 +107,15 @@ __all__ = [
     "Verdict",
     "StopReason",
     "StationaryKind",
+    # stationary points and domains
+    "stationary_points",
+    "StationaryPoints",
+    "RuleStationaryPoint",
+    "StartRecord",
+    "Stability",
+    "eq29_stationary_controller",
+    "rule_domain",
+    "RuleDomain",
+    "DomainKind",
+    "domain_margin",
 ]

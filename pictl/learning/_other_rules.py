@@ -160,6 +160,11 @@ class _Normalized(_Rule):
         self.stochastic = bool(rule.stochastic)
         self.eps = float(getattr(rule, "eps", 0.0))
 
+    def _domain_kind(self) -> str:
+        """The inner rule's domain."""
+        hook = getattr(self.rule, "_domain_kind", None)
+        return str(hook()) if callable(hook) else "stable loop"
+
     def _rescale(self, C: Array, strict: bool) -> Array:
         nrm = np.sqrt(np.sum(C * C, axis=(-2, -1)))
         if strict and np.any(nrm == 0.0):

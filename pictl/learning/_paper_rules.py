@@ -90,6 +90,10 @@ class _Eq27(_Rule):
             )
         return self.eps * d
 
+    def _domain_kind(self) -> str:
+        """Eq. 27/29 need every eigenvalue of ``R R^T`` below 1 (Sec 6.1); see :mod:`pictl.learning.domain`."""
+        return "contractive loop"
+
     def _paired(self, loop: LinearLoop) -> Objective:
         """``PI()``: Eq. 27 is ``eps`` times the gradient of Eq. 20, equal to the exact PI gradient
         where ``R`` is normal and ``D = sigma^2 I`` (any ``sigma``)."""

@@ -154,6 +154,10 @@ class _Rule:
     def _paired(self, loop: LinearLoop) -> Objective | None:
         return None
 
+    def _domain_kind(self) -> str:
+        """Where the mean update is defined (:class:`~pictl.learning.domain.DomainKind`): a stable loop."""
+        return "stable loop"
+
     def _direction(self, C: Array, obs: Observation) -> tuple[Array, int]:  # pragma: no cover - hook
         raise NotImplementedError(f"{type(self).__name__} has no online step")
 

@@ -11,6 +11,7 @@ paper's rules are gradients of Eq. 20, exact only for normal ``R``).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,12 +27,12 @@ from pictl.evaluation import LoopEvaluation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive
 from pictl.learning._iteration import iterate as _iterate
+from pictl.learning.domain import check_start
 from pictl.learning.observation import RuleState
 from pictl.learning.outcomes import StationaryKind, StopReason
 from pictl.learning.parameterizations import params_from_matrix
 from pictl.learning.rules import Rule
 from pictl.loop import LinearLoop
-from pictl.lyapunov import spectral_radius
 from pictl.objectives import PI, Objective
 
 __all__ = ["FixedPoint", "LearningPath", "Verdict", "find_fixed_point", "expected_path", "judge"]
@@ -115,13 +116,7 @@ def _check_start(rule: Rule, loop: LinearLoop, C0: ArrayLike) -> RuleState:
     state = rule.init(C0)
     if state.C.ndim != 2:
         raise ShapeError(f"C0 must be a single controller (m, n), got a stack of shape {state.C.shape}")
-    loop.check_controller(state.C, "C0")
-    rho = float(spectral_radius(loop.closed_loop(state.C)))
-    if not rho < 1.0:
-        raise UnstableLoopError(
-            f"C0 makes the closed loop T + V C0 unstable (spectral radius {rho:.6g} >= 1): start from a stable C0",
-            rho,
-        )
+    check_start(rule, loop, state.C, "C0")
     return state
 
 
@@ -133,6 +128,7 @@ def find_fixed_point(
     tol: float = 1e-10,
     max_steps: int = 200000,
     cycle_window: int = 16,
+    time_limit: float | None = None,
 ) -> FixedPoint:
     """Iterate ``C <- C + rule.expected_update(loop, C)`` until ``|dC|_F < tol``.
 
@@ -151,25 +147,42 @@ def find_fixed_point(
         Longest cycle period looked for: the iteration is ``"cycling"`` when an
         iterate comes back to one ``p <= cycle_window`` steps earlier (to within
         ``1e-6 |dC|``) while the steps stay above ``tol``.
+    time_limit : float, optional
+        Seconds; the iteration stops with reason ``"time limit"`` when they pass.
 
     Returns
     -------
     FixedPoint
         ``reason`` is ``"converged"``, ``"diverged"`` (the loop left the stable
         region, a value became non-finite, or the rule's domain was left; ``C`` is
-        then the last good point), ``"cycling"`` or ``"steps"`` (``max_steps`` ran),
-        a :class:`StopReason`.
+        then the last good point), ``"cycling"``, ``"steps"`` (``max_steps`` ran) or
+        ``"time limit"``, a :class:`StopReason`.
 
     Raises
     ------
     UnstableLoopError
         ``C0`` is not stabilising.
+    RuleDomainError
+        ``C0`` lies outside the rule's domain (Eq. 27/29: ``R R^T`` has an eigenvalue >= 1);
+        the message says whether any controller lies inside (:func:`pictl.learning.rule_domain`).
+
+    Notes
+    -----
+    Where the iteration cannot converge (a saddle, a crawl), :func:`pictl.learning.stationary_points`
+    finds the rule's stationary points directly and says which ones attract.
     """
     tol = check_positive("tol", tol)
     max_steps = check_int("max_steps", max_steps, 1)
     window = check_int("cycle_window", cycle_window, 2)
+    on_step = None
+    if time_limit is not None:
+        end = time.perf_counter() + check_positive("time_limit", time_limit)
+
+        def on_step(k: int, st: RuleState) -> str | None:
+            return StopReason.TIME if k % 64 == 0 and time.perf_counter() >= end else None
+
     state = _check_start(rule, loop, C0)
-    state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window)
+    state, norms, reason, message, period = _iterate(rule, loop, state, max_steps, tol, window, on_step)
     reason = StopReason(reason)  # no stop callback here: always one of the enum's reasons
     return FixedPoint(
         reason == StopReason.CONVERGED,

@@ -27,6 +27,8 @@ class StopReason(StrEnum):
     CYCLING = "cycling"
     #: All allowed steps ran (``max_steps`` of :func:`~pictl.learning.find_fixed_point`, ``steps`` of a path).
     STEPS = "steps"
+    #: The ``time_limit`` of :func:`~pictl.learning.find_fixed_point` passed first.
+    TIME = "time limit"
 
 
 class StationaryKind(StrEnum):

@@ -39,6 +39,7 @@ from pictl.learning.observation import RuleState
 from pictl.learning.parameterizations import FixedGainRotation
 from pictl.learning.rules import Rule, eq29, eq30, eq32, gradient_ascent, normalized
 from pictl.learning.simulation import simulate
+from pictl.learning.stationary import RuleStationaryPoint, stationary_points
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Objective, StatePower
 from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
@@ -379,6 +380,13 @@ class Sec6Record(_Record):
         :func:`judge` for the paired objective ``PI - lam/(2 eps sigma^2) StatePower``.
     T : ndarray
         The world matrix used (``R = T + C``).
+    stability : str
+        Of the fixed point under the rule (:func:`pictl.learning.stationary_points`):
+        ``"attracting"`` with the rate ``1 - 2 eps gamma / (1 - gamma)^2`` off the
+        ``n (n - 1)/2`` neutral directions of ``R = sqrt(gamma) O``.
+    rate : float
+        The iteration's linear rate near the fixed point.
+    neutral_directions : int
     """
 
     n: int
@@ -397,6 +405,9 @@ class Sec6Record(_Record):
     C: Array
     verdict: Verdict
     T: Array | None = None
+    stability: str = ""
+    rate: float = float("nan")
+    neutral_directions: int = 0
 
 
 def sec6_learning(
@@ -459,6 +470,7 @@ def sec6_learning(
     g = r.gamma
     pi_final = float(predictive_information(R, loop.noise_covariance))
     verdict = judge(loop, _paired(r, loop), C)
+    root = _stationary_point_near(r, loop, C)
     return Sec6Record(
         n,
         r.eps,
@@ -476,7 +488,20 @@ def sec6_learning(
         C,
         verdict,
         T,
+        "" if root is None else str(root.stability),
+        float("nan") if root is None else root.rate,
+        0 if root is None else root.neutral_directions,
     )
+
+
+def _stationary_point_near(rule: Rule, loop: LinearLoop, C: Array) -> RuleStationaryPoint | None:
+    """The rule's stationary point found from ``C`` (None if the root finder finds none there)."""
+    try:
+        sp = stationary_points(rule, loop, starts=[C], iterate_steps=0, random_starts=0)
+    except PictlError:
+        return None
+    first = sp.starts[0].root if sp.starts else None
+    return None if first is None else sp[first]
 
 
 # -- under-actuated loop (docs/math.md) ---------------------------------------------------------

@@ -40,7 +40,8 @@ def solve_in_cspace(
     t0: float,
 ) -> Result:
     """Multistart IPOPT over C from the user's starts and random stabilising ones."""
-    C0 = user_starts[0].reshape(loop.m, loop.n) if user_starts else None
+    # the NLP's variables are vec(C) in column-major order (solvers.casadi.problem.Controller)
+    C0 = user_starts[0].reshape(loop.m, loop.n, order="F") if user_starts else None
     out = solve_cspace(
         loop, objective, constraints, C0=C0, starts=opts.starts, seed=opts.seed, tol=opts.tol,
         max_iter=max(opts.ipopt_max_iter, _MIN_ITER), presolve=not constraints, verbose=opts.verbose,

@@ -59,8 +59,8 @@ def test_bad_arguments() -> None:
     with pytest.raises(pictl.PictlError, match="tol must be > 0"):
         crosscheck(loop, rule, tol=0.0)
     unstable = pictl.LinearLoop(1.2 * np.eye(2), np.eye(2), np.eye(2))
-    with pytest.raises(pictl.UnstableLoopError, match="pass a stabilising C0"):
-        crosscheck(unstable, rule)
+    with pytest.raises(pictl.UnstableLoopError, match="start from a stable C0"):
+        crosscheck(unstable, rule, C0=np.zeros((2, 2)))
 
 
 def test_parameterized_rule_is_judged_in_its_parameters() -> None:

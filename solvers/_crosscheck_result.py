@@ -1,0 +1,231 @@
+"""What :func:`solvers.crosscheck` returns: the conclusion enum and the :class:`CrossCheck` record."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pictl.learning import FixedPoint, RuleDomain, RuleStationaryPoint, Stability, StationaryPoints, Verdict
+from solvers._result import Result
+
+__all__ = ["Conclusion", "CrossCheck"]
+
+
+class Conclusion(enum.StrEnum):
+    """What a learning rule's stationary point is, best first (a string enum: ``== "global optimum"`` works).
+
+    The first four say what the point the rule settles at is for the exact objective; the
+    others say why there is no such point.
+    """
+
+    #: The rule settles at (an attracting stationary point that is) the certified global optimum.
+    GLOBAL_OPTIMUM = "global optimum"
+    #: ... at a local maximum, or at the best optimum found when none is certified.
+    LOCAL_OPTIMUM = "local optimum"
+    #: ... at a stationary point of the exact objective that is no maximum or lies below the optimum.
+    STATIONARY = "stationary but not optimal"
+    #: ... at a point where the exact objective's gradient does not vanish (Eq. 20 is exact only for normal R).
+    NOT_STATIONARY = "not stationary"
+    #: The rule has stationary points, but none attracts its mean iteration (saddles, repellers).
+    UNSTABLE = "stationary point unstable under the rule"
+    #: The root finder found no stationary point (the evidence: the least |F| each start reached).
+    NO_STATIONARY_POINT = "no stationary point found"
+    #: No controller lies in the rule's domain (Eq. 27/29: |W^T T|_2 >= 1).
+    RULE_UNDEFINED = "rule undefined on this loop"
+    #: The time limit stopped the search before any stationary point was found.
+    NOT_CONVERGED = "not converged"
+
+    @property
+    def good(self) -> bool:
+        """The rule settles at an optimum (global, or the best local one found)."""
+        return self in (Conclusion.GLOBAL_OPTIMUM, Conclusion.LOCAL_OPTIMUM)
+
+
+def _num(x: float | None, fmt: str = ".8g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _res(r: Result | None) -> str:
+    if r is None:
+        return "not run"
+    v = "-" if r.value is None else f"{r.value:.8g}"
+    b = "" if r.bound is None else f", bound {r.bound:.8g}"
+    return f"{v} ({r.status.value}{b})"
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """Outcome of :func:`solvers.crosscheck`.
+
+    Attributes
+    ----------
+    rule, objective : str
+        Names of the rule and of its paired objective.
+    fixed_point : FixedPoint
+        What the rule's mean iteration did from the start (a short, time-bounded run).
+    verdict : Verdict or None
+        :func:`pictl.learning.judge` of the stationary point the conclusion is about (the
+        iteration's end point when no stationary point was found).
+    rule_value : float or None
+        Exact objective at that point.
+    casadi, cvxpy : Result or None
+        The backends' results (None when not run).
+    optimum_value : float or None
+        Reference optimum: cvxpy's certified optimum when it is ``optimal``, else the best
+        CasADi local optimum.
+    optimum_certified : bool
+    gradient_norm : float or None
+        Exact ``|dK/dC|`` at that point.
+    sigma_distance, rrt_distance : float or None
+        ``|X - X_opt|_F / |X_opt|_F`` for ``X = Sigma`` and ``X = R R^T``.
+    conclusion : Conclusion
+    message : str
+        Why, including what the iteration did and whether the rule reaches the point.
+    parameterization : str or None
+        ``repr`` of the parameterisation the rule ascends (``C = C(theta)``), if any.
+    stationary_points : StationaryPoints or None
+        The rule's stationary points with their stability (None when not searched).
+    primary : int or None
+        Index in ``stationary_points`` of the point the conclusion is about.
+    classes : tuple of Conclusion
+        What each stationary point is for the exact objective (same order).
+    stability : Stability or None
+        Stability of the primary point under the rule.
+    iteration : str
+        What the mean iteration did (converged in N steps, left a saddle, still moving at rate r).
+    domain : RuleDomain or None
+    start : str
+        Where the iteration started (``"C0 given"``, ``"C = 0"``, ``"-V^+ T ..."``).
+    timings : dict
+        Seconds per phase: ``iteration``, ``backends``, ``root finding``, ``stability``,
+        ``confirmation``, ``total``.
+    complete : bool
+        Every phase ran (False when the time limit cut one; the message names it).
+    """
+
+    rule: str
+    objective: str
+    fixed_point: FixedPoint
+    verdict: Verdict | None
+    rule_value: float | None
+    casadi: Result | None
+    cvxpy: Result | None
+    optimum_value: float | None
+    optimum_certified: bool
+    gradient_norm: float | None
+    sigma_distance: float | None
+    rrt_distance: float | None
+    conclusion: Conclusion
+    message: str
+    parameterization: str | None = None
+    stationary_points: StationaryPoints | None = None
+    primary: int | None = None
+    classes: tuple[Conclusion, ...] = ()
+    stability: Stability | None = None
+    iteration: str = ""
+    domain: RuleDomain | None = None
+    start: str = ""
+    timings: dict[str, float] = field(default_factory=dict)
+    complete: bool = True
+
+    @property
+    def ok(self) -> bool:
+        """The rule settles at the global optimum."""
+        return self.conclusion is Conclusion.GLOBAL_OPTIMUM
+
+    @property
+    def point(self) -> RuleStationaryPoint | None:
+        """The stationary point the conclusion is about (None if there is none)."""
+        if self.stationary_points is None or self.primary is None:
+            return None
+        return self.stationary_points[self.primary]
+
+    def rows(self) -> list[tuple[str, str]]:
+        """The table as ``(quantity, value)`` rows."""
+        fp = self.fixed_point
+        over = "" if self.parameterization is None else f" over {self.parameterization}"
+        rows = [
+            ("rule", self.rule),
+            ("paired objective K", self.objective + ("" if not over else f", judged{over}")),
+            ("rule's domain", "-" if self.domain is None else self.domain.message),
+            ("mean iteration", self.iteration or f"{fp.reason} after {fp.steps} steps (|dC| = {fp.step_norm:.3g})"),
+        ]
+        sp = self.stationary_points
+        if sp is not None:
+            rows.append(("stationary points", sp.message))
+            for k, p in enumerate(sp):
+                cls = self.classes[k] if k < len(self.classes) else "-"
+                mark = " <-" if k == self.primary else ""
+                rows.append((f"  point {k}{mark}", f"{cls}; {p.summary()}"))
+        rows += [
+            ("K at that point", _num(self.rule_value)),
+            ("CasADi best" + over, _res(self.casadi)),
+            ("cvxpy optimum" + (" over all C" if over else ""), _res(self.cvxpy)),
+            ("|grad K| there", _num(self.gradient_norm, ".3g")),
+            ("Hessian there", "-" if self.verdict is None else self.verdict.kind),
+            ("Sigma distance to the optimum", _num(self.sigma_distance, ".3g")),
+            ("R R^T distance to the optimum", _num(self.rrt_distance, ".3g")),
+            ("time", ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())),
+            ("verdict", self.conclusion),
+        ]
+        return rows
+
+    def __str__(self) -> str:
+        rows = self.rows()
+        w = max(len(k) for k, _ in rows)
+        lines = [f"{k.ljust(w)} | {v}" for k, v in rows]
+        return "\n".join(lines + [f"{''.ljust(w)} | {self.message}"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        fp = self.fixed_point
+        sp = self.stationary_points
+        return {
+            "rule": self.rule,
+            "objective": self.objective,
+            "fixed_point": {
+                "converged": fp.converged,
+                "reason": fp.reason,
+                "steps": fp.steps,
+                "step_norm": fp.step_norm,
+                "C": fp.C.tolist(),
+            },
+            "iteration": self.iteration,
+            "start": self.start,
+            "domain": None
+            if self.domain is None
+            else {"kind": str(self.domain.kind), "floor": self.domain.floor, "empty": self.domain.empty,
+                  "message": self.domain.message},
+            "stationary_points": None
+            if sp is None
+            else [dict(p.to_dict(), objective_class=str(c)) for p, c in zip(sp, self.classes, strict=False)],
+            "stationary_search": None
+            if sp is None
+            else {"message": sp.message, "complete": sp.complete,
+                  "starts": [{"label": s.label, "least_residual": s.residual, "root": s.root,
+                              "iterations": s.iterations, "message": s.message} for s in sp.starts]},
+            "primary": self.primary,
+            "stability": None if self.stability is None else str(self.stability),
+            "rule_value": self.rule_value,
+            "casadi": None if self.casadi is None else self.casadi.to_dict(),
+            "cvxpy": None if self.cvxpy is None else self.cvxpy.to_dict(),
+            "optimum_value": self.optimum_value,
+            "optimum_certified": self.optimum_certified,
+            "gradient_norm": self.gradient_norm,
+            "hessian": None if self.verdict is None else self.verdict.kind,
+            "sigma_distance": self.sigma_distance,
+            "rrt_distance": self.rrt_distance,
+            "verdict": self.conclusion,
+            "message": self.message,
+            "parameterization": self.parameterization,
+            "timings": dict(self.timings),
+            "complete": self.complete,
+        }
+
+
+def rel_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """``|a - b|_F / |b|_F``."""
+    return float(np.linalg.norm(a - b)) / max(float(np.linalg.norm(b)), 1e-300)
