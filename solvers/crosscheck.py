@@ -31,6 +31,7 @@ from pictl._validation import check_int, check_loop, check_positive
 from pictl.learning import (
     FixedPoint,
     Rule,
+    RuleStationaryPoint,
     Stability,
     StationaryPoints,
     StopReason,
@@ -41,6 +42,7 @@ from pictl.learning import (
     rule_domain,
     stationary_points,
 )
+from pictl.learning.stationary import merge_stationary_points
 from pictl.lyapunov import stationary_covariance
 from solvers._crosscheck_result import Conclusion, CrossCheck, rel_distance
 from solvers._front import maximize
@@ -52,6 +54,13 @@ Array = NDArray[np.float64]
 
 #: Share of the time limit the first run of the mean iteration may take.
 ITERATION_SHARE = 0.1
+#: Share of the time limit the first stationary-point search may take.
+ROOT_SHARE = 0.5
+#: A backend runs only while at least this share of the time limit is left (neither backend's route
+#: can be stopped from outside once started; IPOPT gets the time left as ``max_wall_time``).
+BACKEND_SHARE = 0.25
+#: Most steps of the iteration that confirms an attracting point.
+CONFIRM_STEPS = 500
 
 
 def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None, bool]:
@@ -119,14 +128,17 @@ def _class_text(cls: Conclusion, v: Verdict, opt: float | None, tol: float, wher
     return f"the rule's stationary point is stationary ({v.kind}) but below the optimum"
 
 
-def _reach_text(p: Any, confirmation: str) -> str:
+def _reach_text(p: RuleStationaryPoint, confirmation: str) -> str:
+    """The sentence for whether the rule's mean iteration reaches the point."""
     if p.stability is Stability.ATTRACTING:
         neutral = f", {p.neutral_directions} neutral directions" if p.neutral_directions else ""
         return f"it attracts the rule's mean iteration (rate {p.rate:.6g}{neutral}){confirmation}"
     lead = p.eigenvalues[0]
+    kind = "saddle" if p.stability is Stability.SADDLE else "repelling point"
+    imag = "" if abs(lead.imag) < 1e-12 else f"{lead.imag:+.3g}j"
     text = (
-        f"it is a {'saddle' if p.stability is Stability.SADDLE else 'repelling point'} of the rule's mean iteration: {p.unstable_directions} unstable directions "
-        f"(leading eigenvalue {lead.real:.8g}{'' if abs(lead.imag) < 1e-12 else f'{lead.imag:+.3g}j'})"
+        f"it is a {kind} of the rule's mean iteration: {p.unstable_directions} unstable directions "
+        f"(leading eigenvalue {lead.real:.8g}{imag})"
     )
     if p.flow_stable:
         text += (
@@ -136,7 +148,7 @@ def _reach_text(p: Any, confirmation: str) -> str:
     return text
 
 
-def _confirm(rule: Rule, loop: LinearLoop, p: Any, seed: int, tol: float, end: float | None) -> str:
+def _confirm(rule: Rule, loop: LinearLoop, p: RuleStationaryPoint, seed: int, tol: float, end: float | None) -> str:
     """A short iteration from a small push off an attracting point: does it come back?"""
     x = p.theta if p.theta is not None else p.C
     rng = np.random.default_rng(seed)
@@ -145,7 +157,8 @@ def _confirm(rule: Rule, loop: LinearLoop, p: Any, seed: int, tol: float, end: f
     start = x + push * d
     if p.theta is None and domain_margin(rule, loop, start) <= 0.0:  # pragma: no cover - on the domain's edge
         return ""
-    steps = int(min(2000, max(20, np.ceil(np.log(1e-3) / np.log(max(p.rate, 1e-12))) if 0 < p.rate < 1 else 20)))
+    wanted = np.ceil(np.log(1e-3) / np.log(max(p.rate, 1e-12))) if 0 < p.rate < 1 else 20
+    steps = int(min(CONFIRM_STEPS, max(20, wanted)))
     limit = _remaining(end)
     fp = find_fixed_point(rule, loop, start, tol=tol, max_steps=steps,
                           time_limit=None if limit is None else max(limit, 0.05))
@@ -171,7 +184,7 @@ def crosscheck(
     seed: int = 0,
     tol: float = 1e-5,
     fixed_point_tol: float = 1e-10,
-    max_steps: int = 20000,
+    max_steps: int = 2000,
     parameterization: Parameterization | None = None,
     time_limit: float | None = 60.0,
     random_starts: int = 2,
@@ -201,7 +214,7 @@ def crosscheck(
         Relative tolerance for "the point attains the optimum".
     fixed_point_tol : float, default 1e-10
         ``|dC|_F`` (``|F|_F``) below which the iteration has converged and a point is stationary.
-    max_steps : int, default 20000
+    max_steps : int, default 2000
         Limit of the first run of the mean iteration (which also stops at ``0.1 time_limit``);
         where it does not converge, the stationary points answer.
     parameterization : pictl.Parameterization, optional
@@ -280,59 +293,66 @@ def crosscheck(
     x_start = x_fp if fp_inside else (st0.theta if par is not None and st0.theta is not None else st0.C)
     skipped: list[str] = []
 
-    # 2. the backends: the certificate first, then CasADi
-    t = time.perf_counter()
-    cvx_res = casadi_res = None
-    if "cvxpy" in backends:
-        if end is None or _remaining(end) > 0:  # type: ignore[operator]
-            cvx_res = _solve(loop, objective, "cvxpy")
-        else:
-            skipped.append("the cvxpy solve")
-    if "casadi" in backends:
-        left = _remaining(end)
-        if left is None or left > 0:
-            extra: dict[str, Any] = {} if par is None else {"parameterization": par}
-            if left is not None:
-                extra["ipopt"] = {"max_wall_time": max(left, 0.1)}
-            C_cert = cvx_res.C if cvx_res is not None and cvx_res.status is Status.OPTIMAL else None
-            if C_cert is not None and par is None:
-                init = [np.asarray(C_cert)]
-                casadi_res = _solve(loop, objective, "casadi", starts=1, seed=seed, initial=init, **extra)
-            else:
-                casadi_res = _solve(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_start], **extra)
-        else:
-            skipped.append("the CasADi solve")
-    timings["backends"] = time.perf_counter() - t
-    ref, certified = _reference(casadi_res, cvx_res)
-    opt_value = None if ref is None else ref.value
-    opt_sigma = None if ref is None or ref.Sigma is None else np.asarray(ref.Sigma)
-
-    # 3. the rule's stationary points
+    # 2. the rule's stationary points from the iteration's end point and the default starts
     sp: StationaryPoints | None = None
     left = _remaining(end)
     if left is None or left > 0:
-        given, labels = [], []
-        if fp_inside:
-            given.append(x_fp)
-            labels.append(f"the mean iteration's end point ({fp.steps} steps)")
-        if ref is not None and ref.C is not None and par is None and domain_margin(rule, loop, ref.C) > 0.0:
-            given.append(np.asarray(ref.C))
-            labels.append(f"the {'certified ' if certified else ''}optimum's controller ({ref.backend})")
-        ok = [(g, lab) for g, lab in zip(given, labels, strict=True) if _inside(rule, loop, g, par)]
-        sp = stationary_points(
-            rule, loop, starts=[g for g, _ in ok], labels=[lab for _, lab in ok], seed=seed, tol=fixed_point_tol,
-            time_limit=left, random_starts=random_starts, objective=objective, optimum_value=opt_value,
-            optimum_sigma=opt_sigma, iterate_steps=0,
-        )
+        ok = [(x_fp, f"the mean iteration's end point ({fp.steps} steps)")] if fp_inside else []
+        limit = None if left is None or time_limit is None else min(left, ROOT_SHARE * time_limit)
+        sp = _search(rule, loop, objective, ok, seed, fixed_point_tol, random_starts, limit)
+    else:
+        skipped.append("the stationary-point search")
+
+    # 3. the backends: the certificate first, then CasADi (each only with time enough left)
+    t = time.perf_counter()
+    cvx_res = casadi_res = None
+    for name in ("cvxpy", "casadi"):
+        if name not in backends:
+            continue
+        left = _remaining(end)
+        if left is not None and time_limit is not None and left < BACKEND_SHARE * time_limit:
+            skipped.append(f"the {'cvxpy' if name == 'cvxpy' else 'CasADi'} solve ({left:.2g} s were left)")
+            continue
+        if name == "cvxpy":
+            cvx_res = _solve(loop, objective, "cvxpy")
+            continue
+        extra: dict[str, Any] = {} if par is None else {"parameterization": par}
+        if left is not None:
+            extra["ipopt"] = {"max_wall_time": max(left, 0.1)}
+        C_cert = cvx_res.C if cvx_res is not None and cvx_res.status is Status.OPTIMAL else None
+        if C_cert is not None and par is None:
+            casadi_res = _solve(loop, objective, "casadi", starts=1, seed=seed, initial=[np.asarray(C_cert)], **extra)
+        else:
+            casadi_res = _solve(loop, objective, "casadi", starts=starts, seed=seed, initial=[x_start], **extra)
+    timings["backends"] = time.perf_counter() - t
+    ref, certified = _reference(casadi_res, cvx_res)
+    opt_sigma = None if ref is None or ref.Sigma is None else np.asarray(ref.Sigma)
+
+    # 4. one more start of the root finder: the optimum's controller
+    left = _remaining(end)
+    if sp is not None and ref is not None and ref.C is not None and par is None and (left is None or left > 0):
+        if _inside(rule, loop, np.asarray(ref.C), None):
+            label = f"the {'certified ' if certified else ''}optimum's controller ({ref.backend})"
+            more = _search(rule, loop, objective, [(np.asarray(ref.C), label)], seed, fixed_point_tol, 0, left)
+            sp = merge_stationary_points(sp, more, loop)
+    if sp is not None:
         timings["root finding"] = sp.seconds - sp.stability_seconds
         timings["stability"] = sp.stability_seconds
         if not sp.complete:
             skipped.append("the stationary-point search (" + sp.message.split("; ")[-1] + ")")
-    else:
-        skipped.append("the stationary-point search")
 
     return _conclude(loop, rule, objective, fp, sp, casadi_res, cvx_res, ref, certified, opt_sigma, par, tol,
                      fixed_point_tol, seed, end, timings, skipped, domain, start, t0)
+
+
+def _search(
+    rule: Rule, loop: LinearLoop, objective: Objective, given: list[tuple[Array, str]], seed: int, tol: float,
+    random_starts: int, limit: float | None,
+) -> StationaryPoints:
+    return stationary_points(
+        rule, loop, starts=[g for g, _ in given], labels=[lab for _, lab in given], seed=seed, tol=tol,
+        time_limit=limit, random_starts=random_starts, objective=objective, iterate_steps=0,
+    )
 
 
 def _solve(loop: LinearLoop, objective: Objective, backend: str, **options: Any) -> Result:
@@ -420,6 +440,10 @@ def _conclude(
     verdict: Verdict | None
     if p is not None:
         verdict = p.verdict
+        if verdict is not None and opt_value is not None:
+            x_p = p.theta if par is not None and p.theta is not None else p.C
+            verdict = judge(loop, objective, x_p, optimum_value=opt_value, optimum_sigma=opt_sigma,
+                            parameterization=par)
         if p.stability is Stability.ATTRACTING:
             conclusion = classes[primary]  # type: ignore[index]
         else:

@@ -1,10 +1,10 @@
 """Figure of the Eq. 29 study from its Parquet store: where does the rule stop, against the certified optimum?
 
 Reads the rows ``pictl sweep examples/sweeps/eq29_vs_optimum.toml --out DIR`` wrote (one per random
-under-actuated world: the exact objective K = PI - 0.1 Tr Sigma at the rule's fixed point, the certified
-optimum from the convex route, and the cross-check's verdict) and draws
+under-actuated world: the exact objective K = PI - 0.1 Tr Sigma at the rule's stationary point, the
+certified optimum from the convex route, and the cross-check's verdict class) and draws
 
-- left: K at the fixed point against the certified optimum (on the diagonal = the rule found the optimum);
+- left: K at the rule's stationary point against the certified optimum (on the diagonal = the rule found the optimum);
 - right: the verdicts per spectral radius of the world matrix T.
 
 Run:  python examples/sweeps/plot_eq29_study.py DIR [FIGURE.png]   (default DIR/eq29_study.png)
@@ -23,7 +23,8 @@ from solvers.study.store import read_table
 
 CONCLUSIONS = tuple(c.value for c in Conclusion)
 
-COLOURS = dict(zip(CONCLUSIONS, ("tab:green", "tab:olive", "tab:orange", "tab:red", "tab:gray"), strict=False))
+COLOURS = dict(zip(CONCLUSIONS, ("tab:green", "tab:olive", "tab:orange", "tab:red", "tab:purple", "tab:brown",
+                                  "tab:blue", "tab:gray"), strict=True))
 
 
 def main(out: Path, figure: Path) -> None:
@@ -44,7 +45,7 @@ def main(out: Path, figure: Path) -> None:
     lo, hi = float(np.nanmin(np.r_[value[ok], bound[ok]])), float(np.nanmax(np.r_[value[ok], bound[ok]]))
     ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="K = optimum")
     ax.set_xlabel("certified optimum of K = PI - 0.1 Tr Sigma (cvxpy)")
-    ax.set_ylabel("K where Eq. 29 stopped (fixed point or last step)")
+    ax.set_ylabel("K at the rule's stationary point")
     ax.set_title("Eq. 29 against the certified optimum (n = 3, m = 1)")
     ax.legend(fontsize=7)
     radii = sorted(set(rho.tolist()))
@@ -57,12 +58,13 @@ def main(out: Path, figure: Path) -> None:
     bx.set_xlabel("spectral radius of T")
     bx.set_ylabel("worlds")
     bx.set_title("verdict of solvers.crosscheck")
-    bx.legend(fontsize=7)
+    bx.set_ylim(0, 1.5 * float(np.max(bottom)))  # room for the legend above the bars
+    bx.legend(fontsize=7, loc="upper right")
     fig.savefig(figure, dpi=120)
     gap = bound[ok] - value[ok]
     print(f"{len(verdict)} worlds; verdicts: " + ", ".join(f"{c} {int(np.sum(verdict == c))}" for c in CONCLUSIONS
                                                          if np.any(verdict == c)))
-    print(f"optimum - K(fixed point): mean {gap.mean():.4f}, max {gap.max():.4f} nats over {ok.sum()} worlds")
+    print(f"optimum - K(stationary point): mean {gap.mean():.4f}, max {gap.max():.4f} nats over {ok.sum()} worlds")
     print(f"figure written to {figure}")
 
 

@@ -54,6 +54,7 @@ __all__ = [
     "stationary_points",
     "classify_stability",
     "eq29_stationary_controller",
+    "merge_stationary_points",
     "DENSE_MAX",
 ]
 
@@ -424,30 +425,62 @@ def stationary_points(
                 t_stab += time.perf_counter() - ts
                 idx = len(points) - 1
         records.append(StartRecord(label, r, idx, iters, msg))
+    pts, recs = _ordered(points, records)
+    seconds = time.perf_counter() - t0
+    message = _summary(pts, recs) if all_starts else rule_domain(rule, loop).message
+    if not complete:
+        message += f"; the time limit ({time_limit:g} s) stopped the search after {len(records)} start(s)"
+    return StationaryPoints(tuple(pts), tuple(recs), complete, message, seconds, t_stab)
+
+
+def _ordered(
+    points: Sequence[RuleStationaryPoint], records: Sequence[StartRecord]
+) -> tuple[list[RuleStationaryPoint], list[StartRecord]]:
+    """Attracting points first, then by value; the records' root indices follow."""
     order = sorted(
         range(len(points)),
         key=lambda k: (points[k].stability is not Stability.ATTRACTING, -(points[k].value or 0.0)),
     )
     remap = {old: new for new, old in enumerate(order)}
-    points = [points[k] for k in order]
-    records = [
+    recs = [
         StartRecord(s.label, s.residual, None if s.root is None else remap[s.root], s.iterations, s.message)
         for s in records
     ]
-    seconds = time.perf_counter() - t0
-    if not all_starts:
-        message = rule_domain(rule, loop).message
-    elif points:
+    return [points[k] for k in order], recs
+
+
+def _summary(points: Sequence[RuleStationaryPoint], records: Sequence[StartRecord]) -> str:
+    if points:
         counts = [(k, sum(p.stability is k for p in points)) for k in Stability]
         kinds = ", ".join(f"{c} {k}" for k, c in counts if c)
-        message = f"{len(points)} stationary point(s) ({kinds}) from {len(records)} start(s)"
-    else:
-        message = f"no stationary point found ({len(records)} start(s)): " + "; ".join(
-            f"{s.label}: least |F| {s.residual:.3g}" for s in records
-        )
-    if not complete:
-        message += f"; the time limit ({time_limit:g} s) stopped the search after {len(records)} start(s)"
-    return StationaryPoints(tuple(points), tuple(records), complete, message, seconds, t_stab)
+        return f"{len(points)} stationary point(s) ({kinds}) from {len(records)} start(s)"
+    return f"no stationary point found ({len(records)} start(s)): " + "; ".join(
+        f"{s.label}: least |F| {s.residual:.3g}" for s in records
+    )
+
+
+def merge_stationary_points(a: StationaryPoints, b: StationaryPoints, loop: LinearLoop) -> StationaryPoints:
+    """The union of two searches on the same rule and loop: points told apart on ``Sigma`` and ``R R^T``."""
+    points = list(a.points)
+    where: dict[int, int] = {}
+    for k, p in enumerate(b.points):
+        match = next((i for i, q in enumerate(points) if not _distinct(p.C, q.C, loop, p.Sigma, q.Sigma)), None)
+        if match is None:
+            points.append(p)
+            match = len(points) - 1
+        where[k] = match
+    records = list(a.starts) + [
+        StartRecord(s.label, s.residual, None if s.root is None else where[s.root], s.iterations, s.message)
+        for s in b.starts
+    ]
+    pts, recs = _ordered(points, records)
+    complete = a.complete and b.complete
+    message = _summary(pts, recs)
+    for part in (a, b):
+        if not part.complete:
+            message += "; " + part.message.split("; ")[-1]
+    return StationaryPoints(tuple(pts), tuple(recs), complete, message, a.seconds + b.seconds,
+                            a.stability_seconds + b.stability_seconds)
 
 
 def _distinct(a: Array, b: Array, loop: LinearLoop, Sa: Array, Sb: Array) -> bool:

@@ -123,6 +123,16 @@ def learning_case(ctx: CaseContext) -> CaseResult:
             "Flat directions are the orthogonal invariance of the PI (Sec 6.3): R can rotate freely at the optimum. "
             "Full actuation with isotropic noise keeps R normal, where Eq. 20 is exact (erratum 1).",
         ),
+        Comparison(
+            "stability of the Eq. 29 fixed point under the rule (Sec 6.1)",
+            "the paper shows it is reached from C = 0",
+            f"{s6.stability or 'not found'}: rate {s6.rate:.8g} = 1 - 2 eps gamma/(1 - gamma)^2 = "
+            f"{1 - 2 * s6.eps * s6.gamma / (1 - s6.gamma) ** 2:.8g}, {s6.neutral_directions} neutral directions",
+            s6.stability == "attracting",
+            "From pictl.learning.stationary_points: the eigenvalues of the mean map I + dF/dC at the fixed point. "
+            "The n(n-1)/2 neutral directions are the rotations of R = sqrt(gamma) O, along which the fixed point "
+            "moves freely; every other direction contracts at the rate shown.",
+        ),
     ]
 
     path = ctx.figure_path("learning.png")
@@ -216,6 +226,9 @@ def learning_case(ctx: CaseContext) -> CaseResult:
             "converged": s6.converged,
             "steps": s6.steps,
             "stationary": s6.verdict.stationary,
+            "stability": s6.stability,
+            "rate": s6.rate,
+            "neutral_directions": s6.neutral_directions,
         },
         "learning_sweep": [
             {"m": r.m, "lam": r.lam, "eps": r.eps, "phi_start": float(r.phi[0]), "phi_final": r.phi_final,

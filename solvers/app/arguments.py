@@ -53,6 +53,17 @@ def nonneg_int(text: str) -> int:
     return _integer_at_least(text, 0)
 
 
+def seconds(text: str) -> float:
+    """argparse type: a time limit in seconds, a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got {text!r}")
+    return v
+
+
 def lead_time(text: str) -> int:
     """argparse type: a PI lead time tau, an integer from 1 to ``MAX_TAU``."""
     v = positive_int(text)

@@ -18,8 +18,10 @@ def _res_dict(r: Result) -> dict[str, Any]:
             "message": r.message}
 
 
-def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray) -> dict[str, Any]:
-    """The rule's fixed point against both backends: values, gradient norm, Sigma distance, verdict.
+def cross_check(
+    loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarray | None, time_limit: float | None = 60.0
+) -> dict[str, Any]:
+    """The rule's stationary points against both backends: classes, stability, values, Sigma distance, verdict.
 
     A thin wrapper of :func:`solvers.crosscheck`, which also judges a rule that ascends the
     parameters of ``C = C(theta)`` (``"gradient"`` with ``parameterization = "rotation"``) in those
@@ -30,9 +32,11 @@ def cross_check(loop: LinearLoop, rule: Any, objective: Objective, C0: np.ndarra
     dict
         ``verdict`` (a :class:`solvers.Conclusion`), ``rows`` (quantity, value), ``message``,
         ``rule_value``, ``optimum_value``, ``optimum_certified``, ``gradient_norm``, ``hessian``,
-        ``sigma_distance``, ``fixed_point`` and ``backends`` (per backend: status, value, bound, C, message).
+        ``sigma_distance``, ``fixed_point``, ``stationary_points`` (each with its class, stability,
+        residual, unstable directions and leading eigenvalues) and ``backends`` (per backend: status,
+        value, bound, C, message).
     """
-    cc = crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0)
+    cc = crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0, time_limit=time_limit)
     d = cc.to_dict()
     d["rows"] = [list(r) for r in cc.rows()]
     d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}

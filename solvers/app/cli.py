@@ -18,7 +18,7 @@ import pictl
 from pictl import PictlError
 from pictl._errors import AllocationError
 from solvers.app._report_types import CASE_TITLES
-from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time, nonneg_int
+from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time, nonneg_int, seconds
 from solvers.app.arguments import formatter as _formatter
 from solvers.app.arguments import positive_int as _positive_int
 from solvers.app.arguments import wrap as _wrap
@@ -145,18 +145,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser(
         "check",
-        help="cross-check the rule's fixed point against both backends",
+        help="where can the rule settle, does it get there, is that the optimum (both backends)",
         description=_wrap(
-            "Run the file's [rule] to its fixed point, solve its paired objective (the file's "
-        "[objective] if given) with both backends and print the table: value at the fixed point, CasADi "
-        "best, cvxpy optimum or bound, gradient norm, distance to the optimum on Sigma, and the verdict. "
-        "Exit code 0 when the fixed point is an optimum, 1 otherwise."
+            "Check the file's [rule] against its paired objective (the file's [objective] if given): the "
+        "rule's domain, a short run of its mean iteration, both backends, and the rule's stationary points "
+        "found directly, each with its class for the objective, its stability under the rule (attracting, "
+        "saddle, repelling), residual, unstable directions and leading eigenvalues. Exit code 0 when the rule "
+        "settles at an optimum, 1 otherwise."
         ),
         epilog="example:\n  pictl check examples/loops/underactuated.toml --json",
         formatter_class=_formatter,
     )
     sc.add_argument("file", type=Path, help="loop file (TOML) with [loop] and [rule]")
     sc.add_argument("--json", action="store_true", help="print the table as JSON")
+    sc.add_argument("--time-limit", type=seconds, default=60.0,
+                    help="seconds for the whole check (default 60); at the limit it reports what it knows")
 
     sr = sub.add_parser(
         "reproduce",

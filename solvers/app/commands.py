@@ -249,8 +249,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     if objective is None:
         raise PictlError(f"{spec.path}: [objective]: missing table; rule {rule!r} has no paired objective, "
                          "so the file must give one to check against")
-    C0 = spec.C if spec.C is not None else np.zeros((loop.m, loop.n))
-    rep = cross_check(loop, rule, objective, C0)
+    rep = cross_check(loop, rule, objective, spec.C, time_limit=args.time_limit)  # no C: the check picks a start
     notes = []
     paired = rule.paired_objective(loop)
     if spec.objective is not None and paired is not None and repr(paired) != repr(spec.objective):

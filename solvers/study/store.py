@@ -41,7 +41,7 @@ __all__ = ["Store", "read_table", "result_row", "outcome", "summarize"]
 
 #: Columns every row has (label columns that collide with them get a ``param_`` prefix).
 CORE_COLUMNS: tuple[str, ...] = (
-    "key", "index", "kind", "status", "message", "value", "bound", "gap", "conclusion", "certified",
+    "key", "index", "kind", "status", "message", "value", "bound", "gap", "conclusion", "certified", "stability",
     "n", "m", "backend", "objective", "rule", "constraints", "options", "solve_time", "wall_time",
     "worker", "C", "run", "finished_at", "result",
 )
@@ -67,7 +67,7 @@ def _matrix(C: object) -> list[list[float]] | None:
 
 
 def outcome(result: Any) -> dict[str, Any]:
-    """status, message, value, bound, gap, conclusion, certified, solve_time, C of one result."""
+    """status, message, value, bound, gap, conclusion, certified, stability, solve_time, C of one result."""
     if isinstance(result, Result):
         return {"status": result.status.value, "message": result.message, "value": _float(result.value),
                 "bound": _float(result.bound), "solve_time": float(result.solve_time), "C": _matrix(result.C),
@@ -82,9 +82,12 @@ def outcome(result: Any) -> dict[str, Any]:
     name = type(result).__name__
     if name == "CrossCheck":
         v, b = _float(result.rule_value), _float(result.optimum_value)
+        point = result.point  # the rule's stationary point the verdict is about, else the iteration's end
         return {"status": "completed", "message": result.message, "value": v, "bound": b,
                 "gap": None if v is None or b is None else b - v, "conclusion": result.conclusion,
-                "certified": bool(result.optimum_certified), "C": _matrix(result.fixed_point.C)}
+                "certified": bool(result.optimum_certified),
+                "stability": None if result.stability is None else str(result.stability),
+                "C": _matrix(result.fixed_point.C if point is None else point.C)}
     if name == "Trajectory":
         pi = np.asarray(result.pi_final, dtype=float)
         return {"status": "completed" if result.ok else "diverged",

@@ -71,7 +71,10 @@ def test_parameterized_rule_is_judged_in_its_parameters() -> None:
     rule = learning.gradient_ascent(K, eps=0.05, parameterization=pictl.Rotation())
     cc = crosscheck(loop, rule, C0=[0.3, 0.1], starts=3)
     assert cc.parameterization == "Rotation()"
-    assert cc.fixed_point.theta is not None and cc.fixed_point.theta[1] == pytest.approx(np.pi / 2, abs=1e-6)
+    # the rule's stationary point (found directly, however slowly the iteration crawls there)
+    assert cc.point is not None and cc.point.theta is not None
+    assert cc.point.theta[1] == pytest.approx(np.pi / 2, abs=1e-6)
+    assert cc.stability == "attracting"
     assert cc.casadi is not None and cc.casadi.value == pytest.approx(cc.rule_value, abs=1e-7)
     assert cc.cvxpy is not None and cc.cvxpy.value == pytest.approx(-0.34533334, abs=1e-6)
     assert cc.conclusion == "local optimum" and "over Rotation()" in cc.message
@@ -99,3 +102,110 @@ def test_crosscheck_rejects_backends_that_are_not_a_sequence(backends: object) -
     loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
     with pytest.raises(pictl.PictlError, match="backends must be a sequence"):
         crosscheck(loop, learning.eq29(0.01, 0.002), backends=backends)
+
+
+# -- verdicts from the rule's own stationary points ------------------------------------------------
+
+
+def test_a_rule_undefined_on_every_controller_is_reported_without_a_solve() -> None:
+    loop = pictl.random_loop(50, 5, seed=3)  # |W T|_2 = 1.398: R R^T >= 1.955 for every C
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002))
+    assert cc.conclusion == "rule undefined on this loop"
+    assert cc.cvxpy is None and cc.casadi is None and cc.stationary_points is None
+    assert "1.39842" in cc.message and "1.95559" in cc.message and "solve_if_undefined" in cc.message
+    assert cc.domain is not None and cc.domain.empty
+    assert not cc.conclusion.good
+    d = json.loads(json.dumps(cc.to_dict()))
+    assert d["verdict"] == "rule undefined on this loop" and d["domain"]["empty"] is True
+
+
+def test_the_start_is_chosen_inside_the_domain_and_named() -> None:
+    loop = pictl.LinearLoop(1.2 * np.eye(2), np.eye(2), np.eye(2))  # C = 0 is unstable
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002), starts=2)
+    assert cc.start.startswith("-V^+ T")
+    assert cc.conclusion == "global optimum", str(cc)
+    assert cc.stability == "attracting"
+
+
+def test_a_rule_whose_stationary_point_it_cannot_reach() -> None:
+    # Eq. 29 with eps = 0.05 on the under-actuated loop: its stationary point is a saddle of the mean
+    # iteration (one eigenvalue -4.28: the steps overshoot); scaled by 2/1.056/5 = 0.379 the rule converges.
+    loop = pictl.paper.under_actuated_loop()
+    cc = crosscheck(loop, learning.eq29(eps=0.05, lam=0.01), starts=2)
+    assert cc.conclusion == "stationary point unstable under the rule", str(cc)
+    p = cc.point
+    assert p is not None and p.stability == "saddle" and p.unstable_directions == 1
+    assert p.eigenvalues[0].real == pytest.approx(-4.2803, abs=1e-3)
+    assert p.flow_stable and p.step_limit == pytest.approx(0.3788, abs=1e-3)
+    assert cc.classes[cc.primary] == "not stationary"
+    assert "saddle of the rule's mean iteration: 1 unstable directions" in cc.message
+    # the same rule with eps scaled below the step limit converges to the same point
+    slow = crosscheck(loop, learning.eq29(eps=0.05 * 0.3, lam=0.01 * 0.3), starts=2)
+    assert slow.stability == "attracting" and slow.fixed_point.converged
+    assert slow.conclusion == "not stationary"
+
+
+class _Drift:
+    """A rule-like object whose mean update never vanishes (no stationary point)."""
+
+    name = "drift"
+    stochastic = False
+    eps = 0.01
+
+    def init(self, C0: object) -> learning.RuleState:
+        return learning.RuleState.of(C0)
+
+    def update(self, state: learning.RuleState, obs: object) -> tuple[np.ndarray, learning.RuleState]:
+        raise NotImplementedError
+
+    def expected_update(self, loop: pictl.LinearLoop, C: object) -> np.ndarray:
+        return np.full((loop.m, loop.n), 1e-3)
+
+    def expected_step(self, loop: pictl.LinearLoop, state: learning.RuleState) -> tuple[np.ndarray, learning.RuleState]:
+        dC = self.expected_update(loop, state.C)
+        return dC, state.advance(state.C + dC)
+
+    def paired_objective(self, loop: pictl.LinearLoop) -> pictl.Objective:
+        return pictl.PI() - 0.1 * pictl.StatePower()
+
+
+def test_no_stationary_point_carries_its_evidence() -> None:
+    loop = pictl.LinearLoop(0.3 * np.eye(2), np.eye(2), np.eye(2))
+    cc = crosscheck(loop, _Drift(), starts=2, random_starts=1)
+    assert cc.conclusion == "no stationary point found", str(cc)
+    assert cc.stationary_points is not None and len(cc.stationary_points) == 0
+    assert "least |F| 0.002" in cc.message  # |F|_F = 1e-3 sqrt(4) at every start
+
+
+def test_a_time_limit_names_what_did_not_finish() -> None:
+    loop = pictl.paper.under_actuated_loop()
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002), time_limit=1e-4)
+    assert cc.conclusion == "not converged" and not cc.complete
+    assert "did not finish" in cc.message and "the cvxpy solve" in cc.message
+    assert cc.fixed_point.reason in ("time limit", "converged", "steps")
+
+
+def test_a_stationary_point_that_is_not_a_maximum() -> None:
+    # Eq. 29 ascends K; judged against -K its attracting fixed point is a minimum (no backend poses -K).
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    rule = learning.eq29(0.01, 0.002)
+    cc = crosscheck(loop, rule, -1.0 * rule.paired_objective(loop), starts=2)
+    assert cc.conclusion == "stationary but not optimal", str(cc)
+    assert cc.verdict is not None and cc.verdict.kind == "minimum"
+    assert cc.cvxpy is not None and cc.cvxpy.status == "not_supported"
+    assert cc.casadi is not None and cc.casadi.status == "not_supported"
+    # C = 0 is itself a (repelling) root: the iteration sits there, the verdict is about the attracting one
+    assert "at stationary point 1 (repelling), not at point 0" in cc.message
+    assert "confirmed by" in cc.message and "observed rate 0.599999" in cc.message
+
+
+def test_the_json_carries_every_stationary_point() -> None:
+    loop = pictl.paper.under_actuated_loop()
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002), starts=2)
+    d = json.loads(json.dumps(cc.to_dict()))
+    pts = d["stationary_points"]
+    assert len(pts) == len(cc.stationary_points or ()) >= 3
+    assert {p["stability"] for p in pts} >= {"attracting", "saddle"}
+    assert all(len(p["leading_eigenvalues"][0]) == 2 for p in pts)
+    assert d["stability"] == "attracting" and set(d["timings"]) >= {"iteration", "backends", "root finding"}
+    assert "point 0 <-" in str(cc)

@@ -212,6 +212,30 @@ def test_check_underactuated_is_not_stationary(capsys: pytest.CaptureFixture[str
     code, out, err = run(capsys, ["check", str(ROOT / "examples" / "loops" / "underactuated.toml")])
     assert code == 1, err
     assert "not stationary" in out.lower()
+    # every stationary point with its class, stability, residual, unstable directions and eigenvalues
+    assert "stationary points" in out and "point 0 <-" in out
+    assert "attracting (rate 0.954619; 0 unstable" in out and "saddle (rate 1.01982; 2 unstable" in out
+    assert "leading eigenvalues 0.95461859" in out
+
+
+def test_check_json_carries_the_stationary_points(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, ["check", str(ROOT / "examples" / "loops" / "underactuated.toml"), "--json"])
+    assert code == 1, err
+    d = json.loads(out)
+    pts = d["stationary_points"]
+    assert d["stability"] == "attracting" and d["primary"] == 0
+    assert pts[0]["stability"] == "attracting" and pts[0]["objective_class"] == "not stationary"
+    assert pts[0]["rate"] == pytest.approx(0.9546185876936557, rel=1e-9)
+    assert pts[0]["residual"] < 1e-10 and pts[0]["unstable_directions"] == 0
+    assert any(p["stability"] == "saddle" and p["unstable_directions"] == 2 for p in pts)
+    assert d["stationary_search"]["complete"] is True
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "inf", "soon"])
+def test_check_time_limit_is_a_positive_number_of_seconds(capsys: pytest.CaptureFixture[str], value: str) -> None:
+    code, _, err = run(capsys, ["check", str(ROOT / "examples" / "loops" / "underactuated.toml"),
+                                "--time-limit", value])
+    assert code == 2 and "--time-limit" in err and "seconds" in err
 
 
 # -- bad input -------------------------------------------------------------------------------
