@@ -9,6 +9,9 @@ optimum found by the solvers:
 - full actuation (V = I): the fixed point is the optimum, with PI = (n/2) ln(eps/lam);
 - under-actuated (n = 3, m = 1): the rule converges, but NOT to a stationary point of K.
 
+It then lists every stationary point of the rule found directly (pictl.learning.stationary_points),
+with its stability under the rule: where the rule could settle, whether its iteration gets there.
+
 Run:  python examples/verify_fixed_point.py
 """
 
@@ -33,6 +36,10 @@ def verify(name: str, loop: pictl.LinearLoop, rule: learning.Rule) -> None:
     print(f"gradient norm = {v.gradient_norm:.3e}, stationary = {v.stationary}, kind = {v.kind}, "
           f"R normal = {v.normal}")
     print(f"gap = {v.gap:.3e}")
+    sp = learning.stationary_points(rule, loop)
+    print(f"stationary points of the rule: {sp.message}")
+    for k, p in enumerate(sp):
+        print(f"  {k}: {p.summary()}")
 
 
 def main() -> None:

@@ -29,3 +29,14 @@ def test_readme_continuous_time_script_runs() -> None:
     status, beats_lqr, rate = out[0].split()
     assert status == "optimal" and beats_lqr == "True" and float(rate) > 0
     assert out[1] == "True True"
+
+
+def test_readme_rule_verdict_script_runs() -> None:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    script = next(b for b in blocks if "stationary_points" in b)
+    out = subprocess.run([sys.executable, "-W", "error", "-c", script], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    assert out[0] == "attracting 0 0.954619"
+    assert any(line.startswith("saddle 2 ") for line in out[1:-1])
+    assert out[-1] == "not stationary attracting True"

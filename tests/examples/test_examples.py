@@ -72,6 +72,9 @@ def test_verify_fixed_point() -> None:
     assert "stationary = False" in under and "R normal = False" in under
     assert grab(rf"gap = {NUM}", under) > 0.05  # the optimum is clearly above the rule's fixed point
     assert grab(rf"gradient norm = {NUM}", under) > 0.5
+    # the rule's stationary points found directly, with their stability under the rule
+    assert "0: attracting (rate 0.6; 0 unstable, 1 neutral directions)" in full
+    assert "0: attracting (rate 0.954619; 0 unstable" in under and "saddle (rate 1.01982; 2 unstable" in under
 
 
 @needs_backends
