@@ -109,3 +109,15 @@ def test_casadi_cspace_method_refuses_bounds_and_tau2_agrees_with_lifted() -> No
     with pytest.raises(pictl.InvalidParameterError, match="cspace"):
         solvers.maximize(pictl.random_loop(2, 2, seed=0), obj, backend="casadi", method="cspace",
                          fixed={"c": 0.1}, parameterization=pictl.Rotation())
+
+
+def test_a_user_start_reaches_the_controller_space_route_unscrambled() -> None:
+    # The route's variables are vec(C) column-major: a non-symmetric start read row-major was unstable.
+    base = pictl.random_loop(50, 5, seed=3)
+    loop = pictl.LinearLoop(base.T * (0.8 / np.linalg.norm(base.T, 2)), base.V, base.sensor_noise)
+    K = pictl.PI() - 0.0656 * pictl.StatePower()
+    ref = solvers.maximize(loop, K, "cvxpy")
+    assert ref.status == "optimal" and ref.C is not None
+    r = solvers.maximize(loop, K, "casadi", starts=1, initial=[ref.C])
+    assert r.route == "ipopt-cspace" and r.status == "local_optimum"
+    assert r.value == pytest.approx(ref.value, rel=1e-7)

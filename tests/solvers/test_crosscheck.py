@@ -209,3 +209,16 @@ def test_the_json_carries_every_stationary_point() -> None:
     assert all(len(p["leading_eigenvalues"][0]) == 2 for p in pts)
     assert d["stability"] == "attracting" and set(d["timings"]) >= {"iteration", "backends", "root finding"}
     assert "point 0 <-" in str(cc)
+
+
+def test_bad_starts_are_named() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.NonFiniteError, match="C0"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), C0=np.array([[np.nan, 0.0], [0.0, 0.0]]))
+    par_rule = learning.gradient_ascent(pictl.PI() - 0.3 * pictl.StatePower(), 0.05, pictl.Rotation())
+    with pytest.raises(pictl.PictlError, match="theta|parameters|C0"):
+        crosscheck(loop, par_rule, C0=[0.3, 0.1, 0.2])
+    with pytest.raises(pictl.InvalidParameterError, match="time_limit"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), time_limit=0.0)
+    with pytest.raises(pictl.RuleDomainError, match="C0 lies outside the domain of eq29"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), C0=np.array([[0.9, 0.5], [0.0, 0.0]]))
