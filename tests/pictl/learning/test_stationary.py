@@ -187,3 +187,19 @@ def test_bad_input_is_named() -> None:
     loop2 = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
     with pytest.raises(pictl.PictlError, match="theta|parameters|shape"):
         learning.stationary_points(par_rule, loop2, starts=[np.array([0.3, 0.1, 0.2])])
+
+
+def test_the_matrix_free_route_above_the_dense_size(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Newton-GMRES and ARPACK's leading eigenvalues stand in for the dense solves above DENSE_MAX.
+    import pictl.learning._roots as roots
+
+    monkeypatch.setattr(roots, "DENSE_MAX", 4)
+    eps, lam = 0.01, 0.002
+    loop = pictl.LinearLoop(0.2 * pictl.random_loop(3, 3, seed=4).T, np.eye(3), 0.7 * np.eye(3))
+    sp = learning.stationary_points(learning.eq29(eps, lam), loop, random_starts=0)
+    att = sp.attracting
+    assert att, sp.message
+    p = att[0]
+    assert p.residual <= 1e-10 and p.neutral_directions == 3 and p.unstable_directions == 0
+    assert p.rate == pytest.approx(0.6, rel=1e-6)
+    assert len(p.eigenvalues) == 7  # the leading k = p - 2 only
