@@ -197,3 +197,11 @@ def test_import_loads_no_heavy_package(package: str) -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_import_pictl_loads_no_scipy_stats_or_optimize() -> None:
+    # scipy.stats alone took seconds of `pictl --help` on a busy machine (issue 19); the estimator
+    # takes its quantiles from scipy.special, and scipy.optimize is imported where it is used.
+    code = "import sys, pictl\nprint(sorted(m for m in ('scipy.stats', 'scipy.optimize') if m in sys.modules))\n"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -16,9 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import digamma
-from scipy.stats import norm
-from scipy.stats import t as student_t
+from scipy.special import digamma, ndtri, stdtrit  # quantiles without importing scipy.stats (slow)
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
 from pictl._validation import as_real_array, check_allocation, check_real, check_tau
@@ -434,11 +432,11 @@ def estimate_pi(
 
     if method == "asymptotic":
         se = float(np.sqrt(lrv / npairs))
-        zq = float(norm.ppf(0.5 + level / 2.0))
+        zq = float(ndtri(0.5 + level / 2.0))
     else:
         Zc = np.concatenate(((X - mx).reshape(Np, K, n), (Y - my).reshape(Np, K, n)), axis=-1)
         se, df = _bootstrap(Zc, n, seed, n_boot, block_length, radius if np.isfinite(radius) else 1.0)
-        zq = float(student_t.ppf(0.5 + level / 2.0, df))
+        zq = float(stdtrit(df, 0.5 + level / 2.0))
     lo, hi = corrected - zq * se, corrected + zq * se
     return PIEstimate(
         float(value),

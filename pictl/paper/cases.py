@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize as sopt
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
@@ -252,6 +251,7 @@ def magic_circle_optimum(omega: float, c: float = 0.2, w: float = 0.1, grid: int
         raise UnstableLoopError(f"c U(phi) + w M(omega) is unstable for every phi (c={c}, w={w}, omega={omega})", rho)
     k = int(np.nanargmax(vals))
     h = phis[1] - phis[0]
+    import scipy.optimize as sopt  # loaded when used: it slows `import pictl`
     res = sopt.minimize_scalar(
         lambda p: -float(magic_circle_pi(p, c, w, omega)),
         bounds=(phis[k] - h, phis[k] + h),
@@ -310,6 +310,7 @@ def landscape_maxima(
             if f is None:
                 out.append((float(x[i]), float(y[i])))
             else:
+                import scipy.optimize as sopt  # loaded when used: it slows `import pictl`
                 res = sopt.minimize_scalar(
                     lambda p: -float(f(p)),
                     bounds=(x[i - 1], x[i + 1]),

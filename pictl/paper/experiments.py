@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.optimize as sopt
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
@@ -538,6 +537,7 @@ def sec6_under_actuated(eps: float = 0.01, lam: float = 0.002) -> UnderActuatedR
             return 1e6, np.zeros(3)
         return -v, -g.reshape(-1)
 
+    import scipy.optimize as sopt  # loaded when used: it slows `import pictl`
     res = sopt.minimize(f, fp.C.reshape(-1), jac=True, method="BFGS", options={"gtol": 1e-10, "maxiter": 2000})
     Copt = res.x.reshape(1, 3)
     v_opt = judge(loop, K, Copt)
