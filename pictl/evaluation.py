@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
+from pictl._display import html_fields, repr_fields
 from pictl._errors import PictlError
 from pictl._validation import check_tau
 from pictl.information import _GAUSS, conditional_entropy
@@ -208,6 +209,26 @@ class LoopEvaluation:
         if C_bar is not None:
             grad += C_bar
         return grad
+
+    def _fields(self) -> list[tuple[str, object]]:
+        n, m = self.loop.n, self.loop.m
+        head: list[tuple[str, object]] = [("n", n), ("m", m), ("tau", self.tau)]
+        try:
+            info: list[tuple[str, object]] = [("pi", self.pi), ("H(S)", self.state_entropy),
+                                              ("H(S'|S)", self.conditional_entropy)]
+        except PictlError as e:  # a covariance beyond double precision: say so instead of failing to show
+            info = [("pi", f"not computable ({type(e).__name__})")]
+        rate = [("pi_rate (nats/s)", self.pi_rate)] if self.loop.dt is not None and len(info) > 1 else []
+        return head + info + rate + [("spectral_radius", self.spectral_radius),
+                                     ("stability_margin", self.stability_margin)]
+
+    def __repr__(self) -> str:
+        keep = ("n", "m", "tau", "pi", "spectral_radius")
+        return repr_fields("LoopEvaluation", [f for f in self._fields() if f[0] in keep])
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: sizes, PI and entropies (nats), PI rate, spectral radius and margin."""
+        return html_fields("LoopEvaluation", self._fields())
 
 
 #: The information summary :func:`analyze` returns is a :class:`LoopEvaluation` (old name kept).

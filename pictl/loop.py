@@ -8,9 +8,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._arguments import as_matrix, check_covariance, noise_scale
+from pictl._display import html_fields
 from pictl._errors import InvalidParameterError, ShapeError, SingularNoiseError
 from pictl._statespace import loop_dt, read_statespace, to_statespace
 from pictl.discretization import check_dt, zoh_discretize
+from pictl.stability import spectral_radius
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
@@ -307,6 +309,19 @@ class LinearLoop:
     def __repr__(self) -> str:
         return f"LinearLoop(n={self.n}, m={self.m})" if self._dt is None else (
             f"LinearLoop(n={self.n}, m={self.m}, dt={self._dt:g})")
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: sizes, sampling interval, the open loop's spectral radius, noise traces."""
+        rho = float(spectral_radius(self._T))
+        return html_fields(repr(self), [
+            ("sensors n, motors m", f"{self.n}, {self.m}"),
+            ("dt (s)", self._dt),
+            ("spectral radius of T", rho),
+            ("open loop stable", rho < 1.0),
+            ("tr sensor noise", float(np.trace(self._Sr))),
+            ("tr motor noise", float(np.trace(self._Sk))),
+            ("log det D", self.noise_logdet),
+        ])
 
 
 def check_loop(loop: object, name: str = "loop") -> LinearLoop:

@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pictl._display import cell, html_fields, repr_fields
+
 __all__ = ["Status", "Result", "LocalOptimum"]
 
 Array = NDArray[np.float64]
@@ -116,3 +118,19 @@ class Result:
         v = "-" if self.value is None else f"{self.value:.6g}"
         b = "-" if self.bound is None else f"{self.bound:.6g}"
         return f"[{self.backend}/{self.route}] {self.status.value}: value={v} bound={b} ({self.message})"
+
+    def _fields(self) -> list[tuple[str, object]]:
+        gap = None if self.value is None or self.bound is None else cell(self.bound - self.value, 2)
+        return [("status", self.status), ("value", self.value), ("bound", self.bound), ("gap", gap),
+                ("backend", self.backend), ("route", self.route), ("iterations", self.iterations),
+                ("time (s)", round(self.solve_time, 4))]
+
+    def __repr__(self) -> str:
+        fields = [f for f in self._fields() if f[0] != "iterations" and (f[1] is not None or f[0] == "value")]
+        text = repr_fields("Result", [("time_s" if k == "time (s)" else k, v) for k, v in fields])
+        return text if self.ok else f"{text[:-1]}, message={self.message!r})"
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: status, value, bound, gap, backend, route, iterations, time, message."""
+        shape = [("C shape", "x".join(map(str, np.shape(self.C))))] if self.C is not None else []
+        return html_fields("Result", self._fields() + shape + [("message", self.message)])

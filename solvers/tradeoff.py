@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term
+from pictl._display import cell, html_table, text_table
 from pictl._validation import as_real_array, check_int, check_loop, check_positive, check_tau
 from solvers._front import maximize
 from solvers._registry import choose
@@ -227,6 +228,29 @@ class Tradeoff:
                 w.writerow([repr(float(lv)), "" if np.isnan(v) else repr(float(v)), "" if np.isnan(b) else
                             repr(float(b)), "" if np.isnan(p) else repr(float(p)), r.status.value, int(bool(c)),
                             r.backend, f"{r.solve_time:.6f}"])
+
+    def _rows(self) -> list[list[object]]:
+        def gap(r: Result) -> str | None:
+            return None if r.value is None or r.bound is None else cell(r.bound - r.value, 2)
+
+        return [[float(lv), r.value, r.bound, gap(r), p if np.isfinite(p) else None, r.status, r.route,
+                 round(r.solve_time, 4)]
+                for lv, r, p in zip(self.levels, self.points, self.powers, strict=True)]
+
+    _HEADERS = ("level P", "PI", "bound", "gap", "power used", "status", "route", "time (s)")
+
+    def _title(self) -> str:
+        n_ok = sum(r.ok for r in self.points)
+        return (f"Tradeoff(PI({self.tau}) s.t. {self.term!r} <= P, {len(self.points)} levels, {n_ok} solved, "
+                f"{int(np.sum(self.certified))} certified, backend={self.backend})")
+
+    def __repr__(self) -> str:
+        return self._title() + "\n" + text_table(self._HEADERS, self._rows())
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: one row per level (PI, bound, gap, power used, status, route, time)."""
+        note = "" if self.minimum is None else f"least feasible P = {self.minimum:.6g}"
+        return html_table(self._title(), self._HEADERS, self._rows(), note)
 
     def plot(self, ax: Axes | None = None, *, controllers: Mapping[str, ArrayLike] | None = None) -> Axes:
         """Draw PI against the budget; optionally mark controllers (e.g. ``{"LQR": C_lqr}``).

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pictl._display import cell, html_fields, repr_fields
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
 from pictl._validation import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.approximations import is_normal
@@ -78,6 +79,17 @@ class FixedPoint:
     theta: Array | None = None
     period: int | None = None
     state: RuleState | None = field(default=None, compare=False, repr=False)
+
+    def __repr__(self) -> str:
+        return repr_fields("FixedPoint", [("reason", self.reason), ("steps", self.steps),
+                                          ("step_norm", cell(self.step_norm, 3)), ("C", np.round(self.C, 6).tolist())])
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: why the iteration stopped, steps, last step norm, period, C, message."""
+        return html_fields("FixedPoint", [("converged", self.converged), ("reason", self.reason),
+                                          ("steps", self.steps), ("step_norm", cell(self.step_norm, 3)),
+                                          ("period", self.period), ("C", np.round(self.C, 6).tolist()),
+                                          ("message", self.message)])
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pictl._display import cell, html_fields, repr_fields
 from pictl._errors import InvalidParameterError
 from pictl.learning.observation import RuleState
 
@@ -149,6 +150,32 @@ class Trajectory:
     def robot_steps_per_second(self) -> float:
         """Throughput ``K * steps_done / elapsed``."""
         return self.ensemble * self.steps_done / max(self.elapsed, 1e-12)
+
+    def _fields(self) -> list[tuple[str, object]]:
+        pi = self.pi[-1]
+        err = self.model_error[-1]
+        out: list[tuple[str, object]] = [
+            ("rule", self.rule), ("model", self.model), ("robots", self.ensemble),
+            ("steps", f"{self.steps_done}/{self.steps}"), ("pi_final mean", float(np.nanmean(pi))),
+            ("pi_final min..max", f"{cell(float(np.nanmin(pi)), 4)}..{cell(float(np.nanmax(pi)), 4)}"),
+            ("model_error final", float(np.nanmean(err))),
+            ("diverged", "no" if self.diverged is None else str(self.diverged)),
+            ("elapsed (s)", round(self.elapsed, 3)), ("robot-steps/s", float(f"{self.robot_steps_per_second:.3g}")),
+        ]
+        if self.interrupted:
+            out.append(("interrupted", True))
+        return out
+
+    def __repr__(self) -> str:
+        keep = ("rule", "model", "robots", "steps", "pi_final mean", "model_error final")
+        fields: list[tuple[str, object]] = [(k.replace(" ", "_"), v) for k, v in self._fields() if k in keep]
+        if self.diverged is not None:
+            fields.append(("diverged_at", self.diverged.step))
+        return repr_fields("Trajectory", fields)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: rule, model, robots, steps, final PI and model error, divergence, speed."""
+        return html_fields("Trajectory", self._fields())
 
     def save(self, path: str | Path) -> Path:
         """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""

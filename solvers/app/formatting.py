@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from pictl._display import text_table as _text_table
+
 __all__ = ["fmt", "fmt_pm", "md_cell", "num", "text_table"]
 
 
@@ -27,16 +29,9 @@ def fmt_pm(re: float, im: float, digits: int = 3) -> str:
     return f"{re:.{digits}f} ± {abs(im):.{digits}f}i"
 
 
-def text_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A plain-text table with aligned columns (for the terminal)."""
-    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[j]) for r in cells) for j in range(len(headers))]
-
-    def line(r: list[str]) -> str:
-        return "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)).rstrip()
-
-    sep = "  ".join("-" * w for w in widths)
-    return "\n".join([line(cells[0]), sep] + [line(r) for r in cells[1:]])
+def text_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A plain-text table with aligned columns (for the terminal); every cell as ``str(cell)``."""
+    return _text_table(headers, [[str(c) for c in r] for r in rows])
 
 
 def md_cell(text: object) -> str:

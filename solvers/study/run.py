@@ -25,8 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from pictl import InvalidParameterError
+from pictl._display import cell, html_table, text_table
 from solvers._result import Result, Status
-from solvers.study.store import Store, result_row, summarize
+from solvers.study.store import Store, outcome, result_row, summarize
 from solvers.study.tasks import Task, TaskFailure, as_task, execute
 
 __all__ = ["sweep", "SweepResults", "SweepStats", "run_chunk", "SYNCHRONOUS"]
@@ -82,6 +83,40 @@ class SweepResults(list):
     """The results of :func:`sweep` in input order (a ``list``), with :attr:`stats` (:class:`SweepStats`)."""
 
     stats: SweepStats
+
+    #: Results shown by ``repr`` and ``_repr_html_`` (the first ones; a count of the rest).
+    SHOWN = 20
+    _HEADERS = ("#", "kind", "status", "value", "bound", "gap", "time (s)", "message")
+
+    def _title(self) -> str:
+        st = getattr(self, "stats", None)
+        if st is None:
+            return f"SweepResults({len(self)} results)"
+        return (f"SweepResults({len(self)} results: {st.computed} computed, {st.reused} reused, {st.failed} failed, "
+                f"{len(st.workers)} workers, {st.elapsed:.1f} s{', interrupted' if st.interrupted else ''})")
+
+    def _rows(self) -> list[list[object]]:
+        rows: list[list[object]] = []
+        for i, res in enumerate(self[: self.SHOWN]):
+            o: dict[str, Any] = {"status": "not run"} if res is None else outcome(res)
+            v, b = o.get("value"), o.get("bound")
+            gap = o.get("gap", None if v is None or b is None else b - v)
+            t = o.get("solve_time")
+            rows.append([i, type(res).__name__, o.get("conclusion") or o["status"], v, b,
+                         None if gap is None else cell(gap, 2), None if t is None else round(t, 4),
+                         str(o.get("message", ""))[:60]])
+        return rows
+
+    def _more(self) -> str:
+        return f"... {len(self) - self.SHOWN} more" if len(self) > self.SHOWN else ""
+
+    def __repr__(self) -> str:
+        more = self._more()
+        return "\n".join([self._title(), text_table(self._HEADERS, self._rows())] + ([more] if more else []))
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the call's statistics and a row per result (the first :attr:`SHOWN`)."""
+        return html_table(self._title(), self._HEADERS, self._rows(), self._more())
 
 
 def _worker_address() -> str:

@@ -143,3 +143,16 @@ def test_unstabilisable_loop_has_no_automatic_levels() -> None:
         default_levels(bad, pictl.StatePower(), 3)
     curve = solvers.tradeoff(bad, pictl.StatePower(), levels=[5.0])
     assert curve.minimum is None and curve.points[0].status is solvers.Status.INFEASIBLE
+
+
+def test_repr_and_html_table_one_row_per_level() -> None:
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.6, 1.0, 0.01])
+    lines = repr(curve).splitlines()
+    assert lines[0] == ("Tradeoff(PI(1) s.t. StatePower() <= P, 3 levels, 2 solved, 2 certified, backend=auto)")
+    assert lines[1].split() == ["level", "P", "PI", "bound", "gap", "power", "used", "status", "route", "time", "(s)"]
+    rows = [ln.split() for ln in lines[3:]]
+    assert [r[0] for r in rows] == ["0.6", "1", "0.01"] and [r[5] for r in rows[:2]] == ["optimal", "optimal"]
+    assert float(rows[1][1]) == pytest.approx(curve.values[1], rel=1e-5) and rows[2][1:5] == ["-", "-", "-", "-"]
+    assert rows[2][5:7] == ["infeasible", "none"]
+    html = curve._repr_html_()
+    assert html.count("<tr>") == 4 and f"least feasible P = {curve.minimum:.6g}" in html

@@ -144,3 +144,16 @@ def test_duplicates_are_computed_once_and_bad_problems_raise() -> None:
         solvers.sweep([(lp, OBJ), "nope"], scheduler="synchronous", progress=False)
     with pytest.raises(pictl.PictlError, match="workers"):
         solvers.sweep([(lp, OBJ)], workers=0, progress=False)
+
+
+def test_repr_and_html_show_stats_and_a_row_per_result() -> None:
+    lp = _loops(1)[0]
+    res = solvers.sweep([(lp, OBJ), FunctionTask(math.sqrt, (-1.0,))], scheduler="synchronous", progress=False)
+    lines = repr(res).splitlines()
+    assert lines[0].startswith("SweepResults(2 results: 2 computed, 0 reused, 1 failed, ")
+    assert lines[1].split() == ["#", "kind", "status", "value", "bound", "gap", "time", "(s)", "message"]
+    solve, failure = lines[3].split(), lines[4].split()
+    assert solve[:3] == ["0", "Result", "optimal"] and float(solve[3]) == pytest.approx(res[0].value, rel=1e-5)
+    assert failure[:4] == ["1", "TaskFailure", "failed", "-"] and "ValueError: math domain error" in lines[4]
+    html = res._repr_html_()
+    assert html.count("<tr>") == 3 and "math domain error" in html
