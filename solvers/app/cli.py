@@ -63,6 +63,23 @@ exit codes: 0 success, 1 a solve/check that did not reach its goal, 2 bad input.
 """
 
 
+#: What to make smaller when a command's request does not fit in memory (its own flags or spec keys).
+MEMORY_KNOBS = {
+    "pi": "a smaller loop in the file",
+    "solve": "a smaller --starts",
+    "learn": "a smaller --ensemble or --steps",
+    "check": "a smaller loop in the file",
+    "reproduce": "fewer cases",
+    "sweep": "a smaller grid in the spec ([world] seeds, the swept lists) or smaller [simulate] ensemble/steps",
+    "tradeoff": "fewer --levels or --budgets",
+}
+
+
+def _memory_advice(command: str, detail: str) -> str:
+    return (f"pictl {command}: error: the request does not fit in memory ({detail}); "
+            f"use {MEMORY_KNOBS.get(command, 'a smaller request')}\n")
+
+
 class _UsageError(Exception):
     """argparse found bad arguments (reported with exit code 2)."""
 
@@ -215,8 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except AllocationError as exc:  # a count checked before numpy tried to allocate it
-        sys.stderr.write(f"pictl {args.command}: error: the request does not fit in memory ({exc}); "
-                         "use a smaller --ensemble, --steps or --starts\n")
+        sys.stderr.write(_memory_advice(args.command, str(exc)))
         return EXIT_INPUT
     except PictlError as exc:
         sys.stderr.write(f"pictl {args.command}: error: {exc}\n")
@@ -229,8 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
     except MemoryError as exc:  # e.g. --ensemble far beyond the machine: a bad count, not a crash
         detail = " ".join(str(exc).split()) or "out of memory"
-        sys.stderr.write(f"pictl {args.command}: error: the request does not fit in memory ({detail}); "
-                         "use a smaller --ensemble, --steps or --starts\n")
+        sys.stderr.write(_memory_advice(args.command, detail))
         return EXIT_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("pictl: interrupted\n")

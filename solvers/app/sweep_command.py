@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,8 +24,13 @@ from solvers.study.spec import load_spec
 from solvers.study.store import outcome
 
 CONCLUSIONS = tuple(c.value for c in Conclusion)
+#: Column headers of the conclusion counts (the table's caption spells them out).
+SHORT = {"global optimum": "global", "local optimum": "local", "stationary but not optimal": "station",
+         "not stationary": "not st.", "not converged": "no conv"}
+#: Width of the summary table, and how many distinct failure reasons are printed.
+WIDTH, REASONS = 100, 3
 
-__all__ = ["add_sweep_parser", "run_sweep", "summary_rows"]
+__all__ = ["add_sweep_parser", "failure_reasons", "run_sweep", "summary_rows"]
 
 _HELP = """\
 Run a study described by a spec file (TOML): a loop file or a random family of worlds, a kind
@@ -73,17 +79,21 @@ def summary_rows(spec: Any, results: Sequence[Any]) -> tuple[list[str], list[lis
         return "-" if not v else f"{sum(v) / len(v):.4g}"
 
     if spec.kind == "crosscheck":
-        header = [*swept, "tasks", "failed", *CONCLUSIONS, "K at fixed point", "optimum", "gap"]
+        header = [*swept, "tasks", "failed", *(SHORT.get(c, c) for c in CONCLUSIONS), "K(fp)", "optimum", "gap"]
     elif spec.kind == "solve":
         header = [*swept, "tasks", "failed", "ok", "value", "bound"]
     else:
         header = [*swept, "tasks", "failed", "diverged", "final PI"]
+    if spec.kind == "crosscheck":  # only the conclusions that occur, so that the table fits WIDTH columns
+        seen = {o.get("conclusion") for os_ in groups.values() for o in os_}
+        shown = [c for c in CONCLUSIONS if c in seen]
+        header = [h for h in header if h not in {SHORT[c] for c in CONCLUSIONS if c not in seen}]
     rows = []
     for key, os_ in groups.items():
         failed = sum(o["status"] in ("failed", "not run") for o in os_)
         row = [str(k) for k in key] + [str(len(os_)), str(failed)]
         if spec.kind == "crosscheck":
-            row += [str(sum(o.get("conclusion") == c for o in os_)) for c in CONCLUSIONS]
+            row += [str(sum(o.get("conclusion") == c for o in os_)) for c in shown]
             row += [mean([o.get("value") for o in os_]), mean([o.get("bound") for o in os_]),
                     mean([o.get("gap") for o in os_])]
         elif spec.kind == "solve":
@@ -95,21 +105,27 @@ def summary_rows(spec: Any, results: Sequence[Any]) -> tuple[list[str], list[lis
     return header, rows
 
 
-def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:  # pragma: no cover - rich is a dependency
-        print(title)
-        for r in [header, *rows]:
-            print("  ".join(r))
-        return
-    t = Table(title=title)
-    for h in header:
-        t.add_column(h, justify="right")
-    for r in rows:
-        t.add_row(*r)
-    Console(file=sys.stdout, width=160).print(t)
+def failure_reasons(results: Sequence[Any], limit: int = REASONS) -> list[tuple[str, int]]:
+    """The first ``limit`` distinct messages of failed results, with how many results gave each."""
+    counts: dict[str, int] = {}
+    for res in results:
+        if res is None:
+            continue
+        o = outcome(res)
+        if o["status"] == "failed":
+            msg = " ".join(str(o.get("message") or "no message").split())
+            counts[msg] = counts.get(msg, 0) + 1
+    return list(counts.items())[:limit]
+
+
+def _print_table(title: str, header: list[str], rows: list[list[str]], caption: str | None = None) -> None:
+    """Title, the table (columns right-aligned, two spaces apart) and the caption folded to :data:`WIDTH`."""
+    widths = [max(len(r[j]) for r in [header, *rows]) for j in range(len(header))]
+    print(textwrap.fill(title, WIDTH))
+    for r in [header, ["-" * w for w in widths], *rows]:
+        print("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)))
+    if caption:
+        print(textwrap.fill(caption, WIDTH))
 
 
 def run_sweep(args: argparse.Namespace) -> int:
@@ -143,7 +159,17 @@ def run_sweep(args: argparse.Namespace) -> int:
         return 2
     st = results.stats
     header, rows = summary_rows(spec, results)
-    _print_table(f"{spec.title} ({spec.kind}, {st.total} tasks)", header, rows)
+    caption = None
+    if spec.kind == "crosscheck":
+        named = ", ".join(f"{SHORT[c]} = {c}" for c in CONCLUSIONS if SHORT[c] in header)
+        caption = f"fixed points: {named}; K(fp): the objective at the fixed point"
+    _print_table(f"{spec.title} ({spec.kind}, {st.total} tasks)", header, rows, caption)
     print(f"{st.computed} computed, {st.reused} restored from {out}, {st.failed} failed, "
-          f"{len(st.workers)} workers, {st.elapsed:.1f} s; rows in {out / 'parts'}, summary in {out / 'summary.json'}")
+          f"{len(st.workers)} workers, {st.elapsed:.1f} s")
+    print(f"rows in {out / 'parts'}, summary in {out / 'summary.json'}")
+    reasons = failure_reasons(results)
+    if reasons:
+        print(f"failures, the first {len(reasons)} distinct reasons (every one: the rows' message column):")
+        for msg, k in reasons:
+            print(f"  {k} x {msg[:300]}")
     return 1 if st.failed else 0

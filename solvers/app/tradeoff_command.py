@@ -10,6 +10,7 @@ file's ``[lqr]`` table, else ``Q = I``, ``R = I``. Exit codes as for every ``pic
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -24,7 +25,7 @@ from pictl.loopfile import load_loop
 from solvers.app.arguments import EXIT_GOAL, EXIT_OK, formatter, lead_time, positive_int, wrap
 from solvers.app.formatting import text_table
 from solvers.app.jsonio import emit_json, jsonable
-from solvers.tradeoff import tradeoff
+from solvers.tradeoff import MAX_LEVELS, tradeoff
 
 if TYPE_CHECKING:  # pragma: no cover
     from pictl.loopfile import LoopSpec
@@ -32,6 +33,10 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["add_tradeoff_parser", "run_tradeoff", "lqr_comparison", "format_comparison", "controller_metrics"]
 
 Array = NDArray[np.float64]
+
+#: Automatic levels and their span when the flags are not given (the defaults of :func:`solvers.tradeoff`).
+DEFAULT_LEVELS: int = inspect.signature(tradeoff).parameters["levels"].default
+DEFAULT_SPAN: float = inspect.signature(tradeoff).parameters["span"].default
 
 TERMS: dict[str, type[StatePower] | type[MotorPower]] = {"state-power": StatePower, "motor-power": MotorPower}
 
@@ -55,10 +60,12 @@ def add_tradeoff_parser(subparsers: Any) -> argparse.ArgumentParser:
     st.add_argument("file", type=Path, help="loop file (TOML) with [loop] (and optionally [lqr])")
     st.add_argument("--term", choices=tuple(TERMS), default="state-power",
                     help="budgeted term (default state-power)")
-    st.add_argument("--levels", type=positive_int, default=12, help="number of automatic budgets (default 12)")
+    st.add_argument("--levels", type=positive_int, default=None,
+                    help=f"number of automatic budgets (default {DEFAULT_LEVELS}, at most {MAX_LEVELS})")
     st.add_argument("--budgets", type=float, nargs="+", default=None, metavar="P",
-                    help="explicit budgets instead of automatic levels")
-    st.add_argument("--span", type=float, default=10.0, help="upper end of the automatic levels (default 10)")
+                    help="explicit budgets instead of automatic levels (not with --levels or --span)")
+    st.add_argument("--span", type=float, default=None,
+                    help=f"upper end of the automatic levels, > 1 (default {DEFAULT_SPAN:g})")
     st.add_argument("--tau", type=lead_time, default=None, help="PI lead time (default: the file's pi_tau, else 1)")
     st.add_argument("--backend", choices=("auto", "casadi", "cvxpy"), default="auto", help="backend (default auto)")
     st.add_argument("--out", type=Path, default=None, help="output directory (default: tradeoff-<file stem>)")
@@ -136,6 +143,34 @@ def format_comparison(comp: dict[str, Any]) -> str:
     return f"comparison with the {title}, C = -K of control.dlqr:\n" + text_table([""] + keys, rows)
 
 
+def check_level_flags(args: argparse.Namespace) -> tuple[int | list[float], float]:
+    """``(levels, span)`` for :func:`solvers.tradeoff` from ``--levels``, ``--budgets`` and ``--span``.
+
+    Raises
+    ------
+    PictlError
+        A flag out of range or two flags that contradict each other; the message names the flags.
+    """
+    if args.budgets is not None:
+        given = [f for f, v in (("--levels", args.levels), ("--span", args.span)) if v is not None]
+        if given:
+            raise PictlError(f"--budgets and {' and '.join(given)}: give either explicit --budgets or automatic "
+                             "levels (--levels, --span), not both")
+        if any(not np.isfinite(b) or b <= 0 for b in args.budgets):
+            raise PictlError(f"--budgets: every budget must be a finite number > 0, got {args.budgets}")
+        if len(args.budgets) > MAX_LEVELS:
+            raise PictlError(f"--budgets: at most {MAX_LEVELS} budgets (each is a solve), got {len(args.budgets)}")
+        return [float(b) for b in args.budgets], DEFAULT_SPAN
+    levels = DEFAULT_LEVELS if args.levels is None else args.levels
+    if levels > MAX_LEVELS:
+        raise PictlError(f"--levels: must be at most {MAX_LEVELS} (each level is a solve), got {levels}")
+    span = DEFAULT_SPAN if args.span is None else args.span
+    if not (np.isfinite(span) and span > 1.0):
+        raise PictlError(f"--span: must be a finite number > 1 (the upper end is span times the least budget), "
+                         f"got {span:g}")
+    return levels, span
+
+
 def run_tradeoff(args: argparse.Namespace) -> int:
     """``pictl tradeoff``: compute the curve, write PNG, JSON and CSV; exit code 0, 1 or 2."""
     import matplotlib
@@ -144,15 +179,13 @@ def run_tradeoff(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
 
+    levels, span = check_level_flags(args)
     spec = load_loop(args.file)
     term = TERMS[args.term]()
     tau = args.tau if args.tau is not None else spec.tau
-    if args.budgets is not None and any(not np.isfinite(b) or b <= 0 for b in args.budgets):
-        raise PictlError(f"--budgets: every budget must be a finite number > 0, got {args.budgets}")
     comp = lqr_comparison(spec)
     try:
-        curve = tradeoff(spec.loop, term, args.levels if args.budgets is None else args.budgets, tau, args.backend,
-                         span=args.span)
+        curve = tradeoff(spec.loop, term, levels, tau, args.backend, span=span)
     except PictlError as exc:
         raise PictlError(f"{spec.path}: [loop]: {exc}") from None
     out = args.out if args.out is not None else Path(f"tradeoff-{Path(args.file).stem}")

@@ -40,6 +40,7 @@ Every problem is a :class:`pictl.LoopFileError` naming the file and the key.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import numbers
 import os
@@ -63,8 +64,9 @@ from pictl import (
     load_loop,
     random_loop,
 )
-from pictl.learning import make_rule
+from pictl.learning import SimulationOptions, make_rule, simulate
 from pictl.loopfile import build_rule
+from solvers._registry import choose
 from solvers.study.tasks import CrossCheckTask, SimulateTask, SolveTask, Task
 
 __all__ = ["SweepSpec", "load_spec", "loads_spec", "KINDS", "MAX_POINTS"]
@@ -182,6 +184,14 @@ def _strings(x: object) -> tuple[str, ...]:
     raise _Bad(f"expected a non-empty list of strings, got {_describe(x)}")
 
 
+def _backends(x: object) -> tuple[str, ...]:
+    names = _strings(x)
+    for b in names:
+        if b not in ("casadi", "cvxpy"):
+            raise _Bad(f"expected a list naming 'casadi' and/or 'cvxpy', got {b!r}")
+    return names
+
+
 _SCHEMA: dict[str, dict[str, Callable[[object], Any]]] = {
     "world": {
         "file": _string, "n": _int(1), "m": _int(1), "spectral_radius": _real(0.0),
@@ -194,18 +204,22 @@ _SCHEMA: dict[str, dict[str, Callable[[object], Any]]] = {
     "rule": {"name": _choice("eq27", "eq29", "eq30", "eq31", "eq32", "gradient", "frozen"), "eps": _real(0.0, True),
              "lam": _real(0.0)},
     "solve": {"backend": _choice("auto", "casadi", "cvxpy"), "starts": _int(1), "seed": _int(None)},
-    "crosscheck": {"backends": _strings, "starts": _int(1), "seed": _int(None), "tol": _real(0.0, True),
+    "crosscheck": {"backends": _backends, "starts": _int(1), "seed": _int(None), "tol": _real(0.0, True),
                    "fixed_point_tol": _real(0.0, True), "max_steps": _int(1)},
     "simulate": {"steps": _int(0), "ensemble": _int(1), "seed": _int(None), "model": _choice("rls", "true"),
                  "forgetting": _real(0.0, True), "saturate": _boolean, "record_every": _int(1),
                  "check_every": _int(1), "warmup": _int(0), "model_delta": _real(0.0, True)},
 }
+#: The keyword defaults of :func:`pictl.learning.simulate`, which a ``[simulate]`` table overrides.
+_SIMULATE_DEFAULTS = {k: p.default for k, p in inspect.signature(simulate).parameters.items()
+                      if p.default is not inspect.Parameter.empty}
 _OPEN = {"solve"}  # sections whose unknown scalar keys pass through as options (the backend checks them)
 
 
 class _Reader:
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.checked: set[tuple[str, tuple[tuple[str, str], ...]]] = set()
 
     def fail(self, where: str, what: str) -> LoopFileError:
         return LoopFileError(f"{self.path}: {where}: {what}")
@@ -376,6 +390,7 @@ class _Reader:
             if obj is None:
                 raise self.fail("[objective]", "missing table; the loop file has no [objective] either")
             backend = opts.pop("backend", "auto")
+            self.check_solve_options(loop, obj, budgets, backend, opts)
             return SolveTask(loop, obj, backend, budgets, opts, label)
         rule = self.rule(point, file_spec, obj)
         if kind == "crosscheck":
@@ -383,7 +398,33 @@ class _Reader:
                 opts["backends"] = tuple(opts["backends"])
             return CrossCheckTask(loop, rule, given, opts, label)
         steps = opts.pop("steps")
+        self.check_simulate_options(loop, steps, opts)
         return SimulateTask(loop, rule, np.zeros((loop.m, loop.n)), steps, opts, label)
+
+    def check_solve_options(self, loop: LinearLoop, obj: Objective, budgets: tuple[Any, ...], backend: str,
+                            opts: Mapping[str, Any]) -> None:
+        """The ``[solve]`` options as :func:`solvers.maximize` will read them, checked before any task runs."""
+        key = (backend, tuple(sorted((k, repr(v)) for k, v in opts.items())))
+        if key in self.checked:  # the backend's option check does not depend on the world
+            return
+        try:
+            choose(backend, loop, obj, tuple(budgets), opts)
+        except PictlError as exc:
+            names = [k for k in opts if f"{k!r}" in str(exc)]
+            at = f"[solve] {names[0]}" if names else "[solve]"
+            raise self.fail(at, str(exc)) from None
+        self.checked.add(key)
+
+    def check_simulate_options(self, loop: LinearLoop, steps: int, opts: Mapping[str, Any]) -> None:
+        """The ``[simulate]`` options checked together as :func:`pictl.learning.simulate` will (sizes included)."""
+        args = {**_SIMULATE_DEFAULTS, **opts}
+        try:
+            SimulationOptions.check(loop, steps, args["ensemble"], args["seed"], args["model"], args["forgetting"],
+                                    args["saturate"], args["record_every"], False, args["check_every"],
+                                    args["model_delta"], args["warmup"])
+        except PictlError as exc:
+            names = [k for k in ("steps", *opts) if k in str(exc)]
+            raise self.fail(f"[simulate] {names[0]}" if names else "[simulate]", str(exc)) from None
 
     def rule(self, point: Mapping[str, dict[str, Any]], file_spec: Any, obj: Objective | None) -> Any:
 

@@ -347,6 +347,23 @@ def test_ensemble_beyond_memory_is_bad_input_not_a_traceback(
     assert "pictl learn: error: the request does not fit in memory" in err and "--ensemble" in err
 
 
+def test_memory_advice_names_the_knobs_of_the_command_that_ran(monkeypatch: pytest.MonkeyPatch,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    import solvers.app.cli as cli
+
+    def too_big(args: object) -> int:
+        raise MemoryError("Unable to allocate 8 TiB")
+
+    monkeypatch.setattr(cli, "run_sweep", too_big)
+    monkeypatch.setattr(cli, "run_tradeoff", too_big)
+    assert main(["sweep", "spec.toml"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("pictl sweep: error: the request does not fit in memory (Unable to allocate 8 TiB); use a smaller "
+                   "grid in the spec ([world] seeds, the swept lists) or smaller [simulate] ensemble/steps\n")
+    assert main(["tradeoff", "loop.toml"]) == 2
+    assert "use fewer --levels or --budgets" in capsys.readouterr().err
+
+
 def test_reproduce_negative_seed_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, ["reproduce", "multistep", "--seed", "-1", "--json"])
     assert code == 2 and err.count("\n") == 1 and "seed must be an integer >= 0" in err

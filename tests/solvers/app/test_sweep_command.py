@@ -44,11 +44,20 @@ def test_sweep_command_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[
     bad.write_text("kind = 'solve'\n[world]\nn = 0\n")
     assert main(["sweep", str(bad), "--out", str(tmp_path / "b")]) == 2
     assert "bad.toml: [world] n: expected an integer >= 1, got 0" in capsys.readouterr().err
+    import solvers.app.sweep_command as command
+
+    def never(*a: object, **k: object) -> None:
+        raise AssertionError("the sweep started")
+
     failing = tmp_path / "failing.toml"
     failing.write_text(SPEC.replace('backend = "cvxpy"', 'backend = "cvxpy"\nno_such_option = 1'))
-    assert main(["sweep", str(failing), "--out", str(tmp_path / "f"), "--scheduler", "synchronous", "--quiet"]) == 1
-
-    import solvers.app.sweep_command as command
+    with monkeypatch.context() as m:  # an unknown [solve] option is bad input, found before any worker starts
+        m.setattr(command, "sweep", never)
+        assert main(["sweep", str(failing), "--out", str(tmp_path / "f"), "--scheduler", "synchronous",
+                     "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "failing.toml: [solve] no_such_option: unknown option(s) 'no_such_option' for the cvxpy backend" in err
+    assert not (tmp_path / "f").exists()
 
     def interrupted(*a: object, **k: object) -> None:
         raise KeyboardInterrupt
@@ -59,3 +68,56 @@ def test_sweep_command_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["sweep", str(spec), "--out", str(tmp_path / "i"), "--quiet"]) == 130
     assert "rerun the same command to resume" in capsys.readouterr().err
     assert main(["sweep", str(spec), "--workers", "2", "--scheduler", "tcp://x:1"]) == 2
+
+
+_CROSSCHECK = "kind = 'crosscheck'\n[world]\nn = 2\nm = 1\nseeds = 1\n[rule]\nname = 'eq29'\n[crosscheck]\n"
+_SIMULATE = ("kind = 'simulate'\n[world]\nn = 3\nm = 1\nseeds = 1\n[rule]\nname = 'eq29'\neps = 0.01\nlam = 0.002\n"
+             "[simulate]\nsteps = 100\n")
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    (SPEC.replace('backend = "cvxpy"', 'backend = "auto"\nmaxiter = 5'), "[solve] maxiter: unknown option(s)"),
+    (SPEC.replace('backend = "cvxpy"', 'method = "simplex"'), "[solve] method: "),
+    (_CROSSCHECK + "backends = ['cvxpy', 'gurobi']\n",
+     "[crosscheck] backends: expected a list naming 'casadi' and/or 'cvxpy', got 'gurobi'"),
+    (_SIMULATE + "ensemble = 1000000000000\n",
+     "[simulate] ensemble: simulate (ensemble x (n + m)^2) would need an array of 1.6e+13"),
+], ids=["unknown-solve-option", "bad-solve-value", "crosscheck-backend", "oversized-simulation"])
+def test_spec_options_are_checked_before_the_cluster_starts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, text: str, message: str,
+) -> None:
+    import solvers.app.sweep_command as command
+
+    def never(*a: object, **k: object) -> None:
+        raise AssertionError("the sweep started")
+
+    monkeypatch.setattr(command, "sweep", never)
+    spec = tmp_path / "opt.toml"
+    spec.write_text(text)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert f"opt.toml: {message}" in capsys.readouterr().err
+
+
+def test_summary_prints_distinct_failure_reasons_and_fits_100_columns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import math
+
+    import solvers
+    import solvers.app.sweep_command as command
+    from solvers.study import FunctionTask
+
+    def failing(tasks: object, **kw: object) -> object:  # the spec's four tasks, each failing on the worker
+        fns = [FunctionTask(math.sqrt, (-1.0,)), FunctionTask(int, ("x",)), FunctionTask(math.sqrt, (-2.0,)),
+               FunctionTask(math.sqrt, (-3.0,))]
+        return solvers.sweep(fns, scheduler="synchronous", progress=False)
+
+    monkeypatch.setattr(command, "sweep", failing)
+    monkeypatch.chdir(tmp_path)  # short paths in the output
+    Path("tiny.toml").write_text(SPEC)
+    assert main(["sweep", "tiny.toml", "--out", "o", "--quiet"]) == 1
+    out = capsys.readouterr().out
+    assert "4 failed" in out and "failures, the first 2 distinct reasons" in out
+    assert "  3 x ValueError: math domain error" in out
+    assert "  1 x ValueError: invalid literal for int() with base 10: 'x'" in out
+    assert max(len(line) for line in out.splitlines()) <= 100

@@ -157,3 +157,21 @@ def test_failed_point_exits_1(capsys: pytest.CaptureFixture[str], loopfile: Path
 def test_help(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, ["tradeoff", "--help"])
     assert code == 0 and "pictl tradeoff" in out and "--term" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--levels", "5000"], "pictl tradeoff: error: --levels: must be at most 1000 (each level is a solve), "
+                               "got 5000"),
+        (["--span", "0"], "pictl tradeoff: error: --span: must be a finite number > 1"),
+        (["--levels", "3", "--budgets", "5"], "pictl tradeoff: error: --budgets and --levels: give either explicit "
+                                              "--budgets or automatic levels (--levels, --span), not both"),
+        (["--budgets", "5", "--span", "3"], "pictl tradeoff: error: --budgets and --span: give either"),
+    ],
+)
+def test_flags_are_blamed_as_flags_and_conflicts_refused(capsys: pytest.CaptureFixture[str], loopfile: Path,
+                                                         tmp_path: Path, args: list[str], message: str) -> None:
+    code, _, err = run(capsys, ["tradeoff", str(loopfile), "--out", str(tmp_path / "o"), *args])
+    assert code == 2 and err.startswith(message) and str(loopfile) not in err and "[loop]" not in err
+    assert not (tmp_path / "o").exists()
