@@ -48,6 +48,7 @@ from pictl.lqr import lqr_controller
 from pictl.lyapunov import SchurLyapunov, spectral_radius, stationary_covariance
 from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, StatePower, Term, WeightDecay
 from pictl.paper import cases
+from pictl.plotting import plot_landscape
 from pictl.random_loops import random_loop
 
 __version__ = "0.1.0"
@@ -107,6 +108,7 @@ __all__ = [
     "check_gradient",
     "finite_difference_gradient",
     "cases",
+    "plot_landscape",
     "learning",
     "paper",
     "load_loop",

@@ -42,7 +42,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import pictl
-from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term
+from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term, UnstableLoopError
+from pictl._axes import new_axes
 from pictl._display import cell, html_table, text_table
 from pictl._validation import as_real_array, check_int, check_loop, check_positive, check_tau
 from solvers._front import maximize
@@ -74,7 +75,7 @@ def minimum_budget(loop: LinearLoop, term: Term) -> tuple[float, Array]:
     return pictl.least_power(check_loop(loop), _check_term(term))
 
 
-def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0) -> Array:
+def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0, reach: float | None = None) -> Array:
     """Automatic budgets from just above the smallest feasible one (see the module docstring).
 
     Parameters
@@ -85,6 +86,9 @@ def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0)
         Number of levels (>= 1); one level is ``P_max``.
     span : float, default 10
         ``P_max = span * P_min`` (state power) or ``P_min + span * e`` (motor power); > 1.
+    reach : float, optional
+        A budget the levels must cover (the power of a controller to compare with, such as the
+        LQR gain's): when it exceeds ``P_max``, ``P_max`` becomes ``P_min + 1.1 (reach - P_min)``.
 
     Returns
     -------
@@ -107,6 +111,8 @@ def default_levels(loop: LinearLoop, term: Term, count: int, span: float = 10.0)
         if not e > 1e-12 * max(1.0, p_min):
             e = float(np.trace(loop.noise_covariance)) / float(np.linalg.norm(loop.V, 2)) ** 2
         p_max = p_min + span * e
+    if reach is not None and np.isfinite(reach) and reach > p_max:
+        p_max = p_min + 1.1 * (float(reach) - p_min)
     g = np.array([1.0]) if count == 1 else np.geomspace(FIRST_FRACTION, 1.0, count)
     return p_min + (p_max - p_min) * g
 
@@ -252,12 +258,16 @@ class Tradeoff:
         note = "" if self.minimum is None else f"least feasible P = {self.minimum:.6g}"
         return html_table(self._title(), self._HEADERS, self._rows(), note)
 
-    def plot(self, ax: Axes | None = None, *, controllers: Mapping[str, ArrayLike] | None = None) -> Axes:
+    def plot(self, ax: Axes | None = None, *, controllers: Mapping[str, ArrayLike] | None = None,
+             uncontrolled: bool = True) -> Axes:
         """Draw PI against the budget; optionally mark controllers (e.g. ``{"LQR": C_lqr}``).
 
-        State-power curves mark certified points with filled circles; motor-power curves shade the
-        band between the attained PI and the relaxation bound. A controller is drawn at
-        ``(term(C), PI_tau(C))``. Imports matplotlib.
+        The curve starts at the least feasible budget, where the least-power controller is the only
+        feasible one (``C = 0`` for motor power in a stable world). State-power curves mark certified
+        points with filled circles; motor-power curves shade the band between the attained PI and
+        the relaxation bound where the two differ visibly. Levels without a controller (an
+        infeasible budget, a failed solve) are marked with a cross on the x axis. A controller is
+        drawn at ``(term(C), PI_tau(C))``. Imports matplotlib.
 
         Parameters
         ----------
@@ -265,43 +275,89 @@ class Tradeoff:
             Axes to draw into (default: a new figure's).
         controllers : mapping of label to C, optional
             Controllers to mark.
+        uncontrolled : bool, default True
+            Mark ``C = 0`` as well when the open loop ``T`` is stable.
 
         Returns
         -------
         matplotlib Axes
+            Its lines: the curve, the certified / not certified markers, the least-power point,
+            ``C = 0``, the controllers, the infeasible levels (each only when there is one).
         """
-        import matplotlib.pyplot as plt
-
-        if ax is None:
-            _, ax = plt.subplots(figsize=(6.4, 4.2))
+        ax = new_axes(ax)
         x, v, b = self.levels, self.values, self.bounds
         order = np.argsort(x)
         x, v, b, cert = x[order], v[order], b[order], self.certified[order]
-        what = "Tr Sigma" if isinstance(self.term, StatePower) else "E|a|^2"
-        ax.plot(x, v, "-", color="C0", label=f"max PI({self.tau}) s.t. {what} <= P (attained)")
-        if np.any(cert):
-            ax.plot(x[cert], v[cert], "o", color="C0", ms=4, label="certified global optimum")
-        if np.any(~cert & np.isfinite(v)):
-            ax.plot(x[~cert], v[~cert], "o", mfc="white", color="C0", ms=4, label="not certified")
-        if isinstance(self.term, MotorPower) and np.any(np.isfinite(b)):
-            ax.fill_between(x, v, np.where(np.isfinite(b), b, v), color="C0", alpha=0.2,
-                            label="relaxation bound (band: attained .. bound)")
-            ax.plot(x, b, "--", color="C0", lw=0.8)
+        what = r"\mathrm{tr}\,\Sigma" if isinstance(self.term, StatePower) else r"\mathbb{E}\,|a|^2"
+        pi = PI(self.tau)
+        start: list[tuple[float, float]] = []
         if self.minimum is not None:
-            ax.axvline(self.minimum, color="0.5", ls=":", lw=1, label=f"least feasible P = {self.minimum:.4g}")
-        for i, (label, C) in enumerate((controllers or {}).items()):
+            try:
+                p0, C0 = minimum_budget(self.loop, self.term)
+                start = [(float(p0), float(pi.value(self.loop, C0)))]
+            except PictlError:
+                start = []
+        ok = np.isfinite(v)
+        cx, cy = [p for p, _ in start] + list(x[ok]), [q for _, q in start] + list(v[ok])
+        tight = not np.any(np.isfinite(b) & ok & (b - v > 1e-3 * max(1e-12, float(np.nanmax(v) - np.nanmin(v)))
+                                                  if np.any(ok) else False))
+        relax = isinstance(self.term, MotorPower) and np.any(np.isfinite(b))
+        note = " (= relaxation bound)" if relax and tight else ""
+        ax.plot(cx, cy, "-", color="C0", label=f"max PI$_{{{self.tau}}}$ s.t. ${what} \\leq P${note}")
+        if np.any(cert):
+            ax.plot(x[cert], v[cert], "o", color="C0", ms=4, ls="none", label="certified global optimum")
+        if np.any(~cert & ok):
+            ax.plot(x[~cert & ok], v[~cert & ok], "o", mfc="white", color="C0", ms=4, ls="none",
+                    label="not certified")
+        if relax and not tight:
+            ax.fill_between(x, v, np.where(np.isfinite(b), b, v), color="C0", alpha=0.2,
+                            label="attained .. relaxation bound")
+            ax.plot(x, b, "--", color="C0", lw=0.8)
+        if start:
+            zero = not np.any(C0)
+            ax.plot(*start[0], "D", color="C0", ms=5, ls="none", zorder=4,
+                    label=("$C = 0$" if zero else "least-power controller") + f": P = {start[0][0]:.3g}")
+        marks = dict(controllers or {})
+        if uncontrolled and not (start and not np.any(C0)):
+            if float(np.max(np.abs(np.linalg.eigvals(self.loop.T)))) < 1.0:
+                marks = {"$C = 0$": np.zeros((self.loop.m, self.loop.n)), **marks}
+        for i, (label, C) in enumerate(marks.items()):
             try:
                 px = float(self.term.value(self.loop, C))
-                py = float(PI(self.tau).value(self.loop, C))
+                py = float(pi.value(self.loop, C))
             except PictlError:
                 continue
-            ax.plot([px], [py], marker="**sD^v"[i % 6] if i else "*", ms=12, ls="none", color=f"C{i + 1}",
-                    label=f"{label}: P = {px:.4g}, PI = {py:.4g}")
-        ax.set_xlabel(f"budget P on {what}")
-        ax.set_ylabel(f"PI({self.tau}) [nats]")
+            ax.plot([px], [py], marker="*sD^vP"[i % 6], ms=11 if i == 0 else 8, ls="none", color=f"C{i + 1}",
+                    mec="black", mew=0.5, label=f"{label}: P = {px:.3g}, PI = {py:.3g}")
+        bad = x[~ok]
+        if bad.size:
+            infeasible = all(self.points[i].status is Status.INFEASIBLE for i in order[~ok])
+            ax.plot(bad, np.zeros_like(bad), "x", color="C3", ms=8, mew=1.8, ls="none", clip_on=False,
+                    transform=ax.get_xaxis_transform(),
+                    label="infeasible budget" if infeasible else "no controller found at this budget")
+        ax.set_xlabel(f"budget $P$ on ${what}$")
+        ax.set_ylabel(f"PI$_{{{self.tau}}}$ (nats)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="best")
         return ax
+
+
+def _reach(loop: LinearLoop, term: StatePower | MotorPower, include: Sequence[ArrayLike] | None) -> float | None:
+    """The largest power of the controllers ``include`` (default: the LQR gain) that the levels must cover."""
+    if include is None:
+        try:
+            include = [pictl.lqr_controller(loop)]
+        except PictlError:  # no LQR gain (e.g. not stabilisable): default_levels says why
+            return None
+    if isinstance(include, (str, bytes)) or not isinstance(include, Sequence):
+        raise InvalidParameterError(f"include must be a sequence of controllers, got {type(include).__name__}")
+    powers = []
+    for i, C in enumerate(include):
+        try:
+            powers.append(float(term.value(loop, loop.check_controller(C, f"include[{i}]"))))
+        except UnstableLoopError:  # an unstable controller has no finite power to reach
+            continue
+    return max(powers, default=None)
 
 
 def _resolve(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl.Budget], backend: str,
@@ -319,6 +375,7 @@ def tradeoff(
     *,
     span: float = 10.0,
     warm_start: bool = True,
+    include: Sequence[ArrayLike] | None = None,
     **options: Any,
 ) -> Tradeoff:
     """Maximise ``PI(tau)`` under a budget ``term <= P`` for each level ``P``.
@@ -338,6 +395,10 @@ def tradeoff(
         Upper end of the automatic levels (module docstring).
     warm_start : bool, default True
         Start each CasADi point from the previous point's controller.
+    include : sequence of (m, n) controllers, optional
+        Controllers whose power the automatic levels must reach (:func:`default_levels`'s
+        ``reach``), so that their points sit within the curve; default the LQR gain of
+        :func:`pictl.lqr_controller` (``Q = I``, ``R = I``). Ignored with explicit levels.
     **options
         Passed to every :func:`solvers.maximize` call.
 
@@ -365,7 +426,7 @@ def tradeoff(
     lv = _check_levels(levels)
     minimum: float | None
     if isinstance(lv, int):
-        arr = default_levels(loop, term, lv, span)
+        arr = default_levels(loop, term, lv, span, _reach(loop, term, include))
         minimum = float(minimum_budget(loop, term)[0])
     else:
         arr = lv

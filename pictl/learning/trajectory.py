@@ -6,11 +6,12 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pictl._axes import log_time_axis, new_axes
 from pictl._display import cell, html_fields, repr_fields
 from pictl._errors import InvalidParameterError
 from pictl.learning.observation import RuleState
@@ -18,7 +19,14 @@ from pictl.learning.observation import RuleState
 __all__ = [
     "SimulationInterrupted","DivergenceInfo", "Trajectory"]
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
 Array = NDArray[np.float64]
+#: What :meth:`Trajectory.plot` draws.
+QUANTITIES = ("pi", "C", "model_error")
+#: Robots :meth:`Trajectory.plot` draws as thin lines (the ensemble mean is drawn thick).
+MAX_ROBOT_LINES = 50
 
 
 @dataclass(frozen=True)
@@ -176,6 +184,67 @@ class Trajectory:
     def _repr_html_(self) -> str:
         """Jupyter's view: rule, model, robots, steps, final PI and model error, divergence, speed."""
         return html_fields("Trajectory", self._fields())
+
+    def plot(self, quantity: str = "pi", ax: Axes | None = None, *, robot: int = 0, log_time: bool = True,
+             color: str | None = None) -> Axes:
+        """Draw one quantity of the run against the learning step; imports matplotlib.
+
+        Parameters
+        ----------
+        quantity : {"pi", "C", "model_error"}, default "pi"
+            ``"pi"``: the exact PI of the true loop, one thin line per robot (at most
+            :data:`MAX_ROBOT_LINES`) and the ensemble mean thick; ``"C"``: every entry of robot
+            ``robot``'s controller; ``"model_error"``: the relative error of the learned world model
+            on a log axis, drawn like the PI (a note instead when the true model was given).
+        ax : matplotlib Axes, optional
+            Axes to draw on (default: a new figure's).
+        robot : int, default 0
+            The robot whose controller ``"C"`` draws.
+        log_time : bool, default True
+            A logarithmic time axis (linear up to the first record): learning curves settle early.
+        color : str, optional
+            Colour of the PI or model-error lines.
+
+        Returns
+        -------
+        matplotlib Axes
+            Its ``lines`` are the curves drawn, the mean (or the single robot) last.
+        """
+        if not isinstance(quantity, str) or quantity not in QUANTITIES:
+            raise InvalidParameterError(f"quantity must be one of {', '.join(map(repr, QUANTITIES))}, "
+                                        f"got {quantity!r:.40}")
+        if isinstance(robot, bool) or not isinstance(robot, int | np.integer) or not 0 <= robot < self.ensemble:
+            raise InvalidParameterError(f"robot must be an integer from 0 to {self.ensemble - 1}, got {robot!r:.40}")
+        ax = new_axes(ax)
+        t = np.asarray(self.times, dtype=float)
+        err_label = r"relative error of $[\hat T\ \hat V]$"
+        if quantity == "C":
+            C = np.asarray(self.C)[:, int(robot)]
+            m, n = C.shape[-2:]
+            for k in range(m * n):
+                ax.plot(t, C[:, k // n, k % n], ls=("-", "--", ":", "-.")[(k // 10) % 4],
+                        label=f"$C_{{{k // n},{k % n}}}$")
+            ax.set_ylabel("controller entry" + (f" (robot {robot})" if self.ensemble > 1 else ""))
+        elif quantity == "model_error" and (self.model == "true" or not np.any(self.model_error > 0)):
+            ax.text(0.5, 0.5, "true model given to the rule\n(no model error)", transform=ax.transAxes,
+                    ha="center", va="center")
+            ax.set_ylabel(err_label)
+        else:
+            y = np.asarray(self.pi if quantity == "pi" else self.model_error, dtype=float)
+            col = color or ("C1" if quantity == "pi" else "C2")
+            if quantity == "model_error":
+                y = np.where(y > 0, y, np.nan)
+                ax.set_yscale("log")
+            K = y.shape[1]
+            for k in range(min(K, MAX_ROBOT_LINES) if K > 1 else 0):
+                ax.plot(t, y[:, k], color=col, lw=0.6, alpha=0.35)
+            what = "PI" if quantity == "pi" else "model error"
+            ax.plot(t, np.nanmean(y, axis=1), color=col, lw=2.0, label=f"{what}, mean of {K} robots" if K > 1 else what)
+            ax.set_ylabel("PI of the loop $T + VC$ (nats)" if quantity == "pi" else err_label)
+        if log_time:
+            log_time_axis(ax, t)
+        ax.set_xlabel("learning step $t$")
+        return ax
 
     def save(self, path: str | Path) -> Path:
         """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""

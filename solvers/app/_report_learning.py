@@ -149,7 +149,7 @@ def learning_case(ctx: CaseContext) -> CaseResult:
                     "ylabel": "controller angle φ (rad)",
                     "series": [sw(sweep, "phi", "m = 0.5"), sw(sweep0, "phi", m0, "--")],
                     "hlines": [{"y": np.pi / 2, "label": "π/2 (period 4)"}],
-                    "legend_loc": "center right",
+                    "legend_loc": "lower right",
                 },
                 {
                     "ylabel": "controller strength c",

@@ -200,10 +200,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
             return EXIT_INTERRUPTED
     out.mkdir(parents=True, exist_ok=True)
     npz = traj.save(out / "trajectory.npz")
-    png = trajectory_figure(
-        traj.times, traj.C, traj.pi, traj.model_error if kind == "rls" else None, out / "learning.png",
-        f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}",
-    )
+    png = trajectory_figure(traj, out / "learning.png",
+                            f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}")
     pi0, pi1 = traj.pi[0], traj.pi[-1]
     print(f"{spec.path}: rule {rule!r} on {loop!r}")
     print(f"  model: {why}" + (f", warm-up {args.warmup} steps" if kind == "rls" and args.warmup > 0 else ""))

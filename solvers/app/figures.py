@@ -9,14 +9,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from pictl import cases
+from pictl import cases, plot_landscape
+from pictl._axes import log_time_axis
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pictl.learning import Trajectory
 
 __all__ = [
     "STYLE",
@@ -184,9 +188,8 @@ def magic_circle_figure(
         _pi_ticks(ax2, -np.pi, np.pi)
         ax2.set_xlabel("controller angle φ (rad)")
         ax2.set_ylabel(PI_LABEL)
-        ax2.set_ylim(top=0.135)
         ax2.set_title("PI over φ: the maximum sits at φ ≈ −ω with the paper's U and M")
-        ax2.legend(loc="upper right", fontsize=8, ncol=2)
+        ax2.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)  # beside the curves, not on them
         fig.suptitle(f"Sec 4.3 magic circle: R = c U(φ) + w M(ω), c = {c}, w = {w}, D = I; P = R/√det R")
         return _save(fig, path)
 
@@ -199,30 +202,28 @@ def multistep_figure(
     m: float,
     path: Path,
 ) -> Path:
-    """Fig. 2: tau-step PI over phi, one panel per tau, global and local maxima marked."""
+    """Fig. 2: tau-step PI over phi, one panel per tau (:func:`pictl.plot_landscape`), maxima marked."""
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(11, 7), layout="constrained")
         axes = fig.subplots(2, 2).ravel()
         for ax, e in zip(axes, entries, strict=False):
             tau = e["tau"]
-            ax.plot(phi, curves[tau], color=_COLORS[0])
+            maxima = [(x["phi"], x["pi"], bool(x["global"])) for x in e["maxima"]]
+            plot_landscape(c, m, tau, ax, grid=len(phi), maxima=maxima, color=_COLORS[0])
             for x in e["maxima"]:
-                if x["global"]:
-                    ax.plot(x["phi"], x["pi"], "*", color=_COLORS[1], ms=14, mec="black", mew=0.6)
-                else:
-                    ax.plot(x["phi"], x["pi"], "o", color=_COLORS[2], ms=8, mfc="none", mew=1.8)
                 ax.annotate(f"{x['phi']:.3f}", (x["phi"], x["pi"]), xytext=(0, -19), textcoords="offset points",
                             ha="center", fontsize=8)
             lo, hi = float(np.min(curves[tau])), float(np.max(curves[tau]))
             ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.15 * (hi - lo))
             _pi_ticks(ax, 0, np.pi)
             ax.set_title(f"τ = {tau}")
-            ax.set_xlabel("controller angle φ (rad)")
-            ax.set_ylabel(f"I(S$_{{t+{tau}}}$; S$_t$) (nats)")
-            ax.ticklabel_format(axis="y", useOffset=False)
-        axes[0].plot([], [], "*", color=_COLORS[1], ms=12, mec="black", mew=0.6, label="global maximum")
-        axes[0].plot([], [], "o", color=_COLORS[2], mfc="none", mew=1.8, label="local maximum")
-        axes[0].legend(loc="lower center")
+        handles, labels = [], []
+        for ax in axes:  # one legend for the figure, below the panels: out of the curves' way
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                if lab not in labels and not lab.startswith("$"):
+                    handles.append(h)
+                    labels.append(lab)
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(labels))
         fig.suptitle(f"Fig. 2: PI over τ steps, R = c U(φ), c = {c}, m = {m} (labels: φ of each maximum, rad)")
         return _save(fig, path)
 
@@ -262,6 +263,8 @@ def learning_figure(columns: Sequence[Mapping[str, Any]], path: Path, title: str
                     ax.axhline(h["y"], color=h.get("color", "black"), ls=h.get("style", "--"), lw=1.1, label=h["label"])
                 if panel.get("log"):
                     ax.set_yscale("log")
+                if panel.get("log_time", True):  # learning curves settle early: a log time axis
+                    log_time_axis(ax, np.concatenate([np.asarray(ser["t"], dtype=float) for ser in panel["series"]]))
                 ax.set_ylabel(panel["ylabel"])
                 if panel.get("legend", True):
                     ax.legend(loc=panel.get("legend_loc", "best"), fontsize=8)
@@ -296,74 +299,27 @@ def table_figure(headers: Sequence[str], rows: Sequence[Sequence[str]], path: Pa
         return _save(fig, path)
 
 
-def _band(ax: Axes, t: np.ndarray, y: np.ndarray, color: str, label: str, log: bool = False) -> None:
-    """Each robot as a thin line and the ensemble mean as a thick one (``y`` of shape (R, K))."""
-    y = np.asarray(y, dtype=float).reshape(len(t), -1)
-    plot = ax.semilogy if log else ax.plot
-    if y.shape[1] > 1:
-        for k in range(min(y.shape[1], 50)):
-            plot(t, y[:, k], color=color, lw=0.6, alpha=0.35)
-        plot(t, y.mean(axis=1), color=color, lw=2.0, label=f"{label}, mean of {y.shape[1]} robots")
-        ax.legend(loc="best", fontsize=8)
-    else:
-        plot(t, y[:, 0], color=color, lw=1.8, label=label)
+def trajectory_figure(traj: Trajectory, path: Path, title: str) -> Path:
+    """``pictl learn``: entries of C (robot 0), PI and world-model error against the learning step.
 
-
-def trajectory_figure(
-    t: np.ndarray,
-    C: np.ndarray,
-    pi: np.ndarray | None,
-    model_error: np.ndarray | None,
-    path: Path,
-    title: str,
-) -> Path:
-    """``pictl learn``: entries of C (robot 0), PI and world-model error over time.
-
-    Parameters
-    ----------
-    t : ndarray, shape (R,)
-        Record times (steps).
-    C : ndarray, shape (R, K, m, n) or (R, m, n)
-        Controllers.
-    pi, model_error : ndarray, shape (R, K) or (R,), optional
-        Exact PI of the true loop (nats) and relative model error; None to leave a panel empty.
+    Each panel is :meth:`pictl.learning.Trajectory.plot` (a logarithmic time axis: the curves
+    settle early); the model-error panel says so when the rule was given the true model.
     """
-    t = np.asarray(t)
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(14, 4.0), layout="constrained")
         ax0, ax1, ax2 = fig.subplots(1, 3)
-        C = np.asarray(C)
-        if C.ndim == 3:
-            C = C[:, None]
-        m, n = C.shape[-2:]
-        flat = C[:, 0].reshape(len(t), m * n)
-        styles = ("-", "--", ":", "-.")
-        for k in range(m * n):
-            ax0.plot(
-                t,
-                flat[:, k],
-                label=f"C[{k // n},{k % n}]",
-                lw=1.6,
-                ls=styles[(k // len(_COLORS)) % 4 if m * n > 6 else k % 4],
-            )
+        traj.plot("C", ax0)
+        m, n = traj.final_C.shape[-2:]
         if m * n <= 8:
             ax0.legend(loc="best", fontsize=8, ncol=2)
-        ax0.set_xlabel("learning step t")
-        ax0.set_ylabel("controller entry")
-        ax0.set_title("controller C" + (" (robot 0)" if C.shape[1] > 1 else ""))
-        if pi is not None:
-            _band(ax1, t, pi, _COLORS[1], "PI")
-        ax1.set_xlabel("learning step t")
-        ax1.set_ylabel("PI of the current loop T + V C (nats)")
+        ax0.set_title("controller C" + (" (robot 0)" if traj.ensemble > 1 else ""))
+        traj.plot("pi", ax1, color=_COLORS[1])
+        if traj.ensemble > 1:
+            ax1.legend(loc="best", fontsize=8)
         ax1.set_title("predictive information")
-        if model_error is not None and np.any(np.asarray(model_error) > 0):
-            err = np.asarray(model_error, dtype=float)
-            _band(ax2, t, np.where(err > 0, err, np.nan), _COLORS[2], "model error", log=True)
-        else:
-            ax2.text(0.5, 0.5, "true model given to the rule\n(no model error)", transform=ax2.transAxes,
-                     ha="center", va="center")
-        ax2.set_xlabel("learning step t")
-        ax2.set_ylabel("relative error of [T̂ V̂]")
+        traj.plot("model_error", ax2, color=_COLORS[2])
+        if traj.ensemble > 1 and ax2.lines:
+            ax2.legend(loc="best", fontsize=8)
         ax2.set_title("world-model error")
         fig.suptitle(title)
         return _save(fig, path)

@@ -185,15 +185,16 @@ def run_tradeoff(args: argparse.Namespace) -> int:
     tau = args.tau if args.tau is not None else spec.tau
     comp = lqr_comparison(spec)
     try:
-        curve = tradeoff(spec.loop, term, levels, tau, args.backend, span=span)
+        curve = tradeoff(spec.loop, term, levels, tau, args.backend, span=span,
+                         include=[comp["controllers"]["lqr"]["C"]])  # automatic levels reach the LQR point
     except PictlError as exc:
         raise PictlError(f"{spec.path}: [loop]: {exc}") from None
     out = args.out if args.out is not None else Path(f"tradeoff-{Path(args.file).stem}")
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     curve.plot(ax, controllers={"LQR": comp["controllers"]["lqr"]["C"]})
-    ax.set_title(f"{spec.title}: PI({tau}) vs {'Tr Sigma' if args.term == 'state-power' else 'E|a|^2'}",
-                 fontsize=10)
+    what = r"\mathrm{tr}\,\Sigma" if args.term == "state-power" else r"\mathbb{E}\,|a|^2"
+    ax.set_title(f"{spec.title}: PI$_{{{tau}}}$ against ${what}$", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "tradeoff.png", dpi=120)
     plt.close(fig)

@@ -156,3 +156,45 @@ def test_repr_and_html_table_one_row_per_level() -> None:
     assert rows[2][5:7] == ["infeasible", "none"]
     html = curve._repr_html_()
     assert html.count("<tr>") == 4 and f"least feasible P = {curve.minimum:.6g}" in html
+
+
+def test_automatic_levels_widen_to_include_the_lqr_point() -> None:
+    p_min = minimum_budget(LOOP, pictl.StatePower())[0]
+    p_lqr = pictl.StatePower().value(LOOP, pictl.lqr_controller(LOOP))  # 0.56825 > 1.01 * p_min = 0.55697
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=3, span=1.01)
+    assert curve.levels[-1] == pytest.approx(p_min + 1.1 * (p_lqr - p_min)) and curve.levels[-1] > p_lqr
+    zero = np.zeros((1, 2))  # C = 0 spends more: Tr Sigma(0) = 0.8373; include= asks for it instead
+    wide = solvers.tradeoff(LOOP, pictl.StatePower(), levels=2, span=1.01, include=[zero])
+    p0 = pictl.StatePower().value(LOOP, zero)
+    assert wide.levels[-1] == pytest.approx(p_min + 1.1 * (p0 - p_min))
+    same = solvers.tradeoff(LOOP, pictl.StatePower(), levels=2, include=[zero])  # already within 10 * p_min
+    assert same.levels[-1] == pytest.approx(10 * p_min)
+
+
+def test_plot_draws_on_a_given_axes_from_the_least_power_point() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.01, 0.6, 1.0, 2.0])
+    C_lqr = pictl.lqr_controller(LOOP)
+    assert curve.plot(ax, controllers={"LQR": C_lqr}) is ax
+    fig.canvas.draw()
+    curve_line, cert, least, zero, lqr, infeasible = ax.lines
+    p_min, C_min = minimum_budget(LOOP, pictl.StatePower())
+    np.testing.assert_allclose(curve_line.get_xdata(), [p_min, 0.6, 1.0, 2.0])
+    np.testing.assert_allclose(curve_line.get_ydata()[1:], curve.values[1:])
+    assert curve_line.get_ydata()[0] == pytest.approx(pictl.PI().value(LOOP, C_min))
+    np.testing.assert_allclose(cert.get_xdata(), [0.6, 1.0, 2.0])
+    assert (least.get_marker(), float(least.get_xdata()[0])) == ("D", pytest.approx(p_min))
+    zero_C = np.zeros((1, 2))  # T is stable: C = 0 is marked
+    assert float(zero.get_xdata()[0]) == pytest.approx(pictl.StatePower().value(LOOP, zero_C))
+    assert float(zero.get_ydata()[0]) == pytest.approx(pictl.PI().value(LOOP, zero_C))
+    assert float(lqr.get_xdata()[0]) == pytest.approx(pictl.StatePower().value(LOOP, C_lqr))
+    assert list(infeasible.get_xdata()) == [0.01] and infeasible.get_marker() == "x"
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == [line.get_label() for line in ax.lines]  # every legend entry is a drawn line
+    assert labels[-1] == "infeasible budget" and labels[0] == r"max PI$_{1}$ s.t. $\mathrm{tr}\,\Sigma \leq P$"
+    assert ax.get_xlabel() == r"budget $P$ on $\mathrm{tr}\,\Sigma$"
