@@ -316,7 +316,8 @@ class Tradeoff:
         if start:
             zero = not np.any(C0)
             ax.plot(*start[0], "D", color="C0", ms=5, ls="none", zorder=4,
-                    label=("$C = 0$" if zero else "least-power controller") + f": P = {start[0][0]:.3g}")
+                    label=("$C = 0$" if zero else "least-power controller") + f": P = {start[0][0]:.3g}, "
+                    f"PI = {_short(start[0][1])}")
         marks = dict(controllers or {})
         if uncontrolled and not (start and not np.any(C0)):
             if float(np.max(np.abs(np.linalg.eigvals(self.loop.T)))) < 1.0:
@@ -328,7 +329,7 @@ class Tradeoff:
             except PictlError:
                 continue
             ax.plot([px], [py], marker="*sD^vP"[i % 6], ms=11 if i == 0 else 8, ls="none", color=f"C{i + 1}",
-                    mec="black", mew=0.5, label=f"{label}: P = {px:.3g}, PI = {py:.3g}")
+                    mec="black", mew=0.5, label=f"{label}: P = {px:.3g}, PI = {_short(py)}")
         bad = x[~ok]
         if bad.size:
             infeasible = all(self.points[i].status is Status.INFEASIBLE for i in order[~ok])
@@ -340,6 +341,11 @@ class Tradeoff:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="best")
         return ax
+
+
+def _short(x: float) -> str:
+    """Three significant digits, and 0 for round-off (a PI of -1e-16 is 0)."""
+    return f"{round(x, 9) + 0.0:.3g}"
 
 
 def _reach(loop: LinearLoop, term: StatePower | MotorPower, include: Sequence[ArrayLike] | None) -> float | None:

@@ -16,6 +16,7 @@ CASE_TITLES: dict[str, str] = {
     "multistep": "Sec 5 PI over several time steps (Fig. 2)",
     "learning": "Sec 4.2.2 and 6 Learning rules",
     "crosscheck": "Cross-check of learning-rule fixed points",
+    "lqr": "LQR beside the PI optimum",
 }
 
 #: Verdicts a comparison row can carry.

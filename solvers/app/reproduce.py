@@ -26,6 +26,7 @@ from typing import Any
 from pictl import InvalidParameterError
 from pictl._validation import check_int
 from solvers.app._report_learning import crosscheck_case, learning_case
+from solvers.app._report_lqr import lqr_case
 from solvers.app._report_md import render_report
 from solvers.app._report_paper import magic_circle_case, multistep_case, oscillator_case, resonance_case
 from solvers.app._report_types import CASE_TITLES, CaseContext, CaseResult
@@ -46,6 +47,7 @@ _FUNCTIONS: dict[str, Callable[[CaseContext], CaseResult]] = {
     "multistep": multistep_case,
     "learning": learning_case,
     "crosscheck": crosscheck_case,
+    "lqr": lqr_case,
 }
 CASES: dict[str, tuple[str, Callable[[CaseContext], CaseResult]]] = {
     name: (title, _FUNCTIONS[name]) for name, title in CASE_TITLES.items()

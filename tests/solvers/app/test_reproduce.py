@@ -183,6 +183,23 @@ def test_crosscheck_case_and_figures(tmp_path: Path) -> None:
     assert row["optimum_value"] > row["rule_value"] + 0.05 and row["optimum_certified"]
 
 
+def test_lqr_case_puts_the_lqr_gain_beside_the_pi_optimum(tmp_path: Path) -> None:
+    (r,) = reproduce.run_cases(["lqr"], tmp_path)
+    assert r.skipped is None and len(r.comparisons) == 10 and r.n_differences == 0
+    assert r.figure is not None and r.figure.read_bytes().startswith(PNG)
+    rows = {e["loop"]: e for e in r.data["lqr"]}
+    under = rows["Sec 6 under-actuated loop n = 3, m = 1"]
+    assert under["lqr"]["pi"] == pytest.approx(0.60345, abs=1e-5)
+    assert under["lqr"]["state_power"] == pytest.approx(4.65505, abs=1e-5)
+    state, motor = under["state_budget"], under["motor_budget"]
+    assert state["certified"] and state["optimum"]["pi"] == pytest.approx(0.6059, abs=1e-4)
+    assert motor["optimum"]["pi"] == pytest.approx(1.5242, abs=1e-4)
+    joint = rows["continuous-time damped joint (README), dt = 0.1 s"]
+    assert joint["state_budget"]["optimum"]["pi"] > joint["lqr"]["pi"] + 0.19
+    t0 = rows["Sec 4.1 random world T = 0, D = diag(0.5, 1.5) + motor noise"]
+    assert t0["C_lqr"] == [[0.0, 0.0], [0.0, 0.0]] and "only feasible controller" in r.comparisons[0].note
+
+
 @pytest.mark.parametrize("seed", [-1, "x", 1.5])
 def test_bad_seed_is_invalid_parameter(seed) -> None:
 
