@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test lint demo bench clean
+.PHONY: test lint demo bench docs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,5 +26,19 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/run.py
 
+# The documentation site: API reference, gallery (every example executed), math and architecture
+# pages; warnings are errors. Installs the `docs` extra into .venv once (DOCSTAMP).
+DOCSTAMP := $(VENV)/.installed-docs
+
+$(DOCSTAMP): $(STAMP)
+	$(PY) -m pip install -q -e '.[test,docs]'
+	touch $(DOCSTAMP)
+
+docs: $(DOCSTAMP)
+	rm -rf docs/_build docs/generated docs/auto_examples docs/sg_execution_times.rst
+	MPLBACKEND=Agg $(PY) -m sphinx -b html -W --keep-going -q docs docs/_build/html
+	@echo "documentation written to docs/_build/html/index.html"
+
 clean:
-	rm -rf $(VENV) report .pytest_cache .mypy_cache .ruff_cache build *.egg-info
+	rm -rf $(VENV) report .pytest_cache .mypy_cache .ruff_cache build *.egg-info docs/_build docs/generated \
+		docs/auto_examples docs/sg_execution_times.rst

@@ -1,4 +1,7 @@
-"""A continuous-time arm from python-control: PI-optimal control beside LQR, and the trade-off curve.
+"""A continuous-time arm: PI-optimal control beside LQR
+====================================================
+
+A continuous-time arm from python-control: PI-optimal control beside LQR, and the trade-off curve.
 
 Two links modelled as unit masses in a chain (wall - spring - m1 - spring - m2), with dampers;
 one motor pushes the first link only, so the second is driven through the coupling. The model

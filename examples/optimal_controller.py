@@ -1,4 +1,7 @@
-"""Optimal controller for a loop file: every backend side by side, then the loop it gives.
+"""Optimal controller for a loop file
+==================================
+
+Optimal controller for a loop file: every backend side by side, then the loop it gives.
 
 A design script: read a loop file (TOML), maximise its objective (PI with penalties and
 budgets, Eq. 16, 28, 32, 36) over the controller C with each installed backend, and look at
@@ -20,7 +23,7 @@ import pictl
 import solvers
 from pictl.loopfile import load_loop
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(sys.argv[0]).resolve().parent  # the script's directory (also where sphinx-gallery runs it)
 
 
 def main(path: Path) -> None:

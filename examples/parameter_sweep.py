@@ -1,4 +1,7 @@
-"""A budget sweep: how much predictive information does a state-power budget buy?
+"""A budget sweep: the PI a state-power budget buys
+================================================
+
+A budget sweep: how much predictive information does a state-power budget buy?
 
 One call of ``solvers.tradeoff`` per loop maximises PI (Eq. 16) subject to ``Tr Sigma <= P``
 (Eq. 13) for a range of budgets P, each point a certified global optimum (the convex route):

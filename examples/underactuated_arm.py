@@ -1,4 +1,7 @@
-"""An under-actuated, arm-like loop (n = 6 sensors, m = 2 motors) from a python-control StateSpace.
+"""An under-actuated arm from a python-control StateSpace
+======================================================
+
+An under-actuated, arm-like loop (n = 6 sensors, m = 2 motors) from a python-control StateSpace.
 
 Three links modelled as masses in a chain, joined by springs and dampers; motors act on
 the first and the last link only (the middle one is driven through the couplings). The

@@ -1,4 +1,7 @@
-"""Verify a learning rule's fixed point: is it really an optimum of the PI?
+"""Verify a learning rule's fixed point
+====================================
+
+Verify a learning rule's fixed point: is it really an optimum of the PI?
 
 The paper's rules (Eq. 27, 29, 30) are gradients of Eq. 20, which is exact only when the
 closed loop R is normal. This script runs rule Eq. 29 to its fixed point in two loops,
