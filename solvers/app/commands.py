@@ -126,6 +126,12 @@ def _solve_one(
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """``pictl solve``: :func:`solvers.maximize` on the file's objective, one or all backends."""
+    if args.backend in BACKEND_OPTIONS:  # a flag of the other backend would be ignored: refuse it
+        for flag in ("starts", "method", "solver"):
+            if getattr(args, flag) is not None and flag not in BACKEND_OPTIONS[args.backend]:
+                owner = next(b for b, names in BACKEND_OPTIONS.items() if flag in names)
+                raise PictlError(f"--{flag}: an option of the {owner} backend, not of --backend {args.backend}; "
+                                 f"drop it or use --backend {owner} (or all)")
     spec = load_loop(args.file)
     if spec.objective is None:
         raise PictlError(f"{spec.path}: [objective]: missing table; 'pictl solve' needs an objective, e.g. "

@@ -131,3 +131,13 @@ def test_loop_files_load_and_evaluate() -> None:
         assert spec.C is not None and spec.objective is not None and spec.rule is not None
         a = pictl.analyze(spec.loop, spec.C)
         assert a.stability_margin > 0
+
+
+@needs_backends
+def test_notebook_objects_prints_the_reprs() -> None:
+    out = run_example("notebook_objects.py")
+    lines = out.splitlines()
+    assert lines[0].startswith("Result(status=optimal, value=0.173884, bound=0.173884, gap=")
+    assert lines[1] == "LoopEvaluation(n=3, m=1, tau=1, pi=0.986152, spectral_radius=0.49754)"
+    assert lines[2] == "Tradeoff(PI(1) s.t. StatePower() <= P, 6 levels, 6 solved, 6 certified, backend=auto)"
+    assert lines[-1].startswith("Trajectory(rule=eq29, model=rls, robots=10, steps=4000/4000, pi_final_mean=")

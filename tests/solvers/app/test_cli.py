@@ -388,6 +388,18 @@ def test_solve_method_and_solver_reach_the_cvxpy_backend(capsys: pytest.CaptureF
     assert code == 2 and "--method" in err
 
 
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--backend", "cvxpy", "--starts", "3"], "pictl solve: error: --starts: an option of the casadi backend, not of "
+                                              "--backend cvxpy; drop it or use --backend casadi (or all)\n"),
+    (["--backend", "casadi", "--method", "newton"], "pictl solve: error: --method: an option of the cvxpy backend"),
+    (["--backend", "casadi", "--solver", "scs"], "pictl solve: error: --solver: an option of the cvxpy backend"),
+])
+def test_solve_refuses_a_flag_the_chosen_backend_would_ignore(capsys: pytest.CaptureFixture[str], small: Path,
+                                                              flags: list[str], message: str) -> None:
+    code, out, err = run(capsys, ["solve", str(small), *flags])
+    assert code == 2 and out == "" and err.startswith(message)
+
+
 def test_solve_reports_a_backend_that_is_not_installed(
     capsys: pytest.CaptureFixture[str], small: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
