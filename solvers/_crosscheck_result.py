@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from pictl._display import html_fields, repr_fields
 from pictl.learning import FixedPoint, RuleDomain, RuleStationaryPoint, Stability, StationaryPoints, Verdict
 from solvers._result import Result
 
@@ -172,6 +173,18 @@ class CrossCheck:
             ("verdict", self.conclusion),
         ]
         return rows
+
+    def __repr__(self) -> str:
+        n = None if self.stationary_points is None else len(self.stationary_points)
+        return repr_fields("CrossCheck", [("rule", self.rule), ("conclusion", self.conclusion),
+                                          ("stability", self.stability), ("value", self.rule_value),
+                                          ("optimum", self.optimum_value), ("certified", self.optimum_certified),
+                                          ("stationary_points", n), ("seconds", self.timings.get("total"))])
+
+    def _repr_html_(self) -> str:
+        table = html_fields(f"CrossCheck of {self.rule}: {self.conclusion}", self.rows(), self.message)
+        sp = self.stationary_points
+        return table if sp is None or not len(sp) else table + sp._repr_html_()
 
     def __str__(self) -> str:
         rows = self.rows()

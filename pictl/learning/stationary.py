@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pictl._display import html_table, repr_fields
 from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import as_real_array, check_int, check_positive
 from pictl.learning._checks import check_loop
@@ -139,6 +140,12 @@ class RuleStationaryPoint:
     flow_stable: bool = True
     step_limit: float = float("inf")
 
+    def __repr__(self) -> str:
+        return repr_fields("RuleStationaryPoint", [("stability", self.stability), ("rate", self.rate),
+                                                   ("unstable", self.unstable_directions),
+                                                   ("neutral", self.neutral_directions), ("residual", self.residual),
+                                                   ("value", self.value), ("start", self.start)])
+
     def leading(self, k: int = 4) -> NDArray[np.complex128]:
         """The ``k`` eigenvalues of ``I + dF/dC`` of largest modulus."""
         return self.eigenvalues[:k]
@@ -235,6 +242,16 @@ class StationaryPoints:
 
     def __getitem__(self, i: int) -> RuleStationaryPoint:
         return self.points[i]
+
+    def __repr__(self) -> str:
+        return repr_fields("StationaryPoints", [("points", len(self.points)), ("starts", len(self.starts)),
+                                                ("complete", self.complete), ("seconds", self.seconds)])
+
+    def _repr_html_(self) -> str:
+        rows = [[k, p.stability, p.rate, p.unstable_directions, p.neutral_directions, p.residual, p.value, p.start]
+                for k, p in enumerate(self.points)]
+        return html_table("stationary points of the rule", ["#", "stability", "rate", "unstable", "neutral",
+                                                             "|F|", "value", "found from"], rows, self.message)
 
     @property
     def attracting(self) -> tuple[RuleStationaryPoint, ...]:

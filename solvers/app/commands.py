@@ -126,6 +126,12 @@ def _solve_one(
 
 def cmd_solve(args: argparse.Namespace) -> int:
     """``pictl solve``: :func:`solvers.maximize` on the file's objective, one or all backends."""
+    if args.backend in BACKEND_OPTIONS:  # a flag of the other backend would be ignored: refuse it
+        for flag in ("starts", "method", "solver"):
+            if getattr(args, flag) is not None and flag not in BACKEND_OPTIONS[args.backend]:
+                owner = next(b for b, names in BACKEND_OPTIONS.items() if flag in names)
+                raise PictlError(f"--{flag}: an option of the {owner} backend, not of --backend {args.backend}; "
+                                 f"drop it or use --backend {owner} (or all)")
     spec = load_loop(args.file)
     if spec.objective is None:
         raise PictlError(f"{spec.path}: [objective]: missing table; 'pictl solve' needs an objective, e.g. "
@@ -200,10 +206,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
             return EXIT_INTERRUPTED
     out.mkdir(parents=True, exist_ok=True)
     npz = traj.save(out / "trajectory.npz")
-    png = trajectory_figure(
-        traj.times, traj.C, traj.pi, traj.model_error if kind == "rls" else None, out / "learning.png",
-        f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}",
-    )
+    png = trajectory_figure(traj, out / "learning.png",
+                            f"{spec.title}: rule {rule!r}, {traj.ensemble} robot(s), seed {traj.seed}")
     pi0, pi1 = traj.pi[0], traj.pi[-1]
     print(f"{spec.path}: rule {rule!r} on {loop!r}")
     print(f"  model: {why}" + (f", warm-up {args.warmup} steps" if kind == "rls" and args.warmup > 0 else ""))

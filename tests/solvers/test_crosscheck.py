@@ -222,3 +222,17 @@ def test_bad_starts_are_named() -> None:
         crosscheck(loop, learning.eq29(0.01, 0.002), time_limit=0.0)
     with pytest.raises(pictl.RuleDomainError, match="C0 lies outside the domain of eq29"):
         crosscheck(loop, learning.eq29(0.01, 0.002), C0=np.array([[0.9, 0.5], [0.0, 0.0]]))
+
+
+def test_a_crosscheck_shows_itself() -> None:
+    loop = pictl.paper.under_actuated_loop()
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002), starts=2)
+    r = repr(cc)
+    assert r.startswith("CrossCheck(rule=eq29, conclusion=not stationary, stability=attracting, value=0.703941")
+    assert "certified=yes" in r
+    html = cc._repr_html_()
+    assert "CrossCheck of eq29: not stationary" in html and "stationary points of the rule" in html
+    assert "0.954619" in html and "saddle" in html
+    sp = cc.stationary_points
+    assert sp is not None and repr(sp).startswith(f"StationaryPoints(points={len(sp)}")
+    assert repr(sp[0]).startswith("RuleStationaryPoint(stability=attracting, rate=0.954619, unstable=0")
