@@ -4,15 +4,33 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pictl import InvalidParameterError, LinearLoop, Objective
+from pictl._axes import log_time_axis, new_axes
 from pictl._display import html_fields, repr_fields
-from pictl.learning import FixedPoint, RuleDomain, RuleStationaryPoint, Stability, StationaryPoints, Verdict
+from pictl.learning import (
+    FixedPoint,
+    Rule,
+    RuleDomain,
+    RuleStationaryPoint,
+    Stability,
+    StationaryPoints,
+    Verdict,
+    expected_path,
+)
+from pictl.lyapunov import stationary_covariance
 from solvers._result import Result
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
 __all__ = ["Conclusion", "CrossCheck"]
+
+#: Colours of the stationary points in :meth:`CrossCheck.plot`, by stability.
+_STABILITY_COLOURS = {"attracting": "tab:green", "saddle": "tab:orange", "repelling": "tab:red"}
 
 
 class Conclusion(enum.StrEnum):
@@ -105,6 +123,8 @@ class CrossCheck:
         ``confirmation``, ``total``.
     complete : bool
         Every phase ran (False when the time limit cut one; the message names it).
+    problem : tuple or None
+        ``(loop, rule, objective, start)``: what :meth:`plot` re-runs the rule's path on.
     """
 
     rule: str
@@ -131,6 +151,7 @@ class CrossCheck:
     start: str = ""
     timings: dict[str, float] = field(default_factory=dict)
     complete: bool = True
+    problem: tuple[LinearLoop, Rule, Objective, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -143,6 +164,54 @@ class CrossCheck:
         if self.stationary_points is None or self.primary is None:
             return None
         return self.stationary_points[self.primary]
+
+    def plot(self, ax: Axes | None = None, *, steps: int | None = None, points: int = 5) -> Axes:
+        """The rule's path: the exact objective along the mean iteration, the optimum and the stationary points.
+
+        Re-runs the mean iteration from the check's start (``steps``, default the check's own
+        count, at least 200) on a logarithmic step axis. Horizontal lines: the optimum (solid,
+        certified or the best found) and the first ``points`` stationary points of the rule
+        (dotted, coloured by stability: green attracting, orange saddle, red repelling). A second
+        axis on the right draws the relative distance of ``Sigma`` to the optimum's; matplotlib is
+        imported here.
+
+        Returns
+        -------
+        matplotlib Axes
+            Its first line is the objective along the path, then the optimum and the points.
+        """
+        if self.problem is None:
+            raise InvalidParameterError("this CrossCheck carries no problem to re-run (it was built by hand)")
+        loop, rule, objective, start = self.problem
+        n_steps = max(200, self.fixed_point.steps) if steps is None else int(steps)
+        path = expected_path(rule, loop, start, n_steps, record_every=max(1, n_steps // 400))
+        K = np.array([objective.value(loop, C) for C in path.C])
+        ax = new_axes(ax)
+        t = np.asarray(path.times, dtype=float)
+        ax.plot(t, K, color="tab:blue", lw=1.6, label=f"K along {self.rule}'s mean iteration")
+        if self.optimum_value is not None:
+            ax.axhline(self.optimum_value, color="k", lw=1.0,
+                       label="certified optimum" if self.optimum_certified else "best optimum found")
+        sp = self.stationary_points
+        for k, p in enumerate(() if sp is None else sp.points[:points]):
+            if p.value is not None:
+                ax.axhline(p.value, color=_STABILITY_COLOURS[str(p.stability)], ls=":", lw=1.4,
+                           label=f"stationary point {k} ({p.stability})" + (" <- verdict" if k == self.primary else ""))
+        log_time_axis(ax, t)
+        ax.set_xlabel("step of the mean iteration")
+        ax.set_ylabel(f"K = {self.objective}")
+        ax.set_title(f"{self.rule}: {self.conclusion}", fontsize=10)
+        ref = self.cvxpy if self.optimum_certified else None
+        sig = None if ref is None else ref.Sigma
+        if sig is not None:
+            S = np.asarray(sig)
+            dist = [float(np.linalg.norm(stationary_covariance(loop.closed_loop(C), loop.noise_covariance) - S))
+                    / max(float(np.linalg.norm(S)), 1e-300) for C in path.C]
+            bx = ax.twinx()
+            bx.semilogy(t, np.maximum(dist, 1e-16), color="tab:gray", lw=1.0, ls="--")
+            bx.set_ylabel(r"$\|\Sigma - \Sigma^*\| / \|\Sigma^*\|$ (dashed)", color="tab:gray")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
+        return ax
 
     def rows(self) -> list[tuple[str, str]]:
         """The table as ``(quantity, value)`` rows."""

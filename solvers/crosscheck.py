@@ -19,6 +19,7 @@ and optimum are compared on ``Sigma`` and ``R R^T``, never on ``C``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -290,7 +291,8 @@ def crosscheck(
     x_fp = fp.theta if par is not None and fp.theta is not None else fp.C
     fp_inside = _inside(rule, loop, x_fp, par)
     st0 = rule.init(C_start)
-    x_start = x_fp if fp_inside else (st0.theta if par is not None and st0.theta is not None else st0.C)
+    x0 = st0.theta if par is not None and st0.theta is not None else st0.C
+    x_start = x_fp if fp_inside else x0
     skipped: list[str] = []
 
     # 2. the rule's stationary points from the iteration's end point and the default starts
@@ -341,8 +343,9 @@ def crosscheck(
         if not sp.complete:
             skipped.append("the stationary-point search (" + sp.message.split("; ")[-1] + ")")
 
-    return _conclude(loop, rule, objective, fp, sp, casadi_res, cvx_res, ref, certified, opt_sigma, par, tol,
-                     fixed_point_tol, seed, end, timings, skipped, domain, start, t0)
+    cc = _conclude(loop, rule, objective, fp, sp, casadi_res, cvx_res, ref, certified, opt_sigma, par, tol,
+                   fixed_point_tol, seed, end, timings, skipped, domain, start, t0)
+    return dataclasses.replace(cc, problem=(loop, rule, objective, np.asarray(x0)))
 
 
 def _search(

@@ -7,12 +7,13 @@ from typing import Any
 import numpy as np
 
 import pictl
+import solvers
 from pictl import LinearLoop, paper
 from pictl import learning as L
 from solvers import Conclusion
 from solvers.app import figures
 from solvers.app._report_types import CaseContext, CaseResult, Comparison
-from solvers.app.checks import cross_check
+from solvers.app.checks import report_of
 from solvers.app.formatting import fmt, md_cell
 
 __all__ = ["crosscheck_case", "crosscheck_loops", "learning_case"]
@@ -268,9 +269,11 @@ def crosscheck_loops() -> list[tuple[str, LinearLoop, Any, np.ndarray]]:
 
 def crosscheck_case(ctx: CaseContext) -> CaseResult:
     """Rule fixed points against the optimisation backends (the toolbox's fixed-point verification)."""
-    reports = []
+    reports, checks = [], []
     for label, loop, rule, C0 in crosscheck_loops():
-        rep = cross_check(loop, rule, rule.paired_objective(loop), C0)
+        cc = solvers.crosscheck(loop, rule, rule.paired_objective(loop), C0=C0, starts=4, seed=0)
+        checks.append((label, cc))
+        rep = report_of(cc)
         rep["label"] = label
         rep["rule"] = repr(rule)
         reports.append(rep)
@@ -281,7 +284,8 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
             return "-"
         return f"{b['value']:.6f}" if b.get("value") is not None else b["status"]
 
-    headers = ["loop", "rule", "K at fixed point", "CasADi best", "cvxpy optimum", "|grad K|", "Σ distance", "verdict"]
+    headers = ["loop", "rule", "K at its stationary point", "CasADi best", "cvxpy optimum", "|grad K|", "Σ distance",
+               "stability under the rule", "verdict"]
     rows = [
         [
             r["label"],
@@ -291,6 +295,7 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
             backend_val(r, "cvxpy"),
             f"{r['gradient_norm']:.2e}",
             "-" if r["sigma_distance"] is None else f"{r['sigma_distance']:.2e}",
+            r["stability"] or "-",
             r["verdict"],
         ]
         for r in reports
@@ -329,19 +334,21 @@ def crosscheck_case(ctx: CaseContext) -> CaseResult:
     ]
     path = ctx.figure_path("crosscheck.png")
     if path is not None:
-        figures.table_figure(headers, rows, path, "Cross-check: learning-rule fixed points against the optimisers",
-                             highlight=[not Conclusion(r["verdict"]).good for r in reports])
+        figures.crosscheck_figure(checks, path)
     data = {"crosscheck": [{k: r[k] for k in ("label", "rule", "objective", "verdict", "message", "rule_value",
                                                "optimum_value", "optimum_certified", "gradient_norm", "hessian",
-                                               "sigma_distance", "rrt_distance", "backends")}
+                                               "sigma_distance", "rrt_distance", "backends", "stability",
+                                               "stationary_points")}
                            for r in reports]}
     summary = (
-        "solvers.crosscheck iterates each rule to its fixed point (mean update, true model), maximises its "
-        "paired exact objective with CasADi + IPOPT (multistart, also started at the fixed point) and with cvxpy "
-        "(certified global optimum where the convex route applies), and judges the fixed point by its exact "
-        "gradient and Hessian (pictl.learning.judge). The distance is measured on Sigma, since the PI is invariant "
-        "under "
-        "orthogonal changes of C.\n\n| "
+        "solvers.crosscheck finds each rule's stationary points directly (pictl.learning.stationary_points: "
+        "Newton inside the rule's domain, from a short run of its mean iteration, the optimum's controller and "
+        "seeded starts), classifies each by its stability under the rule (the eigenvalues of the mean map "
+        "I + dF/dC) and by the exact paired objective (gradient and Hessian, pictl.learning.judge), which it "
+        "maximises with cvxpy (certified global optimum where the convex route applies) and CasADi + IPOPT. "
+        "The distance is measured on Sigma, since the PI is invariant under orthogonal changes of C. The figure "
+        "draws each rule's path: the exact objective along the mean iteration, the optimum and the stationary "
+        "points (CrossCheck.plot).\n\n| "
         + " | ".join(md_cell(h) for h in headers)
         + " |\n|"
         + "---|" * len(headers)

@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 
 from pictl import LinearLoop, Objective
-from solvers import Result, crosscheck
+from solvers import CrossCheck, Result, crosscheck
 
-__all__ = ["cross_check"]
+__all__ = ["cross_check", "report_of"]
 
 
 def _res_dict(r: Result) -> dict[str, Any]:
@@ -36,7 +36,11 @@ def cross_check(
         residual, unstable directions and leading eigenvalues) and ``backends`` (per backend: status,
         value, bound, C, message).
     """
-    cc = crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0, time_limit=time_limit)
+    return report_of(crosscheck(loop, rule, objective, C0=C0, starts=4, seed=0, time_limit=time_limit))
+
+
+def report_of(cc: CrossCheck) -> dict[str, Any]:
+    """The JSON-ready dict of a :class:`solvers.CrossCheck` with its table rows and per-backend keys."""
     d = cc.to_dict()
     d["rows"] = [list(r) for r in cc.rows()]
     d["backends"] = {k: _res_dict(r) for k, r in (("casadi", cc.casadi), ("cvxpy", cc.cvxpy)) if r is not None}

@@ -323,3 +323,13 @@ def trajectory_figure(traj: Trajectory, path: Path, title: str) -> Path:
         ax2.set_title("world-model error")
         fig.suptitle(title)
         return _save(fig, path)
+
+
+def crosscheck_figure(checks: Sequence[tuple[str, Any]], path: Path) -> None:
+    """One panel per cross-check (``(label, solvers.CrossCheck)``), each drawn by ``CrossCheck.plot``."""
+    fig = Figure(figsize=(5.2 * len(checks), 4.8), layout="constrained")
+    axes = fig.subplots(1, len(checks), squeeze=False)[0]
+    for ax, (label, cc) in zip(axes, checks, strict=True):
+        cc.plot(ax=ax)
+        ax.set_title(f"{label}\n{cc.rule}: {cc.conclusion}", fontsize=9)
+    fig.savefig(path, dpi=110)

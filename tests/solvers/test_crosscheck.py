@@ -236,3 +236,23 @@ def test_a_crosscheck_shows_itself() -> None:
     sp = cc.stationary_points
     assert sp is not None and repr(sp).startswith(f"StationaryPoints(points={len(sp)}")
     assert repr(sp[0]).startswith("RuleStationaryPoint(stability=attracting, rate=0.954619, unstable=0")
+
+
+def test_the_plot_draws_the_rules_path_the_optimum_and_the_stationary_points() -> None:
+    from matplotlib.figure import Figure
+
+    loop = pictl.paper.under_actuated_loop()
+    rule = learning.eq29(eps=0.01, lam=0.002)
+    cc = crosscheck(loop, rule, starts=2)
+    ax = Figure().subplots()
+    assert cc.plot(ax=ax) is ax
+    sp = cc.stationary_points
+    assert sp is not None
+    lines = ax.lines
+    assert len(lines) == 2 + min(5, len(sp))  # the path, the optimum, the points
+    t, K = lines[0].get_data()
+    assert t[0] == 0 and K[0] == pytest.approx(rule.paired_objective(loop).value(loop, np.zeros((1, 3))), rel=1e-12)
+    assert K[-1] == pytest.approx(cc.rule_value, rel=1e-6)  # the path ends at the attracting point
+    assert lines[1].get_ydata()[0] == pytest.approx(cc.optimum_value, rel=1e-12)
+    assert [ln.get_ydata()[0] for ln in lines[2:]] == pytest.approx([p.value for p in sp.points[:5]], rel=1e-12)
+    assert ax.get_xscale() == "symlog" and len(ax.figure.axes) == 2  # the Sigma distance on a twin axis
