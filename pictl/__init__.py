@@ -32,7 +32,7 @@ from pictl.approximations import (
 from pictl.controllability import controllable, stabilizable, stabilizing_controller, uncontrollable_modes
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
-from pictl.evaluation import LoopAnalysis, LoopEvaluation, analyze, evaluate
+from pictl.evaluation import LoopEvaluation, analyze, evaluate
 from pictl.information import (
     conditional_covariance,
     conditional_entropy,
@@ -85,7 +85,6 @@ __all__ = [
     "whitened_operator",
     "pi_from_whitened",
     "logdet_spd",
-    "LoopAnalysis",
     "analyze",
     "is_normal",
     "isotropic_pi",

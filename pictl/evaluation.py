@@ -24,7 +24,7 @@ from pictl.information import _GAUSS, conditional_entropy
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import SchurLyapunov
 
-__all__ = ["LoopEvaluation", "LoopAnalysis", "evaluate", "analyze"]
+__all__ = ["LoopEvaluation", "evaluate", "analyze"]
 
 
 Array = NDArray[np.float64]
@@ -229,10 +229,6 @@ class LoopEvaluation:
     def _repr_html_(self) -> str:
         """Jupyter's view: sizes, PI and entropies (nats), PI rate, spectral radius and margin."""
         return html_fields("LoopEvaluation", self._fields())
-
-
-#: The information summary :func:`analyze` returns is a :class:`LoopEvaluation` (old name kept).
-LoopAnalysis = LoopEvaluation
 
 
 def evaluate(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopEvaluation:

@@ -21,14 +21,13 @@ import numpy as np
 from pictl import InvalidParameterError
 
 __all__ = [
+    "choices_of",
     "Check",
     "Choice",
     "Custom",
     "Flag",
     "Integer",
     "Real",
-    "Text",
-    "describe",
     "option",
     "parse_options",
 ]
@@ -138,19 +137,6 @@ class Choice(Check):
 
 
 @dataclass(frozen=True)
-class Text(Check):
-    """Any string."""
-
-    def __call__(self, name: str, value: Any) -> str:
-        if not isinstance(value, str):
-            raise InvalidParameterError(f"option {name!r} must be a string, got {value!r:.40}")
-        return value
-
-    def describe(self) -> str:
-        return "a string"
-
-
-@dataclass(frozen=True)
 class Custom(Check):
     """A check written as a function ``(name, value) -> normalised value``."""
 
@@ -175,9 +161,12 @@ def option(default: Any, doc: str, check: Check) -> Any:
     return dataclasses.field(default=default, metadata=meta)
 
 
-def describe(cls: type) -> str:
-    """``name: doc`` of every option of the dataclass ``cls``, one per line."""
-    return "\n".join(f"{f.name}: {f.metadata.get('doc', '')}" for f in dataclasses.fields(cls))
+def choices_of(cls: type, name: str) -> tuple[Any, ...]:
+    """The allowed values of the :class:`Choice` option ``name`` of the ``Options`` dataclass ``cls``."""
+    for f in dataclasses.fields(cls):
+        if f.name == name and isinstance(f.metadata.get("check"), Choice):
+            return tuple(f.metadata["check"].values)
+    raise KeyError(f"{cls.__name__} has no choice option {name!r}")
 
 
 def parse_options(backend: str, cls: type[T], options: Mapping[str, Any]) -> T:

@@ -205,3 +205,11 @@ def test_import_pictl_loads_no_scipy_stats_or_optimize() -> None:
     code = "import sys, pictl\nprint(sorted(m for m in ('scipy.stats', 'scipy.optimize') if m in sys.modules))\n"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_no_merge_or_editor_leftovers_are_tracked() -> None:
+    files = subprocess.run(["git", "ls-files"], capture_output=True, text=True, cwd=ROOT).stdout.split()
+    if not files:  # not a git checkout (an unpacked sdist): nothing to check
+        return
+    left = [f for f in files if f.endswith((".orig", ".rej", "~"))]
+    assert not left, f"merge or editor leftovers tracked: {left}"

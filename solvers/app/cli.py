@@ -17,6 +17,7 @@ from typing import NoReturn
 import pictl
 from pictl import PictlError
 from pictl._errors import AllocationError
+from solvers._options import choices_of
 from solvers.app._report_types import CASE_TITLES
 from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time, nonneg_int, seconds
 from solvers.app.arguments import formatter as _formatter
@@ -25,6 +26,7 @@ from solvers.app.arguments import wrap as _wrap
 from solvers.app.commands import cmd_check, cmd_learn, cmd_pi, cmd_reproduce, cmd_solve
 from solvers.app.sweep_command import add_sweep_parser, run_sweep
 from solvers.app.tradeoff_command import add_tradeoff_parser, run_tradeoff
+from solvers.convex.options import ConvexOptions
 
 __all__ = ["EXIT_GOAL", "EXIT_INPUT", "EXIT_OK", "build_parser", "main"]
 
@@ -128,9 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="backend (default: auto = cvxpy where it can pose the problem, else casadi)")
     ss.add_argument("--starts", type=_positive_int, default=None, help="multistart count (casadi)")
     ss.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
-    ss.add_argument("--method", choices=("auto", "newton", "conic"), default=None,
-                    help="cvxpy route: auto (default: barrier Newton, conic fallback), newton or conic")
-    ss.add_argument("--solver", choices=("clarabel", "scs"), default=None,
+    ss.add_argument("--method", choices=choices_of(ConvexOptions, "method"), default=None,
+                    help="cvxpy route: auto (default: the certified route chosen by size, with fallbacks), "
+                    "cspace (L-BFGS-B over C, certified by the Lagrange dual), newton (barrier Newton on the "
+                    "lifted log-det program) or conic (cvxpy + the conic solver)")
+    ss.add_argument("--solver", choices=choices_of(ConvexOptions, "solver"), default=None,
                     help="conic solver of the cvxpy backend (default clarabel)")
     ss.add_argument("--json", action="store_true", help='print {"backends": {name: {status, value, bound, C}}}')
     ss.add_argument("--compare", choices=("lqr",), default=None,
