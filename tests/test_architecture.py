@@ -199,6 +199,17 @@ def test_import_loads_no_heavy_package(package: str) -> None:
     assert out.stdout.strip() == "[]", out.stdout
 
 
+def test_backend_and_app_modules_load_no_heavy_package_at_import() -> None:
+    # The backends load casadi/cvxpy only when a solve runs; the command line only when a command needs them.
+    code = (
+        "import sys, solvers.casadi, solvers.convex, solvers.app.cli\n"
+        f"heavy = {HEAVY!r}\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
 def test_import_pictl_loads_no_scipy_stats_or_optimize() -> None:
     # scipy.stats alone took seconds of `pictl --help` on a busy machine (issue 19); the estimator
     # takes its quantiles from scipy.special, and scipy.optimize is imported where it is used.
