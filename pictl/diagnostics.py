@@ -7,12 +7,13 @@ plotting: for a correct gradient ``g``, the remainder
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, ShapeError
+from pictl._errors import InvalidParameterError, PictlError, ShapeError
 from pictl._validation import as_real_array, check_int, check_loop, check_positive
 from pictl.loop import LinearLoop
 from pictl.lyapunov import stable_mask
@@ -25,7 +26,7 @@ def _check_args(objective: object, loop: object, C: ArrayLike, h: object) -> tup
     check_loop(loop)
     return loop.check_controller(C), check_positive("h", h)  # type: ignore[attr-defined]
 
-__all__ = ["GradientCheck", "finite_difference_gradient", "check_gradient"]
+__all__ = ["GradientCheck", "finite_difference_gradient", "finite_difference_jacobian", "check_gradient"]
 
 Array = NDArray[np.float64]
 
@@ -55,6 +56,61 @@ def finite_difference_gradient(objective: Objective, loop: LinearLoop, C: ArrayL
         E[idx] = h
         g[idx] = (objective.value(loop, C + E) - objective.value(loop, C - E)) / (2 * h)
     return g
+
+
+def finite_difference_jacobian(
+    fun: Callable[[Array], Array],
+    x: Array,
+    h: float,
+    *,
+    undefined: tuple[type[BaseException], ...] = (PictlError,),
+    f0: Array | None = None,
+) -> Array:
+    """Finite-difference Jacobian of a vector function ``fun`` at ``x``, halving steps that leave its domain.
+
+    Central differences, or forward ones when ``f0 = fun(x)`` is given. A step for which ``fun``
+    raises one of ``undefined`` (an unstable loop, a rule's domain left) is halved, up to 40 times;
+    :func:`pictl.learning.judge` (Hessians from exact gradients) and the mean-update Jacobians of
+    :mod:`pictl.learning.stationary` use it.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x) -> ndarray`` (any shape; flattened).
+    x : ndarray, shape (p,)
+    h : float
+        First step, > 0.
+    undefined : tuple of exception types
+    f0 : ndarray, optional
+
+    Returns
+    -------
+    ndarray, shape (size of fun(x), p)
+
+    Raises
+    ------
+    PictlError
+        No step of any length inside the domain (``x`` on its edge).
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    cols = []
+    for j in range(x.size):
+        step = h
+        for _ in range(40):
+            e = np.zeros(x.size)
+            e[j] = step
+            try:
+                if f0 is None:
+                    col = (np.ravel(fun(x + e)) - np.ravel(fun(x - e))) / (2.0 * step)
+                else:
+                    col = (np.ravel(fun(x + e)) - np.ravel(f0)) / step
+                break
+            except undefined:
+                step *= 0.5
+        else:
+            raise PictlError("cannot take finite-difference steps: the point sits on the edge of the domain")
+        cols.append(col)
+    return np.stack(cols, axis=1) if cols else np.zeros((np.size(f0) if f0 is not None else 0, 0))
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import PictlError
+from pictl.diagnostics import finite_difference_jacobian
 from pictl.learning._paper_rules import _Eq27, _Eq29
 from pictl.learning._rule_base import Rule
 from pictl.learning.observation import RuleState
@@ -85,28 +86,10 @@ class MeanMap:
         """``dF/dx`` (p x p): exact for Eq. 27/29, else finite differences (central or forward)."""
         if self.exact:
             return self._isotropic_jacobian(x)
-        p = x.size
-        h0 = 1e-6 * max(1.0, float(np.max(np.abs(x)))) if central else 1e-7 * max(1.0, float(np.max(np.abs(x))))
-        J = np.empty((p, p))
-        f0 = f
-        if f0 is None and not central:
-            f0 = self(x)
-        for j in range(p):
-            h = h0
-            for _ in range(40):
-                e = np.zeros(p)
-                e[j] = h
-                try:
-                    if central:
-                        J[:, j] = (self(x + e) - self(x - e)) / (2.0 * h)
-                    elif f0 is not None:
-                        J[:, j] = (self(x + e) - f0) / h
-                    break
-                except UNDEFINED:
-                    h *= 0.5
-            else:
-                raise PictlError("cannot take finite-difference steps: the point sits on the edge of the domain")
-        return J
+        scale = max(1.0, float(np.max(np.abs(x))))
+        if central:
+            return finite_difference_jacobian(self, x, 1e-6 * scale, undefined=UNDEFINED)
+        return finite_difference_jacobian(self, x, 1e-7 * scale, undefined=UNDEFINED, f0=self(x) if f is None else f)
 
     def _isotropic_jacobian(self, x: Array) -> Array:
         """Exact ``dF/dC`` of Eq. 27/29 (see the module docstring); rows and columns row-major over (m, n)."""

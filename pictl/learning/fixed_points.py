@@ -24,6 +24,7 @@ from pictl._errors import InvalidParameterError, PictlError, ShapeError, Unstabl
 from pictl._validation import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.approximations import is_normal
 from pictl.controllers import Parameterization
+from pictl.diagnostics import finite_difference_jacobian
 from pictl.evaluation import LoopEvaluation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive
@@ -471,21 +472,8 @@ def judge(
     p = x0.size
     if hessian is True or (hessian == "auto" and p <= 100):
         step = 1e-5 * max(1.0, float(np.max(np.abs(x0)))) if h is None else check_positive("h", h)
-        H = np.empty((p, p))
-        for j in range(p):
-            hj = step
-            for _ in range(30):
-                e = np.zeros(p)
-                e[j] = hj
-                try:
-                    gp = np.asarray(grad(x0 + e)[1], dtype=float).reshape(-1)
-                    gm = np.asarray(grad(x0 - e)[1], dtype=float).reshape(-1)
-                    break
-                except UnstableLoopError:
-                    hj *= 0.5
-            else:  # pragma: no cover - only at the very edge of stability
-                raise UnstableLoopError("cannot take finite-difference steps: C sits on the stability boundary", 1.0)
-            H[:, j] = (gp - gm) / (2.0 * hj)
+        H = finite_difference_jacobian(lambda x: np.asarray(grad(x)[1], dtype=float), x0, step,
+                                       undefined=(UnstableLoopError,))
         H = 0.5 * (H + H.T)
         hess_eig = np.asarray(np.linalg.eigvalsh(H), dtype=float)
         htol = 1e-6 * max(float(np.max(np.abs(hess_eig))), 1e-300) + 1e-9

@@ -104,3 +104,23 @@ def test_finite_difference_gradient_bad_types(objective, loop) -> None:
         pictl.finite_difference_gradient(objective, loop, np.zeros((2, 2)))
     with pytest.raises(pictl.InvalidParameterError, match="must be a pictl"):
         pictl.check_gradient(objective, loop, np.zeros((2, 2)))
+
+
+def test_finite_difference_jacobian_of_a_known_map() -> None:
+    from pictl.diagnostics import finite_difference_jacobian
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.array([x[0] ** 2 * x[1], np.sin(x[1]), x[0] + 3 * x[1]])
+
+    x = np.array([0.7, -0.4])
+    exact = np.array([[2 * 0.7 * -0.4, 0.7**2], [0.0, np.cos(-0.4)], [1.0, 3.0]])
+    np.testing.assert_allclose(finite_difference_jacobian(f, x, 1e-6), exact, atol=1e-9)
+    np.testing.assert_allclose(finite_difference_jacobian(f, x, 1e-8, f0=f(x)), exact, atol=1e-6)
+
+    def edge(x: np.ndarray) -> np.ndarray:  # defined only for x[0] < 1e-7 + 0.7: the step is halved
+        if x[0] > 0.7 + 1e-7:
+            raise pictl.UnstableLoopError("outside", 1.0)
+        return np.array([x[0] ** 2])
+
+    np.testing.assert_allclose(finite_difference_jacobian(edge, x, 1e-3, undefined=(pictl.UnstableLoopError,)),
+                               [[1.4, 0.0]], atol=1e-7)
