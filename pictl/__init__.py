@@ -10,6 +10,7 @@ package ``solvers``; ``import pictl`` never imports casadi or cvxpy.
 from pictl import learning, paper
 from pictl._errors import (
     AccuracyWarning,
+    AllocationError,
     DivergenceError,
     IdentifiabilityWarning,
     InvalidParameterError,
@@ -62,6 +63,7 @@ __all__ = [
     "SingularNoiseError",
     "UnstableLoopError",
     "InvalidParameterError",
+    "AllocationError",
     "LoopFileError",
     "DivergenceError",
     "RuleDomainError",

@@ -224,3 +224,12 @@ def test_no_merge_or_editor_leftovers_are_tracked() -> None:
         return
     left = [f for f in files if f.endswith((".orig", ".rej", "~"))]
     assert not left, f"merge or editor leftovers tracked: {left}"
+
+
+def test_every_error_class_is_exported() -> None:
+    import pictl
+    from pictl import _errors
+
+    classes = {n for n, v in vars(_errors).items() if isinstance(v, type) and issubclass(v, Exception)}
+    assert classes <= set(pictl.__all__), sorted(classes - set(pictl.__all__))
+    assert all(getattr(pictl, n) is getattr(_errors, n) for n in classes)

@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import pictl
-from pictl import PictlError
-from pictl._errors import AllocationError
+from pictl import AllocationError, PictlError
 from solvers._options import choices_of
 from solvers.app._report_types import CASE_TITLES
 from solvers.app.arguments import EXIT_GOAL, EXIT_INPUT, EXIT_OK, lead_time, nonneg_int, seconds
