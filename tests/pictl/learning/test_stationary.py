@@ -54,7 +54,7 @@ def test_the_papers_sec6_fixed_point_is_attracting_at_the_predicted_rate() -> No
 def test_the_reproduction_loop_of_sec6_is_attracting() -> None:
     rec = pictl.paper.sec6_learning()
     assert rec.stability == "attracting"
-    eps, lam = rec.eps, rec.lam
+    eps = rec.eps
     assert rec.rate == pytest.approx(1 - 2 * eps * rec.gamma / (1 - rec.gamma) ** 2, rel=1e-8)
     assert rec.neutral_directions == 1
 
