@@ -10,7 +10,7 @@ from typing import Any
 from pictl import Budget, LinearLoop, MotorPower, Objective, PictlError, StatePower, least_power
 from solvers._checks import check_problem
 from solvers._registry import choose
-from solvers._result import Result, Status
+from solvers._result import ROUNDING, Result, Status
 from solvers._scaling import check_ranges, normalised, rescaled
 
 __all__ = ["certified_or_demoted", "maximize"]
@@ -66,8 +66,18 @@ def maximize(
 
 
 def certified_or_demoted(result: Result) -> Result:
-    """``optimal`` only with a finite certificate: otherwise the status says what is known."""
-    if result.status is Status.OPTIMAL and (result.bound is None or not math.isfinite(result.bound)):
+    """``optimal`` only with a finite certificate, and no bound below the value: the status says what is known.
+
+    A value above its bound by more than ``ROUNDING * (1 + |bound|)`` would mean the bound is no
+    bound: the result is then ``failed`` (a bug to report), its bound kept in ``stats``.
+    """
+    b, v = result.bound, result.value
+    if b is not None and v is not None and math.isfinite(b) and v > b + ROUNDING * (1.0 + abs(b)):
+        return dataclasses.replace(
+            result, status=Status.FAILED, bound=None, stats={**result.stats, "invalid_bound": b},
+            message=result.message + f"; the value {v:.12g} exceeds the bound {b:.12g}: inconsistent, bound dropped",
+        )
+    if result.status is Status.OPTIMAL and not result.certified:
         return dataclasses.replace(
             result, status=Status.LOCAL_OPTIMUM,
             message=result.message + "; no finite bound certifies it, so it is reported as a local optimum",

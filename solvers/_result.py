@@ -1,17 +1,32 @@
-"""The one result type every backend returns: a status enum with a readable message."""
+"""The one result type every backend returns, and the one rule that makes a result certified.
+
+:func:`gap_status` turns a value, a bound, a budget violation and a tolerance into a
+:class:`Status`; every route calls it, and :attr:`Result.certified` reads the outcome. The
+tolerance is ``verify_tol * max(1, |bound|)`` (:func:`tolerance`) everywhere.
+"""
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Status", "Result", "LocalOptimum"]
+__all__ = [
+    "FEAS_TOL", "POLISH_SUFFIXES", "ROUNDING", "ROUTES", "LocalOptimum", "Result", "Status", "gap_status",
+    "known_route", "tolerance",
+]
 
 Array = NDArray[np.float64]
+
+#: A value may exceed a valid bound by at most ``ROUNDING * (1 + |bound|)`` (double-precision
+#: evaluation of the exact value and of the dual value); more is an inconsistency.
+ROUNDING = 1e-12
+#: Relative budget violation up to which a controller counts as meeting its budgets.
+FEAS_TOL = 1e-9
 
 
 class Status(enum.StrEnum):
@@ -31,6 +46,122 @@ class Status(enum.StrEnum):
     def ok(self) -> bool:
         """Whether a controller was found that the value refers to."""
         return self in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE, Status.LOCAL_OPTIMUM)
+
+    @property
+    def meaning(self) -> str:
+        """What this status claims, in one sentence."""
+        return _MEANING[self.value]
+
+
+_MEANING: dict[str, str] = {
+    "optimal": "a global optimum: a valid upper bound (a weak-duality value evaluated at a dual-feasible point) "
+               "lies within verify_tol * max(1, |bound|) of the exact value, every budget met",
+    "optimal_inaccurate": "a valid bound close to the value, but only within a looser tolerance, or the solver "
+                          "reported an inaccurate solution",
+    "local_optimum": "a controller whose first-order conditions were checked; any bound given is valid but "
+                     "not within tolerance of the value",
+    "unbounded": "the objective has no finite supremum over stabilising controllers",
+    "infeasible": "no stabilising controller meets the budgets",
+    "not_supported": "this backend cannot pose the problem with the options given",
+    "failed": "the solve did not reach a trustworthy answer (the message says why)",
+    "not_available": "the backend's packages are not installed",
+}
+
+
+def tolerance(bound: float, verify_tol: float) -> float:
+    """The absolute gap ``verify_tol`` allows at ``bound``: ``verify_tol * max(1, |bound|)``."""
+    return verify_tol * max(1.0, abs(bound))
+
+
+def gap_status(
+    value: float | None,
+    bound: float | None,
+    violation: float,
+    verify_tol: float,
+    solver_ok: bool = True,
+    *,
+    loose_tol: float | None = None,
+) -> Status:
+    """The one certification rule: what a value, a bound and a budget violation prove.
+
+    Parameters
+    ----------
+    value : float or None
+        The exact objective at the controller (recomputed by pictl).
+    bound : float or None
+        A valid upper bound on the objective over every feasible controller, or None.
+    violation : float
+        Largest relative budget violation at the controller (0 when every budget holds).
+    verify_tol : float
+        Relative tolerance (:func:`tolerance`).
+    solver_ok : bool
+        False when the solver that produced the controller reported an inaccurate solution.
+    loose_tol : float, optional
+        A looser relative tolerance that still earns ``optimal_inaccurate``.
+
+    Returns
+    -------
+    Status
+        ``FAILED`` without a finite value, with a budget broken beyond ``verify_tol`` (beyond
+        ``1e-3`` with ``loose_tol``) or with a value above ``bound`` by more than
+        ``ROUNDING * (1 + |bound|)`` (inconsistent); ``OPTIMAL`` with ``|bound - value| <=
+        tolerance``, budgets met to ``FEAS_TOL`` and ``solver_ok``; ``OPTIMAL_INACCURATE`` when
+        only the tolerance, or ``loose_tol``, is met; else ``LOCAL_OPTIMUM`` (the caller demotes
+        it to ``FAILED`` where no first-order condition was checked).
+    """
+    if value is None or not math.isfinite(value):
+        return Status.FAILED
+    if violation > (max(1e-3, verify_tol) if loose_tol is not None else verify_tol):
+        return Status.FAILED
+    if bound is None or not math.isfinite(bound):
+        return Status.LOCAL_OPTIMUM
+    gap = bound - value
+    if gap < -ROUNDING * (1.0 + abs(bound)):
+        return Status.FAILED
+    tol = tolerance(bound, verify_tol)
+    if abs(gap) <= tol:
+        return Status.OPTIMAL if solver_ok and violation <= FEAS_TOL else Status.OPTIMAL_INACCURATE
+    if loose_tol is not None and abs(gap) <= tolerance(bound, loose_tol):
+        return Status.OPTIMAL_INACCURATE
+    return Status.LOCAL_OPTIMUM
+
+
+#: Every route a :class:`Result` can name, and what it is. ``A->B``: route A ran first and did
+#: not certify, B gave the answer. A motor-power relaxation route may end in ``+ipopt`` or
+#: ``+scipy`` when a local polish gave the controller.
+ROUTES: dict[str, str] = {
+    "newton": "barrier Newton method on the exact log-det program, certified by its duality gap",
+    "clarabel": "the exact log-det program through cvxpy and Clarabel, certified by the Lagrange dual at the "
+                "recovered controller",
+    "scs": "the exact log-det program through cvxpy and SCS, certified like clarabel",
+    "newton->clarabel": "Newton could not certify; the Clarabel route gave the answer",
+    "newton->scs": "Newton could not certify; the SCS route gave the answer",
+    "cspace+dual": "L-BFGS-B over the entries of C with pictl's exact gradient, certified by the Lagrange dual "
+                   "of the convex program (motor power: of its lifted relaxation)",
+    "cspace+dual->newton": "the controller-space route did not certify; the Newton route gave the answer",
+    "cspace+dual->newton->clarabel": "neither the controller-space route nor Newton certified; Clarabel answered",
+    "cspace+dual->newton->scs": "as cspace+dual->newton->clarabel, with SCS",
+    "cspace+dual->clarabel": "the controller-space route did not certify; the Clarabel route gave the answer",
+    "cspace+dual->scs": "the controller-space route did not certify; the SCS route gave the answer",
+    "lifted+clarabel": "motor power: the lifted relaxation through Clarabel, bounded by its Lagrange dual "
+                       "evaluated exactly",
+    "lifted+scs": "as lifted+clarabel, with SCS",
+    "lmi+clarabel": "motor power: the LMI relaxation through Clarabel (bound: the lifted relaxation's dual)",
+    "lmi+scs": "as lmi+clarabel, with SCS",
+    "ipopt": "CasADi multistart IPOPT on the Lyapunov-constrained NLP (exact Hessians)",
+    "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks",
+    "none": "decided without a solve (infeasible budget, unsupported problem, ...)",
+}
+#: Suffixes a motor-power relaxation route may carry.
+POLISH_SUFFIXES: tuple[str, ...] = ("+ipopt", "+scipy")
+
+
+def known_route(route: str) -> bool:
+    """Whether ``route`` is one of :data:`ROUTES`, possibly with a polish suffix."""
+    for suffix in POLISH_SUFFIXES:
+        if route.endswith(suffix) and route[: -len(suffix)].split("+")[0] in ("lifted", "lmi"):
+            route = route[: -len(suffix)]
+    return route in ROUTES
 
 
 @dataclass(frozen=True)
@@ -56,13 +187,14 @@ class Result:
     C, R, Sigma : ndarray or None
         Controller, closed loop ``T + V C`` and stationary covariance.
     bound : float or None
-        Certified upper bound on the objective, where the backend gives one.
+        A valid upper bound on the objective over every feasible controller: a weak-duality
+        value evaluated in double precision at a dual-feasible point, where the route gives
+        one (``value <= bound + ROUNDING * (1 + |bound|)``).
     backend : str
     route : str
-        What actually ran: ``"newton"``, ``"clarabel"``, ``"scs"``, ``"newton->clarabel"``
-        (Newton could not certify, the conic fallback gave the answer), ``"lifted+clarabel"``
-        (motor-power relaxation, optionally ``+ipopt`` or ``+scipy`` when a local polish gave
-        the controller), ``"ipopt"`` (CasADi multistart), or ``"none"`` (decided without a solve).
+        What actually ran (the table :data:`ROUTES`):
+
+{routes}
     iterations : int or None
     solve_time : float
         Wall time in seconds.
@@ -91,6 +223,11 @@ class Result:
         """``status.ok``."""
         return self.status.ok
 
+    @property
+    def certified(self) -> bool:
+        """Whether this is a certified global optimum: status ``optimal`` with a finite bound."""
+        return self.status is Status.OPTIMAL and self.bound is not None and math.isfinite(self.bound)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (arrays as nested lists)."""
 
@@ -116,3 +253,10 @@ class Result:
         v = "-" if self.value is None else f"{self.value:.6g}"
         b = "-" if self.bound is None else f"{self.bound:.6g}"
         return f"[{self.backend}/{self.route}] {self.status.value}: value={v} bound={b} ({self.message})"
+
+
+def _route_lines() -> str:
+    return "\n".join(f'        - ``"{name}"``: {what}' for name, what in ROUTES.items())
+
+
+Result.__doc__ = (Result.__doc__ or "").replace("{routes}", _route_lines())

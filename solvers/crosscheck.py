@@ -26,7 +26,7 @@ from pictl._validation import check_int, check_loop, check_positive
 from pictl.learning import FixedPoint, Rule, Verdict, find_fixed_point, judge
 from pictl.lyapunov import spectral_radius, stationary_covariance
 from solvers._front import maximize
-from solvers._result import Result, Status
+from solvers._result import Result
 
 __all__ = ["Conclusion", "CrossCheck", "crosscheck"]
 
@@ -170,7 +170,7 @@ def _rel(a: Array, b: Array) -> float:
 
 
 def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None, bool]:
-    if cvx is not None and cvx.status is Status.OPTIMAL and cvx.C is not None:
+    if cvx is not None and cvx.certified and cvx.C is not None:
         return cvx, True
     best = None
     for r in (casadi, cvx):

@@ -187,9 +187,8 @@ class Tradeoff:
 
     @property
     def certified(self) -> NDArray[np.bool_]:
-        """Whether each point is a certified global optimum (status optimal/optimal_inaccurate with a bound)."""
-        return np.array([r.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and r.bound is not None
-                         for r in self.points])
+        """Whether each point is a certified global optimum (:attr:`solvers.Result.certified`)."""
+        return np.array([r.certified for r in self.points], dtype=bool)
 
     @property
     def ok(self) -> bool:

@@ -42,7 +42,7 @@ from pictl import (
     spectral_radius,
 )
 from solvers._cspace import CSpaceOutcome, local_optimum
-from solvers._result import Status
+from solvers._result import FEAS_TOL, Status, gap_status, tolerance
 from solvers.convex.problem import analyse
 
 __all__ = ["Certificate", "CertifiedOutcome", "WarmStart", "certified_optimum", "certify", "dual_bound"]
@@ -64,7 +64,8 @@ class Certificate:
     ----------
     bound : float
         ``g(K, Z, eta)``: an upper bound on ``w PI() - lam StatePower()`` over every feasible
-        controller (inf when no valid dual point was found).
+        controller (inf when no valid dual point was found); when the candidate exceeds the
+        budget, plus ``eta (Tr Sigma - P)``, so that it bounds the candidate's value too.
     value : float
         The primal value ``f(Sigma(C))`` of the candidate.
     gap : float
@@ -275,6 +276,8 @@ def certify(
                            "no dual feasible point: " + "; ".join(reasons), null_dim=dmax,
                            stein_solves=stein.count, seconds=secs)
     g, K, Z, eta, d = best
+    if budget is not None and trS > budget:  # still a bound, and one the candidate's own value respects
+        g += eta * (trS - budget)
     return Certificate(g, value, g - value, True,
                        f"dual bound with null-space dimension {d} (of {dmax} candidates), eta = {eta:.6g}",
                        K=K, Z=Z, eta=eta, null_dim=d, stein_solves=stein.count, seconds=secs)
@@ -409,7 +412,8 @@ class CertifiedOutcome:
     Attributes
     ----------
     status : solvers.Status
-        ``OPTIMAL`` only with a valid bound within ``verify_tol * (1 + |value|)`` of the exact
+        :func:`solvers._result.gap_status` of the value, the bound and the budget violation:
+        ``OPTIMAL`` only with a valid bound within ``verify_tol * max(1, |bound|)`` of the exact
         value at a feasible C; ``LOCAL_OPTIMUM`` when the local solve worked but the gap did not
         close (or the problem is outside the certificate's reach); ``UNBOUNDED``; ``FAILED``.
     message : str
@@ -468,7 +472,7 @@ def certified_optimum(
     1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
        this loop, else :func:`pictl.stabilizing_controller`), L-BFGS-B with ``gtol``;
     2. :func:`certify` at the result;
-    3. if the gap exceeds ``verify_tol * (1 + |value|)``: polish (the local solve again from
+    3. if the gap exceeds ``verify_tol * max(1, |bound|)``: polish (the local solve again from
        its end point with a 100x tighter ``gtol`` and the dual refined by more Newton steps)
        and certify again, up to ``max_rounds`` rounds.
 
@@ -532,13 +536,14 @@ def certified_optimum(
             timings["certify"] += time.perf_counter() - t1
             if cert.valid and (best_cert is None or cert.bound < best_cert.bound):
                 best_cert = cert
-            tol_abs = verify_tol * (1.0 + abs(local.value))
+            bound_now = None if best_cert is None else best_cert.bound
+            tol_abs = tolerance(local.value if bound_now is None else bound_now, verify_tol)
             if verbose:
                 gap_now = "no bound" if best_cert is None else f"gap {best_cert.bound - local.value:.3e}"
                 print(f"cspace+dual round {rounds}: L-BFGS-B {local.iterations} iterations, value "
                       f"{local.value:.12g}, {gap_now} (tolerance {tol_abs:.1e}), null-space dimension "
                       f"{cert.null_dim}", flush=True)
-            if best_cert is not None and best_cert.bound - local.value <= tol_abs and local.violation <= 1e-9:
+            if gap_status(local.value, bound_now, local.violation, verify_tol) is Status.OPTIMAL:
                 break
             x_start, mult, g = local.C, local.multipliers or None, g * 1e-2
     except PictlError as exc:
@@ -554,15 +559,14 @@ def certified_optimum(
                                 value=local.value, local=local, rounds=rounds, seconds=secs, timings=timings)
     bound = None if best_cert is None else best_cert.bound
     gap = None if bound is None else bound - local.value
-    tol_abs = verify_tol * (1.0 + abs(local.value))
-    feasible = local.violation <= 1e-9
-    if gap is not None and gap <= tol_abs and feasible:
-        status, msg = Status.OPTIMAL, (f"certified: dual bound within {gap:.2e} of the exact value "
-                                       f"(tolerance {tol_abs:.2e}); {rounds} round(s); {local.message}")
+    status = gap_status(local.value, bound, local.violation, verify_tol)
+    tol_abs = float("nan") if bound is None else tolerance(bound, verify_tol)
+    if status is Status.OPTIMAL:
+        msg = (f"certified: dual bound within {gap:.2e} of the exact value (tolerance {tol_abs:.2e}); "
+               f"{rounds} round(s); {local.message}")
     else:  # a controller that breaks a budget is no optimum of the problem posed
-        status = Status.LOCAL_OPTIMUM if feasible or local.violation <= verify_tol else Status.FAILED
-        why = ("no dual feasible point" if gap is None else f"gap {gap:.2e} > {tol_abs:.2e}") + (
-            "" if feasible else f", budget violated by {local.violation:.2e}")
+        why = ("no dual feasible point" if gap is None else f"gap {gap:.2e}, tolerance {tol_abs:.2e}") + (
+            "" if local.violation <= FEAS_TOL else f", budget violated by {local.violation:.2e}")
         msg = f"not certified after {rounds} round(s) ({why}); {local.message}"
     return CertifiedOutcome(status, msg, C=local.C, value=local.value, bound=bound, gap=gap, local=local,
                             certificate=best_cert, rounds=rounds, seconds=secs, timings=timings)

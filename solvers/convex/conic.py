@@ -67,6 +67,9 @@ class ConicOutcome:
     Y: Array | None = None
     iterations: int | None = None
     stats: dict[str, Any] = field(default_factory=dict)
+    #: The solver's multipliers ``(K, eta_s, eta_m)`` of the relaxation (original coordinates; the
+    #: sign convention is not relied on: :func:`solvers.convex.duals.certify_motor` checks both).
+    duals: tuple[Array, float, float] | None = None
 
 
 def _solver_kwargs(opts: ConvexOptions) -> tuple[str, dict[str, Any]]:
@@ -179,21 +182,26 @@ def solve_motor_relaxation(
     S = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
     cons: list[Any] = []
+    eq: list[Any] = []
     if opts.relaxation == "lifted":
         Z = cp.Variable((m, m), symmetric=True)
         TY = Tt @ Y.T @ Vt.T
         E = S - (Tt @ S @ Tt.T + TY + TY.T + Vt @ Z @ Vt.T + Dt)
-        cons += _sym_equal_zero(cp, E)
+        eq = _sym_equal_zero(cp, E)
+        cons += eq
         cons.append(cp.bmat([[Z, Y], [Y.T, S]]) >> 0)
         motor = s * cp.trace(Z) + Sk_trace
     else:
         RS = Tt @ S + Vt @ Y
         cons.append(cp.bmat([[S - Dt, RS], [RS.T, S]]) >> 0)
         motor = s * cp.matrix_frac(Y.T, S) + Sk_trace
+    budgets: list[Any] = [None, None]
     if spec.state_budget is not None:
-        cons.append(cp.trace(S) <= spec.state_budget / s)
+        budgets[0] = cp.trace(S) <= spec.state_budget / s
+        cons.append(budgets[0])
     if spec.motor_budget is not None:
-        cons.append(motor <= spec.motor_budget)
+        budgets[1] = motor <= spec.motor_budget
+        cons.append(budgets[1])
     obj = -(spec.lam * s) * cp.trace(S)
     if spec.w > 0:
         obj = obj + 0.5 * spec.w * cp.log_det(S)
@@ -201,7 +209,30 @@ def solve_motor_relaxation(
         obj = obj - spec.mu * motor
     prob = cp.Problem(cp.Maximize(obj), cons)
     status, msg, stats, _ = _run(cp, prob, opts)
-    return _outcome(status, msg, stats, prob, S, Y, s, 0.5 * spec.w * n * np.log(s))
+    out = _outcome(status, msg, stats, prob, S, Y, s, 0.5 * spec.w * n * np.log(s))
+    if out.Sigma_t is not None and eq:
+        out.duals = _multipliers(eq, budgets, coords.Q, s)
+    return out
+
+
+def _multipliers(eq: list[Any], budgets: list[Any], Q: Array, s: float) -> tuple[Array, float, float] | None:
+    """The equality multiplier as a symmetric matrix in original units, and the budget multipliers."""
+    d = eq[0].dual_value
+    if d is None:
+        return None
+    d = np.atleast_1d(np.asarray(d, dtype=float)).ravel()
+    n = d.size
+    Kt = np.diag(d)
+    if len(eq) > 1:
+        u = eq[1].dual_value
+        if u is None:
+            return None
+        iu = np.triu_indices(n, 1)
+        Kt[iu] = 0.5 * np.asarray(u, dtype=float).ravel()
+        Kt[(iu[1], iu[0])] = Kt[iu]
+    etas = [0.0 if c is None or c.dual_value is None else float(np.asarray(c.dual_value).ravel()[0])
+            for c in budgets]
+    return Q @ Kt @ Q.T / s, etas[0] / s, etas[1]
 
 
 def _outcome(

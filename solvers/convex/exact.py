@@ -13,8 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective
-from solvers._result import Result, Status
+from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
+from solvers.convex.certificate import certify
 from solvers.convex.conic import solve_exact
+from solvers.convex.duals import certify_motor, excess_allowance, floor_bound
 from solvers.convex.gram import complete
 from solvers.convex.newton import NewtonOutcome, NewtonStop, newton_solve
 from solvers.convex.options import ConvexOptions
@@ -43,6 +45,7 @@ def solve_state(
     iterations: int | None = None
     solver_ok = True
     route = opts.solver
+    dual_from: ConvexSpec | None = None
     if opts.method in ("auto", "newton") and spec.w > 0:
         try:
             nw = newton_solve(
@@ -82,9 +85,11 @@ def solve_state(
         Sigma_t, bound = out.Sigma_t, out.value + const
         solver_ok = out.status is Status.OPTIMAL
         notes.append(out.message)
+        dual_from = spec  # the conic objective is not a dual value: certify the recovered C exactly
     if bound is None:  # pragma: no cover - both routes set Sigma_t and bound together
         return result(Status.FAILED, "no bound", loop, None, None, None, iterations, t0, stats, route)
-    return _verify(loop, objective, cons, coords, Sigma_t, bound, solver_ok, iterations, notes, stats, opts, t0, route)
+    return _verify(loop, objective, cons, coords, Sigma_t, bound, solver_ok, iterations, notes, stats, opts, t0, route,
+                   dual_from)
 
 
 def _verify(
@@ -101,6 +106,7 @@ def _verify(
     opts: ConvexOptions,
     t0: float,
     route: str,
+    dual_from: ConvexSpec | None = None,
 ) -> Result:
     stats["program_value"] = bound
     try:
@@ -114,6 +120,21 @@ def _verify(
     if value is None:
         return result(Status.FAILED, "; ".join(notes) + "; the recovered controller does not give a stable loop",
                        loop, C, None, None, iterations, t0, stats, route)
+    if dual_from is not None:  # weak duality at a dual point built from C, evaluated exactly (docs/math.md, Sec 7)
+        bound, why = float("inf"), "no valid dual point"
+        if dual_from.w > 0:
+            cert = certify(loop, C, w=dual_from.w, lam=dual_from.lam, budget=dual_from.state_budget)
+            if cert.valid:
+                bound, why = cert.bound, cert.reason
+        else:  # no PI term: the least-power dual
+            bound, why = floor_bound(loop, C, dual_from.lam), "least-power dual at the recovered C"
+        # the lifted program's dual (mu = 0: the same optimum), from C and from the solver's Sigma
+        lifted = certify_motor(loop, dual_from, controllers=[C], covariances=[coords.Q @ Sigma_t @ coords.Q.T],
+                               scale=abs(value))
+        if lifted.valid and lifted.bound < bound:
+            bound, why = lifted.bound + excess_allowance(loop, C, dual_from, lifted.eta), lifted.reason
+        stats["dual_certificate"] = why
+        notes.append(f"Lagrange dual at the recovered C: {why}")
     if not np.isfinite(bound):
         return result(Status.FAILED, "; ".join(notes) + f"; the solver gave no finite bound ({bound}), so the "
                       "controller cannot be certified", loop, C, value, None, iterations, t0, stats, route)
@@ -121,22 +142,18 @@ def _verify(
     scale = max(1.0, abs(bound))
     viol = budget_violation(loop, cons, C)
     stats.update(gap=gap, relative_gap=gap / scale, budget_violation=viol)
-    what = (f"verified: the exact objective at the recovered C is {value:.10g}, the convex optimum {bound:.10g} "
+    what = (f"verified: the exact objective at the recovered C is {value:.10g}, the dual bound {bound:.10g} "
             f"(gap {gap:.3g}, relative {gap / scale:.3g})")
-    tight = abs(gap) <= opts.verify_tol * scale and viol <= opts.verify_tol
-    loose = abs(gap) <= max(1e-3, np.sqrt(opts.verify_tol)) * scale and viol <= 1e-3
+    status = gap_status(value, bound, viol, opts.verify_tol, solver_ok, loose_tol=max(1e-3, np.sqrt(opts.verify_tol)))
     msg = "; ".join(notes + [what])
-    if tight and solver_ok:
-        status = Status.OPTIMAL
-    elif tight or loose:
-        status = Status.OPTIMAL_INACCURATE
-        if not tight:
+    if status is Status.OPTIMAL_INACCURATE:
+        if abs(gap) > tolerance(bound, opts.verify_tol):
             msg += f"; the match is looser than verify_tol={opts.verify_tol:g}"
-        if viol > opts.verify_tol:
+        if viol > FEAS_TOL:
             msg += f"; a budget is exceeded by {viol:.3g} (relative)"
         if not solver_ok:
             msg += "; the solver reported an inaccurate solution"
-    else:
+    elif status is not Status.OPTIMAL:  # no first-order check here: an open gap is a failure
         msg += ("; the recovered controller does NOT attain the convex optimum within tolerance (solver "
                 "inaccurate or stopped early)" if gap > 0 else "; the exact value EXCEEDS the bound: inconsistent")
         # the program value is not trustworthy here: keep it in stats["program_value"], not as a bound

@@ -20,9 +20,10 @@ from scipy.optimize import minimize
 from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
 from solvers._backend import installed
 from solvers._options import parse_options
-from solvers._result import Result, Status
+from solvers._result import Result, Status, gap_status, tolerance
 from solvers.casadi.backend import CASADI
 from solvers.convex.conic import solve_motor_relaxation
+from solvers.convex.duals import MotorCertificate, certify_motor, excess_allowance
 from solvers.convex.gram import complete
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
@@ -57,7 +58,7 @@ def solve_motor(
     relax = f"{opts.relaxation}+{opts.solver}"
     if out.status.ok and out.Sigma_t is not None and out.value is not None:
         bound = out.value + const
-        notes.append(f"relaxation bound {bound:.10g} ({out.message})")
+        notes.append(f"relaxation value {bound:.10g} ({out.message}; the solver's objective, not used as the bound)")
         S = out.Sigma_t
         if out.Y is not None:
             try:
@@ -88,9 +89,19 @@ def solve_motor(
         tried[name] = v
         if v is not None and budget_violation(loop, cons, C) <= opts.verify_tol and v > best_v:
             best_C, best_v, best_name = C, v, name
-    closed = bound is not None and best_C is not None and bound - best_v <= opts.verify_tol * max(1.0, abs(bound))
+    duals = [] if out.duals is None else [out.duals]
+    eta0 = (0.0, 0.0) if out.duals is None else (out.duals[1], out.duals[2])
+    covs = [] if out.Sigma_t is None else [coords.Q @ out.Sigma_t @ coords.Q.T]
+    scale = 1.0 if bound is None else abs(bound)
+
+    def certificate(controllers: list[Array]) -> MotorCertificate:
+        return certify_motor(loop, spec, controllers=controllers, covariances=covs, multipliers=duals, eta0=eta0,
+                             scale=scale)
+
+    cert = certificate([] if best_C is None else [best_C])
+    closed = cert.valid and best_C is not None and cert.bound - best_v <= tolerance(cert.bound, opts.verify_tol)
     if closed:
-        notes.append(f"{best_name} already attains the bound: no polish needed")
+        notes.append(f"{best_name} already attains the dual bound: no polish needed")
     elif best_C is not None and opts.polish:
         Cp, pmsg, used = _polish(loop, objective, cons, best_C, opts.verbose)
         notes.append(pmsg)
@@ -99,30 +110,37 @@ def solve_motor(
             tried["polished"] = v
             if v is not None and v > best_v and budget_violation(loop, cons, Cp) <= opts.verify_tol:
                 best_C, best_v, best_name, polisher = Cp, v, "polished", used
+                cert = certificate([Cp])
     stats["candidates"] = tried
+    stats["relaxation_value"] = bound
+    stats["dual_certificate"] = cert.reason
     route = relax + (f"+{polisher}" if polisher else "")
+    dual = cert.bound if cert.valid else None  # the conic objective is no dual value: only g counts
+    if dual is not None and best_C is not None:
+        dual += excess_allowance(loop, best_C, spec, cert.eta)
     if best_C is None:
         return result(Status.FAILED, "; ".join(notes + ["no recovered controller is stable and within budget"]),
-                       loop, None, None, bound, out.iterations, t0, stats, route)
-    if bound is None:
+                       loop, None, None, dual, out.iterations, t0, stats, route)
+    if dual is None:
         stats["gap"] = None
-        return result(Status.LOCAL_OPTIMUM, "; ".join(notes + [f"best exact value {best_v:.10g} ({best_name})"]),
+        return result(Status.LOCAL_OPTIMUM, "; ".join(notes + [f"best exact value {best_v:.10g} ({best_name}); no "
+                                                                f"valid dual point ({cert.reason})"]),
                        loop, best_C, best_v, None, out.iterations, t0, stats, route)
-    gap = bound - best_v
-    scale = max(1.0, abs(bound))
-    stats.update(gap=gap, relative_gap=gap / scale)
-    summary = f"best exact value {best_v:.10g} ({best_name}), gap to the bound {gap:.3g} (relative {gap / scale:.3g})"
+    gap = dual - best_v
+    rel = gap / max(1.0, abs(dual))
+    stats.update(gap=gap, relative_gap=rel)
+    summary = (f"best exact value {best_v:.10g} ({best_name}), Lagrange dual bound {dual:.10g} from the "
+               f"{cert.reason}, gap {gap:.3g} (relative {rel:.3g})")
     msg = "; ".join([*notes, summary])
-    if gap < -opts.verify_tol * scale:
-        return result(Status.FAILED, msg + "; the exact value EXCEEDS the relaxation bound: inconsistent", loop,
-                       best_C, best_v, bound, out.iterations, t0, stats, route)
-    if gap <= opts.verify_tol * scale:
-        status = Status.OPTIMAL if out.status is Status.OPTIMAL else Status.OPTIMAL_INACCURATE
+    status = gap_status(best_v, dual, budget_violation(loop, cons, best_C), opts.verify_tol)
+    if status is Status.FAILED:
+        return result(Status.FAILED, msg + "; the exact value EXCEEDS the dual bound: inconsistent", loop,
+                       best_C, best_v, None, out.iterations, t0, stats, route)
+    if status is Status.OPTIMAL:
         msg += "; the relaxation is tight here: global optimum"
     else:
-        status = Status.LOCAL_OPTIMUM
         msg += "; the relaxation is not tight here: the value is a local optimum, the bound an upper bound"
-    return result(status, msg, loop, best_C, best_v, bound, out.iterations, t0, stats, route)
+    return result(status, msg, loop, best_C, best_v, dual, out.iterations, t0, stats, route)
 
 
 def _polish(
