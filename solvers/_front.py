@@ -7,13 +7,25 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from pictl import Budget, LinearLoop, MotorPower, Objective, PictlError, StatePower, least_power
+from pictl import (
+    PI,
+    Budget,
+    Combination,
+    LinearLoop,
+    MotorPower,
+    Objective,
+    PictlError,
+    StatePower,
+    Term,
+    WeightDecay,
+    least_power,
+)
 from solvers._checks import check_problem
-from solvers._registry import choose
-from solvers._result import ROUNDING, Result, Status
+from solvers._registry import available, choose
+from solvers._result import ROUNDING, Result, Status, gap_status
 from solvers._scaling import check_ranges, normalised, rescaled
 
-__all__ = ["certified_or_demoted", "maximize"]
+__all__ = ["certified_or_demoted", "maximize", "one_step_relaxation", "with_one_step_bound"]
 
 
 def maximize(
@@ -62,7 +74,56 @@ def maximize(
     if below is not None:
         return Result(Status.INFEASIBLE, below, be.name, route="none")
     scaled, k = normalised(objective)
-    return certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
+    res = certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
+    return with_one_step_bound(loop, objective, cons, res)
+
+
+def one_step_relaxation(objective: Objective) -> Objective | None:
+    """The one-step objective that bounds ``objective`` on every stabilising C, or None.
+
+    Every ``PI(tau)`` term with weight ``w >= 0`` becomes ``w PI(1)`` (``PI(tau) <= PI(1)``, data
+    processing along the Markov chain; ``docs/math.md``, Sec 7b), ``- c WeightDecay()`` with
+    ``c >= 0`` is dropped (it is <= 0), state- and motor-power terms stay. None when no term has
+    ``tau >= 2``, a PI weight is negative, or another term is left that cannot be bounded so.
+    """
+    terms: list[tuple[float, Term]] = []
+    multistep = False
+    for w, t in objective.terms:
+        if isinstance(t, PI):
+            if w < 0:
+                return None
+            multistep |= t.tau != 1
+            terms.append((w, PI()))
+        elif isinstance(t, WeightDecay) and w <= 0:
+            continue
+        elif isinstance(t, StatePower | MotorPower):
+            terms.append((w, t))
+        else:
+            return None
+    return Combination(tuple(terms)) if multistep else None
+
+
+def with_one_step_bound(loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], res: Result) -> Result:
+    """Attach the certified one-step optimum as the bound of a multi-step result (issue 16, item 2).
+
+    The bound is the one-step problem's valid bound (a dual value) with the same penalties and
+    budgets; the status stays ``local_optimum`` unless the gap closes (``gap_status``).
+    """
+    one = one_step_relaxation(objective)
+    if one is None or not res.ok or res.value is None or res.bound is not None or not available().get("cvxpy"):
+        return res
+    ref = maximize(loop, one, "cvxpy", constraints=cons)
+    if ref.bound is None or not math.isfinite(ref.bound):
+        note = f"; the one-step problem gave no bound ({ref.status.value}: {ref.message})"
+        return dataclasses.replace(res, message=res.message + note)
+    gap = ref.bound - res.value
+    status = gap_status(res.value, ref.bound, 0.0, 1e-6)
+    stats = {**res.stats, "one_step": {"objective": repr(one), "status": ref.status.value, "route": ref.route,
+                                       "bound": ref.bound, "value": ref.value, "gap": gap}}
+    note = (f"; bound {ref.bound:.10g} from the one-step problem {one!r} ({ref.route}, {ref.status.value}): "
+            f"PI(tau) <= PI(1) for every C, gap {gap:.3g}")
+    return dataclasses.replace(res, bound=ref.bound, stats=stats, message=res.message + note,
+                               status=Status.OPTIMAL if status is Status.OPTIMAL else res.status)
 
 
 def certified_or_demoted(result: Result) -> Result:

@@ -43,7 +43,8 @@ from pictl import (
 )
 from solvers._cspace import CSpaceOutcome, local_optimum
 from solvers._result import FEAS_TOL, Status, gap_status, tolerance
-from solvers.convex.problem import analyse
+from solvers.convex.duals import lifted_certificate
+from solvers.convex.problem import ConvexSpec, analyse
 
 __all__ = ["Certificate", "CertifiedOutcome", "WarmStart", "certified_optimum", "certify", "dual_bound"]
 
@@ -506,7 +507,7 @@ def certified_optimum(
     if spec.reason is not None:
         why_not = spec.reason
     elif spec.motor:
-        why_not = "the dual certificate covers state-power terms and budgets only (motor power: relaxation)"
+        pass  # the lifted relaxation's dual at the local optimum (solvers.convex.duals)
     elif not spec.w > 0:
         why_not = "the certificate needs a positive weight on PI()"
     elif spec.unbounded:
@@ -531,8 +532,14 @@ def certified_optimum(
             if why_not is not None:
                 break
             t1 = time.perf_counter()
-            cert = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
-                           refine_steps=8 * rounds)
+            if spec.motor:
+                cert = _lifted(loop, spec, cons, local)
+            else:
+                cert = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
+                               refine_steps=8 * rounds)
+                if not (cert.valid and cert.gap <= tolerance(cert.bound, verify_tol)):
+                    alt = _lifted(loop, spec, cons, local)
+                    cert = alt if alt.valid and (not cert.valid or alt.bound < cert.bound) else cert
             timings["certify"] += time.perf_counter() - t1
             if cert.valid and (best_cert is None or cert.bound < best_cert.bound):
                 best_cert = cert
@@ -570,3 +577,11 @@ def certified_optimum(
         msg = f"not certified after {rounds} round(s) ({why}); {local.message}"
     return CertifiedOutcome(status, msg, C=local.C, value=local.value, bound=bound, gap=gap, local=local,
                             certificate=best_cert, rounds=rounds, seconds=secs, timings=timings)
+
+
+
+def _lifted(loop: LinearLoop, spec: ConvexSpec, cons: tuple[Budget, ...], local: CSpaceOutcome) -> Certificate:
+    """The lifted program's dual at the local optimum, as a :class:`Certificate`."""
+    out = lifted_certificate(loop, spec, cons, local.C, local.multipliers, local.value)
+    return Certificate(out.bound, local.value, out.bound - local.value, out.valid, out.reason, K=out.K,
+                       eta=out.eta[0], seconds=out.seconds)

@@ -38,10 +38,12 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from pictl import LinearLoop, PictlError, SchurLyapunov, evaluate
+from pictl import Budget, LinearLoop, PictlError, SchurLyapunov, StatePower, evaluate
 from solvers.convex.problem import ConvexSpec
 
-__all__ = ["MotorCertificate", "certify_motor", "excess_allowance", "floor_bound", "relaxation_bound"]
+__all__ = [
+    "MotorCertificate", "certify_motor", "excess_allowance", "floor_bound", "lifted_certificate", "relaxation_bound",
+]
 
 Array = NDArray[np.float64]
 
@@ -165,9 +167,19 @@ def _riccati(loop: LinearLoop, Sigma: Array, spec: ConvexSpec, w: float, eta_s: 
 def _best_eta(
     f: Callable[[float, float], float], eta0: tuple[float, float], spec: ConvexSpec
 ) -> tuple[float, tuple[float, float]]:
-    """Least ``f(eta_s, eta_m)`` by a coordinate search from ``eta0`` (any point is a valid bound)."""
+    """Least ``f(eta_s, eta_m)`` by a coordinate search from ``eta0`` (any point is a valid bound).
+
+    Per budget: ``eta0``, 0 and a logarithmic grid over ``[1e-10, 10 (eta0 + 1)]`` (a budget
+    that is barely active needs a small positive multiplier to make ``W11`` definite), then a
+    bounded scalar search around the best grid point.
+    """
     eta = [max(0.0, eta0[0]), max(0.0, eta0[1])]
-    best = float(f(*eta))
+
+    def safe(e: list[float]) -> float:
+        v = float(f(*e))
+        return v if np.isfinite(v) else float("inf")
+
+    best = safe(eta)
     for _ in range(2):
         for i, present in enumerate((spec.state_budget is not None, spec.motor_budget is not None)):
             if not present:
@@ -176,15 +188,18 @@ def _best_eta(
             def along(x: float, i: int = i) -> float:
                 e = list(eta)
                 e[i] = x
-                v = float(f(*e))
-                return v if np.isfinite(v) else 1e300
+                return safe(e)
 
-            hi = 10.0 * (eta[i] + 1.0)
-            r = minimize_scalar(along, bounds=(0.0, hi), method="bounded", options={"xatol": 1e-10 * (1 + eta[i])})
-            for x in (float(r.x), 0.0):
-                v = along(x)
-                if v < best:
-                    best, eta[i] = v, x
+            grid = np.concatenate([[0.0], np.geomspace(1e-10, 10.0 * (eta[i] + 1.0), 21)])
+            vals = np.array([along(float(x)) for x in grid])
+            k = int(np.argmin(vals))
+            if np.isfinite(vals[k]):
+                lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)])
+                r = minimize_scalar(lambda x: min(along(x), 1e300), bounds=(lo, hi), method="bounded",
+                                    options={"xatol": 1e-12 * (1.0 + hi)})
+                for x, v in ((float(grid[k]), float(vals[k])), (float(r.x), along(float(r.x)))):
+                    if v < best:
+                        best, eta[i] = v, x
     return best, (eta[0], eta[1])
 
 
@@ -296,3 +311,20 @@ def excess_allowance(loop: LinearLoop, C: Array, spec: ConvexSpec, eta: tuple[fl
         motor = float(np.trace(C @ ev.Sigma @ C.T) + np.trace(loop.motor_noise))
         out += eta[1] * max(0.0, motor - spec.motor_budget)
     return out
+
+
+def lifted_certificate(
+    loop: LinearLoop, spec: ConvexSpec, cons: Sequence[Budget], C: Array, multipliers: Sequence[float], value: float
+) -> MotorCertificate:
+    """The lifted program's dual at a local optimum ``C`` (budget multipliers start the search).
+
+    The bound includes :func:`excess_allowance`, so it bounds the value at C as well.
+    """
+    eta = [0.0, 0.0]
+    for c, mult in zip(cons, multipliers, strict=False):
+        eta[0 if isinstance(c.term, StatePower) else 1] = abs(float(mult))
+    out = certify_motor(loop, spec, controllers=[C], eta0=(eta[0], eta[1]), scale=abs(value))
+    if not out.valid:
+        return out
+    return MotorCertificate(out.bound + excess_allowance(loop, C, spec, out.eta), True, f"lifted dual: {out.reason}",
+                            K=out.K, eta=out.eta, seconds=out.seconds)

@@ -149,11 +149,14 @@ def test_cspace_route_takes_a_warm_start_and_small_problems_keep_newton() -> Non
         solvers.maximize(loop, obj, backend="cvxpy", initial="C")
 
 
-def test_motor_power_at_scale_gets_the_local_route_without_a_bound() -> None:
+def test_motor_power_at_scale_gets_the_local_route_with_the_lifted_dual_bound() -> None:
+    # issue 16, item 4: the local route over C is certified by the lifted relaxation's dual
     loop = pictl.random_loop(32, 2, seed=5, spectral_radius=0.7)
     obj = pictl.PI() - 0.05 * pictl.MotorPower() - 0.05 * pictl.StatePower()
     res = solvers.maximize(loop, obj, backend="cvxpy")
-    assert res.route == "cspace+dual" and res.status is Status.LOCAL_OPTIMUM and res.bound is None
+    assert res.route == "cspace+dual" and res.status is Status.OPTIMAL and res.certified
+    assert res.value == pytest.approx(6.733805198, rel=1e-6)
+    assert res.value <= res.bound <= res.value + 1e-6 * abs(res.bound)
     assert res.value == pytest.approx(obj.value(loop, res.C), rel=1e-12)
     grad = obj.gradient(loop, res.C)
     assert float(np.max(np.abs(grad))) < 1e-4  # a stationary point of the exact objective

@@ -110,3 +110,44 @@ def test_maximize_rejects_an_unhashable_or_non_string_backend(backend: object, l
 def test_maximize_names_an_option_given_an_int_beyond_the_float_range(key: str, loop: pictl.LinearLoop) -> None:
     with pytest.raises(pictl.InvalidParameterError, match=f"option '{key}' must be .*, got 1000000"):
         solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), **{key: 10**400})
+
+
+# -- issue 16, item 2: multi-step PI gets the certified one-step bound ------------------------------
+
+
+def test_one_step_relaxation_of_an_objective() -> None:
+    from solvers._front import one_step_relaxation
+
+    assert repr(one_step_relaxation(pictl.PI(3) - 0.1 * pictl.StatePower())) == "PI() - 0.1 * StatePower()"
+    two = one_step_relaxation(2 * pictl.PI(2) + pictl.PI() - 0.1 * pictl.MotorPower() - 0.01 * pictl.WeightDecay())
+    assert repr(two) == "3 * PI() - 0.1 * MotorPower()"
+    assert one_step_relaxation(pictl.PI() - 0.1 * pictl.StatePower()) is None  # one step already
+    assert one_step_relaxation(-1.0 * pictl.PI(2) - 0.1 * pictl.StatePower()) is None  # PI(2) >= PI(1) fails
+    assert one_step_relaxation(pictl.PI(2) + 0.1 * pictl.WeightDecay()) is None  # a bonus cannot be dropped
+
+
+@pytest.mark.parametrize(("n", "m", "tau"), [(6, 2, 2), (6, 1, 3), (12, 3, 2), (20, 4, 2)])
+def test_multistep_bound_is_the_one_step_optimum_and_above_local_optima(n: int, m: int, tau: int) -> None:
+    from solvers._cspace import local_optimum, random_stabilizing_starts
+
+    loop = pictl.random_loop(n, m, seed=n + tau, spectral_radius=0.7)
+    K = pictl.PI(tau) - 0.1 * pictl.StatePower()
+    extra = {"starts": 2} if n <= 12 else {"method": "cspace", "starts": 1}
+    r = solvers.maximize(loop, K, "casadi", **extra)
+    one = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
+    assert one.certified and r.status is Status.LOCAL_OPTIMUM
+    assert r.bound == one.bound  # no looser than the certified one-step optimum (it is that optimum)
+    assert r.stats["one_step"]["gap"] == pytest.approx(r.bound - r.value, rel=1e-12) and r.bound > r.value
+    for C0 in random_stabilizing_starts(loop, 3, seed=n):  # multistart local values stay below it
+        assert local_optimum(loop, K, C0=C0, gtol=1e-5, max_iter=300).value <= r.bound
+
+
+def test_multistep_bound_with_budgets_and_motor_power() -> None:
+    loop = pictl.random_loop(5, 2, seed=7, spectral_radius=0.7)
+    K = pictl.PI(2) - 0.1 * pictl.MotorPower()
+    cons = [pictl.StatePower() <= 12.0]
+    r = solvers.maximize(loop, K, "casadi", constraints=cons, starts=2)
+    one = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.MotorPower(), "cvxpy", constraints=cons)
+    assert r.bound == one.bound and r.value <= r.bound and r.status is Status.LOCAL_OPTIMUM
+    unb = solvers.maximize(loop, pictl.PI(2), "casadi", starts=1)  # no penalty: unbounded, no bound
+    assert unb.status is Status.UNBOUNDED and unb.bound is None
