@@ -13,7 +13,7 @@ import pictl
 import solvers
 from pictl import PI, MotorPower, StatePower
 from solvers._cspace import local_optimum
-from solvers._result import ROUNDING, Status
+from solvers._result import ROUNDING, Status, known_route
 from solvers.convex.duals import floor_bound, relaxation_bound
 from solvers.convex.problem import analyse
 
@@ -50,6 +50,7 @@ def test_fuzz_case_state_and_motor_penalty() -> None:
 
 @pytest.mark.slow
 def test_fuzz_case_n30() -> None:
+    # the issue does not give its n = 30 loop; this one has that size and the same objective
     loop = pictl.random_loop(30, 3, seed=30)
     K = PI() - 0.1 * StatePower() - 0.2 * MotorPower()
     r = solvers.maximize(loop, K, "cvxpy")
@@ -101,7 +102,7 @@ def test_least_power_dual_matches_the_riccati_floor() -> None:
 
 # -- the property: value <= bound on every route and status ----------------------------------------
 
-KINDS = ["state", "state-budget", "motor", "motor-budget", "state+motor", "no-pi"]
+KINDS = ["state", "state-budget", "motor", "motor-budget", "state+motor", "no-pi", "multistep"]
 
 
 def problem(kind: str, loop: pictl.LinearLoop) -> tuple[pictl.Objective, list[pictl.Budget]]:
@@ -116,17 +117,23 @@ def problem(kind: str, loop: pictl.LinearLoop) -> tuple[pictl.Objective, list[pi
         return PI() - 0.1 * StatePower(), [MotorPower() <= 0.5 + float(np.trace(loop.motor_noise))]
     if kind == "state+motor":
         return PI() - 0.2 * MotorPower(), [StatePower() <= 1.5 * sp]
+    if kind == "multistep":
+        return PI(2) - 0.2 * StatePower() - 0.1 * MotorPower(), []
     return -StatePower() - 0.1 * MotorPower(), []
 
 
-@settings(max_examples=24)
+@settings(max_examples=40)
 @given(n=st.integers(2, 5), m=st.integers(1, 3), seed=st.integers(0, 10_000), kind=st.sampled_from(KINDS),
        method=st.sampled_from(["auto", "conic", "cspace"]))
 def test_value_never_exceeds_a_bound(n: int, m: int, seed: int, kind: str, method: str) -> None:
     m = min(m, n)
     loop = pictl.random_loop(n, m, seed=seed, spectral_radius=0.7)
     K, cons = problem(kind, loop)
-    r = solvers.maximize(loop, K, "cvxpy", constraints=cons, method=method)
+    if kind == "multistep":  # CasADi's local optimum with the one-step bound
+        r = solvers.maximize(loop, K, "casadi", constraints=cons, starts=1)
+    else:
+        r = solvers.maximize(loop, K, "cvxpy", constraints=cons, method=method)
+    assert known_route(r.route), r.route
     if r.bound is None:
         assert not r.certified
         return
