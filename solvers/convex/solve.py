@@ -104,7 +104,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         first = None
         if use_cspace(loop, opts):
             first, _ = solve_cspace_route(loop, objective, constraints, opts, t0)
-            if first.status is Status.OPTIMAL or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
+            if first.certified or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
                 return first
         lifted = solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
         if first is None:
