@@ -1,12 +1,13 @@
 """The certified route at scale: a local optimum over C, certified by the Lagrange dual.
 
-For one-step PI with state-power terms and budgets, the lifted programs (Newton on the
+For one-step PI with state- and motor-power terms and budgets, the lifted programs (Newton on the
 covariance, or cvxpy) grow like ``q^3`` with ``q = (n - r)(n - r + 1) / 2`` equality rows
 (``r = rank V``), while a local solve over the ``n m`` entries of C with pictl's exact adjoint
 gradient costs ``O(n^3)`` per step. :func:`solve_cspace_route` runs
 :func:`solvers.convex.certificate.certified_optimum` and returns a :class:`solvers.Result`
 with ``route == "cspace+dual"``: status ``optimal`` only with a finite dual bound within
-``verify_tol`` of the exact value (``docs/math.md``, Sec 7).
+``verify_tol`` of the exact value (``docs/math.md``, Sec 7; motor power: the lifted
+relaxation's dual, Sec 7a).
 """
 
 from __future__ import annotations

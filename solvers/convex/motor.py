@@ -3,8 +3,11 @@
 The relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`) gives a bound and a
 relaxed covariance; candidate controllers (``Y Sigma^-1``, the Gram completion of the
 relaxed ``Sigma``) are evaluated exactly and the best is polished locally (CasADi + IPOPT
-when installed, else scipy with pictl's exact gradient). The status is ``optimal`` only
-where the bound-to-value gap closes. Routes: ``"lifted+clarabel"`` (or ``lmi``/``scs``),
+when installed, else scipy with pictl's exact gradient). The bound is the relaxation's
+Lagrange dual evaluated exactly (:mod:`solvers.convex.duals`), never the conic solver's
+objective (kept as ``stats["relaxation_value"]``); the status is
+:func:`solvers._result.gap_status` of value and bound: ``optimal`` only where the gap closes.
+Routes: ``"lifted+clarabel"`` (or ``lmi``/``scs``),
 with ``+ipopt`` or ``+scipy`` when the polished controller is the answer.
 """
 

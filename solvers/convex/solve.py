@@ -17,10 +17,13 @@ where the rows of W span the orthogonal complement of range(V). The backend
 2. recovers a controller C attaining the optimal Sigma by Gram completion
    (:mod:`solvers.convex.gram`; among all such C the one with the least motor power);
 3. verifies: the exact pictl objective at C, ``objective.value(loop, C)``, must equal the
-   convex optimum (``Result.bound``) within ``verify_tol``.
+   bound within ``verify_tol`` (:func:`solvers._result.gap_status`); the bound is a Lagrange
+   dual value evaluated exactly (Newton's final dual point, or the dual built at the recovered
+   C for the conic routes), never a solver's printed objective.
 
 A motor-power penalty or budget is handled by a convex relaxation (an upper bound), see
-:mod:`solvers.convex.motor`. Options: :class:`solvers.convex.options.ConvexOptions`.
+:mod:`solvers.convex.motor`; at scale by the controller-space route with the relaxation's dual.
+Options: :class:`solvers.convex.options.ConvexOptions`.
 """
 
 from __future__ import annotations
@@ -97,7 +100,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         return Result(Status.UNBOUNDED, UNBOUNDED_MESSAGE, BACKEND, solve_time=time.perf_counter() - t0,
                       stats={"spec": spec_stats(spec)})
     with single_blas_thread():
-        if spec.motor:  # at scale the lifted relaxation does not fit: the local route in C (no bound)
+        if spec.motor:  # at scale the lifted relaxation does not fit: the local route in C + the relaxation's dual
             if use_cspace(loop, opts) and (opts.method == "cspace" or lifted_rows(loop) > MOTOR_LIFTED_MAX_ROWS):
                 return solve_cspace_route(loop, objective, constraints, opts, t0)[0]
             return solve_motor(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
