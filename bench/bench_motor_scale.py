@@ -1,6 +1,7 @@
 """Motor power at scale (issue 16, item 4): a valid bound on the controller-space route.
 
-For ``PI() - 0.1 StatePower() - mu MotorPower()`` (and a motor budget) at n = 100, m = 10 the
+For ``PI() - 0.1 StatePower() - 0.1 MotorPower()`` and ``PI() - 0.1 StatePower()`` with an
+inactive and an active motor budget, at n = 40, m = 4 and n = 100, m = 10, the
 lifted relaxation does not fit (``MOTOR_LIFTED_MAX_ROWS``), so the cvxpy backend runs the
 controller-space route: L-BFGS-B over C, then the lifted relaxation's Lagrange dual at the
 local optimum (``solvers/convex/duals.py``). Baseline, measured in the same run: the local
@@ -57,7 +58,9 @@ def main() -> int:
             ok &= run(n, m, pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.MotorPower(), [],
                       "PI - 0.1 SP - 0.1 MP")
             ok &= run(n, m, pictl.PI() - 0.1 * pictl.StatePower(), [pictl.MotorPower() <= 2.0 * m],
-                      f"PI - 0.1 SP, MP <= {2 * m}")
+                      f"PI - 0.1 SP, MP <= {2 * m} (inactive)")
+            ok &= run(n, m, pictl.PI() - 0.1 * pictl.StatePower(), [pictl.MotorPower() <= 0.3],
+                      "PI - 0.1 SP, MP <= 0.3 (active)")
     return 0 if ok or args.quick else 1
 
 

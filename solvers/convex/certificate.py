@@ -534,6 +534,10 @@ def certified_optimum(
             t1 = time.perf_counter()
             if spec.motor:
                 cert = _lifted(loop, spec, cons, local)
+                if spec.mu == 0 and spec.w > 0:  # dropping the motor budget only raises the optimum: Sec 7 bounds it
+                    alt = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
+                                  refine_steps=8 * rounds)
+                    cert = alt if alt.valid and (not cert.valid or alt.bound < cert.bound) else cert
             else:
                 cert = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
                                refine_steps=8 * rounds)

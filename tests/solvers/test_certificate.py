@@ -166,6 +166,18 @@ def test_motor_power_at_scale_gets_the_local_route_with_the_lifted_dual_bound() 
         assert obj.value(loop, C) <= res.value + 1e-9
 
 
+@pytest.mark.parametrize(("limit", "value"), [(0.3, 1.3364145708), (50.0, 1.6574381672)])
+def test_motor_budget_on_the_cspace_route_is_certified(limit: float, value: float) -> None:
+    # an active budget (the lifted dual with its multiplier) and an inactive one (the dual of Sec 7
+    # of the problem without it, whose optimum can only be higher)
+    loop = pictl.random_loop(24, 3, seed=6, spectral_radius=0.8)
+    obj = pictl.PI() - 0.1 * pictl.StatePower()
+    res = solvers.maximize(loop, obj, backend="cvxpy", method="cspace", constraints=[pictl.MotorPower() <= limit])
+    assert res.route == "cspace+dual" and res.certified
+    assert res.value == pytest.approx(value, rel=1e-6)
+    assert res.value <= res.bound <= res.value + 1e-6 * abs(res.bound)
+
+
 def test_verbose_reaches_the_cspace_route(capsys: pytest.CaptureFixture[str]) -> None:
     loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
     res = solvers.maximize(loop, pictl.PI() - 0.2 * pictl.StatePower(), backend="cvxpy", method="cspace",
