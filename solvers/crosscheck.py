@@ -65,7 +65,7 @@ CONFIRM_STEPS = 500
 
 
 def _reference(casadi: Result | None, cvx: Result | None) -> tuple[Result | None, bool]:
-    if cvx is not None and cvx.status is Status.OPTIMAL and cvx.C is not None:
+    if cvx is not None and cvx.certified and cvx.C is not None:
         return cvx, True
     best = None
     for r in (casadi, cvx):
@@ -321,7 +321,7 @@ def crosscheck(
         extra: dict[str, Any] = {} if par is None else {"parameterization": par}
         if left is not None:
             extra["ipopt"] = {"max_wall_time": max(left, 0.1)}
-        C_cert = cvx_res.C if cvx_res is not None and cvx_res.status is Status.OPTIMAL else None
+        C_cert = cvx_res.C if cvx_res is not None and cvx_res.certified else None
         if C_cert is not None and par is None:
             casadi_res = _solve(loop, objective, "casadi", starts=1, seed=seed, initial=[np.asarray(C_cert)], **extra)
         else:
