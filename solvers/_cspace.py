@@ -53,6 +53,8 @@ BAD_VALUE = 1e10
 RHO_MAX = 1e7
 #: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems).
 SLSQP_MAX_SIZE = 400
+#: Restarts of L-BFGS-B with scaled variables after a line search that did not converge.
+RESTARTS = 3
 METHODS = ("auto", "lbfgs", "auglag", "slsqp")
 
 
@@ -280,12 +282,46 @@ def _start(loop: LinearLoop, ev: Evaluator, C0: ArrayLike | None, theta0: ArrayL
 def _lbfgs(
     fun: Callable[[Array], tuple[float, Array]], x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
 ) -> so.OptimizeResult:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return so.minimize(
-            fun, x0, jac=True, method="L-BFGS-B",
-            options={"maxiter": max_iter, "maxfun": 4 * max_iter, "gtol": gtol, "ftol": ftol, "maxcor": maxcor},
-        )
+    """L-BFGS-B, restarted with scaled variables after a line search that did not converge.
+
+    L-BFGS-B's first trial step has unit length; where that leaves the stable region (the
+    barrier value has no useful slope there) or lands on a steep penalty, the line search ends
+    ABNORMAL at the start. Each restart minimises ``y -> fun(x + s y)`` from ``y = 0`` (a first
+    step of length ``s``, the gradient test scaled alike), s = 1e-1, 1e-2, 1e-3, from where the
+    previous run stopped; the result is in the original variables, iterations summed.
+    """
+    def run(f: Callable[[Array], tuple[float, Array]], z0: Array, g: float) -> so.OptimizeResult:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return so.minimize(
+                f, z0, jac=True, method="L-BFGS-B",
+                options={"maxiter": max_iter, "maxfun": 4 * max_iter, "gtol": g, "ftol": ftol, "maxcor": maxcor},
+            )
+
+    res = run(fun, x0, gtol)
+    nit, msg = int(res.nit), str(res.message)
+    for k in range(1, RESTARTS + 1):
+        if res.success or float(np.max(np.abs(res.jac), initial=0.0)) <= gtol:
+            break
+        s, xs, f_end = 10.0**-k, np.array(res.x, dtype=float), float(res.fun)
+        new = run(_scaled(fun, xs, s), np.zeros_like(xs), s * gtol)
+        nit += int(new.nit)
+        msg += f"; restart {k} (variables scaled by {s:g}): {new.message}"
+        if float(new.fun) <= f_end:
+            res = so.OptimizeResult(x=xs + s * new.x, fun=new.fun, jac=new.jac / s, success=new.success)
+        else:
+            res = so.OptimizeResult(x=xs, fun=f_end, jac=res.jac, success=False)
+    res.nit, res.message = nit, msg
+    return res
+
+
+def _scaled(fun: Callable[[Array], tuple[float, Array]], xs: Array, s: float) -> Callable[[Array], tuple[float, Array]]:
+    """``y -> fun(xs + s y)`` with its gradient."""
+    def scaled(y: Array) -> tuple[float, Array]:
+        f, g = fun(xs + s * y)
+        return f, s * g
+
+    return scaled
 
 
 def local_optimum(
@@ -369,9 +405,14 @@ def local_optimum(
     g = ev.value_grad(x, lag)[1] if lag is not None else vg[1]  # type: ignore[index]
     viol = ev.violation(x)
     gmax = float(np.max(np.abs(g))) if g.size else 0.0
-    if not ok and gmax <= 10.0 * max(gtol, 1e-8) * (1.0 + abs(vg[0])):
+    # first-order tolerance: L-BFGS-B's (x10); with budgets the augmented Lagrangian's KKT test
+    stationary = gmax <= max(10.0 * max(gtol, 1e-8), 1e-6 if cons else 0.0) * (1.0 + abs(vg[0]))
+    if not ok and stationary:
         ok = True  # e.g. L-BFGS-B's ABNORMAL line-search exit at a point that is stationary to tolerance
         msg += f" (accepted: gradient max-norm {gmax:.2e})"
+    elif not stationary:  # a local optimum is claimed only where the first-order conditions hold
+        ok = False
+        msg += f"; first-order conditions not met: gradient max-norm {gmax:.3g}"
     ok = ok and viol <= feas_tol
     if viol > feas_tol:
         msg += f"; budget violated by {viol:.3g} (relative)"

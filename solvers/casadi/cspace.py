@@ -295,7 +295,10 @@ def solve_cspace(
     solver = ca.nlpsol("pictl_cspace_nlp", "ipopt", {"x": x, "f": fg[0], "g": fg[1]},
                        {"ipopt": opts, "print_time": False, "error_on_fail": False,
                         "show_eval_warnings": False, "calc_lam_p": False})
-    ubg = np.array([b.limit for b in cons])
+    # IPOPT relaxes each bound by bound_relax_factor * max(1, |bound|): offset it, so that a
+    # budget is met by the exact value (a start whose exact value breaks one is no success)
+    relax = float(opts.get("bound_relax_factor", 1e-8))
+    ubg = np.array([b.limit - relax * max(1.0, abs(b.limit)) for b in cons])
     lbg = np.full(len(cons), -np.inf)
     results: list[StartOutcome] = []
     log_parts: list[str] = []
@@ -317,7 +320,7 @@ def solve_cspace(
             if capture_log:
                 log_parts.append(printed.text)
             value = ev.value(xf)
-            ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 1e-7
+            ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
             results.append(StartOutcome(value, np.array(ev.matrix(xf)), xf.copy(), status, bool(ok), iters,
                                         time.perf_counter() - t1))
     good = [r for r in results if r.success and r.value is not None]

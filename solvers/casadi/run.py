@@ -83,6 +83,38 @@ def run_start(
     opts: CasadiOptions,
     bounded: bool,
 ) -> Start:
+    for tightening in range(_TIGHTEN + 1):
+        out, violation = _run_once(model, loop, (objective, constraints, ctrl, weights), (lb, ub, ub_budget),
+                                   (index, origin, x_theta), opts, bounded)
+        if violation is None or tightening == _TIGHTEN or out.theta is None:
+            break
+        # IPOPT meets a budget only to its constraint tolerance (bounds relaxed by 1e-8, the
+        # Lyapunov rows to constr_viol_tol): re-solve from the point with each violated budget
+        # tightened by twice its exact violation, so that the exact pictl value meets it.
+        ub_budget = tuple(u - 2.0 * v - 1e-12 * max(1.0, abs(b.limit))
+                          for u, v, b in zip(ub_budget, violation, constraints, strict=True))
+        x_theta = np.clip(out.theta, lb, ub)
+    return out
+
+
+#: Re-solves with tightened budgets after IPOPT returned a point whose exact value breaks one.
+_TIGHTEN = 3
+
+
+def _run_once(
+    model: Model,
+    loop: LinearLoop,
+    problem: tuple[Objective, tuple[Budget, ...], Controller, Weights],
+    bounds: tuple[Array, Array, tuple[float, ...]],
+    start: tuple[int, str, Array],
+    opts: CasadiOptions,
+    bounded: bool,
+) -> tuple[Start, tuple[float, ...] | None]:
+    """One start (with restarts after numerical failures); the exact budget violations when IPOPT
+    converged to a point that breaks a budget, else None."""
+    objective, constraints, ctrl, weights = problem
+    lb, ub, ub_budget = bounds
+    index, origin, x_theta = start
     T, V = loop.T, loop.V
     its = 0
     restarts = 0
@@ -92,7 +124,7 @@ def run_start(
         except Exception as exc:  # noqa: BLE001 - anything raised inside casadi/IPOPT becomes a status
             return Start(
                 index, origin, Status.FAILED, "exception", f"CasADi/IPOPT raised {first_line(exc)}", iterations=its
-            )
+            ), None
         rs = str(stats.get("return_status", "unknown"))
         its += int(stats.get("iter_count", 0) or 0)
         theta = x[: ctrl.n_theta]
@@ -112,7 +144,7 @@ def run_start(
         C = ctrl.matrix(theta)
     except PictlError as exc:
         out.message = f"IPOPT returned parameters outside the parameterisation's domain: {exc}"
-        return out
+        return out, None
     R = T + V @ C
     out.C, out.theta = C, theta
     out.rho = float(pictl.spectral_radius(R)) if np.all(np.isfinite(R)) else math.inf
@@ -120,7 +152,7 @@ def run_start(
     if diverged and not bounded:
         out.status = Status.UNBOUNDED
         out.message = f"the iterates ran to the stability boundary (rho(R) = {out.rho:.8g}): PI grows without limit"
-        return out
+        return out, None
     if rs in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
         try:
             ev = pictl.evaluate(loop, C)
@@ -128,20 +160,22 @@ def run_start(
             out.Sigma = ev.Sigma
         except PictlError as exc:
             out.message = f"IPOPT reported {rs} but the returned controller is not usable: {exc}"
-            return out
-        for b in constraints:
-            slack = b.slack(loop, C)
-            if slack < -1e-6 * max(1.0, abs(b.limit)):
-                out.value = None
-                out.message = f"IPOPT reported {rs} but the budget {b!r} is violated by {-slack:.3g}"
-                return out
+            return out, None
+        slacks = [b.slack(loop, C) for b in constraints]
+        if any(sl < 0.0 for sl in slacks):  # feasible means: the exact pictl value meets the budget
+            out.value = None
+            worst = int(np.argmin(slacks))
+            b = constraints[worst]
+            out.message = (f"IPOPT reported {rs} but the exact value breaks the budget {b!r} by {-slacks[worst]:.3g} "
+                           f"({-slacks[worst] / max(abs(b.limit), 1e-300):.2g} relative), also after tightening it")
+            return out, tuple(max(0.0, -sl) for sl in slacks)
         out.status = Status.LOCAL_OPTIMUM
         out.message = "converged" if rs == "Solve_Succeeded" else "converged to IPOPT's acceptable (looser) tolerance"
-        return out
+        return out, None
     if rs == "Infeasible_Problem_Detected":
         out.status = Status.INFEASIBLE
         out.message = IPOPT_TEXT[rs]
-        return out
+        return out, None
     out.message = IPOPT_TEXT.get(rs, f"IPOPT returned {rs}").format(max_iter=opts.ipopt_max_iter)
     if out.rho is not None and out.rho < 1.0:
         try:
@@ -149,4 +183,4 @@ def run_start(
             out.message += f"; its last iterate (stable, value {out.last_value:.8g}) is in stats['starts']"
         except PictlError:
             pass
-    return out
+    return out, None

@@ -560,7 +560,8 @@ def certified_optimum(
         status, msg = Status.OPTIMAL, (f"certified: dual bound within {gap:.2e} of the exact value "
                                        f"(tolerance {tol_abs:.2e}); {rounds} round(s); {local.message}")
     else:  # a controller that breaks a budget is no optimum of the problem posed
-        status = Status.LOCAL_OPTIMUM if feasible or local.violation <= verify_tol else Status.FAILED
+        status = Status.LOCAL_OPTIMUM if local.converged and (feasible or local.violation <= verify_tol) \
+            else Status.FAILED
         why = ("no dual feasible point" if gap is None else f"gap {gap:.2e} > {tol_abs:.2e}") + (
             "" if feasible else f", budget violated by {local.violation:.2e}")
         msg = f"not certified after {rounds} round(s) ({why}); {local.message}"

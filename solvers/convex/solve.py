@@ -106,13 +106,24 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
             first, _ = solve_cspace_route(loop, objective, constraints, opts, t0)
             if first.status is Status.OPTIMAL or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
                 return first
-        lifted = solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
+        lifted = _never_infeasible(solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0),
+                                   constraints)
         if first is None:
             return lifted
         return _after(first, lifted) if lifted.ok or not first.ok else first
 
 
+def _never_infeasible(res: Result, constraints: tuple[Budget, ...]) -> Result:
+    """Without budgets a stabilisable loop always has feasible controllers: a numerical
+    "infeasible" from the conic solver becomes ``failed``."""
+    if constraints or res.status is not Status.INFEASIBLE:
+        return res
+    return dataclasses.replace(res, status=Status.FAILED, message="the problem has no constraints and the loop is "
+                               "stabilisable, so it is feasible; the solver's infeasibility claim is numerical: "
+                               + res.message)
+
+
 def _after(first: Result, lifted: Result) -> Result:
-    """The lifted fallback's result, saying that the controller-space route ran first."""
-    note = f"the controller-space route did not certify ({first.status.value}); then: "
+    """The lifted fallback's result, saying that the controller-space route ran first (and how it ended)."""
+    note = f"the controller-space route did not certify ({first.status.value}: {first.message}); then: "
     return dataclasses.replace(lifted, message=note + lifted.message, route=f"{first.route}->{lifted.route}")

@@ -38,7 +38,7 @@ def test_budget_constraint_with_exact_gradient() -> None:
     ref = local_optimum(loop, pictl.PI(), cons, method="slsqp")
     out = solve_cspace(loop, pictl.PI(), cons)
     assert out.success, out.message
-    assert out.C is not None and pictl.StatePower().value(loop, out.C) <= P * (1 + 1e-7)
+    assert out.C is not None and pictl.StatePower().value(loop, out.C) <= P  # exactly (issue 17, item 3)
     assert out.value == pytest.approx(ref.value, abs=1e-6)
 
 

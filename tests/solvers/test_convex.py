@@ -479,3 +479,17 @@ def test_outcomes_are_string_enums() -> None:
     assert NewtonStop.MAX_ITER == "max_iter"
     r = solvers.maximize(pictl.random_loop(3, 1, seed=9), pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
     assert r.stats["newton"]["reason"] is NewtonStop.CONVERGED
+
+
+def test_an_unconstrained_problem_is_never_infeasible() -> None:
+    # issue 17, item 2: T = 0.5 I + superdiagonal (n = 30, three motors on the last states),
+    # PI - 1e-6 Tr Sigma: Clarabel's infeasibility claim was passed on for a problem without budgets
+    n = 30
+    T = 0.5 * np.eye(n) + np.eye(n, k=1)
+    V = np.zeros((n, 3))
+    V[-1, 0] = V[-2, 1] = V[-3, 2] = 1.0
+    loop = pictl.LinearLoop(T, V, sensor_noise=np.eye(n))
+    with pytest.warns(pictl.AccuracyWarning):
+        r = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
+    assert r.status is Status.FAILED, r.message
+    assert "the problem has no constraints and the loop is stabilisable" in r.message

@@ -115,3 +115,38 @@ def test_bad_arguments() -> None:
         local_optimum(loop, pictl.PI(), parameterization=pictl.Rotation())
     with pytest.raises(pictl.InvalidParameterError, match="C0"):
         local_optimum(loop, pictl.PI(), C0=np.full((1, 3), 50.0))
+
+
+# -- issue 17, item 2: an unmoved start is no local optimum ------------------------------------------
+
+
+def test_abnormal_line_search_at_the_start_is_not_a_local_optimum() -> None:
+    # random_loop(30, 3, seed=0, rho=0.8), PI - 1e-6 Tr Sigma: L-BFGS-B's first unit step from C = 0
+    # leaves the stable region; the start (value 10.99, |grad| = 18.3) used to come back "converged"
+    loop = pictl.random_loop(30, 3, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 1e-6 * pictl.StatePower()
+    start_value = K.value(loop, np.zeros((3, 30)))
+    assert start_value == pytest.approx(10.993332744199886, rel=1e-12)
+    out = local_optimum(loop, K, C0=np.zeros((3, 30)))
+    assert out.value > 12.24  # the scaled restarts move (one step along the gradient already gives 12.24)
+    assert not out.converged  # the optimum sits at the stability boundary: no stationary point is reached
+    assert "first-order conditions not met" in out.message
+    assert out.grad_norm > 1.0
+
+
+def test_restarted_line_search_converges_on_an_active_budget() -> None:
+    # under_actuated(4, 2, 1): the augmented Lagrangian's inner L-BFGS-B ended ABNORMAL after 0
+    # iterations in 30 of 40 rounds; the scaled restarts reach its KKT test
+    loop = under_actuated(4, 2, 1)
+    P = 0.95 * pictl.StatePower().value(loop, local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower()).C)
+    out = local_optimum(loop, pictl.PI(), (pictl.StatePower() <= P,), method="auglag")
+    assert out.converged, out.message
+    assert out.grad_norm <= 1e-6 * (1 + abs(out.value))
+
+
+def test_cvxpy_does_not_report_the_unmoved_start_as_a_local_optimum() -> None:
+    loop = pictl.random_loop(30, 3, seed=0, spectral_radius=0.8)
+    res = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
+    # the local route stalls at the stability boundary and the lifted fallbacks do not certify
+    assert res.status is solvers.Status.FAILED, res.message
+    assert "first-order conditions not met: gradient max-norm" in res.message
