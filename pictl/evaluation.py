@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import PictlError
 from pictl._validation import check_tau
-from pictl.information import _GAUSS, conditional_entropy
+from pictl.information import _GAUSS, conditional_entropy, whitened_pi
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import SchurLyapunov
 
@@ -107,8 +107,33 @@ class LoopEvaluation:
 
     @cached_property
     def pi(self) -> float:
-        """Exact predictive information ``I(S_{t+tau}; S_t) = H(S) - H(S_{t+tau} | S_t)`` in nats (Eq. 16, 36)."""
-        return self.state_entropy - self.conditional_entropy
+        """Exact predictive information ``I(S_{t+tau}; S_t) = H(S) - H(S_{t+tau} | S_t)`` in nats (Eq. 16, 36).
+
+        Computed in the whitened form of Eq. 37 (:meth:`pi_over`), which keeps a small PI to
+        full relative precision.
+        """
+        return self.pi_over(self.tau)
+
+    def pi_over(self, tau: int) -> float:
+        """``I(S_{t+tau}; S_t)`` for any lead time, ``-1/2 sum_i log1p(-s_i^2)`` (Eq. 37).
+
+        ``s_i`` are the singular values of ``L^-1 R^tau L`` with ``Sigma = L L^T``; the
+        difference of log-determinants where some ``s_i^2 > 1/2``
+        (:func:`pictl.information.whitened_pi`).
+
+        Raises
+        ------
+        PictlError
+            The tau-step conditional covariance (Eq. 34) is numerically not positive definite.
+        """
+        # in the original coordinates: R^tau of the Schur form carries its backward error (2.9e-15
+        # relative on a PI of 3.5e-6 nats where the original R gives 6e-16)
+        val = float(whitened_pi(self.R, self.Sigma, self.loop.noise_covariance, check_tau(tau)))
+        if not np.isfinite(val):
+            raise PictlError(
+                f"the {tau}-step conditional covariance (Eq. 34) is numerically not positive definite"
+            )
+        return val
 
     @cached_property
     def D_schur(self) -> Array:

@@ -387,8 +387,60 @@ def predictive_information(
     if n == 1:
         return _pi_1x1(R, D, tau, on_unstable)
     Sigma = stationary_covariance(R, D, on_unstable=on_unstable)
-    Om = D if tau == 1 else _conditional(R, D, tau)
-    out = 0.5 * (np.asarray(logdet_spd(Sigma)) - np.asarray(logdet_spd(Om)))
+    out = whitened_pi(R, Sigma, D, tau)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def whitened_pi(R: Array, Sigma: Array, D: Array, tau: int) -> Array | float:
+    """``I_tau`` (Eq. 36) as ``-1/2 sum_i log1p(-s_i^2)``, ``s_i`` the singular values of ``L^-1 R^tau L``.
+
+    ``Sigma = L L^T`` (Cholesky). ``L^-1 R^tau L`` has the singular values of the whitened
+    ``W_tau`` of Eq. 38, and ``I - W W^T = L^-1 Sigma_tau L^-T`` (Eq. 37), so the sum equals
+    ``1/2 ln det Sigma - 1/2 ln det Sigma_tau`` without subtracting two nearly equal
+    log-determinants: a tau-step PI of 4e-6 nats keeps a relative error near 1e-15 (the
+    difference lost 3e-9 there). Where some ``s_i^2 > 1/2`` the PI is at least 0.35 nats and
+    ``1 - s_i^2`` would cancel instead (a strongly non-normal or near-boundary loop can have
+    ``1 - s_i^2`` below round-off): there the difference of the log-determinants, with
+    ``Sigma_tau`` summed directly (Eq. 34), is the accurate form and is used.
+
+    Parameters
+    ----------
+    R : ndarray, shape (..., n, n)
+        Closed-loop operator(s), spectral radius below 1.
+    Sigma : ndarray, shape (..., n, n)
+        Their stationary covariance(s).
+    D : ndarray, shape (..., n, n)
+        The noise covariance(s) (all three in the same orthogonal coordinates).
+    tau : int
+        Lead time, >= 1 (checked by the caller).
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        In nats; NaN where ``Sigma`` or ``Sigma_tau`` is numerically not positive definite.
+    """
+    shape = np.broadcast_shapes(R.shape, Sigma.shape, D.shape)
+    R, Sigma, D = (np.broadcast_to(X, shape) for X in (R, Sigma, D))
+    eye = np.eye(shape[-1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.all(np.isfinite(Sigma), axis=(-2, -1)) & np.all(np.isfinite(R), axis=(-2, -1))
+        Sg = np.where(ok[..., None, None], Sigma, eye)
+        try:
+            L = np.linalg.cholesky(Sg)
+        except np.linalg.LinAlgError:  # some matrix is not positive definite: mark it, factor the rest
+            pd = np.linalg.eigvalsh(0.5 * (Sg + np.swapaxes(Sg, -1, -2)))[..., 0] > 0
+            ok &= pd
+            L = np.linalg.cholesky(np.where(pd[..., None, None], Sg, eye))
+        A = np.linalg.matrix_power(np.where(ok[..., None, None], R, 0.0), tau)
+        M = np.linalg.solve(L, A @ L)  # L^-1 R^tau L (L is triangular; a stack-wide solve)
+        s2 = np.linalg.svd(M, compute_uv=False) ** 2
+        out = -0.5 * np.sum(np.log1p(-np.minimum(s2, 0.5)), axis=-1)
+        large = np.max(s2, axis=-1) > 0.5
+        if np.any(large & ok):
+            Om = D if tau == 1 else _conditional(R, D, tau)
+            diff = 0.5 * (np.asarray(logdet_spd(Sg)) - np.asarray(logdet_spd(Om)))
+            out = np.where(large, diff, out)
+    out = np.where(ok, out, np.nan)
     return float(out) if np.ndim(out) == 0 else out
 
 
@@ -485,7 +537,10 @@ def whitened_operator(R: ArrayLike, Sigma: ArrayLike, tau: int = 1) -> Array:
 
 
 def pi_from_whitened(W: ArrayLike) -> Array | float:
-    """``I = -1/2 ln det(I - W W^T)`` (Eq. 21 for tau = 1, Eq. 37 for ``W_tau``).
+    """``I = -1/2 ln det(I - W W^T) = -1/2 sum_i log1p(-s_i^2)`` (Eq. 21 for tau = 1, Eq. 37 for ``W_tau``).
+
+    ``s_i`` are the singular values of ``W``; the ``log1p`` form keeps a small PI to full
+    relative precision.
 
     Parameters
     ----------
@@ -498,6 +553,8 @@ def pi_from_whitened(W: ArrayLike) -> Array | float:
         In nats; NaN where ``I - W W^T`` is not positive definite.
     """
     W = as_square_stack("W", W)
-    eye = np.eye(W.shape[-1])
-    out = -0.5 * np.asarray(logdet_spd(eye - W @ np.swapaxes(W, -1, -2)))
+    sv = np.linalg.svd(W, compute_uv=False)  # I - W W^T has the eigenvalues 1 - s_i^2: log1p keeps small PI exact
+    with np.errstate(invalid="ignore"):
+        out = -0.5 * np.sum(np.log1p(-np.minimum(sv * sv, 2.0)), axis=-1)
+    out = np.where(np.all(sv < 1.0, axis=-1), out, np.nan)
     return float(out) if np.ndim(out) == 0 else out

@@ -82,6 +82,8 @@ REFINE_ABOVE = 1e-10
 #: Relative accuracy pictl aims at; an :class:`AccuracyWarning` is issued above it.
 ACCURACY_TARGET = 1e-9
 
+#: Safety factor from the smallest relative refinement correction to the error estimate.
+_ESTIMATE_FACTOR = 10.0
 #: An estimated relative error at or above this is an error, not a warning: no digit is left.
 UNUSABLE_ERROR = 1e-2
 
@@ -368,9 +370,10 @@ class SchurLyapunov:
             E = self._cayley(0.5 * (res + res.T), adjoint)
             e = float(np.linalg.norm(E))
             # Once the rounding floor of the residual is reached, successive corrections are that
-            # noise, of about the size of the remaining error: the smallest one, times 3 (measured:
-            # the error of the trace is up to 3-7x the smallest relative correction), is the estimate.
-            est = min(est, 3.0 * e / xnorm)
+            # noise, of about the size of the remaining error: the smallest one, times 10 (measured:
+            # the error of the trace is up to 3-7x the smallest relative correction; a factor 3 ran
+            # below the actual error on two of eight ill-conditioned loops, by up to 1.3x), is the estimate.
+            est = min(est, _ESTIMATE_FACTOR * e / xnorm)
             if not e < prev:  # no longer contracting: the rounding floor (or divergence)
                 break
             X = X + E
@@ -379,18 +382,41 @@ class SchurLyapunov:
                 break
         X = 0.5 * (X + X.T)
         self.error_estimate = est
-        why = (
-            "the loop is too close to the stability boundary for double precision"
-            if self.spectral_radius > 0.9
-            else f"R is far from normal (entries up to {float(np.max(np.abs(self.R))):.3g}), beyond double precision"
-        )
-        what = (f"the Lyapunov solve for R (spectral radius {self.spectral_radius:.12g}) has an estimated relative "
-                f"error of {est:.1e} after iterative refinement (target {ACCURACY_TARGET:g}): {why}")
-        if not est < UNUSABLE_ERROR:  # the digits are gone: a number here would be silently wrong
-            raise PictlError(what)
-        if est > ACCURACY_TARGET:
+        if not est <= ACCURACY_TARGET:  # NaN included
+            what = (f"the Lyapunov solve for R (spectral radius {self.spectral_radius:.12g}) has an estimated "
+                    f"relative error of {est:.1e} after iterative refinement (target {ACCURACY_TARGET:g}): "
+                    f"{self._cause()}")
+            if not est < UNUSABLE_ERROR:  # the digits are gone: a number here would be silently wrong
+                raise PictlError(what)
             warnings.warn(AccuracyWarning(what, est), stacklevel=3)
         return X
+
+    def _cause(self) -> str:
+        """Why the solve is ill-conditioned: the stability boundary or non-normality, with its number.
+
+        The Stein operator's inverse ``sum_k R^k (.) R^kT`` grows like ``1 / (1 - rho^2)`` at
+        the boundary and like the square of the transient growth ``max_k |R^k|_2`` for a
+        non-normal ``R`` (also with ``rho`` far below 1); the larger of the two is named, with
+        the condition number of the eigenvector matrix (``inf`` for a defective ``R``).
+        """
+        rho = self.spectral_radius
+        boundary = 1.0 / max(1.0 - rho * rho, 1e-300)
+        P, peak, at = np.eye(self.n), 1.0, 0
+        for k in range(1, 1001):  # transient growth of the powers (at most 1000 of them)
+            P = self.S @ P
+            nrm = float(np.linalg.norm(P, 2))
+            if nrm > peak:
+                peak, at = nrm, k
+            if not np.isfinite(nrm) or (nrm < 1e-3 * peak and k > at):
+                break
+        with np.errstate(all="ignore"):
+            kappa = float(np.linalg.cond(np.linalg.eig(self.R)[1]))
+        if peak * peak > boundary:
+            return (f"R is far from normal (its powers grow to |R^{at}|_2 = {peak:.3g} before they decay; "
+                    f"condition number of its eigenvector matrix {kappa:.3g}, entries up to "
+                    f"{float(np.max(np.abs(self.R))):.3g}), beyond double precision")
+        return (f"the loop is too close to the stability boundary for double precision "
+                f"(1 / (1 - rho^2) = {boundary:.3g})")
 
     def solve_schur_from(self, Q: ArrayLike) -> Array:
         """Forward solve for a right-hand side ``Q`` in original coordinates, result in Schur ones.

@@ -282,10 +282,10 @@ class PI(Term):
 
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
         n = ev.loop.n
+        val = ev.pi_over(self.tau)  # Eq. 37: no difference of nearly equal log-determinants
+        if not need_grad:
+            return val, None, None, None
         if self.tau == 1:
-            val = 0.5 * (ev.logdet_Sigma - ev.logdet_D)
-            if not need_grad:
-                return val, None, None, None
             return val, 0.5 * ev.Y_inv, None, None
         S, Y = ev.lyap.S, ev.Y
         powers = [np.eye(n)]
@@ -302,9 +302,6 @@ class PI(Term):
             raise PictlError(
                 f"the {self.tau}-step conditional covariance (Eq. 34) is numerically not positive definite"
             )
-        val = 0.5 * ev.logdet_Sigma - float(np.sum(np.log(np.diag(L))))
-        if not need_grad:
-            return val, None, None, None
         Om_inv = sla.cho_solve((L, True), np.eye(n), check_finite=False)
         Om_inv = 0.5 * (Om_inv + Om_inv.T)
         sb = 0.5 * (ev.Y_inv - Om_inv + A.T @ Om_inv @ A)

@@ -164,9 +164,26 @@ def test_objective_values_and_adjoint_gradient_near_the_boundary() -> None:
 def test_accuracy_warning_beyond_double_precision() -> None:
     r = 1.0 - 1e-9
     R = np.array([[r, 3.0, 0.0], [0.0, -r, 2.0], [0.0, 0.0, 0.2]])
-    with pytest.warns(pictl.AccuracyWarning, match="estimated relative error") as rec:
+    # the solve's answer is 68 % off (50-digit reference; a Kronecker solve is within 1.8e-7) while the
+    # refinement's smallest correction suggests 4e-3: with the estimate's safety factor of 10 it is refused
+    with pytest.raises(pictl.PictlError, match=r"estimated relative error of 1\.\de-02 .*stability boundary"):
         pictl.stationary_covariance(R, np.eye(3))
-    assert all(w.message.estimated_error > 1e-9 for w in rec if isinstance(w.message, pictl.AccuracyWarning))
+
+
+def test_non_normal_loop_is_blamed_on_non_normality_with_its_numbers() -> None:
+    # issue 17, item 6: T = 0.5 I + 2 * superdiagonal (n = 30) is far from the stability boundary
+    # (rho = 0.5); the adjoint solve of its PI gradient is beyond double precision because T is
+    # (defective and) far from normal, and the message says so with the transient growth of its powers
+    n = 30
+    T = 0.5 * np.eye(n) + 2.0 * np.eye(n, k=1)
+    V = np.zeros((n, 3))
+    V[-1, 0] = V[-2, 1] = V[-3, 2] = 1.0
+    loop = pictl.LinearLoop(T, V, sensor_noise=np.eye(n))
+    with pytest.raises(pictl.PictlError, match=r"spectral radius 0\.5\).*R is far from normal \(its powers grow to "
+                       r"\|R\^\d+\|_2 = \d\.\d+e\+\d\d before they decay; condition number of its eigenvector "
+                       r"matrix inf, entries up to 2\)") as exc:
+        pictl.PI().gradient(loop, np.zeros((3, n)))
+    assert "stability boundary" not in str(exc.value)
 
 
 def test_no_refinement_cost_far_from_the_boundary() -> None:
@@ -237,8 +254,12 @@ def test_near_boundary_spectra_reach_1e9_or_warn(problem: tuple[np.ndarray, np.n
     pi_ref, tr_ref, _ = exact_reference(R, D)
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always", pictl.AccuracyWarning)
-        err_pi = rel(pictl.predictive_information(R, D), pi_ref)
-        err_tr = rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref)
+        try:
+            err_pi = rel(pictl.predictive_information(R, D), pi_ref)
+            err_tr = rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref)
+        except pictl.PictlError as exc:  # refused: only where the equation is beyond double precision
+            assert nearly_defective and "estimated relative error" in str(exc), str(exc)
+            return
     est = max((w.message.estimated_error for w in rec if isinstance(w.message, pictl.AccuracyWarning)), default=0.0)
     err = max(err_pi, err_tr)
     if not nearly_defective:  # well-separated spectra: the target itself, no warning

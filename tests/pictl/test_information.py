@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from decimal import Decimal, localcontext
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -272,3 +274,72 @@ def test_analyze_summary() -> None:
     assert res.spectral_radius == pytest.approx(rho) and res.stability_margin == pytest.approx(1 - rho)
     assert res.state_entropy - res.conditional_entropy == pytest.approx(res.pi)
     np.testing.assert_allclose(res.Sigma, sla.solve_discrete_lyapunov(R, loop.noise_covariance), rtol=1e-10)
+
+
+# -- issue 17, item 6: small tau-step PI to full relative precision ----------------------------------
+
+
+def _decimal_pi(R: np.ndarray, D: np.ndarray, tau: int, doublings: int = 14) -> Decimal:
+    """``I_tau`` of the float matrices ``R``, ``D`` to about 55 digits (Eq. 12 by doubling, Eq. 34, 36).
+
+    ``Sigma = sum_k R^k D R^kT`` summed by doubling (``2^doublings`` terms; the rest is far below
+    1e-60 for the loops used here), ``Sigma_tau`` by its finite sum, log-determinants by
+    Cholesky with correctly rounded ``Decimal.ln``.
+    """
+    with localcontext() as ctx:
+        ctx.prec = 60
+
+        def dec(A: np.ndarray) -> list[list[Decimal]]:
+            return [[Decimal(float(x)) for x in row] for row in A]
+
+        def mul(A: list[list[Decimal]], B: list[list[Decimal]]) -> list[list[Decimal]]:
+            return [[sum((a * b for a, b in zip(row, col, strict=True)), Decimal(0)) for col in zip(*B, strict=True)]
+                    for row in A]
+
+        def add(A: list[list[Decimal]], B: list[list[Decimal]]) -> list[list[Decimal]]:
+            return [[a + b for a, b in zip(r, s, strict=True)] for r, s in zip(A, B, strict=True)]
+
+        def tr(A: list[list[Decimal]]) -> list[list[Decimal]]:
+            return [list(r) for r in zip(*A, strict=True)]
+
+        def logdet(S: list[list[Decimal]]) -> Decimal:
+            n = len(S)
+            L = [[Decimal(0)] * n for _ in range(n)]
+            out = Decimal(0)
+            for j in range(n):
+                d = S[j][j] - sum((L[j][k] ** 2 for k in range(j)), Decimal(0))
+                L[j][j] = d.sqrt()
+                out += d.ln()
+                for i in range(j + 1, n):
+                    L[i][j] = (S[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), Decimal(0))) / L[j][j]
+            return out
+
+        Rd, Dd = dec(R), dec(D)
+        S, A = Dd, Rd
+        for _ in range(doublings):
+            S, A = add(S, mul(mul(A, S), tr(A))), mul(A, A)
+        Om = Dd
+        for _ in range(tau - 1):
+            Om = add(Dd, mul(mul(Rd, Om), tr(Rd)))
+        return (logdet(S) - logdet(Om)) / 2
+
+
+@pytest.mark.parametrize(("tau", "expected"), [(1, 2.0890628493451326), (10, 3.519647412811863e-06)])
+def test_tau_step_pi_keeps_full_relative_precision(tau: int, expected: float) -> None:
+    # n = 10, rho = 0.5: at tau = 10 the PI is 3.5e-6 nats; the difference of log-determinants was 4.5e-10
+    # relative off, the whitened form -1/2 sum log1p(-s_i^2) is within 2e-15 of the 50-digit reference
+    loop = pictl.random_loop(10, 1, seed=0, spectral_radius=0.5)
+    R, D = loop.T, loop.noise_covariance
+    ref = _decimal_pi(R, D, tau)
+    assert float(ref) == pytest.approx(expected, rel=1e-15)
+    C0 = np.zeros((1, 10))
+    for value in (pictl.predictive_information(R, D, tau), pictl.PI(tau).value(loop, C0),
+                  pictl.analyze(loop, C0, tau=tau).pi):
+        assert abs(Decimal(value) - ref) <= Decimal("2e-15") * abs(ref)
+
+
+def test_pi_from_whitened_keeps_a_small_pi() -> None:
+    loop = pictl.random_loop(10, 1, seed=0, spectral_radius=0.5)
+    R, D = loop.T, loop.noise_covariance
+    W = pictl.whitened_operator(R, pictl.stationary_covariance(R, D), 10)
+    assert pictl.pi_from_whitened(W) == pytest.approx(3.519647412811863e-06, rel=1e-14)
