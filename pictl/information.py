@@ -440,7 +440,7 @@ def whitened_pi(R: Array, Sigma: Array, D: Array, tau: int) -> Array | float:
             Om = D if tau == 1 else _conditional(R, D, tau)
             diff = 0.5 * (np.asarray(logdet_spd(Sg)) - np.asarray(logdet_spd(Om)))
             out = np.where(large, diff, out)
-    out = np.where(ok, out, np.nan)
+    out = np.where(ok, out + 0.0, np.nan)  # + 0.0: no -0.0 for a loop without information
     return float(out) if np.ndim(out) == 0 else out
 
 

@@ -119,3 +119,87 @@ def test_bad_matrices() -> None:
         zoh_discretize(A2, B2, -np.eye(2), 0.1)
     with pytest.raises(pictl.SingularNoiseError):  # no noise reaches the velocity-free direction... nor any
         pictl.LinearLoop.from_continuous(A2, B2, np.zeros((2, 2)), 0.1)
+
+
+# -- issue 17, item 1: stiff and coupled A; the sampled model against independent routes ------------
+
+
+def _lyapunov_route(A: np.ndarray, Q: np.ndarray, dt: float) -> np.ndarray:
+    """``Sc - T Sc T^T`` with ``A Sc + Sc A^T + Q = 0`` (exact for Hurwitz A)."""
+    Sc = sla.solve_continuous_lyapunov(A, -Q)
+    T = sla.expm(A * dt)
+    return Sc - T @ Sc @ T.T
+
+
+def _quadrature(A: np.ndarray, Q: np.ndarray, dt: float) -> np.ndarray:
+    def f(s: float) -> np.ndarray:
+        E = sla.expm(A * s)
+        return E @ Q @ E.T
+
+    return quad_vec(f, 0.0, dt, epsabs=1e-15, epsrel=1e-13, points=list(np.linspace(0.0, dt, 50)[1:-1]))[0]
+
+
+STIFF = [
+    (np.array([[-40.0, 0.0], [1.0, -1.0]]), np.eye(2), 1.0),  # the issue's reproducer
+    (np.array([[-30.0, 0.0], [1.0, -1.0]]), np.diag([1.0, 1e-6]), 1.0),
+    (np.diag([-1e4, -1.0]), np.eye(2), 0.1),  # decoupled, stiff
+    (np.array([[-200.0, 3.0, 0.0], [1.0, -1.0, 0.5], [0.0, 2.0, -0.3]]), np.diag([1.0, 0.5, 2.0]), 2.0),
+]
+
+
+@pytest.mark.parametrize(("A", "Q", "dt"), STIFF, ids=["-40 coupled", "-30 coupled Q 1e-6", "diag -1e4", "3x3 -200"])
+def test_stiff_noise_integral_matches_lyapunov_route_and_quadrature(A: np.ndarray, Q: np.ndarray, dt: float) -> None:
+    S = van_loan_noise(A, Q, dt)
+    for ref in (_lyapunov_route(A, Q, dt), _quadrature(A, Q, dt)):
+        assert np.linalg.norm(S - ref) <= 1e-12 * np.linalg.norm(ref)
+
+
+def test_stiff_coupled_reproducer_numbers() -> None:
+    # A = [[-40, 0], [1, -1]], Q = I, dt = 1: sensor_noise[0, 1] was -0.015200 (Van Loan over the whole dt)
+    A, B = np.array([[-40.0, 0.0], [1.0, -1.0]]), np.array([[1.0], [0.0]])
+    loop = pictl.LinearLoop.from_continuous(A, B, np.eye(2), 1.0)
+    ref = _lyapunov_route(A, np.eye(2), 1.0)
+    assert loop.sensor_noise[0, 1] == pytest.approx(ref[0, 1], rel=1e-12)
+    assert loop.sensor_noise[0, 1] == pytest.approx(0.000304878048780488, rel=1e-9)
+    pi_ref = pictl.predictive_information(sla.expm(A), ref)
+    assert pictl.PI().value(loop, np.zeros((1, 2))) == pytest.approx(pi_ref, rel=1e-12)
+    assert pi_ref == pytest.approx(0.07271162334283682, rel=1e-9)
+
+
+def test_long_dt_on_a_stable_world_gives_the_stationary_covariance() -> None:
+    A, Q = np.array([[-1.0, 0.5], [0.0, -2.0]]), np.eye(2)
+    S = van_loan_noise(A, Q, 1e6)  # expm(A dt) = 0: the noise of one step is the stationary covariance
+    Sc = sla.solve_continuous_lyapunov(A, -Q)
+    np.testing.assert_allclose(S, Sc, rtol=1e-14, atol=0)
+
+
+def test_overflowing_noise_integral_is_refused_naming_dt() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match=r"^dt: the noise integral over dt = 1000 overflows"):
+        van_loan_noise([[1.0]], [[1.0]], 1e3)
+
+
+def _van_loan_whole_step(A: np.ndarray, Q: np.ndarray, dt: float) -> np.ndarray:
+    """Van Loan's block exponential over the whole dt, written independently (accurate for small |A| dt)."""
+    n = A.shape[0]
+    M = np.block([[-A, Q], [np.zeros((n, n)), A.T]]) * dt
+    E = sla.expm(M)
+    return E[n:, n:].T @ E[:n, n:]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("dt", [0.01, 0.3, 1.0])
+def test_sampled_model_against_control_c2d_and_van_loan(seed: int, dt: float) -> None:
+    # T and V against python-control's zero-order hold, the noise against Van Loan written out here
+    rng = np.random.default_rng(seed)
+    n, m = 3, 2
+    A = rng.standard_normal((n, n)) - 0.5 * np.eye(n)
+    B = rng.standard_normal((n, m))
+    G = rng.standard_normal((n, n))
+    Q = G @ G.T / n + 0.1 * np.eye(n)
+    loop = pictl.LinearLoop.from_continuous(A, B, Q, dt)
+    d = control.c2d(control.ss(A, B, np.eye(n), np.zeros((n, m))), dt, method="zoh")
+    np.testing.assert_allclose(loop.T, d.A, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(loop.V, d.B, rtol=1e-12, atol=1e-14)
+    ref = _van_loan_whole_step(A, Q, dt)
+    assert np.linalg.norm(loop.sensor_noise - ref) <= 1e-12 * np.linalg.norm(ref)
+    assert np.linalg.norm(loop.sensor_noise - _quadrature(A, Q, dt)) <= 1e-12 * np.linalg.norm(ref)
