@@ -24,7 +24,7 @@ import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import check_positive, check_tau
+from pictl._validation import check_nonnegative, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 from pictl.loop import LinearLoop
@@ -241,7 +241,7 @@ class Term(Objective):
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution: ...
 
     def __le__(self, limit: object) -> Budget:
-        return Budget(self, check_positive(f"budget on {self!r}", limit))
+        return Budget(self, check_nonnegative(f"budget on {self!r}", limit))
 
     def __ge__(self, other: object) -> Budget:
         raise InvalidParameterError("budgets are upper limits: write term <= P")
@@ -403,7 +403,8 @@ class Budget:
     def __post_init__(self) -> None:
         if not isinstance(self.term, Term):
             raise InvalidParameterError(f"a budget bounds a term such as StatePower(), got {self.term!r:.60}")
-        object.__setattr__(self, "limit", check_positive(f"budget on {self.term!r}", self.limit))
+        # >= 0: a budget may equal the least power, which is 0 for motor power on a stable world
+        object.__setattr__(self, "limit", check_nonnegative(f"budget on {self.term!r}", self.limit))
 
     def value(self, loop: LinearLoop, C: ArrayLike) -> float:
         """The term's value at ``C`` (compare with :attr:`limit`)."""

@@ -286,7 +286,7 @@ def test_objective_parameters() -> None:
         True * pictl.PI()
     with pytest.raises(pictl.InvalidParameterError, match="cannot divide an objective by zero"):
         pictl.PI() / 0
-    with pytest.raises(pictl.InvalidParameterError, match="must be > 0"):
+    with pytest.raises(pictl.InvalidParameterError, match=r"budget on StatePower\(\) must be >= 0, got -1.0"):
         _ = pictl.StatePower() <= -1.0
     with pytest.raises(pictl.InvalidParameterError, match="budgets are upper limits"):
         _ = pictl.StatePower() >= 1.0

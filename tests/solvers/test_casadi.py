@@ -471,9 +471,9 @@ def test_negative_penalty_coefficient_raises(penalty: pictl.Term) -> None:
         solvers.maximize(loop, pictl.PI() + 0.1 * penalty, "casadi")
 
 
-def test_non_positive_budget_is_rejected_by_pictl() -> None:
-    with pytest.raises(pictl.InvalidParameterError):
-        pictl.StatePower() <= 0.0  # noqa: B015
+def test_negative_budget_is_rejected_by_pictl() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="must be >= 0"):
+        pictl.StatePower() <= -1.0  # noqa: B015
 
 
 def test_bad_starts_raise() -> None:

@@ -57,8 +57,8 @@ def test_bad_arguments(loop: pictl.LinearLoop) -> None:
         solvers.maximize(loop, "PI")  # type: ignore[arg-type]
     with pytest.raises(pictl.PictlError, match="constraints must be pictl.Budget"):
         solvers.maximize(loop, pictl.PI(), constraints=[3.0])  # type: ignore[list-item]
-    with pytest.raises(pictl.PictlError, match="must be > 0"):
-        pictl.StatePower() <= 0.0  # noqa: B015 - the comparison builds a Budget, which raises
+    with pytest.raises(pictl.PictlError, match="must be >= 0"):
+        pictl.StatePower() <= -1e-300  # noqa: B015 - the comparison builds a Budget, which raises
 
 
 def test_status_ok_flags() -> None:
@@ -110,3 +110,25 @@ def test_maximize_rejects_an_unhashable_or_non_string_backend(backend: object, l
 def test_maximize_names_an_option_given_an_int_beyond_the_float_range(key: str, loop: pictl.LinearLoop) -> None:
     with pytest.raises(pictl.InvalidParameterError, match=f"option '{key}' must be .*, got 1000000"):
         solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), **{key: 10**400})
+
+
+# -- issue 17, item 7: a budget equal to the least power (0 for motor power on a stable world) ----------
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi", "auto"])
+def test_zero_motor_budget_on_a_stable_world_is_met_by_C_zero(backend: str) -> None:
+    loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.8)
+    assert pictl.least_power(loop, pictl.MotorPower())[0] == 0.0
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    r = solvers.maximize(loop, K, backend, constraints=[pictl.MotorPower() <= 0])
+    assert r.status is solvers.Status.OPTIMAL, r.message
+    assert r.C is not None and np.array_equal(r.C, np.zeros((1, 3)))
+    assert r.value == r.bound == pytest.approx(K.value(loop, np.zeros((1, 3))), rel=1e-15)
+    assert r.value == pytest.approx(-0.00622117605847472, rel=1e-9)
+
+
+def test_zero_budget_on_an_unstable_world_is_infeasible() -> None:
+    loop = pictl.random_loop(3, 1, seed=4, spectral_radius=1.3)
+    r = solvers.maximize(loop, pictl.PI(), constraints=[pictl.WeightDecay() <= 0])
+    assert r.status is solvers.Status.INFEASIBLE
+    assert "allows only C = 0" in r.message
