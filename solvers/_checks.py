@@ -4,10 +4,33 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from pictl import Budget, Objective, PictlError
+from pictl import Budget, InvalidParameterError, MotorPower, Objective, PictlError, StatePower, WeightDecay
 from pictl._validation import check_loop
 
-__all__ = ["check_problem"]
+__all__ = ["check_penalty_signs", "check_problem"]
+
+
+def check_penalty_signs(objective: Objective) -> None:
+    """Refuse a StatePower, MotorPower or WeightDecay term with a positive weight (a bonus, not a penalty).
+
+    Checked at the front door, so that every backend gives the same answer to the same problem.
+
+    Raises
+    ------
+    InvalidParameterError
+        In ``PI - lam * Penalty`` the coefficient ``lam`` is < 0.
+    """
+    pen = {"StatePower": 0.0, "MotorPower": 0.0, "WeightDecay": 0.0}
+    for w, term in objective.terms:
+        for cls in (StatePower, MotorPower, WeightDecay):
+            if isinstance(term, cls):
+                pen[cls.__name__] += float(w)
+    for name, w in pen.items():
+        if w > 0.0:
+            raise InvalidParameterError(
+                f"penalty weights must be >= 0: the objective contains +{w:g} * {name}(), i.e. "
+                f"PI - lam * {name}() with lam = {-w:g} < 0. Write the penalty as PI() - lam * {name}() with lam >= 0."
+            )
 
 
 def check_problem(loop: object, objective: object, constraints: Sequence[object] = ()) -> tuple[Budget, ...]:
@@ -31,4 +54,5 @@ def check_problem(loop: object, objective: object, constraints: Sequence[object]
     for c in out:
         if not isinstance(c, Budget):
             raise PictlError(f"constraints must be pictl.Budget objects (term <= P), got {type(c).__name__}")
+    check_penalty_signs(objective)
     return out  # type: ignore[return-value]

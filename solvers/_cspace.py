@@ -39,6 +39,7 @@ from pictl import (
 )
 
 __all__ = [
+    "MAX_ITER",
     "CSpaceOutcome",
     "Evaluator",
     "local_optimum",
@@ -53,6 +54,8 @@ BAD_VALUE = 1e10
 RHO_MAX = 1e7
 #: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems).
 SLSQP_MAX_SIZE = 400
+#: Default iteration limit of each L-BFGS-B run.
+MAX_ITER = 20000
 #: Restarts of L-BFGS-B with scaled variables after a line search that did not converge.
 RESTARTS = 3
 METHODS = ("auto", "lbfgs", "auglag", "slsqp")
@@ -301,16 +304,18 @@ def _lbfgs(
     res = run(fun, x0, gtol)
     nit, msg = int(res.nit), str(res.message)
     for k in range(1, RESTARTS + 1):
-        if res.success or float(np.max(np.abs(res.jac), initial=0.0)) <= gtol:
+        # only a failed line search restarts (status 2), not an iteration limit (status 1)
+        if res.success or res.status != 2 or float(np.max(np.abs(res.jac), initial=0.0)) <= gtol:
             break
         s, xs, f_end = 10.0**-k, np.array(res.x, dtype=float), float(res.fun)
         new = run(_scaled(fun, xs, s), np.zeros_like(xs), s * gtol)
         nit += int(new.nit)
         msg += f"; restart {k} (variables scaled by {s:g}): {new.message}"
         if float(new.fun) <= f_end:
-            res = so.OptimizeResult(x=xs + s * new.x, fun=new.fun, jac=new.jac / s, success=new.success)
+            res = so.OptimizeResult(x=xs + s * new.x, fun=new.fun, jac=new.jac / s, success=new.success,
+                                    status=new.status)
         else:
-            res = so.OptimizeResult(x=xs, fun=f_end, jac=res.jac, success=False)
+            res = so.OptimizeResult(x=xs, fun=f_end, jac=res.jac, success=False, status=2)
     res.nit, res.message = nit, msg
     return res
 
@@ -335,7 +340,7 @@ def local_optimum(
     method: str = "auto",
     gtol: float = 1e-9,
     ftol: float = 1e-15,
-    max_iter: int = 20000,
+    max_iter: int = MAX_ITER,
     maxcor: int = 20,
     feas_tol: float = 1e-9,
     multipliers: Sequence[float] | None = None,

@@ -58,6 +58,14 @@ def choose(
     if isinstance(backend, str) and backend == "auto":
         convex = BACKENDS["cvxpy"]
         names = {f for f in convex.Options.__dataclass_fields__}
+        both = names | set(BACKENDS["casadi"].Options.__dataclass_fields__)
+        unknown = sorted(set(options) - both)
+        if unknown:  # the user chose "auto", not casadi: say that neither backend takes it
+            raise InvalidParameterError(
+                f"unknown option(s) {', '.join(map(repr, unknown))} for backend 'auto': neither the cvxpy nor the "
+                f"casadi backend takes them; cvxpy takes {', '.join(sorted(names))}; casadi takes "
+                f"{', '.join(sorted(BACKENDS['casadi'].Options.__dataclass_fields__))}"
+            )
         if set(options) <= names and available()["cvxpy"]:
             try:
                 opts = parse_options(convex.name, convex.Options, options)

@@ -31,6 +31,7 @@ from pictl import (
     WeightDecay,
 )
 from pictl._validation import as_matrix, as_real_array
+from solvers._checks import check_penalty_signs
 
 __all__ = [
     "Controller",
@@ -106,12 +107,7 @@ def objective_weights(objective: Objective) -> Weights:
             for cls, name in _PENALTIES:
                 if isinstance(term, cls):
                     pen[name] += float(w)
-    for name, w in pen.items():
-        if w > 0.0:
-            raise InvalidParameterError(
-                f"penalty weights must be >= 0: the objective contains +{w:g} * {name}(), i.e. "
-                f"PI - lam * {name}() with lam = {-w:g} < 0. Write the penalty as PI() - lam * {name}() with lam >= 0."
-            )
+    check_penalty_signs(objective)
     tau_max = max(w_pi) if w_pi else 1
     return Weights(
         tuple(w_pi.get(t, 0.0) for t in range(1, tau_max + 1)), pen["StatePower"], pen["MotorPower"], pen["WeightDecay"]

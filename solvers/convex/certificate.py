@@ -41,7 +41,7 @@ from pictl import (
     UnstableLoopError,
     spectral_radius,
 )
-from solvers._cspace import CSpaceOutcome, local_optimum
+from solvers._cspace import MAX_ITER, CSpaceOutcome, local_optimum
 from solvers._result import Status
 from solvers.convex.problem import analyse
 
@@ -462,6 +462,7 @@ def certified_optimum(
     gtol: float = 1e-6,
     max_rounds: int = 3,
     verbose: bool = False,
+    max_iter: int | None = None,
 ) -> CertifiedOutcome:
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
@@ -489,6 +490,8 @@ def certified_optimum(
     max_rounds : int
     verbose : bool
         Print one line per round (local solve, gap, null-space dimension of the certificate).
+    max_iter : int, optional
+        L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._cspace.local_optimum`).
 
     Returns
     -------
@@ -522,7 +525,7 @@ def certified_optimum(
         for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
-                                  multipliers=mult)
+                                  multipliers=mult, max_iter=MAX_ITER if max_iter is None else max_iter)
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break

@@ -54,7 +54,7 @@ def solve_cspace_route(
 ) -> tuple[Result, CertifiedOutcome]:
     """Run the certified controller-space route; the caller decides on a fallback from the status."""
     out = certified_optimum(loop, objective, constraints, C0=opts.initial, verify_tol=opts.verify_tol,
-                            verbose=opts.verbose)
+                            verbose=opts.verbose, max_iter=opts.max_iter)
     stats: dict[str, Any] = {
         "formulation": "controller space + Lagrange dual certificate",
         "gap": out.gap,

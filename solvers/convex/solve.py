@@ -80,6 +80,8 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         (exact program) or the relaxation's optimum (motor power); ``route`` what ran.
     """
     t0 = time.perf_counter()
+    if opts.initial is not None:  # checked whichever route runs (ShapeError naming the expected shape)
+        loop.check_controller(opts.initial, "initial")
     if opts.parameterization is not None:
         return Result(Status.NOT_SUPPORTED, PARAMETERIZATION_MESSAGE.format(par=opts.parameterization), BACKEND,
                       solve_time=time.perf_counter() - t0)
@@ -109,8 +111,16 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         lifted = _never_infeasible(solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0),
                                    constraints)
         if first is None:
-            return lifted
+            return _unused_initial(lifted, opts)
         return _after(first, lifted) if lifted.ok or not first.ok else first
+
+
+def _unused_initial(res: Result, opts: ConvexOptions) -> Result:
+    """Say so when ``initial=`` was given but the route that ran has no use for a start."""
+    if opts.initial is None:
+        return res
+    return dataclasses.replace(res, message=res.message + f"; initial= is used only by the controller-space route "
+                               f"(method='cspace'): the {res.route} route ran without it")
 
 
 def _never_infeasible(res: Result, constraints: tuple[Budget, ...]) -> Result:

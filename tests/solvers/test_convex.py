@@ -301,13 +301,25 @@ def test_no_penalty_is_unbounded() -> None:
 
 
 @pytest.mark.parametrize(
+    ("objective", "term"),
+    [
+        (pictl.PI() + 0.1 * pictl.StatePower(), "StatePower"),
+        (pictl.PI() - 0.1 * pictl.StatePower() + 0.1 * pictl.MotorPower(), "MotorPower"),
+        (0.1 * pictl.StatePower() - pictl.PI(), "StatePower"),
+    ],
+)
+def test_a_bonus_on_a_penalty_term_is_refused_as_by_casadi(objective: pictl.Objective, term: str) -> None:
+    # issue 17, item 4: the same answer from both backends (cvxpy said not_supported, casadi raised)
+    loop = random_loop(3, 1, seed=1)
+    with pytest.raises(pictl.InvalidParameterError, match=rf"^penalty weights must be >= 0: .* \* {term}\(\)"):
+        solvers.maximize(loop, objective, "cvxpy")
+
+
+@pytest.mark.parametrize(
     ("objective", "constraints", "needle"),
     [
         (pictl.PI(tau=2) - 0.1 * pictl.StatePower(), (), "tau=2"),
         (pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.WeightDecay(), (), "WeightDecay"),
-        (pictl.PI() + 0.1 * pictl.StatePower(), (), "bonus"),
-        (pictl.PI() - 0.1 * pictl.StatePower() + 0.1 * pictl.MotorPower(), (), "bonus"),
-        (0.1 * pictl.StatePower() - pictl.PI(), (), "negative weight on PI"),
         (pictl.PI() - 0.1 * pictl.StatePower(), (pictl.PI() <= 2.0,), "only StatePower and MotorPower budgets"),
     ],
 )

@@ -132,3 +132,46 @@ def test_zero_budget_on_an_unstable_world_is_infeasible() -> None:
     r = solvers.maximize(loop, pictl.PI(), constraints=[pictl.WeightDecay() <= 0])
     assert r.status is solvers.Status.INFEASIBLE
     assert "allows only C = 0" in r.message
+
+
+# -- issue 17, item 4: every option acts on the route that runs, or is refused ------------------------
+
+
+def test_cvxpy_refuses_an_initial_controller_of_the_wrong_shape() -> None:
+    loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    for backend in ("cvxpy", "casadi"):
+        with pytest.raises(pictl.ShapeError, match=r"must have shape \(1, 3\), got \(3, 1\)"):
+            solvers.maximize(loop, K, backend, initial=np.zeros((3, 1)))
+
+
+def test_cvxpy_says_when_the_route_that_ran_does_not_use_initial() -> None:
+    loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.8)
+    r = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy", initial=np.zeros((1, 3)))
+    assert r.status is solvers.Status.OPTIMAL and r.route == "newton"
+    assert "initial= is used only by the controller-space route (method='cspace'): the newton route ran" in r.message
+
+
+def test_max_iter_acts_on_the_controller_space_route() -> None:
+    loop = pictl.random_loop(30, 3, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    r = solvers.maximize(loop, K, "cvxpy", method="cspace", max_iter=1)
+    assert r.route == "cspace+dual" and r.iterations == 1
+    assert r.status is solvers.Status.FAILED
+    assert "ITERATIONS REACHED LIMIT" in r.message
+
+
+def test_a_negative_penalty_gets_the_same_answer_from_every_backend() -> None:
+    loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - (-0.1) * pictl.StatePower()
+    for backend in ("cvxpy", "casadi", "auto"):
+        with pytest.raises(pictl.InvalidParameterError, match=r"^penalty weights must be >= 0: the objective "
+                           r"contains \+0\.1 \* StatePower\(\)"):
+            solvers.maximize(loop, K, backend)
+
+
+def test_auto_names_itself_and_both_backends_for_an_unknown_option() -> None:
+    loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.8)
+    with pytest.raises(pictl.InvalidParameterError, match=r"^unknown option\(s\) 'bogus' for backend 'auto': neither "
+                       r"the cvxpy nor the casadi backend takes them; cvxpy takes .*; casadi takes .*starts"):
+        solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "auto", bogus=1)
