@@ -334,11 +334,12 @@ def start_radius(loop: LinearLoop) -> float:
 
     Modes of ``T`` that ``V`` cannot reach (PBH test, :func:`pictl.uncontrollable_modes`) stay
     eigenvalues of every ``R = T + V C``; a stable loop with such a mode at 0.99 has no start
-    below 0.98, so the threshold moves halfway between that mode and the unit circle.
+    below 0.98, so the threshold moves halfway between that mode and the unit circle (with no
+    cap below that: a fixed mode at 0.999999 gives 0.9999995, and C = 0 of a stable T qualifies).
     """
     fixed = pictl.uncontrollable_modes(loop)
     slowest = float(np.max(np.abs(fixed))) if fixed.size else 0.0
-    return min(max(0.98, 0.5 * (1.0 + slowest)), 0.999)
+    return max(0.98, 0.5 * (1.0 + slowest)) if slowest < 1.0 else 0.999
 
 
 def base_gain(loop: LinearLoop, rho_max: float) -> Array | None:
