@@ -254,11 +254,14 @@ def sweep(
 
     store = None
     if out is not None:
-
-        store = Store(out)
-        for k, res in store.finished(by_key).items():
-            for i in by_key[k]:
-                results[i] = res
+        store = Store(out)  # takes the store's lock (StoreLockedError when another sweep writes there)
+        try:
+            for k, res in store.finished(by_key).items():
+                for i in by_key[k]:
+                    results[i] = res
+        except BaseException:
+            store.close()
+            raise
     todo = [idx[0] for k, idx in by_key.items() if results[idx[0]] is None]
     stats.reused = len(tasks) - len(todo)
     bar = _Progress(progress, len(tasks), stats.reused)
@@ -276,14 +279,16 @@ def sweep(
         stats.workers = tuple(sorted(set(stats.worker_of.values())))
         stats.failed = sum(1 for r in results if r is not None and _failed(r))
         if store is not None:
-
-            store.flush()
-            store.write_summary(summarize([t.kind for t in tasks], results, {
-                "computed": stats.computed, "reused": stats.reused, "failed": stats.failed, "lost": stats.lost,
-                "interrupted": stats.interrupted, "elapsed": stats.elapsed, "workers": list(stats.workers),
-                "chunks": stats.chunks, "chunk_size": stats.chunk_size, "run": store.run,
-                "scheduler": scheduler or f"LocalCluster({workers or os.cpu_count()} workers)",
-            }))
+            try:
+                store.flush()
+                store.write_summary(summarize([t.kind for t in tasks], results, {
+                    "computed": stats.computed, "reused": stats.reused, "failed": stats.failed, "lost": stats.lost,
+                    "interrupted": stats.interrupted, "elapsed": stats.elapsed, "workers": list(stats.workers),
+                    "chunks": stats.chunks, "chunk_size": stats.chunk_size, "run": store.run,
+                    "scheduler": scheduler or f"LocalCluster({workers or os.cpu_count()} workers)",
+                }))
+            finally:
+                store.close()
     res_list = SweepResults(results)
     res_list.stats = stats
     return res_list

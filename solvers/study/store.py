@@ -3,7 +3,9 @@
 Layout of ``DIR``::
 
     DIR/parts/part-<run>-<seq>.parquet   one file per flush, appended while the sweep runs
+    DIR/parts/corrupt/                   unreadable parts moved aside by a rerun (their tasks recomputed)
     DIR/summary.json                     counts by kind, status and conclusion; timings (rewritten per run)
+    DIR/.lock                            held (an OS file lock, ``fcntl.flock``) by the one sweep writing
 
 Every row holds the task's hash ``key``, its ``kind``, its parameters (``n``, ``m``,
 ``backend``, ``objective``, ``rule``, ``options`` as JSON and one column per ``label``
@@ -12,32 +14,57 @@ entry, e.g. the grid point of a spec file), the outcome (``status``, ``message``
 solver, ``wall_time`` of the task on its worker), the worker, the controller ``C`` and
 the whole result pickled (``result``), from which a rerun restores it instead of
 computing it again. :func:`read_table` reads every part into one ``pyarrow.Table``
-(``.to_pydict()``, or ``.to_pandas()`` where pandas is installed).
+(``.to_pydict()``, or ``.to_pandas()`` where pandas is installed), one row per task key (the
+last one written).
+
+A second sweep on the same ``DIR`` while one runs is refused (:class:`StoreLockedError`);
+an unreadable part (truncated, scrambled, empty) is moved to ``parts/corrupt/`` with a
+:class:`CorruptPartWarning` when a sweep opens the store, and :func:`read_table` raises
+:class:`CorruptStoreError` naming it rather than reading around it.
 
 pyarrow is imported only when a store is opened.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
 import pickle
 import time
 import uuid
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pictl import InvalidParameterError, PictlError
 from solvers._result import Result
 from solvers.study.tasks import PIBatch, Task, TaskFailure
 
 if TYPE_CHECKING:  # pragma: no cover
     import pyarrow as pa
 
-__all__ = ["Store", "read_table", "result_row", "outcome", "summarize"]
+__all__ = [
+    "CorruptPartWarning", "CorruptStoreError", "Store", "StoreLockedError", "read_table", "result_row", "outcome",
+    "summarize",
+]
+
+
+class StoreLockedError(InvalidParameterError):
+    """Another sweep holds the store's lock (``pictl sweep`` exits 2)."""
+
+
+class CorruptStoreError(PictlError):
+    """A part file of the store cannot be read (the message names it)."""
+
+
+class CorruptPartWarning(UserWarning):
+    """Unreadable part files were moved aside; their tasks are computed again."""
 
 #: Columns every row has (label columns that collide with them get a ``param_`` prefix).
 CORE_COLUMNS: tuple[str, ...] = (
@@ -156,16 +183,69 @@ def _coerce(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> list[dict[s
     return out
 
 
-def read_table(out: str | os.PathLike[str]) -> pa.Table:
-    """Every row stored in ``out`` (all part files) as one ``pyarrow.Table``; an empty table if none."""
-    import pyarrow as pa
+def _part_files(parts: Path) -> list[Path]:
+    """The part files of a ``parts`` directory (other files there, e.g. notes, are not parts)."""
+    return sorted(p for p in parts.glob("part-*.parquet") if p.is_file())
+
+
+def _read_part(path: Path, columns: Sequence[str] | None = None) -> pa.Table:
+    """One part file, or :class:`CorruptStoreError` naming it."""
     import pyarrow.parquet as pq
 
-    parts = sorted((Path(out) / "parts").glob("part-*.parquet"))
-    tables = [pq.read_table(p) for p in parts]
+    try:
+        return pq.read_table(path, columns=None if columns is None else list(columns))
+    except Exception as exc:  # noqa: BLE001 - ArrowInvalid, OSError, ...: a truncated, scrambled or empty file
+        raise CorruptStoreError(f"{path}: not a readable Parquet part of the store ({type(exc).__name__}: "
+                                f"{str(exc)[:200]}); rerun the sweep on this directory to move it aside and "
+                                "recompute its tasks") from None
+
+
+def _dedup(table: pa.Table) -> pa.Table:
+    """One row per task key: the last written (parts are read in order of their names, run then sequence)."""
+    keys = table.column("key").to_pylist()
+    last = {k: i for i, k in enumerate(keys)}
+    if len(last) == len(keys):
+        return table
+    return table.take(sorted(last.values()))
+
+
+def read_table(out: str | os.PathLike[str]) -> pa.Table:
+    """Every task stored in ``out`` (all part files) as one ``pyarrow.Table``; an empty table if none.
+
+    One row per task key (the last one written). Files in ``parts/`` that are not named
+    ``part-*.parquet`` are ignored.
+
+    Raises
+    ------
+    CorruptStoreError
+        A part file cannot be read (named in the message).
+    """
+    import pyarrow as pa
+
+    tables = [_read_part(p) for p in _part_files(Path(out) / "parts")]
     if not tables:
         return _schema([]).empty_table()
-    return pa.concat_tables(tables, promote_options="permissive")
+    return _dedup(pa.concat_tables(tables, promote_options="permissive"))
+
+
+def _lock(out: Path) -> Any:
+    """Take the store's exclusive lock (``DIR/.lock``, ``fcntl.flock``) or raise :class:`StoreLockedError`."""
+    fh = open(out / ".lock", "a+", encoding="utf-8")  # noqa: SIM115 - held until Store.close
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = fh.read().strip()
+        fh.close()
+        raise StoreLockedError(
+            f"out: {out} is in use by another sweep ({holder or 'pid unknown'}); wait for it to finish "
+            "or write to another directory"
+        ) from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"pid {os.getpid()}")
+    fh.flush()
+    return fh
 
 
 class Store:
@@ -185,6 +265,8 @@ class Store:
         self.out = Path(out)
         self.parts = self.out / "parts"
         self.parts.mkdir(parents=True, exist_ok=True)
+        self._lock = _lock(self.out)
+        self.quarantined = self._quarantine()
         self.run = f"{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{uuid.uuid4().hex[:6]}"
         self.flush_rows = flush_rows
         self.flush_seconds = flush_seconds
@@ -199,10 +281,10 @@ class Store:
 
         wanted = set(keys)
         found: dict[str, Any] = {}
-        for p in sorted(self.parts.glob("part-*.parquet")):
+        for p in _part_files(self.parts):
             try:
                 t = pq.read_table(p, columns=["key", "result"])
-            except Exception:  # noqa: BLE001 - a truncated part (killed mid-write) is skipped, its tasks rerun
+            except Exception:  # noqa: BLE001 - quarantined when the store opened; a race: its tasks rerun
                 continue
             for k, blob in zip(t.column("key").to_pylist(), t.column("result").to_pylist(), strict=False):
                 if k in wanted and k not in found and blob is not None:
@@ -235,6 +317,32 @@ class Store:
         os.replace(tmp, path)
         self._seq += 1
         self.rows_written += len(rows)
+
+    def _quarantine(self) -> list[Path]:
+        """Move unreadable part files to ``parts/corrupt/`` (warning with their names); their tasks rerun."""
+        bad: list[Path] = []
+        for p in _part_files(self.parts):
+            try:
+                _read_part(p, ["key"])
+            except CorruptStoreError:
+                dest = self.parts / "corrupt"
+                dest.mkdir(exist_ok=True)
+                target = dest / p.name
+                os.replace(p, target)
+                bad.append(target)
+        if bad:
+            warnings.warn(CorruptPartWarning(
+                f"{len(bad)} unreadable part file(s) moved to {self.parts / 'corrupt'} and their tasks computed again: "
+                + ", ".join(p.name for p in bad)), stacklevel=3)
+        return bad
+
+    def close(self) -> None:
+        """Release the store's lock (idempotent)."""
+        if self._lock is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+            self._lock = None
 
     def write_summary(self, summary: Mapping[str, Any]) -> Path:
         """Write ``summary.json`` (atomically)."""

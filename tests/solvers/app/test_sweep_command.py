@@ -59,3 +59,19 @@ def test_sweep_command_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["sweep", str(spec), "--out", str(tmp_path / "i"), "--quiet"]) == 130
     assert "rerun the same command to resume" in capsys.readouterr().err
     assert main(["sweep", str(spec), "--workers", "2", "--scheduler", "tcp://x:1"]) == 2
+
+
+def test_a_second_sweep_on_the_same_out_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # issue 17, item 9: two sweeps on one --out both computed everything
+    from solvers.study.store import Store
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "out"
+    first = Store(out)  # a sweep holding the store
+    try:
+        assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "synchronous", "--quiet"]) == 2
+        assert f"out: {out} is in use by another sweep (pid " in capsys.readouterr().err
+    finally:
+        first.close()
+    assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "synchronous", "--quiet"]) == 0
