@@ -148,12 +148,31 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             client = distributed.Client(scheduler, set_as_default=False)
         yield client
     finally:
-        if client is not None:
-            with contextlib.suppress(Exception):
-                client.close(timeout=10)
-        if cluster is not None:
-            with contextlib.suppress(Exception):
-                cluster.close(timeout=10)
+        # client first (it cancels its futures), then the cluster; callbacks still queued on the
+        # event loop when Ctrl-C lands (as_completed's trackers) may log tracebacks as the loop
+        # stops (tornado: "NameError: cannot access free variable 'future'"): silenced meanwhile
+        with _quiet_loggers():
+            if client is not None:
+                with contextlib.suppress(Exception):
+                    client.close(timeout=10)
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close(timeout=10)
+
+
+@contextlib.contextmanager
+def _quiet_loggers() -> Iterator[None]:
+    """Silence the loggers of tornado, asyncio and distributed while a client and cluster shut down."""
+    loggers = [logging.getLogger(n) for n in ("tornado", "tornado.application", "asyncio", "distributed")]
+    saved = [(lg.level, lg.disabled) for lg in loggers]
+    for lg in loggers:
+        lg.disabled = True
+    try:
+        yield
+    finally:
+        for lg, (level, disabled) in zip(loggers, saved, strict=True):
+            lg.setLevel(level)
+            lg.disabled = disabled
 
 
 class _Progress:
@@ -380,6 +399,7 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
                 while queue and len(meta) < max_inflight:
                     submit_next()
         finally:
+            ac.clear()  # drop the iterator's pending trackers before the futures and the client go
             for f in list(meta):
                 with contextlib.suppress(Exception):
                     f.cancel()

@@ -75,3 +75,47 @@ def test_a_second_sweep_on_the_same_out_exits_2(tmp_path: Path, capsys: pytest.C
     finally:
         first.close()
     assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "synchronous", "--quiet"]) == 0
+
+
+def test_ctrl_c_on_a_local_cluster_sweep_prints_no_traceback_and_resumes(tmp_path: Path) -> None:
+    # issue 17, item 10: a real SIGINT to `pictl sweep --workers 2` (a LocalCluster), sent once the
+    # first part file is on disk (a state, not a clock); exit 130, no traceback, an exact resume
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[3]
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC.replace("seeds = 2", "seeds = 30"))  # 60 tasks: far more than the first flush holds
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "solvers.app.cli", "sweep", str(spec), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen([*cmd, "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 300  # a safety net for a hung child, not an assertion on speed
+        while not list((out / "parts").glob("part-*.parquet")) and proc.poll() is None:
+            assert time.monotonic() < deadline, "no part file was written"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = err.decode()
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and "Error" not in text, text
+    assert "interrupted; finished tasks are kept in" in text
+    assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "synchronous", "--quiet"]) == 0
+    resumed = json.loads((out / "summary.json").read_text())
+    assert resumed["tasks"] == 60 and resumed["computed"] + resumed["reused"] == 60 and resumed["reused"] >= 1
+    ref = tmp_path / "ref"
+    assert main(["sweep", str(spec), "--out", str(ref), "--scheduler", "synchronous", "--quiet"]) == 0
+    from solvers.study.store import read_table
+
+    got = {k: v for k, v in zip(*read_table(out).select(["key", "value"]).to_pydict().values(), strict=True)}
+    want = {k: v for k, v in zip(*read_table(ref).select(["key", "value"]).to_pydict().values(), strict=True)}
+    assert got.keys() == want.keys()
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v, rel=1e-9)
