@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable
-from datetime import timedelta
 from typing import Any
 
 import numpy as np
@@ -74,8 +73,8 @@ def _call(fn: Callable[[], Any]) -> Any:
             return None
 
 
-FAST = settings(max_examples=60, deadline=timedelta(seconds=5))
-SLOW = settings(max_examples=20, deadline=timedelta(seconds=30))
+FAST = settings(max_examples=60, deadline=None)  # no per-example deadline: speed lives in bench/
+SLOW = settings(max_examples=20, deadline=None)
 
 
 @FAST

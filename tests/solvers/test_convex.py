@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 
+import clarabel as _clarabel  # noqa: F401 - the backends are required dependencies: a failed import fails the suite
+import cvxpy as _cvxpy  # noqa: F401
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -22,10 +24,6 @@ import solvers.convex.exact
 import solvers.convex.motor
 from solvers import Status
 from solvers._blas_threads import single_blas_thread
-
-pytest.importorskip("cvxpy")
-pytest.importorskip("clarabel")
-
 from solvers.convex import CONVEX, ConvexOptions  # noqa: E402
 from solvers.convex.conic import STATUS_MAP  # noqa: E402
 from solvers.convex.newton import NewtonOutcome, NewtonStop  # noqa: E402

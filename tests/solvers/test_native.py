@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 import time
 
 import pytest
@@ -61,10 +60,21 @@ def test_an_interrupt_swallowed_by_native_code_is_raised_afterwards() -> None:
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_a_casadi_multistart_at_once() -> None:
+def test_ctrl_c_stops_a_casadi_multistart_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a state, not a clock: SIGINT arrives inside the third IPOPT start; no fourth start runs
+    import solvers.casadi.solve as casadi_solve
+
+    real = casadi_solve.run_start
+    calls: list[int] = []
+
+    def counting(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)  # lands while this start runs (IPOPT swallows it)
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(casadi_solve, "run_start", counting)
     loop = pictl.random_loop(12, 3, seed=1, spectral_radius=0.9)
-    threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
-    t0 = time.perf_counter()
     with pytest.raises(KeyboardInterrupt):
         solvers.maximize(loop, pictl.PI(2) - 0.1 * pictl.StatePower(), backend="casadi", starts=400)
-    assert time.perf_counter() - t0 < 10.0
+    assert len(calls) == 3

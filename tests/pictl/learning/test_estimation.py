@@ -109,17 +109,11 @@ def test_bad_estimation_input() -> None:
         L.estimate_pi(np.ones((100, 2)))
 
 
-def test_cost_is_linear_in_the_samples() -> None:
-    """10^6 samples of n = 10 well within a second here (the bench holds the 1 s target); generous bound."""
-    import time
-
+def test_a_million_samples_of_independent_data() -> None:
+    """10^6 samples of n = 10 (their speed, the 1 s target, lives in bench/bench_learning.py)."""
     S = np.random.default_rng(0).standard_normal((1_000_000, 10))
-    L.estimate_pi(S[:1000])
-    t0 = time.perf_counter()
     est = L.estimate_pi(S)
-    elapsed = time.perf_counter() - t0
     assert est.n_samples == 999_999 and est.contains(0.0)
-    assert elapsed < 3.0
 
 
 def test_nonstationary_data_falls_back_to_the_iid_correction() -> None:
