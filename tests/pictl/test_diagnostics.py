@@ -104,3 +104,12 @@ def test_finite_difference_gradient_bad_types(objective, loop) -> None:
         pictl.finite_difference_gradient(objective, loop, np.zeros((2, 2)))
     with pytest.raises(pictl.InvalidParameterError, match="must be a pictl"):
         pictl.check_gradient(objective, loop, np.zeros((2, 2)))
+
+
+def test_check_gradient_measures_the_known_error_of_a_wrong_gradient() -> None:
+    # WrongPI's gradient is exactly 1.5x the true one: the relative error is 0.5, the max error half the largest entry
+    loop, C = make_loop()
+    res = pictl.check_gradient(WrongPI(), loop, C)
+    g = pictl.PI().gradient(loop, C)
+    assert res.rel_error == pytest.approx(0.5, abs=1e-7)
+    assert res.max_abs_error == pytest.approx(0.5 * float(np.max(np.abs(g))), rel=1e-6)

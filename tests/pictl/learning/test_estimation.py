@@ -242,3 +242,25 @@ def test_estimation_arguments_raise_pictl_errors() -> None:
     for bad in ("3", None, [1], float("nan")):
         with pytest.raises(pictl.PictlError, match="x must"):
             est.contains(bad)
+
+
+def _digamma_exact(x2: int) -> float:
+    """``psi(x2 / 2)`` for an integer ``x2 >= 1`` from its closed forms (exact rational sums, Euler's gamma).
+
+    ``psi(k) = -gamma + sum_{j<k} 1/j``; ``psi(k + 1/2) = -gamma - 2 ln 2 + sum_{j<=k} 2 / (2j - 1)``.
+    """
+    from fractions import Fraction
+
+    gamma = 0.57721566490153286060651209008240243
+    if x2 % 2 == 0:
+        k = x2 // 2
+        return -gamma + float(sum((Fraction(1, j) for j in range(1, k)), Fraction(0)))
+    k = (x2 - 1) // 2
+    return -gamma - 2.0 * np.log(2.0) + float(sum((Fraction(2, 2 * j - 1) for j in range(1, k + 1)), Fraction(0)))
+
+
+@pytest.mark.parametrize(("d", "nu"), [(1, 5), (2, 10), (4, 7), (10, 399), (3, 3)])
+def test_wishart_logdet_bias_equals_the_exact_digamma_sum(d: int, nu: int) -> None:
+    # E ln det S - ln det Sigma = d ln(2 / nu) + sum_i psi((nu - i + 1) / 2); off by 1 % used to pass
+    ref = d * np.log(2.0 / nu) + sum(_digamma_exact(nu - i + 1) for i in range(1, d + 1))
+    assert L.wishart_logdet_bias(d, nu) == pytest.approx(ref, rel=1e-13, abs=1e-15)

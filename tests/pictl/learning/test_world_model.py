@@ -138,3 +138,33 @@ def test_world_model_arguments_are_checked_with_pictl_errors(tmp_path: object) -
     for bad in ("3", [[1, 2], [3]], np.ones((2, 3)), np.zeros(0)):
         with pytest.raises(pictl.PictlError, match="M"):
             L.condition_numbers(bad)
+
+
+# -- issue 17: values checked against independent least squares --------------------------------------
+
+
+def test_batch_fit_equals_the_normal_equations_including_the_noise_covariance() -> None:
+    # T off by 1e-6 relative used to pass; here [T V] and the residual covariance to 1e-12
+    s, a, s1 = _data(motor=0.7, N=1500, K=2, seed=3)
+    fit = L.fit_world_model(s, a, s1)
+    X = np.concatenate((s.reshape(-1, 2), a.reshape(-1, 2)), axis=1)
+    Y = s1.reshape(-1, 2)
+    theta = np.linalg.solve(X.T @ X, X.T @ Y).T  # normal equations: an independent route to lstsq
+    np.testing.assert_allclose(fit.T, theta[:, :2], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(fit.V, theta[:, 2:], rtol=1e-12, atol=1e-13)
+    E = Y - X @ theta.T
+    D = E.T @ E / (X.shape[0] - 4)  # unbiased: N - (n + m) degrees of freedom
+    np.testing.assert_allclose(fit.noise_covariance, D, rtol=1e-11, atol=1e-14)
+    assert fit.n_samples == 3000
+
+
+def test_rls_without_forgetting_equals_the_ridge_closed_form() -> None:
+    # RLS from P = delta I, theta = 0 with forgetting 1 is exactly ridge regression with penalty 1/delta
+    s, a, s1 = _data(motor=0.7, N=600, K=1, seed=4)
+    delta = 10.0
+    rls = L.RecursiveLeastSquares(2, 2, forgetting=1.0, delta=delta).fit(s, a, s1)
+    X = np.concatenate((s[:, 0], a[:, 0]), axis=1)
+    Y = s1[:, 0]
+    theta = np.linalg.solve(X.T @ X + np.eye(4) / delta, X.T @ Y).T
+    np.testing.assert_allclose(rls.T[0], theta[:, :2], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rls.V[0], theta[:, 2:], rtol=1e-10, atol=1e-12)
