@@ -88,7 +88,8 @@ def test_core_functions_take_any_input(R: Any, D: Any, tau: Any) -> None:
     ):
         out = _call(fn)
         if out is not None:
-            assert np.all(np.isfinite(out)) or np.any(np.isnan(out))  # NaN only where on_unstable asks
+            # on_unstable is "raise" here: an answer is finite everywhere, or the call raised a pictl error
+            assert np.all(np.isfinite(out)), out
 
 
 @FAST

@@ -13,7 +13,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import pictl
@@ -249,8 +249,7 @@ def test_near_boundary_spectra_reach_1e9_or_warn(problem: tuple[np.ndarray, np.n
     """
     R, D, nearly_defective = problem
     rho = float(pictl.spectral_radius(R))
-    if not rho < 1.0 - 5e-7:  # rounding of P L P^-1 may push the radius up; the target is rho <= 1 - 1e-6
-        return
+    assume(rho < 1.0 - 5e-7)  # rounding of P L P^-1 may push the radius up; the target is rho <= 1 - 1e-6
     pi_ref, tr_ref, _ = exact_reference(R, D)
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always", pictl.AccuracyWarning)
@@ -266,6 +265,8 @@ def test_near_boundary_spectra_reach_1e9_or_warn(problem: tuple[np.ndarray, np.n
         assert err <= 1e-9 and est == 0.0, (err_pi, err_tr, est)
     elif err > 1e-7:  # nearly defective (the Stein equation itself is ill-conditioned): a warning of the right order
         assert est > 1e-9 and 30.0 * est >= err, (err_pi, err_tr, est)
+    else:  # within 1e-7 (the estimate may stay below the threshold there): a warning, if any, claims > 1e-9
+        assert err <= 1e-7 and (est == 0.0 or est > 1e-9), (err_pi, err_tr, est)
 
 
 @settings(max_examples=40, deadline=None)

@@ -122,9 +122,15 @@ def test_rule_parameters_the_rule_rejects_name_the_file() -> None:
 
 
 def test_examples_load() -> None:
-    for path in sorted(Path(__file__).resolve().parents[2].joinpath("examples", "loops").glob("*.toml")):
+    import tomllib
+
+    paths = sorted(Path(__file__).resolve().parents[2].joinpath("examples", "loops").glob("*.toml"))
+    assert paths
+    for path in paths:
         spec = load_loop(path)
-        assert spec.loop.n >= 1
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))["loop"]
+        np.testing.assert_array_equal(spec.loop.T, np.array(raw["T"], dtype=float))  # the file's numbers, exactly
+        np.testing.assert_array_equal(spec.loop.V, np.array(raw["V"], dtype=float).reshape(spec.loop.n, -1))
 
 
 BAD = [

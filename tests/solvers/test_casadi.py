@@ -163,8 +163,8 @@ def test_full_actuation_optimum_at_zero_gain() -> None:
     loop = full_actuation(n, sigma, seed=5)
     r = solvers.maximize(loop, pictl.PI() - lam * pictl.StatePower(), "casadi", starts=3)
     assert r.status is Status.LOCAL_OPTIMUM
-    assert r.value == pytest.approx(-lam * n * sigma**2, abs=1e-6)
-    np.testing.assert_allclose(r.R, 0.0, atol=1e-3)
+    assert r.value == pytest.approx(-lam * n * sigma**2, rel=1e-12)
+    np.testing.assert_allclose(r.R, 0.0, atol=1e-9)  # measured 2.4e-13
 
 
 @pytest.mark.parametrize("w, omega", [(0.5, 0.7), (0.4, -2.0)])

@@ -100,7 +100,8 @@ def test_magic_circle_pi_exact_route() -> None:
 def test_magic_circle_optimum_at_omega_half() -> None:
     o = cases.magic_circle_optimum(0.5)
     # with these conventions the maximum sits at phi* = -0.52 (the paper prints +0.52)
-    assert o.phi_star == pytest.approx(-0.52, abs=0.01)
+    assert o.phi_star == pytest.approx(-0.52, abs=0.005)  # the paper's rounding (it prints +0.52)
+    assert o.phi_star == pytest.approx(-0.5174063790498868, abs=1e-7)
     assert o.eig_P[0] == pytest.approx(0.87, abs=0.005)
     assert o.eig_P[1] == pytest.approx(0.49, abs=0.005)
     assert o.eig_M == pytest.approx((0.875, 0.5 * np.sqrt(1 - 1 / 16)))
