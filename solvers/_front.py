@@ -7,10 +7,8 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-import pictl
 from pictl import Budget, LinearLoop, MotorPower, Objective, PictlError, StatePower, least_power
+from solvers._budgets import meet_budgets, zero_budget
 from solvers._checks import check_problem
 from solvers._registry import choose
 from solvers._result import Result, Status
@@ -65,9 +63,10 @@ def maximize(
     if below is not None:
         return Result(Status.INFEASIBLE, below, be.name, route="none")
     if any(c.limit == 0.0 for c in cons):
-        return _zero_budget(loop, objective, cons, be.name)
+        return zero_budget(loop, objective, cons, be.name)
     scaled, k = normalised(objective)
-    return certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
+    res = rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k)
+    return certified_or_demoted(meet_budgets(loop, objective, cons, res, getattr(opts, "verify_tol", 1e-6)))
 
 
 def certified_or_demoted(result: Result) -> Result:
@@ -98,26 +97,3 @@ def _below_floor(loop: LinearLoop, constraints: tuple[Budget, ...]) -> str | Non
             return (f"budget {c.term!r} <= {c.limit:.6g} is below {floor:.6g}, the least value any stabilising "
                     "controller achieves (pictl.least_power, a Riccati solution): no controller meets it")
     return None
-
-
-def _zero_budget(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], backend: str) -> Result:
-    """A budget of 0 (at least power 0: ``MotorPower() <= 0`` with ``Sk = 0`` on a stable world).
-
-    ``Tr(C Sigma C^T) = 0`` with ``Sigma > 0``, and ``Tr(C^T C) = 0``, hold only for ``C = 0``:
-    the feasible set is that one controller, so it is the global optimum (value = bound) when
-    ``T`` is stable and every budget holds there exactly, and the problem is infeasible otherwise.
-    (A zero state-power budget is below its floor ``Tr D > 0`` and refused before.)
-    """
-    C = np.zeros((loop.m, loop.n))
-    try:
-        value = float(objective.value(loop, C))
-        broken = [c for c in constraints if c.term.value(loop, C) > c.limit]
-    except PictlError as exc:  # T unstable: C = 0, the only candidate, has no stationary distribution
-        return Result(Status.INFEASIBLE, f"a zero budget allows only C = 0, and C = 0 does not stabilise the loop "
-                      f"({exc})", backend, route="none")
-    if broken:
-        return Result(Status.INFEASIBLE, f"a zero budget allows only C = 0, which breaks {broken[0]!r}", backend,
-                      route="none")
-    ev = pictl.evaluate(loop, C)
-    return Result(Status.OPTIMAL, "a zero budget allows only C = 0 (the least-power controller): it is the optimum",
-                  backend, value=value, route="none", C=C, R=ev.R, Sigma=ev.Sigma, bound=value)

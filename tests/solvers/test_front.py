@@ -8,6 +8,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import pictl
 import solvers
@@ -175,3 +177,57 @@ def test_auto_names_itself_and_both_backends_for_an_unknown_option() -> None:
     with pytest.raises(pictl.InvalidParameterError, match=r"^unknown option\(s\) 'bogus' for backend 'auto': neither "
                        r"the cvxpy nor the casadi backend takes them; cvxpy takes .*; casadi takes .*starts"):
         solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "auto", bogus=1)
+
+
+# -- issue 17: a status is a claim -------------------------------------------------------------------
+
+
+def _kkt_residual(loop: pictl.LinearLoop, K: pictl.Objective, budgets: list[pictl.Budget], C: np.ndarray) -> float:
+    """Relative first-order residual at C: |grad K - mu grad B| with mu >= 0 fitted on the active budget."""
+    g = K.gradient(loop, C).ravel()
+    scale = 1.0 + abs(K.value(loop, C))
+    active = [b for b in budgets if b.slack(loop, C) <= 1e-7 * max(1.0, b.limit)]
+    if not active:
+        return float(np.max(np.abs(g))) / scale
+    G = np.array([b.term.gradient(loop, C).ravel() for b in active]).T
+    mu, *_ = np.linalg.lstsq(G, g, rcond=None)
+    if np.any(mu < -1e-8):
+        return float("inf")  # a budget pushing the wrong way: not a KKT point
+    return float(np.max(np.abs(g - G @ mu))) / scale
+
+
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([2, 3]), m=st.sampled_from([1, 2]),
+       lam=st.sampled_from([0.05, 0.3]), budget=st.sampled_from([None, "state", "motor"]),
+       backend=st.sampled_from(["cvxpy", "casadi"]))
+def test_every_claimed_optimum_is_a_kkt_point_meeting_its_budgets(
+    seed: int, n: int, m: int, lam: float, budget: str | None, backend: str
+) -> None:
+    loop = pictl.random_loop(n, m, seed=seed, spectral_radius=0.9)
+    K = pictl.PI() - lam * pictl.StatePower()
+    budgets: list[pictl.Budget] = []
+    if budget is not None:
+        term = pictl.StatePower() if budget == "state" else pictl.MotorPower()
+        budgets = [term <= 1.2 * pictl.least_power(loop, term)[0] + 0.1 * n]
+    r = solvers.maximize(loop, K, backend, constraints=budgets)
+    if r.status not in (solvers.Status.OPTIMAL, solvers.Status.LOCAL_OPTIMUM):
+        return
+    assert r.C is not None
+    for b in budgets:
+        assert b.value(loop, r.C) <= b.limit, (b, b.value(loop, r.C))  # met by the exact value
+    assert r.value == pytest.approx(K.value(loop, r.C), rel=1e-12, abs=1e-14)
+    assert _kkt_residual(loop, K, budgets, r.C) <= 1e-4, r.message
+
+
+def test_a_hair_over_the_budget_is_projected_onto_it() -> None:
+    # found by the property above: cvxpy's motor-power relaxation returned "optimal" at a controller whose
+    # exact motor power was 4.9e-8 (relative) above MotorPower() <= 1e-3
+    loop = pictl.random_loop(2, 1, seed=0, spectral_radius=0.9)
+    K = pictl.PI() - 0.05 * pictl.StatePower()
+    budget = pictl.MotorPower() <= 1e-3
+    r = solvers.maximize(loop, K, "cvxpy", constraints=[budget])
+    assert r.status is solvers.Status.OPTIMAL, r.message
+    assert budget.value(loop, r.C) <= 1e-3
+    assert "projected onto the budget MotorPower() <= 0.001 (the solver's answer broke it by 4.9e-08" in r.message
+    assert r.value == pytest.approx(K.value(loop, r.C), rel=1e-15)
+    assert r.bound - r.value <= 1e-6 * (1 + abs(r.value))
