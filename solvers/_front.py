@@ -20,6 +20,7 @@ from pictl import (
     WeightDecay,
     least_power,
 )
+from solvers._budgets import meet_budgets, zero_budget
 from solvers._checks import check_problem
 from solvers._registry import available, choose
 from solvers._result import ROUNDING, Result, Status, gap_status
@@ -73,8 +74,11 @@ def maximize(
     below = _below_floor(loop, cons)
     if below is not None:
         return Result(Status.INFEASIBLE, below, be.name, route="none")
+    if any(c.limit == 0.0 for c in cons):
+        return zero_budget(loop, objective, cons, be.name)
     scaled, k = normalised(objective)
-    res = certified_or_demoted(rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k))
+    res = rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k)
+    res = certified_or_demoted(meet_budgets(loop, objective, cons, res, getattr(opts, "verify_tol", 1e-6)))
     return with_one_step_bound(loop, objective, cons, res)
 
 

@@ -31,6 +31,7 @@ from pictl import (
     WeightDecay,
 )
 from pictl._validation import as_matrix, as_real_array
+from solvers._checks import check_penalty_signs
 
 __all__ = [
     "Controller",
@@ -106,12 +107,7 @@ def objective_weights(objective: Objective) -> Weights:
             for cls, name in _PENALTIES:
                 if isinstance(term, cls):
                     pen[name] += float(w)
-    for name, w in pen.items():
-        if w > 0.0:
-            raise InvalidParameterError(
-                f"penalty weights must be >= 0: the objective contains +{w:g} * {name}(), i.e. "
-                f"PI - lam * {name}() with lam = {-w:g} < 0. Write the penalty as PI() - lam * {name}() with lam >= 0."
-            )
+    check_penalty_signs(objective)
     tau_max = max(w_pi) if w_pi else 1
     return Weights(
         tuple(w_pi.get(t, 0.0) for t in range(1, tau_max + 1)), pen["StatePower"], pen["MotorPower"], pen["WeightDecay"]
@@ -338,11 +334,12 @@ def start_radius(loop: LinearLoop) -> float:
 
     Modes of ``T`` that ``V`` cannot reach (PBH test, :func:`pictl.uncontrollable_modes`) stay
     eigenvalues of every ``R = T + V C``; a stable loop with such a mode at 0.99 has no start
-    below 0.98, so the threshold moves halfway between that mode and the unit circle.
+    below 0.98, so the threshold moves halfway between that mode and the unit circle (with no
+    cap below that: a fixed mode at 0.999999 gives 0.9999995, and C = 0 of a stable T qualifies).
     """
     fixed = pictl.uncontrollable_modes(loop)
     slowest = float(np.max(np.abs(fixed))) if fixed.size else 0.0
-    return min(max(0.98, 0.5 * (1.0 + slowest)), 0.999)
+    return max(0.98, 0.5 * (1.0 + slowest)) if slowest < 1.0 else 0.999
 
 
 def base_gain(loop: LinearLoop, rho_max: float) -> Array | None:

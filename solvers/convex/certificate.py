@@ -41,7 +41,7 @@ from pictl import (
     UnstableLoopError,
     spectral_radius,
 )
-from solvers._cspace import CSpaceOutcome, local_optimum
+from solvers._cspace import MAX_ITER, CSpaceOutcome, local_optimum
 from solvers._result import FEAS_TOL, Status, gap_status, tolerance
 from solvers.convex.duals import lifted_certificate
 from solvers.convex.problem import ConvexSpec, analyse
@@ -230,7 +230,7 @@ def certify(
     X = S - D
     ev_x, U_x = np.linalg.eigh(0.5 * (X + X.T))
     scale = max(float(abs(ev_x[-1])), 1e-300)
-    dmax = int(min(np.sum(ev_x <= null_rtol * scale), MAX_NULL_DIM, V.shape[1]))
+    dmax = min(int(np.sum(ev_x <= null_rtol * scale)), MAX_NULL_DIM, int(V.shape[1]))
     N = U_x[:, :dmax]
     trS = float(np.trace(S))
     use_eta = budget is not None and trS >= budget * (1.0 - 1e-6)
@@ -467,6 +467,7 @@ def certified_optimum(
     gtol: float = 1e-6,
     max_rounds: int = 3,
     verbose: bool = False,
+    max_iter: int | None = None,
 ) -> CertifiedOutcome:
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
@@ -494,6 +495,8 @@ def certified_optimum(
     max_rounds : int
     verbose : bool
         Print one line per round (local solve, gap, null-space dimension of the certificate).
+    max_iter : int, optional
+        L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._cspace.local_optimum`).
 
     Returns
     -------
@@ -527,7 +530,7 @@ def certified_optimum(
         for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
-                                  multipliers=mult)
+                                  multipliers=mult, max_iter=MAX_ITER if max_iter is None else max_iter)
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break
@@ -576,6 +579,8 @@ def certified_optimum(
         msg = (f"certified: dual bound within {gap:.2e} of the exact value (tolerance {tol_abs:.2e}); "
                f"{rounds} round(s); {local.message}")
     else:  # a controller that breaks a budget is no optimum of the problem posed
+        if status is Status.LOCAL_OPTIMUM and not local.converged:
+            status = Status.FAILED  # no first-order condition checked: an unmoved start is no optimum
         why = ("no dual feasible point" if gap is None else f"gap {gap:.2e}, tolerance {tol_abs:.2e}") + (
             "" if local.violation <= FEAS_TOL else f", budget violated by {local.violation:.2e}")
         msg = f"not certified after {rounds} round(s) ({why}); {local.message}"

@@ -83,6 +83,8 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         (exact program) or the relaxation's optimum (motor power); ``route`` what ran.
     """
     t0 = time.perf_counter()
+    if opts.initial is not None:  # checked whichever route runs (ShapeError naming the expected shape)
+        loop.check_controller(opts.initial, "initial")
     if opts.parameterization is not None:
         return Result(Status.NOT_SUPPORTED, PARAMETERIZATION_MESSAGE.format(par=opts.parameterization), BACKEND,
                       solve_time=time.perf_counter() - t0)
@@ -109,13 +111,32 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
             first, _ = solve_cspace_route(loop, objective, constraints, opts, t0)
             if first.certified or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
                 return first
-        lifted = solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
+        lifted = _never_infeasible(solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0),
+                                   constraints)
         if first is None:
-            return lifted
+            return _unused_initial(lifted, opts)
         return _after(first, lifted) if lifted.ok or not first.ok else first
 
 
+def _unused_initial(res: Result, opts: ConvexOptions) -> Result:
+    """Say so when ``initial=`` was given but the route that ran has no use for a start."""
+    if opts.initial is None:
+        return res
+    return dataclasses.replace(res, message=res.message + f"; initial= is used only by the controller-space route "
+                               f"(method='cspace'): the {res.route} route ran without it")
+
+
+def _never_infeasible(res: Result, constraints: tuple[Budget, ...]) -> Result:
+    """Without budgets a stabilisable loop always has feasible controllers: a numerical
+    "infeasible" from the conic solver becomes ``failed``."""
+    if constraints or res.status is not Status.INFEASIBLE:
+        return res
+    return dataclasses.replace(res, status=Status.FAILED, message="the problem has no constraints and the loop is "
+                               "stabilisable, so it is feasible; the solver's infeasibility claim is numerical: "
+                               + res.message)
+
+
 def _after(first: Result, lifted: Result) -> Result:
-    """The lifted fallback's result, saying that the controller-space route ran first."""
-    note = f"the controller-space route did not certify ({first.status.value}); then: "
+    """The lifted fallback's result, saying that the controller-space route ran first (and how it ended)."""
+    note = f"the controller-space route did not certify ({first.status.value}: {first.message}); then: "
     return dataclasses.replace(lifted, message=note + lifted.message, route=f"{first.route}->{lifted.route}")

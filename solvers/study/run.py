@@ -183,12 +183,31 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             client = distributed.Client(scheduler, set_as_default=False)
         yield client
     finally:
-        if client is not None:
-            with contextlib.suppress(Exception):
-                client.close(timeout=10)
-        if cluster is not None:
-            with contextlib.suppress(Exception):
-                cluster.close(timeout=10)
+        # client first (it cancels its futures), then the cluster; callbacks still queued on the
+        # event loop when Ctrl-C lands (as_completed's trackers) may log tracebacks as the loop
+        # stops (tornado: "NameError: cannot access free variable 'future'"): silenced meanwhile
+        with _quiet_loggers():
+            if client is not None:
+                with contextlib.suppress(Exception):
+                    client.close(timeout=10)
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close(timeout=10)
+
+
+@contextlib.contextmanager
+def _quiet_loggers() -> Iterator[None]:
+    """Silence the loggers of tornado, asyncio and distributed while a client and cluster shut down."""
+    loggers = [logging.getLogger(n) for n in ("tornado", "tornado.application", "asyncio", "distributed")]
+    saved = [(lg.level, lg.disabled) for lg in loggers]
+    for lg in loggers:
+        lg.disabled = True
+    try:
+        yield
+    finally:
+        for lg, (level, disabled) in zip(loggers, saved, strict=True):
+            lg.setLevel(level)
+            lg.disabled = disabled
 
 
 class _Progress:
@@ -289,11 +308,14 @@ def sweep(
 
     store = None
     if out is not None:
-
-        store = Store(out)
-        for k, res in store.finished(by_key).items():
-            for i in by_key[k]:
-                results[i] = res
+        store = Store(out)  # takes the store's lock (StoreLockedError when another sweep writes there)
+        try:
+            for k, res in store.finished(by_key).items():
+                for i in by_key[k]:
+                    results[i] = res
+        except BaseException:
+            store.close()
+            raise
     todo = [idx[0] for k, idx in by_key.items() if results[idx[0]] is None]
     stats.reused = len(tasks) - len(todo)
     bar = _Progress(progress, len(tasks), stats.reused)
@@ -311,14 +333,16 @@ def sweep(
         stats.workers = tuple(sorted(set(stats.worker_of.values())))
         stats.failed = sum(1 for r in results if r is not None and _failed(r))
         if store is not None:
-
-            store.flush()
-            store.write_summary(summarize([t.kind for t in tasks], results, {
-                "computed": stats.computed, "reused": stats.reused, "failed": stats.failed, "lost": stats.lost,
-                "interrupted": stats.interrupted, "elapsed": stats.elapsed, "workers": list(stats.workers),
-                "chunks": stats.chunks, "chunk_size": stats.chunk_size, "run": store.run,
-                "scheduler": scheduler or f"LocalCluster({workers or os.cpu_count()} workers)",
-            }))
+            try:
+                store.flush()
+                store.write_summary(summarize([t.kind for t in tasks], results, {
+                    "computed": stats.computed, "reused": stats.reused, "failed": stats.failed, "lost": stats.lost,
+                    "interrupted": stats.interrupted, "elapsed": stats.elapsed, "workers": list(stats.workers),
+                    "chunks": stats.chunks, "chunk_size": stats.chunk_size, "run": store.run,
+                    "scheduler": scheduler or f"LocalCluster({workers or os.cpu_count()} workers)",
+                }))
+            finally:
+                store.close()
     res_list = SweepResults(results)
     res_list.stats = stats
     return res_list
@@ -410,6 +434,7 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
                 while queue and len(meta) < max_inflight:
                     submit_next()
         finally:
+            ac.clear()  # drop the iterator's pending trackers before the futures and the client go
             for f in list(meta):
                 with contextlib.suppress(Exception):
                     f.cancel()

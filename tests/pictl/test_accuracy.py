@@ -13,7 +13,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import pictl
@@ -164,9 +164,26 @@ def test_objective_values_and_adjoint_gradient_near_the_boundary() -> None:
 def test_accuracy_warning_beyond_double_precision() -> None:
     r = 1.0 - 1e-9
     R = np.array([[r, 3.0, 0.0], [0.0, -r, 2.0], [0.0, 0.0, 0.2]])
-    with pytest.warns(pictl.AccuracyWarning, match="estimated relative error") as rec:
+    # the solve's answer is 68 % off (50-digit reference; a Kronecker solve is within 1.8e-7) while the
+    # refinement's smallest correction suggests 4e-3: with the estimate's safety factor of 10 it is refused
+    with pytest.raises(pictl.PictlError, match=r"estimated relative error of 1\.\de-02 .*stability boundary"):
         pictl.stationary_covariance(R, np.eye(3))
-    assert all(w.message.estimated_error > 1e-9 for w in rec if isinstance(w.message, pictl.AccuracyWarning))
+
+
+def test_non_normal_loop_is_blamed_on_non_normality_with_its_numbers() -> None:
+    # issue 17, item 6: T = 0.5 I + 2 * superdiagonal (n = 30) is far from the stability boundary
+    # (rho = 0.5); the adjoint solve of its PI gradient is beyond double precision because T is
+    # (defective and) far from normal, and the message says so with the transient growth of its powers
+    n = 30
+    T = 0.5 * np.eye(n) + 2.0 * np.eye(n, k=1)
+    V = np.zeros((n, 3))
+    V[-1, 0] = V[-2, 1] = V[-3, 2] = 1.0
+    loop = pictl.LinearLoop(T, V, sensor_noise=np.eye(n))
+    with pytest.raises(pictl.PictlError, match=r"spectral radius 0\.5\).*R is far from normal \(its powers grow to "
+                       r"\|R\^\d+\|_2 = \d\.\d+e\+\d\d before they decay; condition number of its eigenvector "
+                       r"matrix inf, entries up to 2\)") as exc:
+        pictl.PI().gradient(loop, np.zeros((3, n)))
+    assert "stability boundary" not in str(exc.value)
 
 
 def test_no_refinement_cost_far_from_the_boundary() -> None:
@@ -232,19 +249,24 @@ def test_near_boundary_spectra_reach_1e9_or_warn(problem: tuple[np.ndarray, np.n
     """
     R, D, nearly_defective = problem
     rho = float(pictl.spectral_radius(R))
-    if not rho < 1.0 - 5e-7:  # rounding of P L P^-1 may push the radius up; the target is rho <= 1 - 1e-6
-        return
+    assume(rho < 1.0 - 5e-7)  # rounding of P L P^-1 may push the radius up; the target is rho <= 1 - 1e-6
     pi_ref, tr_ref, _ = exact_reference(R, D)
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always", pictl.AccuracyWarning)
-        err_pi = rel(pictl.predictive_information(R, D), pi_ref)
-        err_tr = rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref)
+        try:
+            err_pi = rel(pictl.predictive_information(R, D), pi_ref)
+            err_tr = rel(float(np.trace(pictl.stationary_covariance(R, D))), tr_ref)
+        except pictl.PictlError as exc:  # refused: only where the equation is beyond double precision
+            assert nearly_defective and "estimated relative error" in str(exc), str(exc)
+            return
     est = max((w.message.estimated_error for w in rec if isinstance(w.message, pictl.AccuracyWarning)), default=0.0)
     err = max(err_pi, err_tr)
     if not nearly_defective:  # well-separated spectra: the target itself, no warning
         assert err <= 1e-9 and est == 0.0, (err_pi, err_tr, est)
     elif err > 1e-7:  # nearly defective (the Stein equation itself is ill-conditioned): a warning of the right order
         assert est > 1e-9 and 30.0 * est >= err, (err_pi, err_tr, est)
+    else:  # within 1e-7 (the estimate may stay below the threshold there): a warning, if any, claims > 1e-9
+        assert err <= 1e-7 and (est == 0.0 or est > 1e-9), (err_pi, err_tr, est)
 
 
 @settings(max_examples=40, deadline=None)

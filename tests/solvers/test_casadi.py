@@ -163,8 +163,8 @@ def test_full_actuation_optimum_at_zero_gain() -> None:
     loop = full_actuation(n, sigma, seed=5)
     r = solvers.maximize(loop, pictl.PI() - lam * pictl.StatePower(), "casadi", starts=3)
     assert r.status is Status.LOCAL_OPTIMUM
-    assert r.value == pytest.approx(-lam * n * sigma**2, abs=1e-6)
-    np.testing.assert_allclose(r.R, 0.0, atol=1e-3)
+    assert r.value == pytest.approx(-lam * n * sigma**2, rel=1e-12)
+    np.testing.assert_allclose(r.R, 0.0, atol=1e-9)  # measured 2.4e-13
 
 
 @pytest.mark.parametrize("w, omega", [(0.5, 0.7), (0.4, -2.0)])
@@ -471,9 +471,9 @@ def test_negative_penalty_coefficient_raises(penalty: pictl.Term) -> None:
         solvers.maximize(loop, pictl.PI() + 0.1 * penalty, "casadi")
 
 
-def test_non_positive_budget_is_rejected_by_pictl() -> None:
-    with pytest.raises(pictl.InvalidParameterError):
-        pictl.StatePower() <= 0.0  # noqa: B015
+def test_negative_budget_is_rejected_by_pictl() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="must be >= 0"):
+        pictl.StatePower() <= -1.0  # noqa: B015
 
 
 def test_bad_starts_raise() -> None:

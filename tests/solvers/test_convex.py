@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 
+import clarabel as _clarabel  # noqa: F401 - the backends are required dependencies: a failed import fails the suite
+import cvxpy as _cvxpy  # noqa: F401
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -22,10 +24,6 @@ import solvers.convex.exact
 import solvers.convex.motor
 from solvers import Status
 from solvers._blas_threads import single_blas_thread
-
-pytest.importorskip("cvxpy")
-pytest.importorskip("clarabel")
-
 from solvers.convex import CONVEX, ConvexOptions  # noqa: E402
 from solvers.convex.conic import STATUS_MAP  # noqa: E402
 from solvers.convex.newton import NewtonOutcome, NewtonStop  # noqa: E402
@@ -301,13 +299,25 @@ def test_no_penalty_is_unbounded() -> None:
 
 
 @pytest.mark.parametrize(
+    ("objective", "term"),
+    [
+        (pictl.PI() + 0.1 * pictl.StatePower(), "StatePower"),
+        (pictl.PI() - 0.1 * pictl.StatePower() + 0.1 * pictl.MotorPower(), "MotorPower"),
+        (0.1 * pictl.StatePower() - pictl.PI(), "StatePower"),
+    ],
+)
+def test_a_bonus_on_a_penalty_term_is_refused_as_by_casadi(objective: pictl.Objective, term: str) -> None:
+    # issue 17, item 4: the same answer from both backends (cvxpy said not_supported, casadi raised)
+    loop = random_loop(3, 1, seed=1)
+    with pytest.raises(pictl.InvalidParameterError, match=rf"^penalty weights must be >= 0: .* \* {term}\(\)"):
+        solvers.maximize(loop, objective, "cvxpy")
+
+
+@pytest.mark.parametrize(
     ("objective", "constraints", "needle"),
     [
         (pictl.PI(tau=2) - 0.1 * pictl.StatePower(), (), "tau=2"),
         (pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.WeightDecay(), (), "WeightDecay"),
-        (pictl.PI() + 0.1 * pictl.StatePower(), (), "bonus"),
-        (pictl.PI() - 0.1 * pictl.StatePower() + 0.1 * pictl.MotorPower(), (), "bonus"),
-        (0.1 * pictl.StatePower() - pictl.PI(), (), "negative weight on PI"),
         (pictl.PI() - 0.1 * pictl.StatePower(), (pictl.PI() <= 2.0,), "only StatePower and MotorPower budgets"),
     ],
 )
@@ -479,3 +489,17 @@ def test_outcomes_are_string_enums() -> None:
     assert NewtonStop.MAX_ITER == "max_iter"
     r = solvers.maximize(pictl.random_loop(3, 1, seed=9), pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy")
     assert r.stats["newton"]["reason"] is NewtonStop.CONVERGED
+
+
+def test_an_unconstrained_problem_is_never_infeasible() -> None:
+    # issue 17, item 2: T = 0.5 I + superdiagonal (n = 30, three motors on the last states),
+    # PI - 1e-6 Tr Sigma: Clarabel's infeasibility claim was passed on for a problem without budgets
+    n = 30
+    T = 0.5 * np.eye(n) + np.eye(n, k=1)
+    V = np.zeros((n, 3))
+    V[-1, 0] = V[-2, 1] = V[-3, 2] = 1.0
+    loop = pictl.LinearLoop(T, V, sensor_noise=np.eye(n))
+    with pytest.warns(pictl.AccuracyWarning):
+        r = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
+    assert r.status is Status.FAILED, r.message
+    assert "the problem has no constraints and the loop is stabilisable" in r.message
