@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import PictlError
-from solvers.app.arguments import nonneg_int, positive_int
+from solvers.app.arguments import nonneg_int, positive_int, seconds
 from solvers.crosscheck import Conclusion
 from solvers.study.run import sweep
 from solvers.study.spec import load_spec
@@ -58,6 +58,8 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     where.add_argument("--workers", type=positive_int, default=None,
                        help="worker processes of the local cluster (default: the core count)")
     p.add_argument("--retries", type=nonneg_int, default=3, help="retries of tasks whose worker died (default 3)")
+    p.add_argument("--save-every", type=seconds, default=5.0, metavar="SECONDS",
+                   help="seconds between part files written to the output directory (default 5)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -146,7 +148,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     sys.stderr.write(f"{spec.path}: {spec.title}: {len(spec.tasks)} {spec.kind} tasks on {where}\n")
     try:
         results = sweep(spec.tasks, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet,
-                        out=out, retries=args.retries)
+                        out=out, retries=args.retries, save_every=args.save_every)
     except KeyboardInterrupt:
         sys.stderr.write(f"pictl sweep: interrupted; finished tasks are kept in {out}: rerun the same command to "
                          "resume\n")

@@ -244,6 +244,7 @@ def sweep(
     retries: int = 3,
     chunk_size: int | None = None,
     target_chunk_seconds: float = 0.05,
+    save_every: float = 5.0,
 ) -> SweepResults:
     """Run independent problems on dask.distributed; results in input order.
 
@@ -274,6 +275,9 @@ def sweep(
     chunk_size : int, optional
         Tasks per dask task; default automatic (chunks of about ``target_chunk_seconds``).
     target_chunk_seconds : float, default 0.05
+    save_every : float, default 5.0
+        With ``out``: seconds between part files (finished results are buffered in between
+        and written at the end, on Ctrl-C too); a smaller value loses less to a killed process.
 
     Returns
     -------
@@ -298,6 +302,8 @@ def sweep(
         raise InvalidParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r:.40}")
     if scheduler is not None and not isinstance(scheduler, str):
         raise InvalidParameterError(f"scheduler must be an address string or None, got {type(scheduler).__name__}")
+    if isinstance(save_every, bool) or not isinstance(save_every, int | float) or not 0 <= save_every < float("inf"):
+        raise InvalidParameterError(f"save_every must be a finite number of seconds >= 0, got {save_every!r:.40}")
     tasks = [as_task(p, i) for i, p in enumerate(problems)]
     keys = [t.key for t in tasks]
     stats = SweepStats(total=len(tasks))
@@ -308,7 +314,8 @@ def sweep(
 
     store = None
     if out is not None:
-        store = Store(out)  # takes the store's lock (StoreLockedError when another sweep writes there)
+        # takes the store's lock (StoreLockedError when another sweep writes there)
+        store = Store(out, flush_seconds=float(save_every))
         try:
             for k, res in store.finished(by_key).items():
                 for i in by_key[k]:

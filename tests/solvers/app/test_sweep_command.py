@@ -153,7 +153,9 @@ def test_ctrl_c_on_a_local_cluster_sweep_prints_no_traceback_and_resumes(tmp_pat
     spec.write_text(SPEC.replace("seeds = 2", "seeds = 30"))  # 60 tasks: far more than the first flush holds
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
-    cmd = [sys.executable, "-m", "solvers.app.cli", "sweep", str(spec), "--out", str(out), "--workers", "2"]
+    # a part file after every finished chunk (--save-every), so the signal lands mid-sweep on any machine
+    cmd = [sys.executable, "-m", "solvers.app.cli", "sweep", str(spec), "--out", str(out), "--workers", "2",
+           "--save-every", "0.001"]
     proc = subprocess.Popen([*cmd, "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     try:
         deadline = time.monotonic() + 300  # a safety net for a hung child, not an assertion on speed
