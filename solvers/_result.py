@@ -129,8 +129,8 @@ def gap_status(
 
 
 #: Every route a :class:`Result` can name, and what it is. ``A->B``: route A ran first and did
-#: not certify, B gave the answer. A motor-power relaxation route may end in ``+ipopt`` or
-#: ``+scipy`` when a local polish gave the controller.
+#: not certify, B gave the answer. A motor-power relaxation route may end in ``+cspace`` when
+#: the local polish over C (:func:`solvers._cspace.local_optimum`) gave the controller.
 ROUTES: dict[str, str] = {
     "newton": "barrier Newton method on the exact log-det program, certified by its duality gap",
     "clarabel": "the exact log-det program through cvxpy and Clarabel, certified by the Lagrange dual at the "
@@ -155,7 +155,7 @@ ROUTES: dict[str, str] = {
     "none": "decided without a solve (infeasible budget, unsupported problem, ...)",
 }
 #: Suffixes a motor-power relaxation route may carry.
-POLISH_SUFFIXES: tuple[str, ...] = ("+ipopt", "+scipy")
+POLISH_SUFFIXES: tuple[str, ...] = ("+cspace",)
 
 
 def known_route(route: str) -> bool:

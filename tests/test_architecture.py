@@ -173,6 +173,23 @@ def test_app_package_is_imported_by_nothing_else() -> None:
     assert offenders == []
 
 
+def test_a_backend_never_imports_another_backend() -> None:
+    # issue 18, item 4: shared routes live beside the backends (solvers/_cspace.py, ...), so a
+    # backend works whether or not the others are installed
+    backends = ("solvers.casadi", "solvers.convex")
+    offenders = []
+    for name, tree in TREES.items():
+        own = next((b for b in backends if name == b or name.startswith(b + ".")), None)
+        if own is None:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                for t in _targets(node, name):
+                    if any(t == b or t.startswith(b + ".") for b in backends if b != own):
+                        offenders.append(f"{name}:{node.lineno} imports {t}")
+    assert offenders == []
+
+
 def test_few_function_local_project_imports() -> None:
     found = [
         f"{name}:{node.lineno}"

@@ -2,13 +2,13 @@
 
 The relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`) gives a bound and a
 relaxed covariance; candidate controllers (``Y Sigma^-1``, the Gram completion of the
-relaxed ``Sigma``) are evaluated exactly and the best is polished locally (CasADi + IPOPT
-when installed, else scipy with pictl's exact gradient). The bound is the relaxation's
+relaxed ``Sigma``) are evaluated exactly and the best is polished locally by the shared
+local route over C (:func:`solvers._cspace.local_optimum`, pictl's exact gradient). The bound is the relaxation's
 Lagrange dual evaluated exactly (:mod:`solvers.convex.duals`), never the conic solver's
 objective (kept as ``stats["relaxation_value"]``); the status is
 :func:`solvers._result.gap_status` of value and bound: ``optimal`` only where the gap closes.
 Routes: ``"lifted+clarabel"`` (or ``lmi``/``scs``),
-with ``+ipopt`` or ``+scipy`` when the polished controller is the answer.
+with ``+cspace`` when the polished controller is the answer.
 """
 
 from __future__ import annotations
@@ -18,13 +18,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
-from solvers._backend import installed
-from solvers._options import parse_options
+from solvers._cspace import local_optimum
 from solvers._result import Result, Status, gap_status, tolerance
-from solvers.casadi.backend import CASADI
 from solvers.convex.conic import solve_motor_relaxation
 from solvers.convex.duals import MotorCertificate, certify_motor, excess_allowance
 from solvers.convex.gram import complete
@@ -106,13 +103,13 @@ def solve_motor(
     if closed:
         notes.append(f"{best_name} already attains the dual bound: no polish needed")
     elif best_C is not None and opts.polish:
-        Cp, pmsg, used = _polish(loop, objective, cons, best_C, opts.verbose)
+        Cp, pmsg = _polish(loop, objective, cons, best_C)
         notes.append(pmsg)
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
             tried["polished"] = v
             if v is not None and v > best_v and budget_violation(loop, cons, Cp) <= opts.verify_tol:
-                best_C, best_v, best_name, polisher = Cp, v, "polished", used
+                best_C, best_v, best_name, polisher = Cp, v, "polished", "cspace"
                 cert = certificate([Cp])
     stats["candidates"] = tried
     stats["relaxation_value"] = bound
@@ -147,68 +144,16 @@ def solve_motor(
 
 
 def _polish(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, verbose: bool = False
-) -> tuple[Array | None, str, str]:
-    """Local polish from C0: CasADi + IPOPT when it is installed and works, else scipy.
-
-    Returns the polished controller (or None), a note, and the polisher that produced it
-    (``"ipopt"`` or ``"scipy"``).
-    """
-    note = ""
-    if installed(CASADI):
-        try:
-            opts = parse_options(CASADI.name, CASADI.Options, {"initial": [C0], "starts": 1, "verbose": verbose})
-            res = CASADI.solve(loop, objective, cons, opts)
-            if res.ok and res.C is not None:
-                return np.asarray(res.C, dtype=float), f"polished with CasADi ({res.status.value})", "ipopt"
-            note = f"CasADi polish returned {res.status.value}: {res.message}"
-        except Exception as exc:  # noqa: BLE001 - a failing polish must not lose the certified bound
-            note = f"CasADi polish failed ({type(exc).__name__}: {exc})"
-    else:
-        note = "CasADi backend unavailable"
-    Cp, smsg = _scipy_polish(loop, objective, cons, C0)
-    return Cp, f"{note}; {smsg}", "scipy"
-
-
-def _scipy_polish(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, maxiter: int = 300
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array
 ) -> tuple[Array | None, str]:
-    """scipy.optimize (L-BFGS-B, or SLSQP with budgets) on the exact objective and gradient."""
-    m, n = loop.m, loop.n
-    big = 1e12
+    """Local polish from ``C0``: :func:`solvers._cspace.local_optimum` on pictl's exact gradient.
 
-    def fun(x: Array) -> tuple[float, Array]:
-        try:
-            v, g = objective.value_and_gradient(loop, x.reshape(m, n))
-        except (PictlError, np.linalg.LinAlgError, ValueError):
-            return big, np.zeros_like(x)
-        return -v, -g.ravel()
-
-    def slack(c: Budget) -> Any:
-        def f(x: Array) -> float:
-            try:
-                return float(c.slack(loop, x.reshape(m, n)))
-            except (PictlError, np.linalg.LinAlgError, ValueError):
-                return -big
-
-        return f
-
-    def slack_jac(c: Budget) -> Any:
-        def f(x: Array) -> Array:
-            try:
-                return -c.term.gradient(loop, x.reshape(m, n)).ravel()
-            except (PictlError, np.linalg.LinAlgError, ValueError):
-                return np.zeros_like(x)
-
-        return f
-
+    The shared local route over C (L-BFGS-B without budgets, SLSQP or the augmented
+    Lagrangian with them), so that this backend needs no other backend. Returns the polished
+    controller (None when the route raised) and a note for the message.
+    """
     try:
-        if cons:
-            res = minimize(fun, C0.ravel(), jac=True, method="SLSQP", options={"maxiter": maxiter, "ftol": 1e-12},
-                           constraints=[{"type": "ineq", "fun": slack(c), "jac": slack_jac(c)} for c in cons])
-        else:
-            res = minimize(fun, C0.ravel(), jac=True, method="L-BFGS-B",
-                           options={"maxiter": maxiter, "ftol": 1e-15, "gtol": 1e-10})
-    except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-        return None, f"scipy polish failed ({type(exc).__name__}: {exc})"
-    return np.asarray(res.x).reshape(m, n), f"polished with scipy {'SLSQP' if cons else 'L-BFGS-B'} ({res.message})"
+        out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10)
+    except PictlError as exc:
+        return None, f"local polish over C failed ({type(exc).__name__}: {exc})"
+    return np.asarray(out.C, dtype=float), f"polished by the local route over C ({out.message})"

@@ -27,6 +27,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import SchurLyapunov
+from pictl.controllability import riccati_gain
 from solvers.convex.problem import VCoordinates
 
 __all__ = ["NewtonOutcome", "NewtonStop", "interior_start", "newton_solve"]
@@ -101,7 +102,7 @@ def _inv_chol(L: Array) -> Array:
 def interior_start(coords: VCoordinates, budget: float | None) -> Array | None:
     """A strictly feasible covariance: stationary under a stabilising, invertible closed loop.
 
-    Tries LQR gains (``scipy.linalg.solve_discrete_are``) for a few control weights; the
+    Tries LQR gains (:func:`pictl.controllability.riccati_gain`) for a few control weights; the
     stationary covariance ``S`` of an invertible stable ``R`` has ``S - D = R S R^T > 0``.
     Returns None when none is strictly feasible (for example when every feasible
     ``S - D`` is singular, or the budget is too tight for these starts).
@@ -112,13 +113,10 @@ def interior_start(coords: VCoordinates, budget: float | None) -> Array | None:
     Vt[:r, :] = np.eye(r)
     rng = np.random.default_rng(20120501)
     for rho in (1.0, 1e-2, 1e2, 1e-4):
-        try:
-            Xr = sla.solve_discrete_are(Tt, Vt, np.eye(n), rho * np.eye(r))
-            K = np.linalg.solve(rho * np.eye(r) + Vt.T @ Xr @ Vt, Vt.T @ Xr @ Tt)
-        except (np.linalg.LinAlgError, ValueError):
+        G = riccati_gain(Tt, Vt, np.eye(n), rho * np.eye(r))
+        if G is None:
             continue
-        if not np.all(np.isfinite(K)):
-            continue
+        K = -G
         for jitter in (0.0, 1e-3, 1e-2):
             Rt = Tt - Vt @ K
             if jitter:

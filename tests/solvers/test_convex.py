@@ -246,16 +246,17 @@ def test_motor_budget_relaxation() -> None:
     assert r.bound <= unconstrained.bound + 1e-6
 
 
-def test_motor_polish_falls_back_to_scipy_without_casadi(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_motor_polish_is_the_local_route_over_c() -> None:
     loop = random_loop(4, 2, seed=21)  # the "lmi" relaxation is not tight here, so the polish runs
     obj = pictl.PI() - 0.1 * pictl.StatePower() - 0.3 * pictl.MotorPower()
-    monkeypatch.setattr(solvers.convex.motor, "installed", lambda backend: False)  # as if casadi were missing
     r = solvers.maximize(loop, obj, "cvxpy", relaxation="lmi")
     assert r.status in (Status.OPTIMAL, Status.LOCAL_OPTIMUM), r.message
-    assert "CasADi backend unavailable" in r.message and "scipy" in r.message
+    assert "polished by the local route over C" in r.message
     unpolished = solvers.maximize(loop, obj, "cvxpy", relaxation="lmi", polish=False)
     assert r.value >= unpolished.value - 1e-9
-    assert r.bound >= r.value - 1e-6
+    assert r.bound >= r.value - 1e-12 * (1 + abs(r.bound))
+    if r.value > unpolished.value + 1e-9:
+        assert r.route == "lmi+clarabel+cspace"
 
 
 def test_full_actuation_motor_penalty_is_tight() -> None:

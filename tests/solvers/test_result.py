@@ -88,8 +88,9 @@ def test_the_docstring_lists_every_route() -> None:
     doc = Result.__doc__ or ""
     for name in ROUTES:
         assert f'``"{name}"``' in doc
-    assert known_route("lifted+clarabel+ipopt") and known_route("lmi+scs+scipy")
-    assert not known_route("ipopt+scipy") and not known_route("magic")
+    assert known_route("lifted+clarabel+cspace") and known_route("lmi+scs+cspace")
+    assert not known_route("lifted+clarabel+ipopt") and not known_route("ipopt+cspace")
+    assert not known_route("magic")
 
 
 def test_routes_that_maximize_returns_are_listed() -> None:
