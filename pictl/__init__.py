@@ -32,6 +32,7 @@ from pictl.controllability import controllable, stabilizable, stabilizing_contro
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 from pictl.diagnostics import GradientCheck, check_gradient, finite_difference_gradient
 from pictl.evaluation import LoopAnalysis, LoopEvaluation, analyze, evaluate
+from pictl.hessian import HessianAtPoint
 from pictl.information import (
     conditional_covariance,
     conditional_entropy,
@@ -102,6 +103,7 @@ __all__ = [
     "FullMatrix",
     "rotation",
     "LoopEvaluation",
+    "HessianAtPoint",
     "evaluate",
     "GradientCheck",
     "check_gradient",

@@ -82,6 +82,13 @@ class Rotation:
         dU = rotation(phi + np.pi / 2)  # d/dphi U(phi) = U(phi + pi/2)
         return np.stack([U, c * dU])
 
+    def jacobian_derivative(self, theta: ArrayLike, dtheta: ArrayLike) -> Array:
+        """Derivative of :meth:`jacobian` along ``dtheta``, shape (2, 2, 2) (for Hessians over theta)."""
+        c, phi = self.check_params(theta)
+        dc, dphi = _vector("dtheta (c, phi)", dtheta, 2)
+        U, dU = rotation(phi), rotation(phi + np.pi / 2)  # U'' = -U
+        return np.stack([dphi * dU, dc * dU - c * dphi * U])
+
     def __repr__(self) -> str:
         return "Rotation()"
 
@@ -108,6 +115,12 @@ class FullMatrix:
     def jacobian(self, theta: ArrayLike) -> Array:
         self.check_params(theta)
         return np.eye(self.m * self.n).reshape(self.m * self.n, self.m, self.n)
+
+    def jacobian_derivative(self, theta: ArrayLike, dtheta: ArrayLike) -> Array:
+        """Derivative of :meth:`jacobian` along ``dtheta``: zero (``C`` is linear in ``theta``)."""
+        self.check_params(theta)
+        _vector("dtheta", dtheta, self.m * self.n)
+        return np.zeros((self.m * self.n, self.m, self.n))
 
     def __repr__(self) -> str:
         return f"FullMatrix({self.m}, {self.n})"

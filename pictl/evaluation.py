@@ -189,9 +189,18 @@ class LoopEvaluation:
         n, m = self.loop.n, self.loop.m
         if sigma_bar_schur is None and R_bar_schur is None:
             return np.zeros((m, n)) if C_bar is None else np.array(C_bar, dtype=float)
+        return self.gradient_from_adjoint(self.adjoint_state(sigma_bar_schur), R_bar_schur, C_bar)
+
+    def adjoint_state(self, sigma_bar_schur: Array | None) -> Array:
+        """``G = R^T G R + dF/dSigma`` in Schur coordinates (zero for ``None``): the adjoint of Eq. 13."""
+        n = self.loop.n
         if sigma_bar_schur is None:
-            sigma_bar_schur = np.zeros((n, n))
-        Z = self.lyap.solve_schur(0.5 * (sigma_bar_schur + sigma_bar_schur.T), adjoint=True)
+            return np.zeros((n, n))
+        return self.lyap.solve_schur(0.5 * (sigma_bar_schur + sigma_bar_schur.T), adjoint=True)
+
+    def gradient_from_adjoint(self, Z: Array, R_bar_schur: Array | None = None, C_bar: Array | None = None) -> Array:
+        """``dF/dC = C_bar + V^T U (R_bar + 2 Z S Y) U^T`` from the adjoint state ``Z`` (Schur coordinates)."""
+        n, m = self.loop.n, self.loop.m
         U, S, Y = self.lyap.U, self.lyap.S, self.Y
         if m < n:
             # V^T U (R_bar + 2 Z S Y) U^T from the left: every product is m x n x n.

@@ -27,6 +27,14 @@ from pictl._errors import InvalidParameterError, PictlError
 from pictl._validation import check_positive, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
+from pictl.hessian import (
+    HessianAtPoint,
+    Linearization,
+    accumulate_linearizations,
+    motor_power_linearization,
+    parameter_product,
+    pi_tau_linearization,
+)
 from pictl.loop import LinearLoop
 
 __all__ = [
@@ -177,6 +185,105 @@ class Objective(ABC):
         J = controller.jacobian(theta)
         return val, np.einsum("pij,ij->p", J, g)
 
+    # -- second order --------------------------------------------------------
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        return accumulate_linearizations([(w, t._linearize(ev)) for w, t in self.terms])
+
+    def hessian_at(self, loop: LinearLoop, C: ArrayLike) -> HessianAtPoint:
+        """Value, gradient and a Hessian-vector product operator at ``C`` (one Schur factorisation).
+
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        C : array_like, shape (m, n)
+            Controller.
+
+        Returns
+        -------
+        HessianAtPoint
+            ``value``, ``gradient`` and ``product(dC)``: each product is two Stein solves on
+            the Schur factors of ``R`` (forward-over-adjoint differentiation of Eq. 13).
+
+        Raises
+        ------
+        UnstableLoopError
+            If ``R = T + V C`` has spectral radius >= 1.
+        """
+        return HessianAtPoint(self, LoopEvaluation(loop, C))
+
+    def hessian_vector_product(self, loop: LinearLoop, C: ArrayLike, dC: ArrayLike) -> Array:
+        """Exact Hessian of the objective over ``C`` applied to a direction ``dC``.
+
+        The directional derivative of the exact adjoint gradient (``docs/math.md`` Sec 3)
+        along ``dC``: a forward Stein solve for ``dSigma`` (tangent of Eq. 13) and an adjoint
+        one for ``dG``, both on the Schur factorisation of ``R = T + V C`` (Eq. 10).
+
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        C : array_like, shape (m, n)
+            Controller.
+        dC : array_like, shape (m, n)
+            Direction.
+
+        Returns
+        -------
+        ndarray, shape (m, n)
+            ``sum_kl d^2K / dC_ij dC_kl dC_kl``.
+
+        Raises
+        ------
+        ShapeError
+            ``dC`` (or ``C``) has the wrong shape.
+        UnstableLoopError
+            If ``R = T + V C`` has spectral radius >= 1.
+
+        Examples
+        --------
+        >>> import numpy as np, pictl
+        >>> loop = pictl.random_loop(3, 1, seed=0, spectral_radius=0.5)
+        >>> K = pictl.PI() - 0.1 * pictl.StatePower()
+        >>> H = K.hessian_vector_product(loop, np.zeros((1, 3)), np.ones((1, 3)))
+        >>> H.shape
+        (1, 3)
+        """
+        return self.hessian_at(loop, C).product(dC)
+
+    def parameter_hessian_vector_product(
+        self, loop: LinearLoop, controller: Parameterization, theta: ArrayLike, dtheta: ArrayLike
+    ) -> Array:
+        """Exact Hessian over the parameters of ``C = controller.matrix(theta)`` applied to ``dtheta``.
+
+        ``J^T H_C (J dtheta) + <dK/dC, dJ[dtheta]>`` with ``J = dC/dtheta``; the controller must
+        provide ``jacobian_derivative(theta, dtheta)`` (as :class:`pictl.Rotation` and
+        :class:`pictl.FullMatrix` do).
+
+        Parameters
+        ----------
+        loop : LinearLoop
+            World and noise.
+        controller : Parameterization
+            Maps ``theta`` to ``C``.
+        theta, dtheta : array_like, shape (p,)
+            Parameters and direction.
+
+        Returns
+        -------
+        ndarray, shape (p,)
+
+        Raises
+        ------
+        InvalidParameterError
+            ``controller`` has no ``jacobian_derivative``.
+        ShapeError
+            ``dtheta`` has the wrong size.
+        """
+        theta = controller.check_params(theta)
+        hess = self.hessian_at(loop, controller.matrix(theta))
+        return parameter_product(hess, controller, theta, dtheta)
+
     # -- algebra -------------------------------------------------------------
     def __add__(self, other: object) -> Combination:
         if not isinstance(other, Objective):
@@ -239,6 +346,10 @@ class Term(Objective):
 
     @abstractmethod
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution: ...
+
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        """Directional derivatives of the term's cotangents (see :mod:`pictl.hessian`)."""
+        raise InvalidParameterError(f"objective: the term {type(self).__name__} provides no second derivatives")
 
     def __le__(self, limit: object) -> Budget:
         return Budget(self, check_positive(f"budget on {self!r}", limit))
@@ -314,6 +425,9 @@ class PI(Term):
             rb += powers[k].T @ M @ powers[self.tau - 1 - k].T
         return val, sb, rb, None
 
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        return pi_tau_linearization(ev, self.tau)
+
     def __repr__(self) -> str:
         return "PI()" if self.tau == 1 else f"PI(tau={self.tau})"
 
@@ -332,6 +446,9 @@ class StatePower(Term):
             return val, None, None, None
         return val, np.eye(ev.loop.n), None, None
 
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        return lambda t: (None, None, None)  # Sigma_bar = I is constant
+
     def __repr__(self) -> str:
         return "StatePower()"
 
@@ -349,6 +466,9 @@ class MotorPower(Term):
             return val, None, None, None
         return val, Cs.T @ Cs, None, 2.0 * CsY @ ev.lyap.U.T
 
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        return motor_power_linearization(ev)
+
     def __repr__(self) -> str:
         return "MotorPower()"
 
@@ -364,6 +484,9 @@ class WeightDecay(Term):
         if not need_grad:
             return val, None, None, None
         return val, None, None, 2.0 * C
+
+    def _linearize(self, ev: LoopEvaluation) -> Linearization:
+        return lambda t: (None, None, 2.0 * t.dC)
 
     def __repr__(self) -> str:
         return "WeightDecay()"
