@@ -37,6 +37,7 @@ from pictl import (
     spectral_radius,
     stabilizing_controller,
 )
+from solvers._newton_cg import newton_cg
 
 __all__ = [
     "CSpaceOutcome",
@@ -53,7 +54,7 @@ BAD_VALUE = 1e10
 RHO_MAX = 1e7
 #: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems).
 SLSQP_MAX_SIZE = 400
-METHODS = ("auto", "lbfgs", "auglag", "slsqp")
+METHODS = ("auto", "lbfgs", "newton-cg", "auglag", "slsqp")
 
 
 @dataclass(frozen=True)
@@ -319,8 +320,10 @@ def local_optimum(
         Optimise over ``theta`` with ``C = parameterization.matrix(theta)``; needs ``theta0``.
     theta0 : array_like, optional
         Start of a parameterised solve.
-    method : {"auto", "lbfgs", "auglag", "slsqp"}
-        ``lbfgs``: no budgets. ``auglag``: augmented Lagrangian with L-BFGS-B inner solves.
+    method : {"auto", "lbfgs", "newton-cg", "auglag", "slsqp"}
+        ``lbfgs``: no budgets. ``newton-cg``: no budgets, over C: trust-region Newton-CG on exact
+        Hessian-vector products (:mod:`solvers._newton_cg`). ``auglag``: augmented Lagrangian
+        with L-BFGS-B inner solves.
         ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets,
         with budgets ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50, m = 2 in
         0.6 s where the augmented Lagrangian takes 5 s), ``auglag`` above.
@@ -348,8 +351,10 @@ def local_optimum(
     cons = tuple(constraints)
     if method not in METHODS:
         raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
-    if method == "lbfgs" and cons:
-        raise InvalidParameterError("method 'lbfgs' takes no budgets: use 'auglag' or 'slsqp'")
+    if method in ("lbfgs", "newton-cg") and cons:
+        raise InvalidParameterError(f"method {method!r} takes no budgets: use 'auglag' or 'slsqp'")
+    if method == "newton-cg" and parameterization is not None:
+        raise InvalidParameterError("method 'newton-cg' optimises over the entries of C: drop parameterization")
     ev = Evaluator(loop, objective, cons, parameterization)
     x0 = _start(loop, ev, C0, theta0)
     if ev.at(x0) is None:
@@ -358,6 +363,8 @@ def local_optimum(
         method = "slsqp" if ev.size <= SLSQP_MAX_SIZE else "auglag"
     if method == "slsqp":
         x, iters, msg, ok, mult = _solve_slsqp(ev, x0, gtol, max_iter)
+    elif method == "newton-cg":
+        x, iters, msg, ok, mult = _solve_newton(ev, x0, gtol, max_iter)
     elif cons:
         x, iters, msg, ok, mult = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
     else:
@@ -402,6 +409,14 @@ def _solve_free(
     res = _lbfgs(_negated(ev, ev.objective, bad), x0, gtol, ftol, max_iter, maxcor)
     x = res.x if ev.at(res.x) is not None else x0
     return x, int(res.nit), f"L-BFGS-B: {res.message}", bool(res.success), ()
+
+
+def _solve_newton(
+    ev: Evaluator, x0: Array, gtol: float, max_iter: int
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000))
+    ev.count += out.evaluations + 1
+    return out.C.ravel(), out.iterations, out.message, out.converged, ()
 
 
 def _solve_auglag(

@@ -54,6 +54,9 @@ Array = NDArray[np.float64]
 MAX_NULL_DIM = 24
 #: Eigenvalues of Sigma - D below this (relative to the largest) are null-space candidates.
 NULL_RTOL = 1e-3
+#: Local route without budgets: trust-region Newton-CG on exact Hessian-vector products
+#: (measured in bench/bench_scale.py against L-BFGS-B, which is ``"lbfgs"``).
+LOCAL_METHOD = "newton-cg"
 
 
 @dataclass(frozen=True)
@@ -466,7 +469,9 @@ def certified_optimum(
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
     1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
-       this loop, else :func:`pictl.stabilizing_controller`), L-BFGS-B with ``gtol``;
+       this loop, else :func:`pictl.stabilizing_controller`) with ``gtol``: trust-region
+       Newton-CG on exact Hessian-vector products without budgets (:data:`LOCAL_METHOD`),
+       else the augmented Lagrangian or SLSQP;
     2. :func:`certify` at the result;
     3. if the gap exceeds ``verify_tol * (1 + |value|)``: polish (the local solve again from
        its end point with a 100x tighter ``gtol`` and the dual refined by more Newton steps)
@@ -522,7 +527,7 @@ def certified_optimum(
         for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
-                                  multipliers=mult)
+                                  multipliers=mult, method=LOCAL_METHOD if not cons else "auto")
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break
@@ -535,7 +540,7 @@ def certified_optimum(
             tol_abs = verify_tol * (1.0 + abs(local.value))
             if verbose:
                 gap_now = "no bound" if best_cert is None else f"gap {best_cert.bound - local.value:.3e}"
-                print(f"cspace+dual round {rounds}: L-BFGS-B {local.iterations} iterations, value "
+                print(f"cspace+dual round {rounds}: {local.message.split(':')[0]} {local.iterations} iterations, value "
                       f"{local.value:.12g}, {gap_now} (tolerance {tol_abs:.1e}), null-space dimension "
                       f"{cert.null_dim}", flush=True)
             if best_cert is not None and best_cert.bound - local.value <= tol_abs and local.violation <= 1e-9:

@@ -168,4 +168,4 @@ def test_verbose_reaches_the_cspace_route(capsys: pytest.CaptureFixture[str]) ->
     res = solvers.maximize(loop, pictl.PI() - 0.2 * pictl.StatePower(), backend="cvxpy", method="cspace",
                            verbose=True)
     out = capsys.readouterr().out
-    assert res.status is Status.OPTIMAL and "cspace+dual round 1: L-BFGS-B" in out and "gap" in out
+    assert res.status is Status.OPTIMAL and "cspace+dual round 1: trust-region Newton-CG" in out and "gap" in out

@@ -1,0 +1,224 @@
+"""A second-order local route over C: trust-region Newton with preconditioned Steihaug CG.
+
+Every product with the Hessian is exact (:meth:`pictl.Objective.hessian_at`, two Stein solves on
+the Schur factors of ``R = T + V C`` that the value and gradient already paid for, Eq. 13), so a
+Newton step costs one Schur factorisation plus a few triangular solves per CG iteration. The
+trust region lives in the norm of the preconditioner
+
+    M[dC] = (V^T Q V) dC Sigma,   Q = R^T Q R + I,
+
+the Kronecker part of the Hessian of the state-power term (positive definite; measured at n = 30,
+m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). A
+trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution) is rejected
+and the radius shrinks, so every iterate is stable. Negative curvature (the objective is not
+concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
+
+The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from pictl import HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
+
+__all__ = ["NewtonOutcome", "newton_cg"]
+
+Array = NDArray[np.float64]
+
+_ERRORS = (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError)
+
+
+@dataclass(frozen=True)
+class NewtonOutcome:
+    """End of a trust-region Newton run (maximisation).
+
+    Attributes
+    ----------
+    C : ndarray (m, n)
+    value : float
+    grad_max : float
+        Max-norm of the gradient at ``C``.
+    iterations : int
+        Newton (outer) iterations.
+    products : int
+        Hessian-vector products (CG iterations).
+    evaluations : int
+        Points evaluated (accepted or not).
+    converged : bool
+        ``grad_max <= gtol``.
+    message : str
+    """
+
+    C: Array
+    value: float
+    grad_max: float
+    iterations: int
+    products: int
+    evaluations: int
+    converged: bool
+    message: str
+
+
+class _Preconditioner:
+    """``M[dC] = A dC Sigma`` with ``A = V^T Q V`` and its inverse (Cholesky of both factors)."""
+
+    def __init__(self, ev: LoopEvaluation) -> None:
+        V = ev.loop.V
+        Q = ev.lyap.solve_adjoint(np.eye(ev.loop.n))
+        A = V.T @ Q @ V
+        self.A = 0.5 * (A + A.T)
+        self.S = ev.Sigma
+        self._a = sla.cho_factor(self.A, lower=True, check_finite=False)
+        self._s = sla.cho_factor(self.S, lower=True, check_finite=False)
+
+    def apply(self, X: Array) -> Array:
+        return np.asarray(self.A @ X @ self.S, dtype=np.float64)
+
+    def solve(self, X: Array) -> Array:
+        Y = sla.cho_solve(self._a, X, check_finite=False)
+        return np.asarray(sla.cho_solve(self._s, Y.T, check_finite=False).T, dtype=np.float64)
+
+
+def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | None:
+    try:
+        ev = LoopEvaluation(loop, C)
+        v = float(objective.evaluate(ev))
+    except _ERRORS:
+        return None
+    return (ev, v) if np.isfinite(v) else None
+
+
+def _steihaug(
+    hess: HessianAtPoint, prec: _Preconditioner, g: Array, radius: float, tol: float, max_cg: int
+) -> tuple[Array, Array, bool, int]:
+    """Approximately minimise ``-<g, p> - <p, H p> / 2`` (H the objective's Hessian) within ``|p|_M <= radius``.
+
+    Returns ``(p, Hp, on_boundary, cg_iterations)``; ``Hp`` is the objective's Hessian applied to ``p``.
+    """
+    # minimise q(p) = <r0, p> + <p, B p> / 2 with r0 = -g, B = -H (the negated objective)
+    p = np.zeros_like(g)
+    Bp = np.zeros_like(g)
+    r = -g
+    z = prec.solve(r)
+    d = -z
+    rz = float(np.sum(r * z))
+    k = 0
+    for k in range(1, max_cg + 1):
+        Bd = -hess.product(d)
+        dBd = float(np.sum(d * Bd))
+        if dBd <= 0.0:
+            tau = _to_boundary(prec, p, d, radius)
+            return p + tau * d, -(Bp + tau * Bd), True, k
+        alpha = rz / dBd
+        p_new = p + alpha * d
+        if float(np.sum(p_new * prec.apply(p_new))) >= radius * radius:
+            tau = _to_boundary(prec, p, d, radius)
+            return p + tau * d, -(Bp + tau * Bd), True, k
+        p, Bp = p_new, Bp + alpha * Bd
+        r = r + alpha * Bd
+        z = prec.solve(r)
+        rz_new = float(np.sum(r * z))
+        if rz_new <= tol * tol:
+            break
+        d = -z + (rz_new / rz) * d
+        rz = rz_new
+    return p, -Bp, False, k
+
+
+def _to_boundary(prec: _Preconditioner, p: Array, d: Array, radius: float) -> float:
+    """``tau >= 0`` with ``|p + tau d|_M = radius``."""
+    Mp, Md = prec.apply(p), prec.apply(d)
+    a = float(np.sum(d * Md))
+    b = 2.0 * float(np.sum(p * Md))
+    c = float(np.sum(p * Mp)) - radius * radius
+    disc = max(b * b - 4.0 * a * c, 0.0)
+    return (-b + np.sqrt(disc)) / (2.0 * a) if a > 0 else 0.0
+
+
+def newton_cg(
+    loop: LinearLoop,
+    objective: Objective,
+    C0: Array,
+    *,
+    gtol: float = 1e-9,
+    max_iter: int = 500,
+    max_cg: int | None = None,
+) -> NewtonOutcome:
+    """Maximise ``objective`` over C from a stabilising ``C0`` by trust-region Newton-CG.
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        Any objective whose terms have second derivatives (all of pictl's).
+    C0 : ndarray (m, n)
+        Start; must give a stable loop.
+    gtol : float
+        Stop when the gradient's max-norm is at most this.
+    max_iter : int
+        Newton iterations.
+    max_cg : int, optional
+        CG iterations per Newton step (default ``m n``).
+
+    Returns
+    -------
+    NewtonOutcome
+
+    Raises
+    ------
+    pictl.PictlError
+        ``C0`` does not give a stable loop (from the first evaluation).
+    """
+    m, n = loop.m, loop.n
+    cg_cap = m * n if max_cg is None else max_cg
+    ev = LoopEvaluation(loop, C0)
+    hess = HessianAtPoint(objective, ev)
+    f, C = hess.value, np.array(C0, dtype=float)
+    prec = _Preconditioner(ev)
+    g = hess.gradient
+    gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
+    radius = max(gnorm, 1e-3)  # first step: up to the length of the preconditioned gradient
+    products = evaluations = 0
+    it = 0
+    msg = "iteration limit"
+    for it in range(1, max_iter + 1):
+        gmax = float(np.max(np.abs(g))) if g.size else 0.0
+        if gmax <= gtol:
+            msg = f"gradient max-norm {gmax:.2e} <= gtol"
+            it -= 1
+            break
+        # forcing sequence: superlinear convergence (eta ~ sqrt of the gradient's norm)
+        tol = min(0.5, np.sqrt(gnorm)) * gnorm
+        p, Hp, boundary, k = _steihaug(hess, prec, g, radius, tol, cg_cap)
+        products += k
+        pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
+        trial = _evaluate(loop, objective, C + p)
+        evaluations += 1
+        ratio = -np.inf if trial is None or not pred > 0 else (trial[1] - f) / pred
+        pnorm = float(np.sqrt(np.sum(p * prec.apply(p))))
+        if ratio < 0.25:
+            radius = 0.25 * pnorm
+        elif ratio > 0.75 and boundary:
+            radius = 2.0 * radius
+        if trial is not None and ratio > 1e-4:
+            ev, f = trial
+            C = C + p
+            try:
+                hess = HessianAtPoint(objective, ev)
+                prec = _Preconditioner(ev)
+            except _ERRORS as exc:  # pragma: no cover - the value at this point was finite
+                msg = f"stopped: {exc}"
+                break
+            g = hess.gradient
+            gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
+        elif radius < 1e-14 * (1.0 + float(np.sqrt(np.sum(C * prec.apply(C))))):
+            msg = "trust region collapsed (no further increase representable)"
+            break
+    gmax = float(np.max(np.abs(g))) if g.size else 0.0
+    return NewtonOutcome(C, float(f), gmax, it, products, evaluations, gmax <= gtol,
+                         f"trust-region Newton-CG: {msg}; {it} iterations, {products} Hessian-vector products")

@@ -1,0 +1,72 @@
+"""The second-order route over C (solvers._newton_cg): same optima as L-BFGS-B, stable iterates, typed errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+import solvers
+from solvers._cspace import local_optimum
+from solvers._newton_cg import newton_cg
+from solvers.convex.certificate import certified_optimum
+
+CASES = [
+    ((12, 2, 5), pictl.PI() - 0.1 * pictl.StatePower(), 1.1865186396465),
+    ((12, 2, 5), pictl.PI(2) - 0.2 * pictl.StatePower() - 0.1 * pictl.MotorPower(), -5.0287639750007),
+    ((10, 4, 1), pictl.PI(3) - 0.3 * pictl.StatePower() - 0.05 * pictl.WeightDecay(), -7.1304438891026),
+    ((10, 4, 1), pictl.PI() - 0.1 * pictl.StatePower(), 1.7499207769017),
+]
+
+
+@pytest.mark.parametrize(("shape", "K", "expected"), CASES,
+                         ids=lambda x: repr(x) if isinstance(x, pictl.Objective) else None)
+def test_reaches_the_lbfgs_optimum(shape: tuple[int, int, int], K: pictl.Objective, expected: float) -> None:
+    n, m, seed = shape
+    loop = pictl.random_loop(n, m, seed=seed, spectral_radius=0.8)
+    out = local_optimum(loop, K, method="newton-cg", gtol=1e-9)
+    ref = local_optimum(loop, K, method="lbfgs", gtol=1e-10)
+    assert out.converged, out.message
+    assert out.value == pytest.approx(expected, rel=1e-6)
+    assert out.value >= ref.value - 1e-9 * (1.0 + abs(ref.value))
+    assert out.grad_norm <= 1e-7
+    assert pictl.spectral_radius(loop.closed_loop(out.C)) < 1.0
+
+
+def test_certified_values_agree_with_the_lifted_route() -> None:
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    out = certified_optimum(loop, K)
+    lifted = solvers.maximize(loop, K, "cvxpy", method="newton")
+    assert out.status is solvers.Status.OPTIMAL and out.local is not None
+    assert out.local.message.startswith("trust-region Newton-CG")
+    assert out.value == pytest.approx(lifted.value, rel=1e-8)
+    assert out.value == pytest.approx(1.1865186396465, rel=1e-6)
+
+
+def test_iterates_stay_stable_from_near_the_boundary() -> None:
+    # a weak penalty puts the optimum at spectral radius 0.98 (from a start at 0.85): trial steps out of
+    # the stable region are rejected, never taken
+    loop = pictl.random_loop(8, 2, seed=9, spectral_radius=0.8)
+    C0 = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower()).C
+    K = pictl.PI() - 0.001 * pictl.StatePower()
+    out = newton_cg(loop, K, C0, gtol=1e-8)
+    assert out.converged, out.message
+    assert 0.97 < pictl.spectral_radius(loop.closed_loop(out.C)) < 1.0
+    ref = local_optimum(loop, K, method="lbfgs", gtol=1e-10)
+    assert out.value >= ref.value - 1e-7 * (1.0 + abs(ref.value))
+
+
+def test_bad_starts_and_arguments_get_typed_errors() -> None:
+    loop = pictl.random_loop(5, 2, seed=3, spectral_radius=0.7)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    with pytest.raises(pictl.InvalidParameterError, match="C0"):
+        local_optimum(loop, K, method="newton-cg", C0=np.full((2, 5), 50.0))
+    with pytest.raises(pictl.ShapeError):
+        local_optimum(loop, K, method="newton-cg", C0=np.zeros((5, 2)))
+    with pytest.raises(pictl.InvalidParameterError, match="budgets"):
+        local_optimum(loop, K, (pictl.StatePower() <= 10.0,), method="newton-cg")
+    with pytest.raises(pictl.InvalidParameterError, match="parameterization"):
+        local_optimum(loop, K, method="newton-cg", parameterization=pictl.FullMatrix(2, 5), theta0=np.zeros(10))
+    with pytest.raises(pictl.UnstableLoopError):
+        newton_cg(loop, K, np.full((2, 5), 50.0))
