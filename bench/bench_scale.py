@@ -7,20 +7,22 @@ on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memo
 Routes (all figures are ratios against that baseline):
 
 * certified: ``solvers.convex.certificate.certified_optimum``, the cvxpy backend's
-  ``cspace+dual`` route (L-BFGS-B over C, then the Lagrange
-  dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
+  ``cspace+dual`` route (trust-region Newton-CG over C on exact Hessian-vector products, then
+  the Lagrange dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
 * casadi-C: ``solvers.casadi.cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
   through casadi Callbacks, limited-memory Hessian), one start, tau = 1 and 2; casadi-C+ the
-  same with ``presolve=True`` (L-BFGS-B first, IPOPT from its end point: the CasADi backend's
+  same with ``presolve=True`` (Newton-CG over C first, IPOPT from its end point: the CasADi backend's
   ``ipopt-cspace`` route, on which the targets are judged); and the failed starts over 3
   multistarts at tau = 2 and 3 (pure IPOPT for reference, and the backend's route);
 * in the scaling sweep also the lifted routes of today (``solvers.maximize`` with the cvxpy
   backend's Newton route and the lifted CasADi backend) while they are still fast.
 
-Targets (issue 9): certified optimum for n = 100 (m = 5, 50) and n = 200 (m = 10, 100) in at
-most 2x the baseline time (goal 0.5x) with value >= the baseline's; CasADi one start at
-n = 100, m in {5, 50}, tau in {1, 2} within 2x of the baseline, value >= the baseline's;
-fewer than 5 % failed starts over tau = 2 and 3 multistarts. "Value >= baseline" is judged
+Targets (issue 20, tightened from issue 9's 2x): certified optimum for n = 100 (m = 5, 50) and
+n = 200 (m = 10, 100) in at most 0.5x the baseline time (goal 0.25x) with value >= the
+baseline's; CasADi one start at n = 100, m in {5, 50}, tau in {1, 2} within 1.0x of the
+baseline, value >= the baseline's; fewer than 5 % failed starts over tau = 2 and 3
+multistarts; ``--only big``: the certified optimum at n = 500, m = 50 beside the baseline
+(reported, no target). "Value >= baseline" is judged
 with a tolerance of 1e-9 (1 + |value|) (both are local solves stopped by tolerances).
 
 One BLAS thread (``threadpoolctl.threadpool_limits(1)``). ``--quick``: small sizes only.
@@ -50,6 +52,10 @@ LAM = 0.1
 SEED = 2012
 RADIUS = 0.8
 VALUE_TOL = 1e-9
+#: Issue 20: certified optimum in at most this fraction of the baseline's time (goal 0.25x) ...
+CERTIFIED_TARGET = 0.5
+#: ... and the CasADi backend's route over C (one start) within the baseline's time.
+CASADI_TARGET = 1.0
 
 
 def make_loop(n: int, m: int) -> pictl.LinearLoop:
@@ -109,7 +115,7 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
         tc, out = timed(lambda lp=loop, ob=obj: certified_optimum(lp, ob))
         gap = "-" if out.gap is None else f"{out.gap:.1e}"
         dv = (out.value - vb) if out.value is not None else float("nan")
-        good = out.status is solvers.Status.OPTIMAL and tc <= 2.0 * tb and ok_value(out.value, vb)
+        good = out.status is solvers.Status.OPTIMAL and tc <= CERTIFIED_TARGET * tb and ok_value(out.value, vb)
         print(f"scale: {n:>4} {m:>4} {1:>3}  {'certified':<10} {out.status.value:<22} {gap:>9} "
               f"{tc:>7.2f}s {tc / tb:>6.2f} {dv:>17.1e}  rounds {out.rounds}, local "
               f"{out.timings['local']:.2f}s, certify {out.timings['certify']:.2f}s "
@@ -128,12 +134,13 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
                 tk, ko = timed(lambda lp=loop, ob=obj, pr=pre: solve_cspace(lp, ob, presolve=pr))
                 st = ko.starts[0]
                 dv = (ko.value - vb) if ko.value is not None else float("nan")
-                good = ko.success and tk <= 2.0 * tb and ok_value(ko.value, vb)
+                good = ko.success and tk <= CASADI_TARGET * tb and ok_value(ko.value, vb)
                 # the target is judged on the route the backend runs (presolved); pure IPOPT is shown for reference
-                verdict = ("ok" if good else "MISSED") if pre else ("info: within 2x" if good else "info: over 2x")
+                verdict = ("ok" if good else "MISSED") if pre else (f"info: within {CASADI_TARGET:g}x" if good
+                                                                    else f"info: over {CASADI_TARGET:g}x")
                 print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
                       f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
-                      f"{' after L-BFGS-B presolve' if pre else ''} [{verdict}]", flush=True)
+                      f"{' after Newton-CG presolve' if pre else ''} [{verdict}]", flush=True)
                 if pre and not good:
                     failed.append(f"{label} n={n} m={m} tau={tau}")
 
@@ -186,6 +193,18 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
     print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02: cold {t_cold:.2f}s "
           f"({it_cold} L-BFGS-B iterations), warm {t_warm:.2f}s ({it_warm}): {t_warm / t_cold:.2f}x of cold",
           flush=True)
+
+
+def big(n: int, m: int) -> None:
+    """The certified optimum at n = 500, m = 50 and the baseline's time (issue 20, reported)."""
+    loop = make_loop(n, m)
+    obj = pictl.PI() - LAM * pictl.StatePower()
+    tc, out = timed(lambda: certified_optimum(loop, obj))
+    tb, vb = baseline(loop, obj)
+    dv = (out.value - vb) if out.value is not None else float("nan")
+    print(f"scale: n = {n}, m = {m}: certified {tc:.1f}s ({out.status.value}, gap {out.gap:.1e}, "
+          f"local {out.timings['local']:.1f}s, certify {out.timings['certify']:.1f}s); baseline L-BFGS-B "
+          f"{tb:.1f}s; ratio {tc / tb:.2f}; value - baseline {dv:.1e}", flush=True)
 
 
 def fit(ns: list[int], ts: list[float]) -> float:
@@ -261,7 +280,7 @@ def scaling_figure(routes: dict[str, tuple[list[int], list[float]]], path: Path)
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
-    ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm"), help="run one part")
+    ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm", "big"), help="run one part")
     args = ap.parse_args(argv)
     failed: list[str] = []
     if args.only is not None:
@@ -272,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
                       {30} if small else {100}, failed)
             elif args.only == "multistart":
                 multistart_failures([(20, 2), (20, 10)] if small else [(100, 5), (100, 50)], failed)
+            elif args.only == "big":
+                big(500, 50)
             elif args.only == "sweep":
                 sweep([10, 20, 30, 40] if small else [10, 20, 30, 50, 100, 150, 200], lifted_max=30,
                       casadi_max=40 if small else 100, lifted_casadi_max=20)

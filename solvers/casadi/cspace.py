@@ -185,9 +185,9 @@ class _Jacobian(ca.Callback):
 
 
 def _presolved(loop: LinearLoop, objective: Objective, par: Parameterization | None, xs: Array) -> Array:
-    """End point of an L-BFGS-B run over C (or theta) from ``xs``."""
+    """End point of a local run from ``xs``: Newton-CG on exact Hessian products over C, L-BFGS-B over theta."""
     if par is None:
-        out = local_optimum(loop, objective, C0=xs.reshape(loop.m, loop.n))
+        out = local_optimum(loop, objective, C0=xs.reshape(loop.m, loop.n), method="newton-cg")
         return np.asarray(out.C, dtype=float).ravel()
     out = local_optimum(loop, objective, parameterization=par, theta0=xs)
     assert out.theta is not None
@@ -239,7 +239,8 @@ def solve_cspace(
         work per iteration is about 26 ms with 6 pairs and 78 ms with 20 (its low-rank
         augmented-system solves), while a pictl evaluation costs about 3 ms; hence 6.
     presolve : bool
-        Without budgets: run :func:`solvers._cspace.local_optimum` (L-BFGS-B) from each start
+        Without budgets: run :func:`solvers._cspace.local_optimum` (Newton-CG over C, L-BFGS-B over
+        theta) from each start
         first and hand its end point to IPOPT, which then only checks (and if needed improves)
         the KKT point. IPOPT's per-iteration overhead makes the pure IPOPT route several times
         slower than L-BFGS-B over C; this keeps IPOPT's status reporting at about L-BFGS-B cost.
