@@ -30,6 +30,9 @@ __all__ = ["NewtonOutcome", "newton_cg"]
 
 Array = NDArray[np.float64]
 
+RADIUS0 = 1.0
+ETA_MAX = 0.5
+
 _ERRORS = (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError)
 
 
@@ -182,7 +185,7 @@ def newton_cg(
     prec = _Preconditioner(ev)
     g = hess.gradient
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
-    radius = max(gnorm, 1e-3)  # first step: up to the length of the preconditioned gradient
+    radius = RADIUS0 * max(gnorm, 1e-3)  # first step: relative to the length of the preconditioned gradient
     products = evaluations = 0
     it = 0
     msg = "iteration limit"
@@ -193,7 +196,7 @@ def newton_cg(
             it -= 1
             break
         # forcing sequence: superlinear convergence (eta ~ sqrt of the gradient's norm)
-        tol = min(0.5, np.sqrt(gnorm)) * gnorm
+        tol = min(ETA_MAX, np.sqrt(gnorm)) * gnorm
         p, Hp, boundary, k = _steihaug(hess, prec, g, radius, tol, cg_cap)
         products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
