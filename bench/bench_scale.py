@@ -56,6 +56,8 @@ VALUE_TOL = 1e-9
 CERTIFIED_TARGET = 0.5
 #: ... and the CasADi backend's route over C (one start) within the baseline's time.
 CASADI_TARGET = 1.0
+#: ``--no-pure-ipopt``: the table shows only the backend's CasADi route (IPOPT after the presolve).
+SKIP_PURE_IPOPT = False
 
 
 def make_loop(n: int, m: int) -> pictl.LinearLoop:
@@ -130,7 +132,7 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
         for tau in (1, 2):
             obj = pictl.PI(tau) - LAM * pictl.StatePower()
             tb, vb = base[n, m, tau] if (n, m, tau) in base else base_row(n, m, tau)
-            for label, pre in (("casadi-C", False), ("casadi-C+", True)):
+            for label, pre in (("casadi-C", False), ("casadi-C+", True))[1 if SKIP_PURE_IPOPT else 0:]:
                 tk, ko = timed(lambda lp=loop, ob=obj, pr=pre: solve_cspace(lp, ob, presolve=pr))
                 st = ko.starts[0]
                 dv = (ko.value - vb) if ko.value is not None else float("nan")
@@ -281,7 +283,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
     ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm", "big"), help="run one part")
+    ap.add_argument("--no-pure-ipopt", action="store_true",
+                    help="skip the pure-IPOPT reference rows of the table (informational; minutes each at m = 50)")
     args = ap.parse_args(argv)
+    global SKIP_PURE_IPOPT
+    SKIP_PURE_IPOPT = bool(args.no_pure_ipopt)
     failed: list[str] = []
     if args.only is not None:
         with threadpool_limits(limits=1, user_api="blas"):

@@ -24,9 +24,9 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl import HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
+from pictl import PI, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
-__all__ = ["NewtonOutcome", "newton_cg"]
+__all__ = ["NewtonOutcome", "newton_cg", "preferred_method"]
 
 Array = NDArray[np.float64]
 
@@ -65,6 +65,17 @@ class NewtonOutcome:
     evaluations: int
     converged: bool
     message: str
+
+
+def preferred_method(objective: Objective) -> str:
+    """The faster unconstrained local route over C for ``objective``, by measurement (bench/bench_scale.py).
+
+    ``"newton-cg"`` when every PI term is one-step (n = 100-200: 0.25-0.5x the time of L-BFGS-B),
+    else ``"lbfgs"`` (``PI(2)`` at n = 100, m = 50: Newton-CG took 2.1x L-BFGS-B's time, a long
+    non-concave phase of about 200 trust-region steps with 5300 Hessian-vector products).
+    """
+    one_step = all(t.tau == 1 for _, t in objective.terms if isinstance(t, PI))
+    return "newton-cg" if one_step else "lbfgs"
 
 
 class _Preconditioner:

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
 from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
 from solvers._native import captured_output, interrupts_noted
+from solvers._newton_cg import preferred_method
 
 __all__ = ["SUCCESS_STATUSES", "CasadiCSpaceOutcome", "StartOutcome", "solve_cspace"]
 
@@ -185,9 +186,10 @@ class _Jacobian(ca.Callback):
 
 
 def _presolved(loop: LinearLoop, objective: Objective, par: Parameterization | None, xs: Array) -> Array:
-    """End point of a local run from ``xs``: Newton-CG on exact Hessian products over C, L-BFGS-B over theta."""
+    """End point of a local run from ``xs``: over C the faster of Newton-CG and L-BFGS-B
+    (:func:`solvers._newton_cg.preferred_method`), over theta L-BFGS-B."""
     if par is None:
-        out = local_optimum(loop, objective, C0=xs.reshape(loop.m, loop.n), method="newton-cg")
+        out = local_optimum(loop, objective, C0=xs.reshape(loop.m, loop.n), method=preferred_method(objective))
         return np.asarray(out.C, dtype=float).ravel()
     out = local_optimum(loop, objective, parameterization=par, theta0=xs)
     assert out.theta is not None
@@ -239,8 +241,8 @@ def solve_cspace(
         work per iteration is about 26 ms with 6 pairs and 78 ms with 20 (its low-rank
         augmented-system solves), while a pictl evaluation costs about 3 ms; hence 6.
     presolve : bool
-        Without budgets: run :func:`solvers._cspace.local_optimum` (Newton-CG over C, L-BFGS-B over
-        theta) from each start
+        Without budgets: run :func:`solvers._cspace.local_optimum` (over C Newton-CG for one-step
+        PI, else L-BFGS-B; over theta L-BFGS-B) from each start
         first and hand its end point to IPOPT, which then only checks (and if needed improves)
         the KKT point. IPOPT's per-iteration overhead makes the pure IPOPT route several times
         slower than L-BFGS-B over C; this keeps IPOPT's status reporting at about L-BFGS-B cost.

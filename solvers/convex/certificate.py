@@ -42,6 +42,7 @@ from pictl import (
     spectral_radius,
 )
 from solvers._cspace import CSpaceOutcome, local_optimum
+from solvers._newton_cg import preferred_method
 from solvers._result import Status
 from solvers.convex.problem import analyse
 
@@ -54,9 +55,6 @@ Array = NDArray[np.float64]
 MAX_NULL_DIM = 24
 #: Eigenvalues of Sigma - D below this (relative to the largest) are null-space candidates.
 NULL_RTOL = 1e-3
-#: Local route without budgets: trust-region Newton-CG on exact Hessian-vector products
-#: (measured in bench/bench_scale.py against L-BFGS-B, which is ``"lbfgs"``).
-LOCAL_METHOD = "newton-cg"
 
 
 @dataclass(frozen=True)
@@ -470,7 +468,8 @@ def certified_optimum(
 
     1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
        this loop, else :func:`pictl.stabilizing_controller`) with ``gtol``: trust-region
-       Newton-CG on exact Hessian-vector products without budgets (:data:`LOCAL_METHOD`),
+       Newton-CG on exact Hessian-vector products without budgets (one-step PI:
+       :func:`solvers._newton_cg.preferred_method`),
        else the augmented Lagrangian or SLSQP;
     2. :func:`certify` at the result;
     3. if the gap exceeds ``verify_tol * (1 + |value|)``: polish (the local solve again from
@@ -527,7 +526,7 @@ def certified_optimum(
         for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
-                                  multipliers=mult, method=LOCAL_METHOD if not cons else "auto")
+                                  multipliers=mult, method=preferred_method(objective) if not cons else "auto")
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break

@@ -8,7 +8,7 @@ import pytest
 import pictl
 import solvers
 from solvers._cspace import local_optimum
-from solvers._newton_cg import newton_cg
+from solvers._newton_cg import newton_cg, preferred_method
 from solvers.convex.certificate import certified_optimum
 
 CASES = [
@@ -70,3 +70,11 @@ def test_bad_starts_and_arguments_get_typed_errors() -> None:
         local_optimum(loop, K, method="newton-cg", parameterization=pictl.FullMatrix(2, 5), theta0=np.zeros(10))
     with pytest.raises(pictl.UnstableLoopError):
         newton_cg(loop, K, np.full((2, 5), 50.0))
+
+
+def test_the_faster_route_is_chosen_by_the_objective() -> None:
+    assert preferred_method(pictl.PI() - 0.1 * pictl.StatePower() - 0.2 * pictl.MotorPower()) == "newton-cg"
+    assert preferred_method(pictl.PI(2) - 0.1 * pictl.StatePower()) == "lbfgs"
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    out = certified_optimum(loop, pictl.PI(2) - 0.1 * pictl.StatePower())  # local only: not certifiable
+    assert out.local is not None and out.local.message.startswith("L-BFGS-B")
