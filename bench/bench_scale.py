@@ -45,6 +45,7 @@ from threadpoolctl import threadpool_limits
 
 import pictl
 import solvers
+from solvers._newton_cg import preferred_method
 from solvers.casadi.cspace import solve_cspace
 from solvers.convex.certificate import certified_optimum
 
@@ -58,6 +59,7 @@ CERTIFIED_TARGET = 0.5
 CASADI_TARGET = 1.0
 #: ``--no-pure-ipopt``: the table shows only the backend's CasADi route (IPOPT after the presolve).
 SKIP_PURE_IPOPT = False
+PRESOLVE_NAME = {"newton-cg": "Newton-CG", "lbfgs": "L-BFGS-B"}
 
 
 def make_loop(n: int, m: int) -> pictl.LinearLoop:
@@ -140,9 +142,10 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
                 # the target is judged on the route the backend runs (presolved); pure IPOPT is shown for reference
                 verdict = ("ok" if good else "MISSED") if pre else (f"info: within {CASADI_TARGET:g}x" if good
                                                                     else f"info: over {CASADI_TARGET:g}x")
+                after = f" after {PRESOLVE_NAME[preferred_method(obj)]} presolve" if pre else ""
                 print(f"scale: {n:>4} {m:>4} {tau:>3}  {label:<10} {st.return_status[:22]:<22} {'-':>9} "
                       f"{tk:>7.2f}s {tk / tb:>6.2f} {dv:>17.1e}  {st.iterations} IPOPT iterations"
-                      f"{' after Newton-CG presolve' if pre else ''} [{verdict}]", flush=True)
+                      f"{after} [{verdict}]", flush=True)
                 if pre and not good:
                     failed.append(f"{label} n={n} m={m} tau={tau}")
 
