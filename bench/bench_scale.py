@@ -196,7 +196,7 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
         it_warm += warm.local.iterations if warm.local else 0
         prev = warm.warm
     print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02: cold {t_cold:.2f}s "
-          f"({it_cold} L-BFGS-B iterations), warm {t_warm:.2f}s ({it_warm}): {t_warm / t_cold:.2f}x of cold",
+          f"({it_cold} local iterations), warm {t_warm:.2f}s ({it_warm}): {t_warm / t_cold:.2f}x of cold",
           flush=True)
 
 
