@@ -42,6 +42,7 @@ from pictl import (
     spectral_radius,
 )
 from solvers._cspace import MAX_ITER, CSpaceOutcome, local_optimum
+from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Status, gap_status, tolerance
 from solvers.convex.duals import lifted_certificate
 from solvers.convex.problem import ConvexSpec, analyse
@@ -472,7 +473,10 @@ def certified_optimum(
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
     1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
-       this loop, else :func:`pictl.stabilizing_controller`), L-BFGS-B with ``gtol``;
+       this loop, else :func:`pictl.stabilizing_controller`) with ``gtol``: trust-region
+       Newton-CG on exact Hessian-vector products without budgets (one-step PI:
+       :func:`solvers._newton_cg.preferred_method`),
+       else the augmented Lagrangian or SLSQP;
     2. :func:`certify` at the result;
     3. if the gap exceeds ``verify_tol * max(1, |bound|)``: polish (the local solve again from
        its end point with a 100x tighter ``gtol`` and the dual refined by more Newton steps)
@@ -530,7 +534,8 @@ def certified_optimum(
         for rounds in range(1, max_rounds + 1):
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
-                                  multipliers=mult, max_iter=MAX_ITER if max_iter is None else max_iter)
+                                  multipliers=mult, max_iter=MAX_ITER if max_iter is None else max_iter,
+                                  method=preferred_method(objective) if not cons else "auto")
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break
@@ -554,7 +559,7 @@ def certified_optimum(
             tol_abs = tolerance(local.value if bound_now is None else bound_now, verify_tol)
             if verbose:
                 gap_now = "no bound" if best_cert is None else f"gap {best_cert.bound - local.value:.3e}"
-                print(f"cspace+dual round {rounds}: L-BFGS-B {local.iterations} iterations, value "
+                print(f"cspace+dual round {rounds}: {local.message.split(':')[0]} {local.iterations} iterations, value "
                       f"{local.value:.12g}, {gap_now} (tolerance {tol_abs:.1e}), null-space dimension "
                       f"{cert.null_dim}", flush=True)
             if gap_status(local.value, bound_now, local.violation, verify_tol) is Status.OPTIMAL:
