@@ -6,7 +6,7 @@ on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memo
 
 Routes (all figures are ratios against that baseline):
 
-* certified: ``solvers.convex.certificate.certified_optimum``, the cvxpy backend's
+* certified: ``solvers.convex.cspace_route.certified_optimum``, the cvxpy backend's
   ``cspace+dual`` route (trust-region Newton-CG over C on exact Hessian-vector products, then
   the Lagrange dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
 * casadi-C: ``solvers.casadi.cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
@@ -47,7 +47,7 @@ import pictl
 import solvers
 from solvers._newton_cg import preferred_method
 from solvers.casadi.cspace import solve_cspace
-from solvers.convex.certificate import certified_optimum
+from solvers.convex.cspace_route import certified_optimum
 
 LAM = 0.1
 SEED = 2012

@@ -9,8 +9,9 @@ trust region lives in the norm of the preconditioner
 
 the Kronecker part of the Hessian of the state-power term (positive definite; measured at n = 30,
 m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). A
-trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution) is rejected
-and the radius shrinks, so every iterate is stable. Negative curvature (the objective is not
+trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution), or so close
+to it that the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so
+every iterate is stable and accurately evaluated. Negative curvature (the objective is not
 concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
 
 The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``.
@@ -18,13 +19,14 @@ The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl import PI, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
+from pictl import PI, AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
 __all__ = ["NewtonOutcome", "newton_cg", "preferred_method"]
 
@@ -99,10 +101,18 @@ class _Preconditioner:
 
 
 def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | None:
+    """The trial point evaluated, or None when it is unstable or below pictl's accuracy target.
+
+    A trial point so close to the stability boundary that the Lyapunov solve misses its accuracy
+    target (:class:`pictl.AccuracyWarning`) is rejected like an unstable one, so the radius
+    shrinks and every iterate's value is accurate to 1e-9.
+    """
     try:
-        ev = LoopEvaluation(loop, C)
-        v = float(objective.evaluate(ev))
-    except _ERRORS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", AccuracyWarning)
+            ev = LoopEvaluation(loop, C)
+            v = float(objective.evaluate(ev))
+    except (*_ERRORS, AccuracyWarning):
         return None
     return (ev, v) if np.isfinite(v) else None
 
@@ -155,6 +165,26 @@ def _to_boundary(prec: _Preconditioner, p: Array, d: Array, radius: float) -> fl
 
 
 def newton_cg(
+    loop: LinearLoop,
+    objective: Objective,
+    C0: Array,
+    *,
+    gtol: float = 1e-9,
+    max_iter: int = 500,
+    max_cg: int | None = None,
+) -> NewtonOutcome:
+    """Maximise ``objective`` over C from a stabilising ``C0`` by trust-region Newton-CG.
+
+    See :func:`_newton_cg`. Gradients, Hessian-vector products and the preconditioner only
+    steer the steps, so their :class:`pictl.AccuracyWarning` near the stability boundary is
+    not shown; every accepted value is checked to pictl's accuracy target (:func:`_evaluate`).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        return _newton_cg(loop, objective, C0, gtol=gtol, max_iter=max_iter, max_cg=max_cg)
+
+
+def _newton_cg(
     loop: LinearLoop,
     objective: Objective,
     C0: Array,

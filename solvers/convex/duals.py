@@ -30,6 +30,7 @@ bound ``-lam (Tr D + <T^T K T, D> / lam)`` of the exact program.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -38,7 +39,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from pictl import Budget, LinearLoop, PictlError, SchurLyapunov, StatePower, evaluate
+from pictl import AccuracyWarning, Budget, LinearLoop, PictlError, SchurLyapunov, StatePower, evaluate
 from solvers.convex.problem import ConvexSpec
 
 __all__ = [
@@ -138,16 +139,23 @@ def relaxation_bound(
 
 
 def _stein_family(loop: LinearLoop, C: Array, spec: ConvexSpec, w: float) -> tuple[Array, Array, Array] | None:
-    """``K(eta) = K0 + eta_s Ks + eta_m Km`` from the Stein equation of ``R = T + V C``."""
-    try:
-        ev = evaluate(loop, C)
-        lyap = SchurLyapunov(loop.closed_loop(C))
-    except (PictlError, np.linalg.LinAlgError, ValueError):
-        return None
-    Sinv = np.linalg.inv(ev.Sigma)
-    CtC = C.T @ C
-    K0 = lyap.solve_adjoint(spec.lam * np.eye(loop.n) + spec.mu * CtC - 0.25 * w * (Sinv + Sinv.T))
-    return K0, lyap.solve_adjoint(np.eye(loop.n)), lyap.solve_adjoint(CtC)
+    """``K(eta) = K0 + eta_s Ks + eta_m Km`` from the Stein equation of ``R = T + V C``.
+
+    Only a candidate: the dual point built from it is repaired to feasibility and its value
+    evaluated exactly, so an :class:`pictl.AccuracyWarning` of these solves (a local optimum
+    near the stability boundary) is not shown.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        try:
+            ev = evaluate(loop, C)
+            lyap = SchurLyapunov(loop.closed_loop(C))
+        except (PictlError, np.linalg.LinAlgError, ValueError):
+            return None
+        Sinv = np.linalg.inv(ev.Sigma)
+        CtC = C.T @ C
+        K0 = lyap.solve_adjoint(spec.lam * np.eye(loop.n) + spec.mu * CtC - 0.25 * w * (Sinv + Sinv.T))
+        return K0, lyap.solve_adjoint(np.eye(loop.n)), lyap.solve_adjoint(CtC)
 
 
 def _riccati(loop: LinearLoop, Sigma: Array, spec: ConvexSpec, w: float, eta_s: float, eta_m: float) -> Array | None:

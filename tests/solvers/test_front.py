@@ -201,7 +201,7 @@ def test_max_iter_acts_on_the_controller_space_route() -> None:
     r = solvers.maximize(loop, K, "cvxpy", method="cspace", max_iter=1)
     assert r.route == "cspace+dual" and r.iterations == 1
     assert r.status is solvers.Status.FAILED
-    assert "ITERATIONS REACHED LIMIT" in r.message
+    assert "trust-region Newton-CG: iteration limit; 1 iterations" in r.message  # one-step PI: Newton-CG
 
 
 def test_a_negative_penalty_gets_the_same_answer_from_every_backend() -> None:
