@@ -138,8 +138,9 @@ ROUTES: dict[str, str] = {
     "scs": "the exact log-det program through cvxpy and SCS, certified like clarabel",
     "newton->clarabel": "Newton could not certify; the Clarabel route gave the answer",
     "newton->scs": "Newton could not certify; the SCS route gave the answer",
-    "cspace+dual": "L-BFGS-B over the entries of C with pictl's exact gradient, certified by the Lagrange dual "
-                   "of the convex program (motor power: of its lifted relaxation)",
+    "cspace+dual": "a local solve over the entries of C (trust-region Newton-CG on exact Hessian-vector products "
+                   "for one-step PI, else L-BFGS-B; SLSQP or an augmented Lagrangian with budgets), certified "
+                   "by the Lagrange dual of the convex program (motor power: of its lifted relaxation)",
     "cspace+dual->newton": "the controller-space route did not certify; the Newton route gave the answer",
     "cspace+dual->newton->clarabel": "neither the controller-space route nor Newton certified; Clarabel answered",
     "cspace+dual->newton->scs": "as cspace+dual->newton->clarabel, with SCS",
@@ -151,7 +152,8 @@ ROUTES: dict[str, str] = {
     "lmi+clarabel": "motor power: the LMI relaxation through Clarabel (bound: the lifted relaxation's dual)",
     "lmi+scs": "as lmi+clarabel, with SCS",
     "ipopt": "CasADi multistart IPOPT on the Lyapunov-constrained NLP (exact Hessians)",
-    "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks",
+    "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks, after a presolve "
+                    "over C (Newton-CG for one-step PI, else L-BFGS-B)",
     "none": "decided without a solve (infeasible budget, unsupported problem, ...)",
 }
 #: Suffixes a motor-power relaxation route may carry.

@@ -11,7 +11,8 @@ import solvers
 import solvers.convex.certificate as certmod
 from solvers import Status
 from solvers._cspace import local_optimum, random_stabilizing_starts
-from solvers.convex.certificate import certified_optimum, certify, dual_bound
+from solvers.convex.certificate import certify, dual_bound
+from solvers.convex.cspace_route import certified_optimum
 
 LAM = 0.2
 
@@ -183,4 +184,4 @@ def test_verbose_reaches_the_cspace_route(capsys: pytest.CaptureFixture[str]) ->
     res = solvers.maximize(loop, pictl.PI() - 0.2 * pictl.StatePower(), backend="cvxpy", method="cspace",
                            verbose=True)
     out = capsys.readouterr().out
-    assert res.status is Status.OPTIMAL and "cspace+dual round 1: L-BFGS-B" in out and "gap" in out
+    assert res.status is Status.OPTIMAL and "cspace+dual round 1: trust-region Newton-CG" in out and "gap" in out
