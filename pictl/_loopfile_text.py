@@ -8,14 +8,13 @@ whatever the file holds (a 4000-digit integer, a megabyte string, a key with a n
 
 from __future__ import annotations
 
-import numbers
 import os
 import re
 import stat
-from collections.abc import Mapping
 from pathlib import Path
 
 from pictl._errors import LoopFileError
+from pictl.checks import describe, is_number, short
 
 __all__ = ["MAX_FILE_BYTES", "describe", "is_number", "quoted_key", "read_regular_file", "shape_text", "short"]
 
@@ -50,32 +49,6 @@ def read_regular_file(p: Path) -> bytes:
     if size > MAX_FILE_BYTES:
         raise LoopFileError(f"{p}: cannot read the loop file: larger than {MAX_FILE_BYTES // 2**20} MiB")
     return b"".join(chunks)
-
-
-def is_number(x: object) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
-def short(x: object, limit: int = 60) -> str:
-    """``str(x)`` cut to ``limit`` characters (a 4000-digit integer or a long string stays readable)."""
-    text = str(x)
-    return text if len(text) <= limit else f"{text[: limit - 20]}...{text[-12:]} ({len(text)} characters)"
-
-
-def describe(x: object) -> str:
-    if isinstance(x, str):
-        return f"the string {short(repr(x))}"
-    if isinstance(x, bool):
-        return f"the boolean {str(x).lower()}"
-    if isinstance(x, Mapping):
-        return "a table"
-    if isinstance(x, list):
-        return f"a list of {len(x)} entries"
-    if isinstance(x, numbers.Integral) and abs(int(x)) > 10**30:
-        return f"an integer of {len(str(abs(int(x))))} digits"
-    if is_number(x):
-        return repr(x)
-    return f"{type(x).__name__} {short(repr(x))}"
 
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]{1,40}")

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, UnstableLoopError
-from pictl._validation import as_square_stack, check_nonnegative, check_positive
+from pictl.checks import as_square_stack, check_nonnegative, check_positive
 from pictl.information import logdet_spd
 from pictl.lyapunov import spectral_radius
 

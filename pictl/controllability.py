@@ -13,8 +13,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl._validation import check_loop
-from pictl.loop import LinearLoop
+from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import spectral_radius
 
 __all__ = [

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import NonFiniteError, ShapeError
-from pictl._validation import as_matrix, as_real_array, check_int
+from pictl.checks import as_matrix, as_real_array, check_int
 
 __all__ = ["Parameterization", "Rotation", "FullMatrix", "rotation"]
 

@@ -14,8 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError
-from pictl._validation import as_real_array, check_int, check_loop, check_positive
-from pictl.loop import LinearLoop
+from pictl.checks import as_real_array, check_int, check_positive
+from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import stable_mask
 from pictl.objectives import Objective
 

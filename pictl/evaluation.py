@@ -17,9 +17,9 @@ import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._display import html_fields, repr_fields
 from pictl._errors import PictlError
-from pictl._validation import check_tau
+from pictl.checks import check_tau
+from pictl.display import html_fields, repr_fields
 from pictl.information import _GAUSS, conditional_entropy, whitened_pi
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import SchurLyapunov

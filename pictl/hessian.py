@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import as_matrix
+from pictl.checks import as_matrix
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 

@@ -13,14 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl._validation import (
-    _to_float_array,
-    as_square_stack,
-    broadcast_batch,
-    check_covariance,
-    check_tau,
-    noise_scale,
-)
+from pictl.checks import _to_float_array, as_square_stack, broadcast_batch, check_covariance, check_tau, noise_scale
 from pictl.closed_forms_2x2 import boundary_factors_2x2
 from pictl.lyapunov import stationary_covariance
 from pictl.stability import _raise_unstable, check_stable, spectral_radius

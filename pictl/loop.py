@@ -7,11 +7,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._arguments import as_matrix, check_covariance, noise_scale
-from pictl._display import html_fields
 from pictl._errors import InvalidParameterError, ShapeError, SingularNoiseError
 from pictl._statespace import loop_dt, read_statespace, to_statespace
+from pictl.checks import as_matrix, check_covariance, noise_scale
 from pictl.discretization import check_dt, zoh_discretize
+from pictl.display import html_fields
 from pictl.stability import spectral_radius
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -35,8 +35,8 @@ whose message names the file, the key and what was expected.
 
 Limits: only regular files of at most :data:`MAX_FILE_BYTES` are read (a device such as
 ``/dev/zero`` or a FIFO is refused before reading); every number has magnitude at most
-``1e100`` (:data:`pictl._validation.MAX_ABS`); ``pi_tau`` is at most
-:data:`pictl._validation.MAX_TAU`; ``n`` and ``m`` are at most :data:`MAX_DIMENSION`; rules
+``1e100`` (:data:`pictl.checks.MAX_ABS`); ``pi_tau`` is at most
+:data:`pictl.checks.MAX_TAU`; ``n`` and ``m`` are at most :data:`MAX_DIMENSION`; rules
 nest at most :data:`MAX_RULE_DEPTH` deep.
 """
 
@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 
 from pictl._errors import LoopFileError, PictlError
 from pictl._loopfile_text import MAX_FILE_BYTES, describe, is_number, quoted_key, read_regular_file, shape_text, short
-from pictl._validation import MAX_ABS, MAX_TAU
+from pictl.checks import MAX_ABS, MAX_TAU
 from pictl.controllers import Rotation, rotation
 from pictl.learning.parameterizations import FixedGainRotation
 from pictl.learning.rules import RULES, make_rule

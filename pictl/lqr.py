@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._arguments import as_matrix
 from pictl._errors import InvalidParameterError, UnstableLoopError
+from pictl.checks import as_matrix
 from pictl.controllability import stabilizable, uncontrollable_modes
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import spectral_radius

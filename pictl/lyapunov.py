@@ -47,14 +47,7 @@ from pictl._errors import (
     PictlError,
     ShapeError,
 )
-from pictl._validation import (
-    _check_entries,
-    _to_float_array,
-    as_matrix,
-    as_square_stack,
-    broadcast_batch,
-    noise_scale,
-)
+from pictl.checks import _check_entries, _to_float_array, as_matrix, as_square_stack, broadcast_batch, noise_scale
 from pictl.closed_forms_2x2 import stein_2x2
 from pictl.stability import check_stable, spectral_radius, stable_2x2, stable_mask
 

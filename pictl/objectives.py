@@ -24,7 +24,7 @@ import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import check_nonnegative, check_tau
+from pictl.checks import check_nonnegative, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 from pictl.hessian import (

@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pictl._axes import new_axes
 from pictl._errors import InvalidParameterError
-from pictl._validation import check_int, check_tau
+from pictl.checks import check_int, check_tau
+from pictl.display import new_axes
 from pictl.paper.cases import landscape_maxima, random_world_landscape
 
 if TYPE_CHECKING:  # pragma: no cover

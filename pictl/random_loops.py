@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 
 from pictl._errors import InvalidParameterError
-from pictl._validation import check_int, check_nonnegative
+from pictl.checks import check_int, check_nonnegative
 from pictl.loop import LinearLoop
 from pictl.lyapunov import spectral_radius as _spectral_radius
 

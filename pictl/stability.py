@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._arguments import as_square_stack  # not via _validation: pictl.loop imports this module
 from pictl._errors import UnstableLoopError
+from pictl.checks import as_square_stack
 
 __all__ = ["check_stable", "spectral_radius", "stable_2x2", "stable_mask"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from pictl import Budget, InvalidParameterError, MotorPower, Objective, PictlError, StatePower, WeightDecay
-from pictl._validation import check_loop
+from pictl.loop import check_loop
 
 __all__ = ["check_penalty_signs", "check_problem"]
 

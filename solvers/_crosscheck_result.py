@@ -9,8 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pictl import InvalidParameterError, LinearLoop, Objective
-from pictl._axes import log_time_axis, new_axes
-from pictl._display import html_fields, repr_fields
+from pictl.display import html_fields, log_time_axis, new_axes, repr_fields
 from pictl.learning import (
     FixedPoint,
     Rule,

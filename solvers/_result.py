@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._display import cell, html_fields, repr_fields
+from pictl.display import cell, html_fields, repr_fields
 
 __all__ = [
     "FEAS_TOL", "POLISH_SUFFIXES", "ROUNDING", "ROUTES", "LocalOptimum", "Result", "Status", "gap_status",

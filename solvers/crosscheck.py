@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError
-from pictl._validation import check_int, check_loop, check_positive
+from pictl.checks import check_int, check_positive
 from pictl.learning import (
     FixedPoint,
     Rule,
@@ -44,6 +44,7 @@ from pictl.learning import (
     stationary_points,
 )
 from pictl.learning.stationary import merge_stationary_points
+from pictl.loop import check_loop
 from pictl.lyapunov import stationary_covariance
 from solvers._crosscheck_result import Conclusion, CrossCheck, rel_distance
 from solvers._front import maximize

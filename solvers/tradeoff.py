@@ -43,9 +43,9 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term, UnstableLoopError
-from pictl._axes import new_axes
-from pictl._display import cell, html_table, text_table
-from pictl._validation import as_real_array, check_int, check_loop, check_positive, check_tau
+from pictl.checks import as_real_array, check_int, check_positive, check_tau
+from pictl.display import cell, html_table, new_axes, text_table
+from pictl.loop import check_loop
 from solvers._front import maximize
 from solvers._registry import choose
 from solvers._result import Result, Status

@@ -190,6 +190,28 @@ def test_a_backend_never_imports_another_backend() -> None:
     assert offenders == []
 
 
+def test_nothing_outside_pictl_imports_a_private_pictl_module() -> None:
+    # issue 18, item 5: the checks, displays and axes helpers other packages use are public
+    # (pictl.checks, pictl.display); tests aside, pictl._* is pictl's own
+    offenders = []
+    files = [p for d in ("solvers", "examples", "bench", "docs") for p in sorted((ROOT / d).rglob("*.py"))]
+    for path in files:
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+                if node.module == "pictl":  # from pictl import _errors
+                    names += [f"pictl.{a.name}" for a in node.names]
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "pictl" and any(part.startswith("_") for part in parts[1:]):
+                    offenders.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {name}")
+    assert offenders == []
+
+
 def test_few_function_local_project_imports() -> None:
     found = [
         f"{name}:{node.lineno}"

@@ -6,7 +6,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError
-from pictl._validation import check_int, check_loop, check_nonnegative, check_positive
+from pictl.checks import check_int, check_nonnegative, check_positive
+from pictl.loop import check_loop
 
 __all__ = [
     "check_int",

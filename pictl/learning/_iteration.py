@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import PictlError
-from pictl._validation import check_allocation
+from pictl.checks import check_allocation
 from pictl.learning._rule_base import Rule
 from pictl.learning.observation import RuleState
 from pictl.learning.outcomes import StopReason

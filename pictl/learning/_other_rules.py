@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import as_real_array, check_positive
+from pictl.checks import as_real_array, check_positive
 from pictl.controllers import Parameterization
 from pictl.learning._checks import check_rate
 from pictl.learning._rule_base import Rule, _Rule

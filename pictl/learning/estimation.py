@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.special import digamma, ndtri, stdtrit  # quantiles without importing scipy.stats (slow)
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
-from pictl._validation import as_real_array, check_allocation, check_real, check_tau
+from pictl.checks import as_real_array, check_allocation, check_real, check_tau
 from pictl.learning._checks import check_int, check_positive, check_probability
 
 __all__ = ["PIEstimate", "default_block_length", "estimate_pi", "var1_weight", "wishart_logdet_bias"]

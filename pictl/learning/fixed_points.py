@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._display import cell, html_fields, repr_fields
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.approximations import is_normal
+from pictl.checks import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.controllers import Parameterization
 from pictl.diagnostics import finite_difference_jacobian
+from pictl.display import cell, html_fields, repr_fields
 from pictl.evaluation import LoopEvaluation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive

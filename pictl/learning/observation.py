@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import NonFiniteError, ShapeError
-from pictl._validation import as_matrix, as_real_array, check_allocation, check_int, check_loop
-from pictl.loop import LinearLoop
+from pictl.checks import as_matrix, as_real_array, check_allocation, check_int
+from pictl.loop import LinearLoop, check_loop
 
 __all__ = ["Observation", "RuleState"]
 

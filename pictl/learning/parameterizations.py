@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, NonFiniteError, ShapeError
-from pictl._validation import as_matrix, as_real_array, check_nonnegative
+from pictl.checks import as_matrix, as_real_array, check_nonnegative
 from pictl.controllers import FullMatrix, Parameterization, Rotation, rotation
 
 __all__ = ["FixedGainRotation", "params_from_matrix", "rotation_params"]

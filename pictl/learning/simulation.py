@@ -21,10 +21,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import IdentifiabilityWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import as_real_array, check_allocation
+from pictl.checks import as_real_array, check_allocation
+from pictl.display import RunProgress
 from pictl.information import predictive_information
 from pictl.learning._checks import check_forgetting, check_int, check_loop, check_positive
-from pictl.learning._progress import RunProgress
 from pictl.learning.observation import Observation, RuleState
 from pictl.learning.rules import Rule
 from pictl.learning.trajectory import DivergenceInfo, SimulationInterrupted, Trajectory

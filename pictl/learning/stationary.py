@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._display import html_table, repr_fields
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import as_real_array, check_int, check_positive
+from pictl.checks import as_real_array, check_int, check_positive
+from pictl.display import html_table, repr_fields
 from pictl.learning._checks import check_loop
 from pictl.learning._mean_map import MeanMap
 from pictl.learning._paper_rules import _Eq29

@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._axes import log_time_axis, new_axes
-from pictl._display import cell, html_fields, repr_fields
 from pictl._errors import InvalidParameterError
+from pictl.display import cell, html_fields, log_time_axis, new_axes, repr_fields
 from pictl.learning.observation import RuleState
 
 __all__ = [

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import ShapeError
-from pictl._validation import as_matrix, as_real_array, as_square_stack, check_allocation, check_nonnegative
+from pictl.checks import as_matrix, as_real_array, as_square_stack, check_allocation, check_nonnegative
 from pictl.learning._checks import check_forgetting, check_int, check_positive
 
 __all__ = ["RecursiveLeastSquares", "WorldModelFit", "fit_world_model", "condition_numbers"]

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl._validation import (
+from pictl.checks import (
     _check_real,
     as_real_array,
     as_square_stack,

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl._validation import check_allocation, check_real
+from pictl.checks import check_allocation, check_real
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_nonnegative, check_positive

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 
-from pictl._validation import MAX_TAU
+from pictl.checks import MAX_TAU
 
 __all__ = [
     "EXIT_GOAL",

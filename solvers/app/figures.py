@@ -17,7 +17,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from pictl import cases, plot_landscape
-from pictl._axes import log_time_axis
+from pictl.display import log_time_axis
 
 if TYPE_CHECKING:  # pragma: no cover
     from pictl.learning import Trajectory

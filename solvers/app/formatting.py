@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from pictl._display import text_table as _text_table
+from pictl.display import text_table as _text_table
 
 __all__ = ["fmt", "fmt_pm", "md_cell", "num", "text_table"]
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import InvalidParameterError
-from pictl._validation import check_int
+from pictl.checks import check_int
 from solvers.app._report_learning import crosscheck_case, learning_case
 from solvers.app._report_lqr import lqr_case
 from solvers.app._report_md import render_report

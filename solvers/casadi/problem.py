@@ -30,7 +30,7 @@ from pictl import (
     StatePower,
     WeightDecay,
 )
-from pictl._validation import as_matrix, as_real_array
+from pictl.checks import as_matrix, as_real_array
 from solvers._checks import check_penalty_signs
 
 __all__ = [

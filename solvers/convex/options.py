@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from pictl._validation import as_matrix
+from pictl.checks import as_matrix
 from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option
 
 __all__ = ["ConvexOptions"]

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import InvalidParameterError
-from pictl._display import cell, html_table, text_table
+from pictl.display import RunProgress, cell, html_table, text_table
 from solvers._result import Result, Status
 from solvers.study.store import Store, outcome, result_row, summarize
 from solvers.study.tasks import Task, TaskFailure, as_task, execute
@@ -210,30 +210,6 @@ def _quiet_loggers() -> Iterator[None]:
             lg.disabled = disabled
 
 
-class _Progress:
-    """A rich progress bar on stderr (or nothing)."""
-
-    def __init__(self, enabled: bool, total: int, done: int) -> None:
-        self.bar: Any = None
-        if enabled and total:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
-                                TextColumn("{task.fields[info]}"),
-                                TimeRemainingColumn(), console=Console(stderr=True))
-            self.bar.start()
-            self.id = self.bar.add_task("sweep", total=total, completed=done, info="")
-
-    def advance(self, k: int, info: str) -> None:
-        if self.bar is not None:
-            self.bar.update(self.id, advance=k, info=info)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
-
-
 def sweep(
     problems: Iterable[Any],
     *,
@@ -325,7 +301,7 @@ def sweep(
             raise
     todo = [idx[0] for k, idx in by_key.items() if results[idx[0]] is None]
     stats.reused = len(tasks) - len(todo)
-    bar = _Progress(progress, len(tasks), stats.reused)
+    bar = RunProgress(len(tasks), bool(progress) and len(tasks) > 0, "sweep", done=stats.reused)
     try:
         if todo:
             runner = _run_synchronous if scheduler == SYNCHRONOUS else _run_dask
@@ -369,7 +345,7 @@ def _record(i: int, triple: tuple[Any, float, str], tasks: list[Task], by_key: d
 
 
 def _run_synchronous(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], results: list[Any],
-                     stats: SweepStats, store: Any, bar: _Progress, *_: Any) -> None:
+                     stats: SweepStats, store: Any, bar: RunProgress, *_: Any) -> None:
     for i in todo:
         rows: list[dict[str, Any]] = []
         _record(i, run_chunk([tasks[i]])[0], tasks, by_key, results, stats, rows, None if store is None else store.run)
@@ -381,7 +357,7 @@ def _run_synchronous(tasks: list[Task], todo: list[int], by_key: dict[str, list[
 
 
 def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], results: list[Any],
-              stats: SweepStats, store: Any, bar: _Progress, scheduler: str | None, workers: int | None,
+              stats: SweepStats, store: Any, bar: RunProgress, scheduler: str | None, workers: int | None,
               retries: int, chunk_size: int | None, target: float) -> None:
     from distributed import as_completed
 

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import inspect
 import itertools
-import numbers
 import os
 import tomllib
 from collections.abc import Callable, Mapping
@@ -64,6 +63,7 @@ from pictl import (
     load_loop,
     random_loop,
 )
+from pictl.checks import describe, is_number
 from pictl.learning import SimulationOptions, make_rule, simulate
 from pictl.loopfile import build_rule
 from solvers._registry import choose
@@ -103,22 +103,6 @@ class SweepSpec:
     tasks: tuple[Task, ...]
 
 
-def _describe(x: object) -> str:
-    if isinstance(x, str):
-        return repr(x)
-    if isinstance(x, bool):
-        return f"the boolean {str(x).lower()}"
-    if isinstance(x, Mapping):
-        return "a table"
-    if isinstance(x, list):
-        return f"a list of {len(x)} entries"
-    return repr(x)
-
-
-def _is_num(x: object) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
 # -- value checks: each returns the checked value or raises _Bad -----------------------------
 
 
@@ -128,8 +112,8 @@ class _Bad(Exception):
 
 def _int(lo: int | None) -> Callable[[object], int]:
     def check(x: object) -> int:
-        if not _is_num(x) or not np.isfinite(float(x)) or not float(x).is_integer():  # type: ignore[arg-type]
-            raise _Bad(f"expected an integer{'' if lo is None else f' >= {lo}'}, got {_describe(x)}")
+        if not is_number(x) or not np.isfinite(float(x)) or not float(x).is_integer():  # type: ignore[arg-type]
+            raise _Bad(f"expected an integer{'' if lo is None else f' >= {lo}'}, got {describe(x)}")
         v = int(x)  # type: ignore[call-overload]
         if lo is not None and v < lo:
             raise _Bad(f"expected an integer >= {lo}, got {v}")
@@ -141,8 +125,8 @@ def _int(lo: int | None) -> Callable[[object], int]:
 def _real(lo: float | None, strict: bool = False) -> Callable[[object], float]:
     def check(x: object) -> float:
         what = "a number" if lo is None else f"a number {'>' if strict else '>='} {lo:g}"
-        if not _is_num(x) or not np.isfinite(float(x)):  # type: ignore[arg-type]
-            raise _Bad(f"expected {what}, got {_describe(x)}")
+        if not is_number(x) or not np.isfinite(float(x)):  # type: ignore[arg-type]
+            raise _Bad(f"expected {what}, got {describe(x)}")
         v = float(x)  # type: ignore[arg-type]
         if lo is not None and (v < lo or (strict and v == lo)):
             raise _Bad(f"expected {what}, got {v:g}")
@@ -155,7 +139,7 @@ def _choice(*options: str) -> Callable[[object], str]:
     def check(x: object) -> str:
         if isinstance(x, str) and x in options:
             return x
-        raise _Bad(f"expected one of {', '.join(map(repr, options))}, got {_describe(x)}")
+        raise _Bad(f"expected one of {', '.join(map(repr, options))}, got {describe(x)}")
 
     return check
 
@@ -163,25 +147,25 @@ def _choice(*options: str) -> Callable[[object], str]:
 def _string(x: object) -> str:
     if isinstance(x, str):
         return x
-    raise _Bad(f"expected a string, got {_describe(x)}")
+    raise _Bad(f"expected a string, got {describe(x)}")
 
 
 def _boolean(x: object) -> bool:
     if isinstance(x, bool):
         return x
-    raise _Bad(f"expected true or false, got {_describe(x)}")
+    raise _Bad(f"expected true or false, got {describe(x)}")
 
 
 def _scalar(x: object) -> Any:
-    if isinstance(x, (bool, str)) or _is_num(x):
+    if isinstance(x, (bool, str)) or is_number(x):
         return x
-    raise _Bad(f"expected a number, string or boolean, got {_describe(x)}")
+    raise _Bad(f"expected a number, string or boolean, got {describe(x)}")
 
 
 def _strings(x: object) -> tuple[str, ...]:
     if isinstance(x, list) and x and all(isinstance(v, str) for v in x):
         return tuple(x)
-    raise _Bad(f"expected a non-empty list of strings, got {_describe(x)}")
+    raise _Bad(f"expected a non-empty list of strings, got {describe(x)}")
 
 
 def _backends(x: object) -> tuple[str, ...]:
@@ -245,7 +229,7 @@ class _Reader:
             if tab is None:
                 continue
             if not isinstance(tab, Mapping):
-                raise self.fail(f"[{section}]", f"expected a table, got {_describe(tab)}")
+                raise self.fail(f"[{section}]", f"expected a table, got {describe(tab)}")
             for key, value in tab.items():
                 at = f"[{section}] {key}"
                 listy = (section, key) in _LIST_VALUED
@@ -258,11 +242,11 @@ class _Reader:
                         continue
                     for v in value:
                         if isinstance(v, (list, Mapping)) and not listy:
-                            raise self.fail(at, f"expected a scalar or a list of scalars to sweep, got {_describe(v)} "
+                            raise self.fail(at, f"expected a scalar or a list of scalars to sweep, got {describe(v)} "
                                             "inside the list")
                     out.append((section, key, [self.check(section, key, v) for v in value]))
                 elif isinstance(value, Mapping):
-                    raise self.fail(at, f"expected a scalar or a list of scalars to sweep, got {_describe(value)}")
+                    raise self.fail(at, f"expected a scalar or a list of scalars to sweep, got {describe(value)}")
                 elif key == "seeds" and section == "world":
                     out.append((section, "seed", list(range(self.check(section, key, value)))))
                 else:
@@ -275,12 +259,12 @@ class _Reader:
                 raise self.fail(key, f"unknown key or table; expected one of {', '.join(sorted(_TOP))}")
         title = data.get("title", self.path.stem)
         if not isinstance(title, str):
-            raise self.fail("title", f"expected a string, got {_describe(title)}")
+            raise self.fail("title", f"expected a string, got {describe(title)}")
         kind = data.get("kind")
         if kind is None:
             raise self.fail("kind", f"missing key; expected one of {', '.join(KINDS)}")
         if not isinstance(kind, str) or kind not in KINDS:
-            raise self.fail("kind", f"expected one of {', '.join(KINDS)}, got {_describe(kind)}")
+            raise self.fail("kind", f"expected one of {', '.join(KINDS)}, got {describe(kind)}")
         for other in KINDS:
             if other != kind and other in data:
                 raise self.fail(f"[{other}]", f"table not used by kind = {kind!r}; rename it [{kind}] or remove it")

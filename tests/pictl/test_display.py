@@ -1,7 +1,7 @@
 """How pictl's objects show themselves: ``__repr__`` text and Jupyter's ``_repr_html_`` (issue 19).
 
 Every display is checked on a real object: the loop, an evaluation, a fixed point of Eq. 29 and a
-learning trajectory; the helpers of :mod:`pictl._display` on their own.
+learning trajectory; the helpers of :mod:`pictl.display` on their own.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import pictl
-from pictl._display import cell, html_fields, html_table, repr_fields, text_table
+from pictl.display import cell, html_fields, html_table, repr_fields, text_table
 
 L = pictl.learning
 

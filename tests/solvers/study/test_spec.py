@@ -63,11 +63,11 @@ def test_loop_file_world_takes_the_file_rule_and_objective() -> None:
     ("text", "match"),
     [
         (SOLVE3 + "", r"s\.toml: \[objective\]: missing table"),
-        ("kind = 'fit'\n", r"s\.toml: kind: expected one of solve, crosscheck, simulate, got 'fit'"),
+        ("kind = 'fit'\n", r"s\.toml: kind: expected one of solve, crosscheck, simulate, got the string 'fit'"),
         ("[world]\nn = 3\n", r"s\.toml: kind: missing key"),
         ("kind = 'solve'\n[objective]\n", r"\[world\]: missing table"),
         ("kind = 'solve'\n[world]\nn = 'x'\nm = 1\nseeds = 2\n[objective]\n",
-         r"\[world\] n: expected an integer >= 1, got 'x'"),
+         r"\[world\] n: expected an integer >= 1, got the string 'x'"),
         (SOLVE3 + "spectral_radius = [0.5, -1]\n[objective]\n",
          r"\[world\] spectral_radius: expected a number >= 0, got -1"),
         ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = []\n[objective]\n", r"\[world\] seeds: an empty list"),
@@ -83,7 +83,7 @@ def test_loop_file_world_takes_the_file_rule_and_objective() -> None:
         ("kind = 'solve'\n[world]\nfile = 'missing.toml'\n[objective]\n",
          r"\[world\] file: .*missing\.toml: cannot read"),
         (SOLVE3 + "noise = 'pink'\n[objective]\n",
-         r"\[world\] noise: expected one of 'anisotropic', 'isotropic', got 'pink'"),
+         r"\[world\] noise: expected one of 'anisotropic', 'isotropic', got the string 'pink'"),
         ("kind = 'solve'\n[world]\nn = 3\nm = 1\nseeds = 1001\n[objective]\nstate_power = " + str(list(range(1, 1001)))
          + "\n", r"grid: 1001000 grid points"),
         ("kind = 'solve'\n[world\n", r"s\.toml: not valid TOML"),

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,6 +38,9 @@ __all__ = [
     "check_real",
     "broadcast_batch",
     "noise_scale",
+    "is_number",
+    "short",
+    "describe",
 ]
 
 _TINY = float(np.finfo(float).tiny)
@@ -424,3 +428,34 @@ def check_nonnegative(name: str, value: object) -> float:
     if v < 0:
         raise InvalidParameterError(f"{name} must be >= 0, got {value!r}")
     return v
+
+
+# -- how a message names a value (loop files, study specs) ----------------------------------------------
+
+
+def is_number(x: object) -> bool:
+    """Whether ``x`` is a real number (``bool`` is not one, though Python counts it as an int)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def short(x: object, limit: int = 60) -> str:
+    """``str(x)`` cut to ``limit`` characters (a 4000-digit integer or a long string stays readable)."""
+    text = str(x)
+    return text if len(text) <= limit else f"{text[: limit - 20]}...{text[-12:]} ({len(text)} characters)"
+
+
+def describe(x: object) -> str:
+    """``x`` as an error message names it: ``the string 'abc'``, ``a table``, ``a list of 3 entries``, ``0.5``."""
+    if isinstance(x, str):
+        return f"the string {short(repr(x))}"
+    if isinstance(x, bool):
+        return f"the boolean {str(x).lower()}"
+    if isinstance(x, Mapping):
+        return "a table"
+    if isinstance(x, list):
+        return f"a list of {len(x)} entries"
+    if isinstance(x, numbers.Integral) and abs(int(x)) > 10**30:
+        return f"an integer of {len(str(abs(int(x))))} digits"
+    if is_number(x):
+        return repr(x)
+    return f"{type(x).__name__} {short(repr(x))}"
