@@ -5,7 +5,7 @@ inactive and an active motor budget, at n = 40, m = 4 and n = 100, m = 10, the
 lifted relaxation does not fit (``MOTOR_LIFTED_MAX_ROWS``), so the cvxpy backend runs the
 controller-space route: L-BFGS-B over C, then the lifted relaxation's Lagrange dual at the
 local optimum (``solvers/convex/duals.py``). Baseline, measured in the same run: the local
-route alone (``solvers._cspace.local_optimum`` with the route's first-round tolerances), which
+route alone (``solvers._local.local_optimum`` with the route's first-round tolerances), which
 certifies nothing. Reported: the route's time as a ratio to the baseline (target <= 3), the
 bound, the gap and the status.
 
@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 import pictl
 import solvers
-from solvers._cspace import local_optimum
+from solvers._local import local_optimum
 
 SEED = 2012
 RADIUS = 0.8

@@ -6,10 +6,10 @@ on pictl's own ``objective.value_and_gradient`` from C = 0 (scipy's default memo
 
 Routes (all figures are ratios against that baseline):
 
-* certified: ``solvers.convex.cspace_route.certified_optimum``, the cvxpy backend's
+* certified: ``solvers.convex.local_dual.certified_optimum``, the cvxpy backend's
   ``cspace+dual`` route (trust-region Newton-CG over C on exact Hessian-vector products, then
   the Lagrange dual certificate; status ``optimal`` needs ``bound - value <= 1e-6 (1 + |value|)``);
-* casadi-C: ``solvers.casadi.cspace.solve_cspace`` (IPOPT over C, pictl's exact gradient
+* casadi-C: ``solvers.casadi.over_c.solve_cspace`` (IPOPT over C, pictl's exact gradient
   through casadi Callbacks, limited-memory Hessian), one start, tau = 1 and 2; casadi-C+ the
   same with ``presolve=True`` (Newton-CG over C first, IPOPT from its end point: the CasADi backend's
   ``ipopt-cspace`` route, on which the targets are judged); and the failed starts over 3
@@ -46,8 +46,8 @@ from threadpoolctl import threadpool_limits
 import pictl
 import solvers
 from solvers._newton_cg import preferred_method
-from solvers.casadi.cspace import solve_cspace
-from solvers.convex.cspace_route import certified_optimum
+from solvers.casadi.over_c import solve_cspace
+from solvers.convex.local_dual import certified_optimum
 
 LAM = 0.1
 SEED = 2012

@@ -130,7 +130,7 @@ def gap_status(
 
 #: Every route a :class:`Result` can name, and what it is. ``A->B``: route A ran first and did
 #: not certify, B gave the answer. A motor-power relaxation route may end in ``+cspace`` when
-#: the local polish over C (:func:`solvers._cspace.local_optimum`) gave the controller.
+#: the local polish over C (:func:`solvers._local.local_optimum`) gave the controller.
 ROUTES: dict[str, str] = {
     "newton": "barrier Newton method on the exact log-det program, certified by its duality gap",
     "clarabel": "the exact log-det program through cvxpy and Clarabel, certified by the Lagrange dual at the "

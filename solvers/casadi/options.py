@@ -17,6 +17,7 @@ import numpy as np
 
 from pictl import InvalidParameterError
 from solvers._options import C_INT_MAX, Check, Choice, Custom, Flag, Integer, Real, option
+from solvers.casadi.routes import AUTO_CSPACE_N
 
 __all__ = ["IPOPT_OPTIONS", "MAX_STARTS", "CasadiOptions", "ipopt_settings"]
 
@@ -209,7 +210,7 @@ class CasadiOptions:
     verbose: bool = option(False, "bool: let IPOPT print its iterations", Flag())
     warm: bool = option(False, "bool: warm-start mode (starts close to an optimum)", Flag())
     method: str = option(
-        "auto", "'auto' (default: 'lifted' for n <= 24, else 'cspace'), 'lifted' or 'cspace'",
+        "auto", f"'auto' (default: 'lifted' for n <= {AUTO_CSPACE_N}, else 'cspace'), 'lifted' or 'cspace'",
         Choice(("auto", "lifted", "cspace")),
     )
 

@@ -75,15 +75,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 import pictl
-from pictl import Budget, InvalidParameterError, LinearLoop, Objective, UnstableLoopError
+from pictl import Budget, LinearLoop, Objective, UnstableLoopError
 from solvers._blas_threads import single_blas_thread
 from solvers._native import captured_output, interrupts_noted
 from solvers._result import Result, Status
 from solvers.casadi.cache import CACHE_STATS, get_model
-from solvers.casadi.cspace_solve import solve_in_cspace
 from solvers.casadi.model import ModelSpec, build_model
 from solvers.casadi.options import CasadiOptions, ipopt_settings
 from solvers.casadi.outcome import BACKEND, aggregate, first_line
+from solvers.casadi.over_c import solve_in_cspace
 from solvers.casadi.problem import (
     Weights,
     base_gain,
@@ -96,6 +96,7 @@ from solvers.casadi.problem import (
     unsupported_budget,
     unsupported_term,
 )
+from solvers.casadi.routes import use_cspace
 from solvers.casadi.run import run_start
 
 __all__ = ["solve"]
@@ -173,7 +174,7 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
             "is not reachable through V, PBH test), so no stationary covariance exists (Eq. 13)",
         )
 
-    if _use_cspace(loop, ctrl, opts):
+    if use_cspace(loop, ctrl, opts):  # the one decision by size (solvers/casadi/routes.py)
         return solve_in_cspace(loop, objective, constraints, opts, user_starts, t0)
 
     # -- starts ------------------------------------------------------------------------------------
@@ -244,22 +245,3 @@ def _unbounded_message(weights: Weights) -> str:
         f"reaches (Eq. 13: Sigma diverges).{extra} Add a penalty (PI() - lam * StatePower()) or a budget "
         "(StatePower() <= P)."
     )
-
-
-#: ``method="auto"`` optimises in controller space above this many sensors (bench/bench_scale.py:
-#: the lifted NLP is 1-2.6x a plain L-BFGS-B at n <= 20 and about 100x at n = 50).
-AUTO_CSPACE_N = 24
-
-
-def _use_cspace(loop: LinearLoop, ctrl: Any, opts: CasadiOptions) -> bool:
-    if opts.method == "lifted":
-        return False
-    full = ctrl.kind == "full" and opts.bounds is None and opts.fixed is None
-    if opts.method == "cspace":
-        if not full:
-            raise InvalidParameterError(
-                "method='cspace' optimises the full controller C without bounds; with a parameterization, "
-                "bounds or fixed parameters use method='lifted' (or 'auto')"
-            )
-        return True
-    return full and loop.n > AUTO_CSPACE_N

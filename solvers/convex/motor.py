@@ -3,7 +3,7 @@
 The relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`) gives a bound and a
 relaxed covariance; candidate controllers (``Y Sigma^-1``, the Gram completion of the
 relaxed ``Sigma``) are evaluated exactly and the best is polished locally by the shared
-local route over C (:func:`solvers._cspace.local_optimum`, pictl's exact gradient). The bound is the relaxation's
+local route over C (:func:`solvers._local.local_optimum`, pictl's exact gradient). The bound is the relaxation's
 Lagrange dual evaluated exactly (:mod:`solvers.convex.duals`), never the conic solver's
 objective (kept as ``stats["relaxation_value"]``); the status is
 :func:`solvers._result.gap_status` of value and bound: ``optimal`` only where the gap closes.
@@ -20,7 +20,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
-from solvers._cspace import local_optimum
+from solvers._local import local_optimum
 from solvers._result import Result, Status, gap_status, tolerance
 from solvers.convex.conic import solve_motor_relaxation
 from solvers.convex.duals import MotorCertificate, certify_motor, excess_allowance
@@ -146,7 +146,7 @@ def solve_motor(
 def _polish(
     loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array
 ) -> tuple[Array | None, str]:
-    """Local polish from ``C0``: :func:`solvers._cspace.local_optimum` on pictl's exact gradient.
+    """Local polish from ``C0``: :func:`solvers._local.local_optimum` on pictl's exact gradient.
 
     The shared local route over C (L-BFGS-B without budgets, SLSQP or the augmented
     Lagrangian with them), so that this backend needs no other backend. Returns the polished

@@ -36,18 +36,13 @@ import numpy as np
 from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
 from solvers._blas_threads import single_blas_thread
 from solvers._result import Result, Status
-from solvers.convex.cspace_route import (
-    LIFTED_MAX_ROWS,
-    MOTOR_LIFTED_MAX_ROWS,
-    lifted_rows,
-    solve_cspace_route,
-    use_cspace,
-)
 from solvers.convex.exact import solve_state
+from solvers.convex.local_dual import solve_cspace_route
 from solvers.convex.motor import solve_motor
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import BACKEND, spec_stats
 from solvers.convex.problem import analyse, v_coordinates
+from solvers.convex.routes import plan
 
 __all__ = ["PARAMETERIZATION_MESSAGE", "UNBOUNDED_MESSAGE", "solve"]
 
@@ -102,14 +97,13 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
         return Result(Status.UNBOUNDED, UNBOUNDED_MESSAGE, BACKEND, solve_time=time.perf_counter() - t0,
                       stats={"spec": spec_stats(spec)})
     with single_blas_thread():
-        if spec.motor:  # at scale the lifted relaxation does not fit: the local route in C + the relaxation's dual
-            if use_cspace(loop, opts) and (opts.method == "cspace" or lifted_rows(loop) > MOTOR_LIFTED_MAX_ROWS):
-                return solve_cspace_route(loop, objective, constraints, opts, t0)[0]
+        route = plan(loop, opts, spec.motor)  # the one decision by size (solvers/convex/routes.py)
+        if route.first == "relaxation":
             return solve_motor(loop, objective, constraints, spec, v_coordinates(loop), opts, t0)
         first = None
-        if use_cspace(loop, opts):
+        if route.first == "cspace":  # motor power at scale: the local route in C + the relaxation's dual
             first, _ = solve_cspace_route(loop, objective, constraints, opts, t0)
-            if first.certified or opts.method == "cspace" or lifted_rows(loop) > LIFTED_MAX_ROWS:
+            if first.certified or route.fallback is None:
                 return first
         lifted = _never_infeasible(solve_state(loop, objective, constraints, spec, v_coordinates(loop), opts, t0),
                                    constraints)

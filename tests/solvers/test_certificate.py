@@ -10,9 +10,9 @@ import pictl
 import solvers
 import solvers.convex.certificate as certmod
 from solvers import Status
-from solvers._cspace import local_optimum, random_stabilizing_starts
+from solvers._local import local_optimum, random_stabilizing_starts
 from solvers.convex.certificate import certify, dual_bound
-from solvers.convex.cspace_route import certified_optimum
+from solvers.convex.local_dual import certified_optimum
 
 LAM = 0.2
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import pictl
 import solvers
 from pictl import PI, MotorPower, StatePower
-from solvers._cspace import local_optimum
+from solvers._local import local_optimum
 from solvers._result import ROUNDING, Status, known_route
 from solvers.convex.duals import floor_bound, relaxation_bound
 from solvers.convex.problem import analyse

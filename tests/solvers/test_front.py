@@ -130,7 +130,7 @@ def test_one_step_relaxation_of_an_objective() -> None:
 
 @pytest.mark.parametrize(("n", "m", "tau"), [(6, 2, 2), (6, 1, 3), (12, 3, 2), (20, 4, 2)])
 def test_multistep_bound_is_the_one_step_optimum_and_above_local_optima(n: int, m: int, tau: int) -> None:
-    from solvers._cspace import local_optimum, random_stabilizing_starts
+    from solvers._local import local_optimum, random_stabilizing_starts
 
     loop = pictl.random_loop(n, m, seed=n + tau, spectral_radius=0.7)
     K = pictl.PI(tau) - 0.1 * pictl.StatePower()

@@ -7,9 +7,9 @@ import pytest
 
 import pictl
 import solvers
-from solvers._cspace import local_optimum
+from solvers._local import local_optimum
 from solvers._newton_cg import newton_cg, preferred_method
-from solvers.convex.cspace_route import certified_optimum
+from solvers.convex.local_dual import certified_optimum
 
 CASES = [
     ((12, 2, 5), pictl.PI() - 0.1 * pictl.StatePower(), 1.1865186396465),

@@ -70,3 +70,20 @@ def test_auto_is_decided_once_by_the_options_given() -> None:
     assert solvers.maximize(loop, K, starts=2).backend == "casadi"
     assert solvers.maximize(loop, K, parameterization=pictl.FullMatrix(1, 3), starts=2).backend == "casadi"
     assert solvers.maximize(loop, pictl.PI(tau=2) - 0.1 * pictl.StatePower(), starts=2).backend == "casadi"
+
+
+def test_the_size_thresholds_are_quoted_where_they_are_explained() -> None:
+    # issue 18, item 3: each backend's routes by size are decided in one module
+    # (solvers/<backend>/routes.py); every text that quotes a threshold quotes its value
+    from pathlib import Path
+
+    from solvers.casadi.options import CasadiOptions
+    from solvers.casadi.routes import AUTO_CSPACE_N
+    from solvers.convex.options import ConvexOptions
+    from solvers.convex.routes import AUTO_CSPACE_ROWS
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert f"{AUTO_CSPACE_ROWS} equality rows" in (ConvexOptions.__doc__ or "")
+    assert f"at most {AUTO_CSPACE_ROWS} equality rows" in readme
+    assert f"n = {AUTO_CSPACE_N}" in (CasadiOptions.__doc__ or "") and f"n = {AUTO_CSPACE_N}" in (solvers.__doc__ or "")
+    assert f"up to n = {AUTO_CSPACE_N}" in readme

@@ -1,4 +1,4 @@
-"""Local optima in controller space (solvers._cspace): agreement with the lifted convex route, budgets,
+"""Local optima in controller space (solvers._local): agreement with the lifted convex route, budgets,
 parameterisations, robustness at the edge of the stable region."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 
 import pictl
 import solvers
-from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
+from solvers._local import Evaluator, local_optimum, random_stabilizing_starts
 
 
 def under_actuated(n: int, m: int, seed: int) -> pictl.LinearLoop:

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, spectral_radius
-from solvers._cspace import MAX_ITER, CSpaceOutcome, local_optimum
+from solvers._local import MAX_ITER, CSpaceOutcome, local_optimum
 from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import Certificate, certify
@@ -28,39 +28,13 @@ from solvers.convex.duals import lifted_certificate
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import result
 from solvers.convex.problem import ConvexSpec, analyse
+from solvers.convex.routes import lifted_rows
 
-__all__ = [
-    "LIFTED_MAX_ROWS", "MOTOR_LIFTED_MAX_ROWS", "ROUTE", "CertifiedOutcome", "WarmStart", "certified_optimum",
-    "lifted_rows", "solve_cspace_route", "use_cspace",
-]
+__all__ = ["ROUTE", "CertifiedOutcome", "WarmStart", "certified_optimum", "solve_cspace_route"]
 
 Array = NDArray[np.float64]
 
 ROUTE = "cspace+dual"
-
-#: ``method="auto"`` takes the controller-space route above this many equality rows ``q``; at
-#: and below it the lifted Newton method (measured in bench/bench_scale.py: the two are within
-#: about 2x there, and the lifted route is the reference the tests cross-check).
-AUTO_CSPACE_ROWS = 105
-#: The lifted Newton method is tried as a fallback only up to this many rows (its dense
-#: ``q x q`` factorisation costs ``q^3``).
-LIFTED_MAX_ROWS = 2500
-#: Motor-power problems keep the lifted relaxation (a cvxpy program with a 2n x 2n cone, which
-#: gives the upper bound) up to this many rows; above it they get the local route over C only.
-MOTOR_LIFTED_MAX_ROWS = 400
-
-
-def lifted_rows(loop: LinearLoop) -> int:
-    """``q = (n - r)(n - r + 1) / 2``: the rows of the lifted program's equality constraint."""
-    r = int(np.linalg.matrix_rank(loop.V))
-    k = loop.n - r
-    return k * (k + 1) // 2
-
-
-def use_cspace(loop: LinearLoop, opts: ConvexOptions) -> bool:
-    """Whether the controller-space route runs first (``method="cspace"``, or ``auto`` by size)."""
-    return opts.method == "cspace" or (opts.method == "auto" and lifted_rows(loop) > AUTO_CSPACE_ROWS)
-
 
 def solve_cspace_route(
     loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], opts: ConvexOptions, t0: float
@@ -165,7 +139,7 @@ def certified_optimum(
 ) -> CertifiedOutcome:
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
-    1. :func:`solvers._cspace.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
+    1. :func:`solvers._local.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
        this loop, else :func:`pictl.stabilizing_controller`) with ``gtol``: trust-region
        Newton-CG on exact Hessian-vector products without budgets (one-step PI:
        :func:`solvers._newton_cg.preferred_method`),
@@ -193,7 +167,7 @@ def certified_optimum(
     verbose : bool
         Print one line per round (local solve, gap, null-space dimension of the certificate).
     max_iter : int, optional
-        L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._cspace.local_optimum`).
+        L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._local.local_optimum`).
 
     Returns
     -------

@@ -1,6 +1,8 @@
-"""CasADi + IPOPT in controller space: the ``n m`` entries of C with pictl's exact derivatives.
+"""CasADi + IPOPT over C only: the backend's route ``"ipopt-cspace"`` and the solver under it.
 
-The lifted CasADi model (:mod:`solvers._casadi_model`) carries ``Sigma`` as ``n(n+1)/2``
+:func:`solve_cspace` is the multistart solve, :func:`solve_in_cspace` the backend's route that
+returns a :class:`solvers.Result` (the exact pictl value at the returned C, never IPOPT's number).
+The lifted CasADi model (:mod:`solvers.casadi.model`) carries ``Sigma`` as ``n(n+1)/2``
 extra unknowns with the Lyapunov equation as constraints. Here IPOPT sees only the entries
 of C (or a parameterisation's ``theta``): a :class:`casadi.Callback` evaluates the objective
 and the budget terms with pictl's Schur-Lyapunov route (Eq. 13, 16, 36), and its Jacobian
@@ -25,12 +27,16 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import pictl
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
-from solvers._cspace import Evaluator, local_optimum, random_stabilizing_starts
+from solvers._local import Evaluator, local_optimum, random_stabilizing_starts
 from solvers._native import captured_output, interrupts_noted
 from solvers._newton_cg import preferred_method
+from solvers._result import LocalOptimum, Result, Status
+from solvers.casadi.options import CasadiOptions
+from solvers.casadi.outcome import BACKEND
 
-__all__ = ["SUCCESS_STATUSES", "CasadiCSpaceOutcome", "StartOutcome", "solve_cspace"]
+__all__ = ["ROUTE", "SUCCESS_STATUSES", "CasadiCSpaceOutcome", "StartOutcome", "solve_cspace", "solve_in_cspace"]
 
 Array = NDArray[np.float64]
 
@@ -230,7 +236,7 @@ def solve_cspace(
     theta0 : array_like, optional
     starts : int
         Number of starts: ``C0`` and ``starts - 1`` random stabilising perturbations of it
-        (:func:`solvers._cspace.random_stabilizing_starts`, seeded with ``seed``).
+        (:func:`solvers._local.random_stabilizing_starts`, seeded with ``seed``).
     seed : int
     tol : float
         IPOPT ``tol``.
@@ -241,7 +247,7 @@ def solve_cspace(
         work per iteration is about 26 ms with 6 pairs and 78 ms with 20 (its low-rank
         augmented-system solves), while a pictl evaluation costs about 3 ms; hence 6.
     presolve : bool
-        Without budgets: run :func:`solvers._cspace.local_optimum` (over C Newton-CG for one-step
+        Without budgets: run :func:`solvers._local.local_optimum` (over C Newton-CG for one-step
         PI, else L-BFGS-B; over theta L-BFGS-B) from each start
         first and hand its end point to IPOPT, which then only checks (and if needed improves)
         the KKT point. IPOPT's per-iteration overhead makes the pure IPOPT route several times
@@ -340,3 +346,46 @@ def solve_cspace(
            f"{failed} failed; statuses: {statuses}")
     return CasadiCSpaceOutcome(best.C, theta, best.value, True, msg, tuple(results), failed, secs, log)
 
+
+# -- the backend's route (a Result) -----------------------------------------------------------------------
+
+ROUTE = "ipopt-cspace"
+
+#: IPOPT iterations per start at least (the limited-memory Hessian needs more than the lifted NLP).
+_MIN_ITER = 3000
+
+
+
+def solve_in_cspace(
+    loop: LinearLoop,
+    objective: Objective,
+    constraints: tuple[Budget, ...],
+    opts: CasadiOptions,
+    user_starts: list[Array],
+    t0: float,
+) -> Result:
+    """Multistart IPOPT over C from the user's starts and random stabilising ones."""
+    # the NLP's variables are vec(C) in column-major order (solvers.casadi.problem.Controller)
+    C0 = user_starts[0].reshape(loop.m, loop.n, order="F") if user_starts else None
+    out = solve_cspace(
+        loop, objective, constraints, C0=C0, starts=opts.starts, seed=opts.seed, tol=opts.tol,
+        max_iter=max(opts.ipopt_max_iter, _MIN_ITER), presolve=not constraints, verbose=opts.verbose,
+        capture_log=False, ipopt={k: v for k, v in opts.ipopt if k != "max_iter"},
+    )
+    summary = [{"status": s.return_status, "value": s.value, "iterations": s.iterations, "seconds": s.seconds}
+               for s in out.starts]
+    stats = {"starts": summary, "failed_starts": out.failed_starts, "formulation": "controller space"}
+    if not out.success or out.C is None:
+        return Result(Status.FAILED, f"{ROUTE}: {out.message}", BACKEND, route=ROUTE, stats=stats,
+                      solve_time=time.perf_counter() - t0)
+    value = float(objective.value(loop, out.C))  # the exact value at the returned C, never IPOPT's number
+    optima = tuple(
+        LocalOptimum(float(s.value), s.C, k) for k, s in enumerate(out.starts) if s.success and s.value is not None
+    ) if opts.return_all else ()
+    R = loop.closed_loop(out.C)
+    return Result(
+        Status.LOCAL_OPTIMUM, f"{ROUTE}: {out.message}", BACKEND, route=ROUTE, value=value, C=out.C,
+        R=R, Sigma=pictl.stationary_covariance(R, loop.noise_covariance),
+        iterations=sum(s.iterations for s in out.starts),
+        solve_time=time.perf_counter() - t0, stats=stats, local_optima=optima,
+    )

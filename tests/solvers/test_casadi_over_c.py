@@ -1,4 +1,4 @@
-"""CasADi + IPOPT in controller space (solvers/casadi/cspace.py): agreement with the L-BFGS route for tau >= 2,
+"""CasADi + IPOPT in controller space (solvers/casadi/over_c.py): agreement with the L-BFGS route for tau >= 2,
 budgets as IPOPT constraints, parameterisations, captured output, honest statuses."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 
 import pictl
 import solvers
-from solvers._cspace import local_optimum, random_stabilizing_starts
-from solvers.casadi.cspace import solve_cspace
+from solvers._local import local_optimum, random_stabilizing_starts
+from solvers.casadi.over_c import solve_cspace
 
 
 def loop_of(n: int, m: int, seed: int) -> pictl.LinearLoop:
