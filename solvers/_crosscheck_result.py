@@ -21,6 +21,7 @@ from pictl.learning import (
     expected_path,
 )
 from pictl.lyapunov import stationary_covariance
+from pictl.records import plain
 from solvers._result import Result
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -261,10 +262,10 @@ class CrossCheck:
         return "\n".join(lines + [f"{''.ljust(w)} | {self.message}"])
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
+        """JSON-ready dictionary (:func:`pictl.records.plain`: arrays as nested lists, NaN as None)."""
         fp = self.fixed_point
         sp = self.stationary_points
-        return {
+        out: dict[str, Any] = plain({
             "rule": self.rule,
             "objective": self.objective,
             "fixed_point": {
@@ -304,7 +305,8 @@ class CrossCheck:
             "parameterization": self.parameterization,
             "timings": dict(self.timings),
             "complete": self.complete,
-        }
+        })
+        return out
 
 
 def rel_distance(a: np.ndarray, b: np.ndarray) -> float:

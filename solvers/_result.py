@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl.display import cell, html_fields, repr_fields
+from pictl.records import plain
 
 __all__ = [
     "FEAS_TOL", "POLISH_SUFFIXES", "ROUNDING", "ROUTES", "LocalOptimum", "Result", "Status", "gap_status",
@@ -233,25 +234,22 @@ class Result:
         return self.status is Status.OPTIMAL and self.bound is not None and math.isfinite(self.bound)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (arrays as nested lists)."""
-
-        def arr(x: Array | None) -> Any:
-            return None if x is None else np.asarray(x).tolist()
-
-        return {
+        """JSON-ready dictionary (:func:`pictl.records.plain`: arrays as nested lists, NaN as None)."""
+        out: dict[str, Any] = plain({
             "status": self.status.value,
             "message": self.message,
             "backend": self.backend,
             "route": self.route,
             "value": self.value,
             "bound": self.bound,
-            "C": arr(self.C),
-            "R": arr(self.R),
-            "Sigma": arr(self.Sigma),
+            "C": self.C,
+            "R": self.R,
+            "Sigma": self.Sigma,
             "iterations": self.iterations,
             "solve_time": self.solve_time,
-            "local_optima": [{"value": o.value, "C": arr(o.C), "start": o.start} for o in self.local_optima],
-        }
+            "local_optima": [{"value": o.value, "C": o.C, "start": o.start} for o in self.local_optima],
+        })
+        return out
 
     def __str__(self) -> str:
         v = "-" if self.value is None else f"{self.value:.6g}"

@@ -31,7 +31,6 @@ binding and there is no asymptote to approach; the upper end is a multiple inste
 from __future__ import annotations
 
 import csv
-import math
 import numbers
 import os
 from collections.abc import Mapping, Sequence
@@ -46,6 +45,7 @@ from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError,
 from pictl.checks import as_real_array, check_int, check_positive, check_tau
 from pictl.display import cell, html_table, new_axes, text_table
 from pictl.loop import check_loop
+from pictl.records import plain
 from solvers._front import maximize
 from solvers._registry import choose
 from solvers._result import Result, Status
@@ -204,11 +204,8 @@ class Tradeoff:
 
     # -- output -------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary: the curve's columns and every point's result."""
-        def num(x: float) -> float | None:
-            return None if not math.isfinite(x) else float(x)
-
-        return {
+        """JSON-ready dictionary (:func:`pictl.records.plain`): the curve's columns and every point's result."""
+        out: dict[str, Any] = plain({
             "term": repr(self.term),
             "tau": self.tau,
             "backend": self.backend,
@@ -216,12 +213,13 @@ class Tradeoff:
             "dt": self.loop.dt,
             "levels": [float(x) for x in self.levels],
             "points": [
-                {"level": float(lv), "pi": num(v), "bound": num(b), "power": num(p), "certified": bool(c),
+                {"level": lv, "pi": v, "bound": b, "power": p, "certified": bool(c),
                  **{k: res[k] for k in ("status", "message", "backend", "C", "solve_time", "iterations")}}
                 for lv, v, b, p, c, res in zip(self.levels, self.values, self.bounds, self.powers, self.certified,
                                                (r.to_dict() for r in self.points), strict=True)
             ],
-        }
+        })
+        return out
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write ``level, pi, bound, power, status, certified, backend, solve_time`` (one row per level)."""

@@ -36,6 +36,7 @@ from pictl.learning.parameterizations import params_from_matrix
 from pictl.learning.rules import Rule
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Objective
+from pictl.records import record_dict
 
 __all__ = ["FixedPoint", "LearningPath", "Verdict", "find_fixed_point", "expected_path", "judge"]
 
@@ -346,16 +347,8 @@ class Verdict:
     sigma_gap: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (arrays as nested lists)."""
-        out: dict[str, Any] = {}
-        for key in self.__dataclass_fields__:
-            val = getattr(self, key)
-            if isinstance(val, np.ndarray):
-                val = val.tolist()
-            elif isinstance(val, (np.floating, np.integer, np.bool_)):
-                val = val.item()
-            out[key] = val
-        return out
+        """JSON-ready dictionary (:func:`pictl.records.record_dict`: arrays as nested lists, NaN as None)."""
+        return record_dict(self)
 
     def __str__(self) -> str:
         def arr(x: Array | None) -> str:

@@ -42,6 +42,7 @@ from pictl.learning.stationary import RuleStationaryPoint, stationary_points
 from pictl.loop import LinearLoop
 from pictl.objectives import PI, Objective, StatePower
 from pictl.paper.cases import isotropic_fixed_point_pi, oscillator_noise
+from pictl.records import record_dict
 
 __all__ = [
     "FrequencySweep",
@@ -60,27 +61,10 @@ __all__ = [
 Array = NDArray[np.float64]
 
 
-def _plain(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, (Verdict,)):
-        return obj.to_dict()
-    if hasattr(obj, "__dataclass_fields__"):
-        return {k: _plain(getattr(obj, k)) for k in obj.__dataclass_fields__ if k != "state"}
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    return obj
-
-
 class _Record:
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (arrays as lists)."""
-        out: dict[str, Any] = _plain(self)
-        return out
+        """JSON-ready dictionary (:func:`pictl.records.record_dict`; the rule's internal state left out)."""
+        return record_dict(self, skip=("state",))
 
 
 def _paired(rule: Rule, loop: LinearLoop) -> Objective:

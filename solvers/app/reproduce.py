@@ -25,12 +25,12 @@ from typing import Any
 
 from pictl import InvalidParameterError
 from pictl.checks import check_int
+from pictl.records import plain
 from solvers.app._report_learning import crosscheck_case, learning_case
 from solvers.app._report_lqr import lqr_case
 from solvers.app._report_md import render_report
 from solvers.app._report_paper import magic_circle_case, multistep_case, oscillator_case, resonance_case
 from solvers.app._report_types import CASE_TITLES, CaseContext, CaseResult
-from solvers.app.jsonio import jsonable
 
 __all__ = ["CASES", "CaseUnavailable", "run_cases", "results_json", "write_report", "reproduce"]
 
@@ -115,7 +115,7 @@ def results_json(results: Sequence[CaseResult]) -> dict[str, Any]:
         payload.update(r.data)
     payload["comparisons"] = {r.name: [c.to_dict() for c in r.comparisons] for r in results if not r.skipped}
     payload["skipped"] = {r.name: r.skipped for r in results if r.skipped}
-    return jsonable(payload)
+    return plain(payload)
 
 
 def write_report(

@@ -22,9 +22,10 @@ from numpy.typing import NDArray
 import pictl
 from pictl import MotorPower, PictlError, StatePower
 from pictl.loopfile import load_loop
+from pictl.records import plain
 from solvers.app.arguments import EXIT_GOAL, EXIT_OK, formatter, lead_time, positive_int, wrap
 from solvers.app.formatting import text_table
-from solvers.app.jsonio import emit_json, jsonable
+from solvers.app.jsonio import emit_json
 from solvers.tradeoff import MAX_LEVELS, tradeoff
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -200,7 +201,7 @@ def run_tradeoff(args: argparse.Namespace) -> int:
     plt.close(fig)
     doc = {"file": str(spec.path), "title": spec.title, **curve.to_dict(), "lqr": comp}
     with open(out / "tradeoff.json", "w", encoding="utf-8") as f:
-        json.dump(jsonable(doc), f, indent=2, allow_nan=False)
+        json.dump(plain(doc), f, indent=2, allow_nan=False)
         f.write("\n")
     curve.to_csv(out / "tradeoff.csv")
     if args.json:
