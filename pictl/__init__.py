@@ -53,6 +53,7 @@ from pictl.objectives import PI, Budget, Combination, MotorPower, Objective, Sta
 from pictl.paper import cases
 from pictl.plotting import plot_landscape
 from pictl.random_loops import random_loop
+from pictl.weights import Weights
 
 __version__ = "0.1.0"
 
@@ -100,6 +101,7 @@ __all__ = [
     "StatePower",
     "MotorPower",
     "WeightDecay",
+    "Weights",
     "Combination",
     "Budget",
     "Parameterization",

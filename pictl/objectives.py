@@ -17,6 +17,7 @@ from __future__ import annotations
 import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -36,6 +37,9 @@ from pictl.hessian import (
     pi_tau_linearization,
 )
 from pictl.loop import LinearLoop
+
+if TYPE_CHECKING:
+    from pictl.weights import Weights
 
 __all__ = [
     "Objective",
@@ -320,9 +324,25 @@ class Objective(ABC):
     def __neg__(self) -> Combination:
         return self * -1.0
 
-    def weight_of(self, kind: type[Term]) -> float:
-        """Total weight of the terms of class ``kind`` (0 if absent)."""
-        return float(sum(w for w, t in self.terms if isinstance(t, kind)))
+    def weights(self) -> Weights:
+        """The objective's weights by kind of term, read once (:class:`pictl.Weights`).
+
+        Returns
+        -------
+        Weights
+            The PI weight per lead time, the penalties ``lam`` and ``mu`` of
+            ``w PI - lam StatePower - mu MotorPower``, the weight-decay weight, unknown terms and
+            why the convex route cannot pose the objective (``convex_reason``).
+
+        Examples
+        --------
+        >>> import pictl
+        >>> (pictl.PI() - 0.1 * pictl.StatePower()).weights().lam
+        0.1
+        """
+        from pictl.weights import weights_of  # pictl.weights reads the term classes defined here
+
+        return weights_of(self)
 
     def __repr__(self) -> str:
         parts = []

@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from pictl import PI, Budget, InvalidParameterError, LinearLoop, MotorPower, Objective, StatePower
+from pictl import Budget, InvalidParameterError, LinearLoop, MotorPower, Objective, StatePower
 from solvers._result import LocalOptimum, Result
 
 __all__ = ["RESOLVABLE", "check_ranges", "motor_scale", "normalised", "rescaled"]
@@ -51,7 +51,8 @@ def check_ranges(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     """
     s = float(np.trace(loop.noise_covariance)) / loop.n
     ms = motor_scale(loop)
-    w, lam, mu = objective.weight_of(PI), -objective.weight_of(StatePower), -objective.weight_of(MotorPower)
+    weights = objective.weights()
+    w, lam, mu = weights.pi_total, weights.lam, weights.mu
     if w > 0:
         for name, weight, scale in (("StatePower", lam, s), ("MotorPower", mu, ms)):
             if weight > 0 and weight * scale / w < 1.0 / RESOLVABLE:

@@ -113,7 +113,7 @@ def test_issue_overflowing_weights_are_refused() -> None:
         pictl.StatePower() / 1e-320
     with pytest.raises(pictl.InvalidParameterError, match="overflows to -inf"):
         pictl.Combination(((-1e308, pictl.MotorPower()), (-1e308, pictl.MotorPower())))
-    assert (1e200 * pictl.PI() - 0.1 * pictl.StatePower()).weight_of(pictl.PI) == 1e200  # huge but finite: fine
+    assert (1e200 * pictl.PI() - 0.1 * pictl.StatePower()).weights().w == 1e200  # huge but finite: fine
 
 
 @settings(max_examples=60, deadline=None)

@@ -81,7 +81,7 @@ def test_combination_algebra() -> None:
     K = pictl.PI() - 0.1 * pictl.StatePower()
     assert isinstance(K, pictl.Combination)
     assert K.terms == ((1.0, pictl.PI()), (-0.1, pictl.StatePower()))
-    assert K.weight_of(pictl.StatePower) == -0.1 and K.weight_of(pictl.MotorPower) == 0.0
+    assert K.weights().state == -0.1 and K.weights().motor == 0.0
     merged = pictl.PI() + pictl.PI() + 2 * pictl.PI(2)
     assert merged.terms == ((2.0, pictl.PI()), (2.0, pictl.PI(2)))
     assert (pictl.PI() - pictl.PI()).terms == ()

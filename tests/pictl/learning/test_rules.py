@@ -133,12 +133,12 @@ def test_expected_update_is_eps_times_paired_gradient_on_normal_R(name: str, mak
 
 def test_paired_objectives_spelled_out(normal_loop: pictl.LinearLoop) -> None:
     s2 = 0.7
-    assert L.eq29(0.01, 0.002).paired_objective(normal_loop).weight_of(pictl.StatePower) == pytest.approx(
+    assert L.eq29(0.01, 0.002).paired_objective(normal_loop).weights().state == pytest.approx(
         -0.002 / (2 * 0.01 * s2)
     )
-    assert L.eq30(0.01).paired_objective(normal_loop).weight_of(pictl.PI) == pytest.approx(s2)
+    assert L.eq30(0.01).paired_objective(normal_loop).weights().w == pytest.approx(s2)
     K32 = L.eq32(0.01, 0.004).paired_objective(normal_loop)
-    assert K32.weight_of(pictl.WeightDecay) == pytest.approx(-0.004 / 0.02)
+    assert K32.weights().decay == pytest.approx(-0.004 / 0.02)
     assert L.noise_scale(normal_loop) == pytest.approx(s2)
     assert L.normalized(L.eq30(0.01), 1.0).paired_objective(normal_loop) is None
     assert L.frozen().paired_objective(normal_loop) is None
