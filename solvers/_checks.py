@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from pictl import Budget, InvalidParameterError, MotorPower, Objective, PictlError, StatePower, WeightDecay
+from pictl import Budget, InvalidParameterError, Objective, PictlError
 from pictl.loop import check_loop
 
 __all__ = ["check_penalty_signs", "check_problem"]
@@ -20,17 +20,13 @@ def check_penalty_signs(objective: Objective) -> None:
     InvalidParameterError
         In ``PI - lam * Penalty`` the coefficient ``lam`` is < 0.
     """
-    pen = {"StatePower": 0.0, "MotorPower": 0.0, "WeightDecay": 0.0}
-    for w, term in objective.terms:
-        for cls in (StatePower, MotorPower, WeightDecay):
-            if isinstance(term, cls):
-                pen[cls.__name__] += float(w)
-    for name, w in pen.items():
-        if w > 0.0:
-            raise InvalidParameterError(
-                f"penalty weights must be >= 0: the objective contains +{w:g} * {name}(), i.e. "
-                f"PI - lam * {name}() with lam = {-w:g} < 0. Write the penalty as PI() - lam * {name}() with lam >= 0."
-            )
+    bonuses = objective.weights().bonuses
+    if bonuses:
+        name, w = bonuses[0]
+        raise InvalidParameterError(
+            f"penalty weights must be >= 0: the objective contains +{w:g} * {name}(), i.e. "
+            f"PI - lam * {name}() with lam = {-w:g} < 0. Write the penalty as PI() - lam * {name}() with lam >= 0."
+        )
 
 
 def check_problem(loop: object, objective: object, constraints: Sequence[object] = ()) -> tuple[Budget, ...]:

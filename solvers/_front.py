@@ -16,8 +16,6 @@ from pictl import (
     Objective,
     PictlError,
     StatePower,
-    Term,
-    WeightDecay,
     least_power,
 )
 from solvers._budgets import meet_budgets, zero_budget
@@ -90,21 +88,10 @@ def one_step_relaxation(objective: Objective) -> Objective | None:
     ``c >= 0`` is dropped (it is <= 0), state- and motor-power terms stay. None when no term has
     ``tau >= 2``, a PI weight is negative, or another term is left that cannot be bounded so.
     """
-    terms: list[tuple[float, Term]] = []
-    multistep = False
-    for w, t in objective.terms:
-        if isinstance(t, PI):
-            if w < 0:
-                return None
-            multistep |= t.tau != 1
-            terms.append((w, PI()))
-        elif isinstance(t, WeightDecay) and w <= 0:
-            continue
-        elif isinstance(t, StatePower | MotorPower):
-            terms.append((w, t))
-        else:
-            return None
-    return Combination(tuple(terms)) if multistep else None
+    weights = objective.weights()
+    if weights.tau_max == 1 or weights.unknown or weights.decay > 0 or min(weights.pi.values()) < 0:
+        return None
+    return Combination(((weights.pi_total, PI()), (weights.state, StatePower()), (weights.motor, MotorPower())))
 
 
 def with_one_step_bound(loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], res: Result) -> Result:

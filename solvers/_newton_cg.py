@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl import PI, AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
+from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
 __all__ = ["NewtonOutcome", "newton_cg", "preferred_method"]
 
@@ -76,7 +76,7 @@ def preferred_method(objective: Objective) -> str:
     else ``"lbfgs"`` (``PI(2)`` at n = 100, m = 50: Newton-CG took 2.1x L-BFGS-B's time, a long
     non-concave phase of about 200 trust-region steps with 5300 Hessian-vector products).
     """
-    one_step = all(t.tau == 1 for _, t in objective.terms if isinstance(t, PI))
+    one_step = objective.weights().tau_max == 1
     return "newton-cg" if one_step else "lbfgs"
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import PI, Budget, LinearLoop, MotorPower, Objective, StatePower, WeightDecay
+from pictl import Budget, LinearLoop, MotorPower, Objective, StatePower
 
 __all__ = ["ConvexSpec", "VCoordinates", "analyse", "v_coordinates"]
 
@@ -66,39 +66,8 @@ def analyse(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, .
     Never raises on a well-formed objective; a problem outside the convex route comes
     back with :attr:`ConvexSpec.reason` set.
     """
-    w = lam = mu = 0.0
-    reasons: list[str] = []
-    for weight, term in objective.terms:
-        if isinstance(term, PI):
-            if term.tau != 1:
-                reasons.append(
-                    f"{term!r}: the convex route covers the one-step PI only (the tau-step PI, Eq. 36, "
-                    "is not a concave function of Sigma alone); use the casadi backend"
-                )
-            w += weight
-        elif isinstance(term, StatePower):
-            lam -= weight
-        elif isinstance(term, MotorPower):
-            mu -= weight
-        elif isinstance(term, WeightDecay):
-            reasons.append(
-                "WeightDecay (Tr C^T C, Eq. 32) is not a function of Sigma and has no convex "
-                "reformulation here; use the casadi backend"
-            )
-        else:
-            reasons.append(f"the convex route does not know the term {term!r}")
-    if w < 0:
-        reasons.append(f"a negative weight on PI ({w:g}) asks to minimise a log-determinant, which is not concave")
-    if lam < 0:
-        reasons.append(
-            f"a positive weight on StatePower ({-lam:g}) is a bonus, not a penalty: the objective is then not "
-            "concave in Sigma (penalty weights must be >= 0)"
-        )
-    if mu < 0:
-        reasons.append(
-            f"a positive weight on MotorPower ({-mu:g}) is a bonus, not a penalty: the relaxation needs "
-            "penalty weights >= 0"
-        )
+    weights = objective.weights()  # the term and sign reasons: pictl.Weights.convex_reasons
+    reasons = list(weights.convex_reasons)
     state_budget: float | None = None
     motor_budget: float | None = None
     for c in constraints:
@@ -109,9 +78,9 @@ def analyse(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, .
         else:
             reasons.append(f"budget {c!r}: only StatePower and MotorPower budgets can be posed")
     return ConvexSpec(
-        w=w,
-        lam=lam,
-        mu=mu,
+        w=weights.w,
+        lam=weights.lam,
+        mu=weights.mu,
         state_budget=state_budget,
         motor_budget=motor_budget,
         reason="; ".join(reasons) if reasons else None,
