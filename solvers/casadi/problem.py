@@ -1,4 +1,4 @@
-"""Problem analysis for the CasADi backend: objective weights, budgets, controller maps, starts.
+"""Problem analysis for the CasADi backend: the NLP weight vector, budgets, controller maps, starts.
 
 Nothing here imports casadi at module level except the symbolic controller maps, which
 only build expressions when the model is built.
@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,7 +16,6 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import (
-    PI,
     Budget,
     FullMatrix,
     InvalidParameterError,
@@ -31,86 +29,42 @@ from pictl import (
     WeightDecay,
 )
 from pictl.checks import as_matrix, as_real_array
-from solvers._checks import check_penalty_signs
 
 __all__ = [
     "Controller",
-    "Weights",
     "budget_rows",
     "make_controller",
-    "objective_weights",
     "parse_bounds",
     "random_start",
     "base_gain",
     "start_radius",
     "unsupported_budget",
     "unsupported_term",
+    "weight_vector",
 ]
 
 Array = NDArray[np.float64]
 
-_PENALTIES: tuple[tuple[type, str], ...] = (
-    (StatePower, "StatePower"),
-    (MotorPower, "MotorPower"),
-    (WeightDecay, "WeightDecay"),
-)
+def weight_vector(weights: pictl.Weights, tau_max: int) -> Array:
+    """The NLP weight vector of a model with ``tau_max`` PI slots (see :class:`ModelSpec`).
 
-
-@dataclass(frozen=True)
-class Weights:
-    """The objective as ``sum_tau w_pi[tau-1] PI(tau) + w_sp Tr Sigma + w_mp E|a|^2 + w_wd Tr C^T C``."""
-
-    w_pi: tuple[float, ...]
-    w_sp: float
-    w_mp: float
-    w_wd: float
-
-    @property
-    def tau_max(self) -> int:
-        return len(self.w_pi)
-
-    def vector(self, tau_max: int) -> Array:
-        """Weight vector of a model with ``tau_max`` PI slots (see :class:`ModelSpec`)."""
-        w = np.zeros(tau_max + 3)
-        w[: len(self.w_pi)] = self.w_pi
-        w[tau_max:] = (self.w_sp, self.w_mp, self.w_wd)
-        return w
+    ``[w_1 .. w_tau_max, w_sp, w_mp, w_wd]``: the PI weight per lead time, then the signed weights
+    of StatePower, MotorPower and WeightDecay as in the objective (``w_sp = -lam``).
+    """
+    w = np.zeros(tau_max + 3)
+    w[:tau_max] = weights.pi_by_tau(tau_max)
+    w[tau_max:] = (weights.state, weights.motor, weights.decay)
+    return w
 
 
 def unsupported_term(objective: Objective) -> str | None:
     """Reason why a term of ``objective`` cannot be posed, or ``None``."""
-    for _, term in objective.terms:
-        if not isinstance(term, (PI, StatePower, MotorPower, WeightDecay)):
-            return (
-                f"the casadi backend cannot pose the term {term!r} "
-                "(supported: PI(tau), StatePower, MotorPower, WeightDecay)"
-            )
-    return None
-
-
-def objective_weights(objective: Objective) -> Weights:
-    """Collect the weights of ``objective`` and check the penalty signs.
-
-    Raises
-    ------
-    InvalidParameterError
-        A StatePower, MotorPower or WeightDecay term enters with a positive weight: in
-        ``PI - lam * Penalty`` the coefficient ``lam`` must be >= 0 (a rewarded power is
-        not a penalty and makes the problem unbounded or meaningless).
-    """
-    w_pi: dict[int, float] = {}
-    pen = {"StatePower": 0.0, "MotorPower": 0.0, "WeightDecay": 0.0}
-    for w, term in objective.terms:
-        if isinstance(term, PI):
-            w_pi[term.tau] = w_pi.get(term.tau, 0.0) + float(w)
-        else:
-            for cls, name in _PENALTIES:
-                if isinstance(term, cls):
-                    pen[name] += float(w)
-    check_penalty_signs(objective)
-    tau_max = max(w_pi) if w_pi else 1
-    return Weights(
-        tuple(w_pi.get(t, 0.0) for t in range(1, tau_max + 1)), pen["StatePower"], pen["MotorPower"], pen["WeightDecay"]
+    unknown = objective.weights().unknown
+    if not unknown:
+        return None
+    return (
+        f"the casadi backend cannot pose the term {unknown[0]!r} "
+        "(supported: PI(tau), StatePower, MotorPower, WeightDecay)"
     )
 
 

@@ -13,7 +13,7 @@ from pictl import Budget, LinearLoop, Objective, PictlError
 from solvers._result import Status
 from solvers.casadi.options import CasadiOptions
 from solvers.casadi.outcome import IPOPT_TEXT, Start, first_line
-from solvers.casadi.problem import Controller, Weights
+from solvers.casadi.problem import Controller, weight_vector
 
 if TYPE_CHECKING:  # pragma: no cover
     from solvers.casadi.model import Model
@@ -27,7 +27,7 @@ def _ipopt_once(
     model: Model,
     loop: LinearLoop,
     ctrl: Controller,
-    weights: Weights,
+    weights: pictl.Weights,
     lb: Array,
     ub: Array,
     ub_budget: tuple[float, ...],
@@ -49,7 +49,7 @@ def _ipopt_once(
     ub_scaled = [u / scale if k in ("state", "motor") else u for k, u in zip(kinds, ub_budget, strict=True)]
     lbg = np.concatenate([np.zeros(model.n_eq), np.full(len(ub_budget), -np.inf)])
     ubg = np.concatenate([np.zeros(model.n_eq), np.asarray(ub_scaled, dtype=float)])
-    w = weights.vector(tau_max)
+    w = weight_vector(weights, tau_max)
     w[tau_max : tau_max + 2] *= scale
     p = model.pack_params(T, V, D / scale, w)
     sol = model.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -73,7 +73,7 @@ def run_start(
     objective: Objective,
     constraints: tuple[Budget, ...],
     ctrl: Controller,
-    weights: Weights,
+    weights: pictl.Weights,
     lb: Array,
     ub: Array,
     ub_budget: tuple[float, ...],
@@ -104,7 +104,7 @@ _TIGHTEN = 3
 def _run_once(
     model: Model,
     loop: LinearLoop,
-    problem: tuple[Objective, tuple[Budget, ...], Controller, Weights],
+    problem: tuple[Objective, tuple[Budget, ...], Controller, pictl.Weights],
     bounds: tuple[Array, Array, tuple[float, ...]],
     start: tuple[int, str, Array],
     opts: CasadiOptions,

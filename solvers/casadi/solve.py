@@ -77,6 +77,7 @@ from numpy.typing import NDArray
 import pictl
 from pictl import Budget, LinearLoop, Objective, UnstableLoopError
 from solvers._blas_threads import single_blas_thread
+from solvers._checks import check_penalty_signs
 from solvers._native import captured_output, interrupts_noted
 from solvers._result import Result, Status
 from solvers.casadi.cache import CACHE_STATS, get_model
@@ -85,11 +86,9 @@ from solvers.casadi.options import CasadiOptions, ipopt_settings
 from solvers.casadi.outcome import BACKEND, aggregate, first_line
 from solvers.casadi.over_c import solve_in_cspace
 from solvers.casadi.problem import (
-    Weights,
     base_gain,
     budget_rows,
     make_controller,
-    objective_weights,
     parse_bounds,
     random_start,
     start_radius,
@@ -142,7 +141,8 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
     reason = unsupported_term(objective) or unsupported_budget(constraints)
     if reason is not None:
         return early(Status.NOT_SUPPORTED, reason)
-    weights = objective_weights(objective)
+    check_penalty_signs(objective)
+    weights = objective.weights()
     ctrl = make_controller(loop, opts.parameterization)
     if isinstance(ctrl, str):
         return early(Status.NOT_SUPPORTED, ctrl)
@@ -161,11 +161,10 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
     kinds, ub_budget = budget_rows(loop, constraints)
 
     # -- decisions that need no solve (budgets below their floor: solvers.maximize, pictl.least_power) --
-    pi_total = float(sum(weights.w_pi))
-    bounded = weights.w_sp < 0 or weights.w_mp < 0 or any(k in ("state", "motor") for k in kinds)
+    bounded = weights.lam > 0 or weights.mu > 0 or any(k in ("state", "motor") for k in kinds)
     # A weight-decay budget may or may not keep C inside the stable region: solve and see.
     free = ctrl.kind == "full" and not (np.any(np.isfinite(lb)) or np.any(np.isfinite(ub))) and "decay" not in kinds
-    if pi_total > 0 and not bounded and free:
+    if weights.pi_total > 0 and not bounded and free:
         return early(Status.UNBOUNDED, _unbounded_message(weights))
     if ctrl.kind == "full" and not pictl.stabilizable(loop):
         return early(
@@ -233,10 +232,10 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
     return aggregate(outcomes, loop, ctrl, opts, cache, bounded, missing, t0)
 
 
-def _unbounded_message(weights: Weights) -> str:
+def _unbounded_message(weights: pictl.Weights) -> str:
     extra = (
         " Weight decay alone does not bound it: Tr C^T C stays finite on the stability boundary."
-        if weights.w_wd < 0
+        if weights.decay < 0
         else ""
     )
     return (
