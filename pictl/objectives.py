@@ -17,7 +17,7 @@ from __future__ import annotations
 import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import ClassVar
 
 import numpy as np
 import scipy.linalg as sla
@@ -37,9 +37,7 @@ from pictl.hessian import (
     pi_tau_linearization,
 )
 from pictl.loop import LinearLoop
-
-if TYPE_CHECKING:
-    from pictl.weights import Weights
+from pictl.weights import Weights, weights_of
 
 __all__ = [
     "Objective",
@@ -340,8 +338,6 @@ class Objective(ABC):
         >>> (pictl.PI() - 0.1 * pictl.StatePower()).weights().lam
         0.1
         """
-        from pictl.weights import weights_of  # pictl.weights reads the term classes defined here
-
         return weights_of(self)
 
     def __repr__(self) -> str:
@@ -355,7 +351,13 @@ class Objective(ABC):
 
 
 class Term(Objective):
-    """A basic objective term; subclasses implement :meth:`_term`."""
+    """A basic objective term; subclasses implement :meth:`_term`.
+
+    ``kind`` names the term for :func:`pictl.weights.weights_of` (``"pi"``, ``"state"``,
+    ``"motor"``, ``"decay"``; ``None`` for a user's own term).
+    """
+
+    kind: ClassVar[str | None] = None
 
     @property
     def terms(self) -> tuple[tuple[float, Term], ...]:
@@ -406,6 +408,8 @@ class PI(Term):
     ``sum_k (R^k)^T Om^{-1} A Sigma (R^{tau-1-k})^T``.
     """
 
+    kind: ClassVar[str | None] = "pi"
+
     __slots__ = ("tau",)
 
     def __init__(self, tau: int = 1) -> None:
@@ -455,6 +459,8 @@ class StatePower(Term):
     Gradient: ``d Tr(Sigma)/dR = 2 Q R Sigma`` with ``Q = R^T Q R + I``.
     """
 
+    kind: ClassVar[str | None] = "state"
+
     __slots__ = ()
 
     def _term(self, ev: LoopEvaluation, need_grad: bool) -> _Contribution:
@@ -472,6 +478,8 @@ class StatePower(Term):
 
 class MotorPower(Term):
     """Motor power ``E|a|^2 = Tr(C Sigma C^T) + Tr Sk``."""
+
+    kind: ClassVar[str | None] = "motor"
 
     __slots__ = ()
 
@@ -492,6 +500,8 @@ class MotorPower(Term):
 
 class WeightDecay(Term):
     """Weight decay ``Tr C^T C`` (the penalty of Eq. 32)."""
+
+    kind: ClassVar[str | None] = "decay"
 
     __slots__ = ()
 

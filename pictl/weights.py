@@ -16,8 +16,10 @@ from __future__ import annotations
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-from pictl.objectives import PI, MotorPower, Objective, StatePower, Term, WeightDecay
+if TYPE_CHECKING:  # pragma: no cover - the terms name their kind (Term.kind), so nothing is imported
+    from pictl.objectives import Objective, Term
 
 __all__ = ["Weights", "weights_of"]
 
@@ -150,12 +152,12 @@ class Weights:
 
 
 def _outside_reason(term: Term) -> str:
-    if isinstance(term, PI):
+    if term.kind == "pi":
         return (
             f"{term!r}: the convex route covers the one-step PI only (the tau-step PI, Eq. 36, "
             "is not a concave function of Sigma alone); use the casadi backend"
         )
-    if isinstance(term, WeightDecay):
+    if term.kind == "decay":
         return (
             "WeightDecay (Tr C^T C, Eq. 32) is not a function of Sigma and has no convex "
             "reformulation here; use the casadi backend"
@@ -179,15 +181,17 @@ def weights_of(objective: Objective) -> Weights:
     unknown: list[Term] = []
     outside: list[Term] = []
     for w, term in objective.terms:
-        if isinstance(term, PI):
-            pi[term.tau] = pi.get(term.tau, 0.0) + float(w)
-            if term.tau != 1:
+        kind = getattr(term, "kind", None)
+        if kind == "pi":
+            tau = int(term.tau)  # type: ignore[attr-defined]
+            pi[tau] = pi.get(tau, 0.0) + float(w)
+            if tau != 1:
                 outside.append(term)
-        elif isinstance(term, StatePower):
+        elif kind == "state":
             signed["StatePower"] += float(w)
-        elif isinstance(term, MotorPower):
+        elif kind == "motor":
             signed["MotorPower"] += float(w)
-        elif isinstance(term, WeightDecay):
+        elif kind == "decay":
             signed["WeightDecay"] += float(w)
             outside.append(term)
         else:
