@@ -249,10 +249,12 @@ def test_backend_and_app_modules_load_no_heavy_package_at_import() -> None:
     assert out.stdout.strip() == "[]", out.stdout
 
 
-def test_import_pictl_loads_no_scipy_stats_or_optimize() -> None:
-    # scipy.stats alone took seconds of `pictl --help` on a busy machine (issue 19); the estimator
-    # takes its quantiles from scipy.special, and scipy.optimize is imported where it is used.
-    code = "import sys, pictl\nprint(sorted(m for m in ('scipy.stats', 'scipy.optimize') if m in sys.modules))\n"
+@pytest.mark.parametrize("modules", ["pictl", "pictl, solvers, solvers.app.cli"])
+def test_import_loads_no_scipy_stats_optimize_or_special(modules: str) -> None:
+    # scipy.stats alone took seconds of `pictl --help` on a busy machine (issue 19); scipy.optimize
+    # (the solvers' routes) and scipy.special (the estimator's quantiles) load where they are used
+    code = (f"import sys, {modules}\n"
+            "print(sorted(m for m in ('scipy.stats', 'scipy.optimize', 'scipy.special') if m in sys.modules))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout
 

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import digamma, ndtri, stdtrit  # quantiles without importing scipy.stats (slow)
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
 from pictl.checks import as_real_array, check_allocation, check_real, check_tau
@@ -103,6 +102,8 @@ def wishart_logdet_bias(d: int, nu: float) -> float:
     if nu <= d - 1:
         raise InvalidParameterError(f"nu must be > d - 1 = {d - 1} (the Wishart degrees of freedom), got {nu!r}")
     i = np.arange(1, d + 1)
+    from scipy.special import digamma  # loaded when used: it slows `import pictl`
+
     return float(d * np.log(2.0 / nu) + np.sum(digamma((nu - i + 1) / 2.0)))
 
 
@@ -429,6 +430,8 @@ def estimate_pi(
         lrv = w * var1[1] + (1.0 - w) * lrv
     used = "var1" if w == 1.0 else ("independent" if w == 0.0 else "blend")
     corrected = value - bias
+
+    from scipy.special import ndtri, stdtrit  # quantiles without scipy.stats; loaded when used
 
     if method == "asymptotic":
         se = float(np.sqrt(lrv / npairs))

@@ -2,7 +2,8 @@
 
 Default route: the barrier Newton method on the exact log-det program, certified by a
 duality gap; cvxpy + Clarabel (or SCS) is the conic route, its fallback and the reference
-the tests cross-check it against. cvxpy is imported only when a conic route runs.
+the tests cross-check it against. cvxpy is imported only when a conic route runs, the routes
+(and scipy.optimize) only when a solve runs, so `import solvers` and `pictl --help` stay fast.
 """
 
 from __future__ import annotations
@@ -10,9 +11,8 @@ from __future__ import annotations
 from pictl import Budget, LinearLoop, Objective
 from solvers._checks import check_problem
 from solvers._result import Result
-from solvers.convex.options import ConvexOptions
+from solvers.convex.options import PARAMETERIZATION_MESSAGE, ConvexOptions
 from solvers.convex.problem import analyse
-from solvers.convex.solve import PARAMETERIZATION_MESSAGE, solve
 
 __all__ = ["CONVEX", "ConvexBackend"]
 
@@ -35,7 +35,9 @@ class ConvexBackend:
     def solve(
         self, loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], options: ConvexOptions
     ) -> Result:
-        """See :func:`solvers.convex.solve.solve`."""
+        """See :func:`solvers.convex.solve.solve` (imported here: its routes load scipy.optimize)."""
+        from solvers.convex.solve import solve
+
         return solve(loop, objective, check_problem(loop, objective, constraints), options)
 
 

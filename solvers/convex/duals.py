@@ -37,7 +37,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
-from scipy.optimize import minimize_scalar
 
 from pictl import AccuracyWarning, Budget, LinearLoop, PictlError, SchurLyapunov, StatePower, evaluate
 from solvers.convex.problem import ConvexSpec
@@ -203,6 +202,8 @@ def _best_eta(
             k = int(np.argmin(vals))
             if np.isfinite(vals[k]):
                 lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)])
+                from scipy.optimize import minimize_scalar  # loaded when used: it slows `import solvers`
+
                 r = minimize_scalar(lambda x: min(along(x), 1e300), bounds=(lo, hi), method="bounded",
                                     options={"xatol": 1e-12 * (1.0 + hi)})
                 for x, v in ((float(grid[k]), float(vals[k])), (float(r.x), along(float(r.x)))):

@@ -8,7 +8,7 @@ from typing import Any
 from pictl.checks import as_matrix
 from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option
 
-__all__ = ["ConvexOptions"]
+__all__ = ["PARAMETERIZATION_MESSAGE", "ConvexOptions"]
 
 
 def _initial(name: str, value: Any) -> Any:
@@ -19,6 +19,13 @@ def _initial(name: str, value: Any) -> Any:
 def _no_parameterization(name: str, value: Any) -> Any:
     """Any value passes here; :meth:`ConvexBackend.can_pose` explains why it cannot be used."""
     return value
+
+
+#: Why the convex route does not take ``parameterization=`` (the front door's ``auto`` then picks CasADi).
+PARAMETERIZATION_MESSAGE = (
+    "the convex route optimises over the full controller C (its optimum is a certified upper bound "
+    "for any parameterisation); it cannot restrict C to {par!r}: use backend='casadi'"
+)
 
 
 @dataclass(frozen=True)

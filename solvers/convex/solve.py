@@ -39,25 +39,18 @@ from solvers._result import Result, Status
 from solvers.convex.exact import solve_state
 from solvers.convex.local_dual import solve_cspace_route
 from solvers.convex.motor import solve_motor
-from solvers.convex.options import ConvexOptions
+from solvers.convex.options import PARAMETERIZATION_MESSAGE, ConvexOptions
 from solvers.convex.outcome import BACKEND, spec_stats
 from solvers.convex.problem import analyse, v_coordinates
 from solvers.convex.routes import plan
 
-__all__ = ["PARAMETERIZATION_MESSAGE", "UNBOUNDED_MESSAGE", "solve"]
+__all__ = ["UNBOUNDED_MESSAGE", "solve"]
 
 UNBOUNDED_MESSAGE = (
     "PI without a state-power penalty or budget is unbounded: as the spectral radius of R = T + V C "
     "approaches 1 the stationary covariance Sigma grows without limit and so does 1/2 log det Sigma. "
     "Add a penalty (pictl.PI() - lam * pictl.StatePower(), lam > 0) or a budget (pictl.StatePower() <= P)."
 )
-
-#: Why the convex route does not take ``parameterization=`` (the front door's ``auto`` then picks CasADi).
-PARAMETERIZATION_MESSAGE = (
-    "the convex route optimises over the full controller C (its optimum is a certified upper bound "
-    "for any parameterisation); it cannot restrict C to {par!r}: use backend='casadi'"
-)
-
 
 def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], opts: ConvexOptions) -> Result:
     """Globally maximise ``objective`` over controllers C (see the module docstring).
