@@ -10,9 +10,9 @@ of the PBH matrix ``[T - lam I, V]`` is at most ``PBH_RTOL`` times
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from pictl._lazy import sla
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import spectral_radius
 

@@ -25,10 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
+from pictl._lazy import sla
 from pictl.checks import as_matrix, check_covariance
 
 __all__ = ["ZOHModel", "zoh_discretize", "zoh_matrices", "van_loan_noise", "check_dt"]

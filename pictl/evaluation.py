@@ -14,10 +14,10 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import PictlError
+from pictl._lazy import sla
 from pictl.checks import check_tau
 from pictl.display import html_fields, repr_fields
 from pictl.information import _GAUSS, conditional_entropy, whitened_pi
@@ -155,7 +155,7 @@ class LoopEvaluation:
     @cached_property
     def Y_cho(self) -> tuple[Array, bool]:
         """Lower Cholesky factor of ``Y`` as ``(L, True)`` (usable with ``scipy.linalg.cho_solve``)."""
-        L, info = lapack.dpotrf(self.Y, lower=1, clean=1)
+        L, info = sla.lapack.dpotrf(self.Y, lower=1, clean=1)
         if info != 0:
             eig = np.linalg.eigvalsh(self.loop.noise_covariance)
             raise PictlError(
@@ -174,7 +174,7 @@ class LoopEvaluation:
     @cached_property
     def Y_inv(self) -> Array:
         """``Sigma^{-1}`` in Schur coordinates."""
-        X, info = lapack.dpotri(self.Y_cho[0], lower=1)
+        X, info = sla.lapack.dpotri(self.Y_cho[0], lower=1)
         if info != 0:  # pragma: no cover - only after a successful Cholesky
             raise PictlError(f"inverting the stationary covariance failed (LAPACK info {info})")
         # potrf(clean=1) zeroed the strict upper triangle and potri fills only the lower one

@@ -37,7 +37,6 @@ import warnings
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import (
@@ -47,6 +46,7 @@ from pictl._errors import (
     PictlError,
     ShapeError,
 )
+from pictl._lazy import sla
 from pictl.checks import _check_entries, _to_float_array, as_matrix, as_square_stack, broadcast_batch, noise_scale
 from pictl.closed_forms_2x2 import stein_2x2
 from pictl.stability import check_stable, spectral_radius, stable_2x2, stable_mask
@@ -97,9 +97,9 @@ def _real_schur(R: Array) -> tuple[Array, Array, Array, Array]:
     key = ("gees", n)
     lwork = _LWORK.get(key)
     if lwork is None:
-        work = lapack.dgees(_no_select, R, lwork=-1)[-2]
+        work = sla.lapack.dgees(_no_select, R, lwork=-1)[-2]
         lwork = _LWORK[key] = max(int(work[0]), 3 * n, 1)
-    S, _sdim, wr, wi, U, _work, info = lapack.dgees(_no_select, R, lwork=lwork)
+    S, _sdim, wr, wi, U, _work, info = sla.lapack.dgees(_no_select, R, lwork=lwork)
     if info != 0:
         raise PictlError(f"the Schur factorisation of R did not converge (LAPACK dgees info {info})")
     return S, U, wr, wi
@@ -117,14 +117,14 @@ def _strict_lower(n: int, k: int) -> tuple[NDArray[np.intp], ...]:
 def _inverse(M: Array) -> Array:
     """``M^{-1}`` by LU (LAPACK ``getrf``/``getri``); ``M = S + I`` is never singular for a stable ``S``."""
     n = M.shape[0]
-    lu, piv, info = lapack.dgetrf(M)
+    lu, piv, info = sla.lapack.dgetrf(M)
     if info != 0:  # pragma: no cover - eigenvalues of S + I have real part > 0
         raise PictlError(f"S + I is singular (LAPACK getrf info {info})")
     key = ("getri", n)
     lwork = _LWORK.get(key)
     if lwork is None:
-        lwork = _LWORK[key] = max(int(lapack.dgetri_lwork(n)[0]), n, 1)
-    inv, info = lapack.dgetri(lu, piv, lwork=lwork)
+        lwork = _LWORK[key] = max(int(sla.lapack.dgetri_lwork(n)[0]), n, 1)
+    inv, info = sla.lapack.dgetri(lu, piv, lwork=lwork)
     if info != 0:  # pragma: no cover
         raise PictlError(f"S + I is singular (LAPACK getri info {info})")
     return inv
@@ -150,7 +150,7 @@ class _BlockedSylvester:
         self.K = np.ascontiguousarray(K)
         n = K.shape[0]
         self.sub = (np.diagonal(K, -1) != 0.0) if n > 1 else np.zeros(0, dtype=bool)
-        self._trsyl = lapack.dtrsyl
+        self._trsyl = sla.lapack.dtrsyl
 
     def _leaf(self, a0: int, a1: int, b0: int, b1: int, C: Array) -> Array:
         K = self.K

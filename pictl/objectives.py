@@ -20,11 +20,10 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
+from pictl._lazy import sla
 from pictl.checks import check_nonnegative, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
@@ -432,7 +431,7 @@ class PI(Term):
         for _ in range(self.tau - 1):  # Eq. 34, summed directly for accuracy
             Om = Dw + S @ Om @ S.T
         Om = 0.5 * (Om + Om.T)
-        L, info = lapack.dpotrf(Om, lower=1, clean=1)
+        L, info = sla.lapack.dpotrf(Om, lower=1, clean=1)
         if info != 0:
             raise PictlError(
                 f"the {self.tau}-step conditional covariance (Eq. 34) is numerically not positive definite"

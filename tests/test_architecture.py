@@ -259,6 +259,19 @@ def test_import_loads_no_scipy_stats_optimize_or_special(modules: str) -> None:
     assert out.stdout.strip() == "[]", out.stdout
 
 
+def test_import_pictl_defers_scipy_linalg_until_first_use() -> None:
+    # issue 19, item 7: scipy.linalg (and numpy.testing, f2py and importlib.metadata under it) was
+    # half of `pictl --help`; the core loads it lazily (lazy_loader) and the first use loads it
+    code = ("import sys, pictl, solvers, solvers.app.cli\n"
+            "print('scipy.linalg._fblas' in sys.modules)\n"
+            "loop = pictl.random_loop(4, 2, seed=0, spectral_radius=0.5)\n"
+            "pictl.PI().value(loop, loop.V.T * 0.0)\n"
+            "print('scipy.linalg._fblas' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, check=True,
+                         cwd=ROOT)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
+
+
 def test_no_merge_or_editor_leftovers_are_tracked() -> None:
     files = subprocess.run(["git", "ls-files"], capture_output=True, text=True, cwd=ROOT).stdout.split()
     if not files:  # not a git checkout (an unpacked sdist): nothing to check

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl._errors import DivergenceError, InvalidParameterError
+from pictl._lazy import sla
 from pictl.checks import check_nonnegative, check_positive
 from pictl.learning._checks import check_rate
 from pictl.learning._rule_base import _row_times, _Rule, _swap, noise_scale

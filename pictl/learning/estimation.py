@@ -14,10 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
+from pictl._lazy import sla
 from pictl.checks import as_real_array, check_allocation, check_real, check_tau
 from pictl.learning._checks import check_int, check_positive, check_probability
 

@@ -368,17 +368,16 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
         token = uuid.uuid4().hex[:12]
         queue = list(reversed(todo))  # pop() from the end = input order
         meta: dict[Any, list[int]] = {}
-        spent = 0.0
-        measured = 0
+        per_task: float | None = None  # seconds per task, a moving average over finished chunks
         ac = as_completed([], loop=client.loop, with_results=False)
 
         def submit_next() -> None:
             if chunk_size is not None:
                 size = chunk_size
-            elif measured == 0:
+            elif per_task is None:
                 size = 1
             else:
-                per = max(spent / measured, 1e-7)
+                per = max(per_task, 1e-7)
                 cap = max(1, math.ceil(len(queue) / (4 * nthreads)))
                 size = max(1, min(math.ceil(target / per), cap, 10_000))
             idx = [queue.pop() for _ in range(min(size, len(queue)))]
@@ -408,8 +407,9 @@ def _run_dask(tasks: list[Task], todo: list[int], by_key: dict[str, list[int]], 
                 if triples is not None:
                     for i, tr in zip(idx, triples, strict=False):
                         _record(i, tr, tasks, by_key, results, stats, rows, run)
-                        spent += tr[1]
-                        measured += 1
+                    if triples:  # recent chunks weigh most: a slow first task (imports, a big solve) fades out
+                        chunk_per = sum(tr[1] for tr in triples) / len(triples)
+                        per_task = chunk_per if per_task is None else 0.5 * (per_task + chunk_per)
                 fut.release()
                 if store is not None and rows:
                     store.append(rows)
