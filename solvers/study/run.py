@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pictl import InvalidParameterError
+from pictl.checks import check_nonnegative
 from pictl.display import RunProgress, cell, html_table, text_table
 from solvers._result import Result, Status
 from solvers.study.store import Store, outcome, result_row, summarize
@@ -278,8 +279,7 @@ def sweep(
         raise InvalidParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r:.40}")
     if scheduler is not None and not isinstance(scheduler, str):
         raise InvalidParameterError(f"scheduler must be an address string or None, got {type(scheduler).__name__}")
-    if isinstance(save_every, bool) or not isinstance(save_every, int | float) or not 0 <= save_every < float("inf"):
-        raise InvalidParameterError(f"save_every must be a finite number of seconds >= 0, got {save_every!r:.40}")
+    save_every = check_nonnegative("save_every", save_every)
     tasks = [as_task(p, i) for i, p in enumerate(problems)]
     keys = [t.key for t in tasks]
     stats = SweepStats(total=len(tasks))
@@ -291,7 +291,7 @@ def sweep(
     store = None
     if out is not None:
         # takes the store's lock (StoreLockedError when another sweep writes there)
-        store = Store(out, flush_seconds=float(save_every))
+        store = Store(out, flush_seconds=save_every)
         try:
             for k, res in store.finished(by_key).items():
                 for i in by_key[k]:

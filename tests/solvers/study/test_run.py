@@ -141,8 +141,9 @@ def test_duplicates_are_computed_once_and_bad_problems_raise() -> None:
         solvers.sweep([(lp, OBJ), "nope"], scheduler="synchronous", progress=False)
     with pytest.raises(pictl.PictlError, match="workers"):
         solvers.sweep([(lp, OBJ)], workers=0, progress=False)
-    for bad in (-1.0, float("nan"), float("inf"), True, "5"):
-        with pytest.raises(pictl.PictlError, match="save_every must be a finite number of seconds >= 0"):
+    for bad, why in ((-1.0, "must be >= 0"), (float("nan"), "must be finite"), (float("inf"), "must be finite"),
+                     (True, "must be a real number"), ("5", "must be a real number")):
+        with pytest.raises(pictl.PictlError, match=f"^save_every {why}, got "):
             solvers.sweep([(lp, OBJ)], scheduler="synchronous", progress=False, save_every=bad)  # type: ignore[arg-type]
 
 
