@@ -169,6 +169,9 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
 
     cluster = None
     client = None
+    race = _CancelRaceFilter()
+    tornado_log = logging.getLogger("tornado.application")
+    tornado_log.addFilter(race)
     try:
         if scheduler is None:
             nw = workers or os.cpu_count() or 1
@@ -194,6 +197,21 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             if cluster is not None:
                 with contextlib.suppress(Exception):
                     cluster.close(timeout=10)
+        tornado_log.removeFilter(race)
+
+
+class _CancelRaceFilter(logging.Filter):
+    """Drops distributed's log of a Ctrl-C that lands while ``Client`` waits in ``sync()``.
+
+    The interrupt makes ``distributed.utils.sync`` schedule its ``cancel`` callback before the
+    future it cancels exists; tornado then logs ``NameError: cannot access free variable
+    'future'`` with a traceback (seen on a real SIGINT to ``pictl sweep --workers 2``). Nothing is
+    lost: the sweep stops, stores what finished and exits with 130. Every other record passes.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, NameError) and "sync.<locals>.cancel" in record.getMessage())
 
 
 @contextlib.contextmanager

@@ -158,3 +158,22 @@ def test_repr_and_html_show_stats_and_a_row_per_result() -> None:
     assert failure[:4] == ["1", "TaskFailure", "failed", "-"] and "ValueError: math domain error" in lines[4]
     html = res._repr_html_()
     assert html.count("<tr>") == 3 and "math domain error" in html
+
+
+def test_the_ctrl_c_race_of_distributed_sync_is_dropped_and_nothing_else() -> None:
+    # issue 17, item 10: a real SIGINT while Client waits in sync() made tornado log
+    # "Exception in callback functools.partial(<function sync.<locals>.cancel ...>)" with a NameError
+    import logging
+
+    from solvers.study.run import _CancelRaceFilter
+
+    def record(msg: str, exc: BaseException | None) -> logging.LogRecord:
+        info = None if exc is None else (type(exc), exc, None)
+        return logging.LogRecord("tornado.application", logging.ERROR, __file__, 1, msg, (), info)
+
+    race = "Exception in callback functools.partial(<function sync.<locals>.cancel at 0x7f>)"
+    f = _CancelRaceFilter()
+    assert not f.filter(record(race, NameError("cannot access free variable 'future'")))
+    assert f.filter(record(race, ValueError("other")))
+    assert f.filter(record("Exception in callback functools.partial(<function other>)", NameError("x")))
+    assert f.filter(record("a worker died", None))
