@@ -12,13 +12,14 @@ from typing import Any
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective
 from solvers._backend import Backend, installed
 from solvers._options import parse_options
+from solvers.bnb.backend import BNB
 from solvers.casadi.backend import CASADI
 from solvers.convex.backend import CONVEX
 
 __all__ = ["BACKENDS", "available", "choose", "get_backend"]
 
-#: name -> backend object (``auto`` tries cvxpy first, see :func:`choose`).
-BACKENDS: dict[str, Backend] = {CASADI.name: CASADI, CONVEX.name: CONVEX}
+#: name -> backend object (``auto`` tries cvxpy first, see :func:`choose`; it never chooses bnb).
+BACKENDS: dict[str, Backend] = {CASADI.name: CASADI, CONVEX.name: CONVEX, BNB.name: BNB}
 
 
 def available() -> dict[str, bool]:

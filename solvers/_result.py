@@ -154,6 +154,9 @@ ROUTES: dict[str, str] = {
     "ipopt": "CasADi multistart IPOPT on the Lyapunov-constrained NLP (exact Hessians)",
     "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks, after a presolve "
                     "over C (Newton-CG for one-step PI, else L-BFGS-B)",
+    "bnb": "best-first branch and bound over a box of at most 3 parameters, every box bounded rigorously "
+           "(Stein supersolutions and a second-order Taylor enclosure), certified when the gap closes; local "
+           "maxima from a grid scan",
     "none": "decided without a solve (infeasible budget, unsupported problem, ...)",
 }
 #: Suffixes a motor-power relaxation route may carry.
