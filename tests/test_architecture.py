@@ -176,7 +176,7 @@ def test_app_package_is_imported_by_nothing_else() -> None:
 def test_a_backend_never_imports_another_backend() -> None:
     # issue 18, item 4: shared routes live beside the backends (solvers/_local.py, ...), so a
     # backend works whether or not the others are installed
-    backends = ("solvers.casadi", "solvers.convex")
+    backends = ("solvers.casadi", "solvers.convex", "solvers.bnb")
     offenders = []
     for name, tree in TREES.items():
         own = next((b for b in backends if name == b or name.startswith(b + ".")), None)

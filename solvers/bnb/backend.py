@@ -20,7 +20,7 @@ from pictl import PI, Budget, InvalidParameterError, LinearLoop, Objective, Pict
 from solvers._checks import check_problem
 from solvers._result import LocalOptimum, Result, Status, gap_status
 from solvers.bnb.enclosure import Enclosure, deviation_bound
-from solvers.bnb.maxima import local_maxima
+from solvers.bnb.maxima import CLUSTER_TOL, Maximum, local_maxima
 from solvers.bnb.options import MAX_DIM, BnbOptions
 from solvers.bnb.search import branch_and_bound
 
@@ -81,7 +81,7 @@ class BnbBackend:
     """Branch and bound over a box of at most 3 parameters (:mod:`solvers.bnb`)."""
 
     name = "bnb"
-    packages: tuple[str, ...] = ()
+    packages: tuple[str, ...] = ("scipy",)
     Options = BnbOptions
 
     def can_pose(
@@ -126,6 +126,8 @@ class BnbBackend:
             status = Status.LOCAL_OPTIMUM
         gap = out.bound - value
         tol_abs = options.tol * max(1.0, abs(out.bound))
+        if all(np.max(np.abs(mx.theta - theta)) > CLUSTER_TOL for mx in maxima):  # a peak between grid points
+            maxima = sorted([*maxima, Maximum(theta, value, 0, theta.copy(), theta.copy())], key=lambda x: -x.value)
         rows = []
         for mx in maxima:
             glob = status is Status.OPTIMAL and out.bound - mx.value <= tol_abs

@@ -73,8 +73,8 @@ def deviation_bound(par: Any, lo: Array, hi: Array, centre: Array) -> float:
     fn = getattr(par, "deviation_bound", None)
     if not callable(fn):
         raise InvalidParameterError(
-            f"the bnb backend needs a bound of |C(theta) - C(centre)|_2 on a box: parameterization {par!r:.60} "
-            "(not pictl.Rotation or pictl.FullMatrix) must provide a method deviation_bound(lo, hi, centre) -> float"
+            "the bnb backend needs a bound of |C(theta) - C(centre)|_2 on a box: parameterization "
+            f"{type(par).__name__} (not pictl.Rotation or pictl.FullMatrix) must provide a method deviation_bound(lo, hi, centre) -> float"
         )
     out = float(fn(np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(centre, dtype=float)))
     if not (math.isfinite(out) and out >= 0.0):

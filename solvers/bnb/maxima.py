@@ -62,13 +62,13 @@ def local_maxima(
     offsets = [o for o in itertools.product((-1, 0, 1), repeat=len(shape)) if any(o)]
     for i in range(flat.size):
         idx = np.unravel_index(i, shape)
-        best, bv = i, flat[i]
-        for o in offsets:
+        best, bv = i, (flat[i], i)
+        for o in offsets:  # ties go to the larger index: a plateau ascends to one point, never in a cycle
             j = tuple(int(a + b) for a, b in zip(idx, o, strict=True))
             if all(0 <= j[k] < shape[k] for k in range(len(shape))):
                 jj = int(np.ravel_multi_index(j, shape))
-                if flat[jj] > bv:
-                    best, bv = jj, flat[jj]
+                if (flat[jj], jj) > bv:
+                    best, bv = jj, (flat[jj], jj)
         target[i] = best
     for _ in range(flat.size):  # follow the pointers to the discrete maxima
         nxt = target[target]

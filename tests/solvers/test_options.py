@@ -57,6 +57,12 @@ def test_every_backend_satisfies_the_contract() -> None:
         assert dataclasses.is_dataclass(opts)
         for f in dataclasses.fields(opts):
             assert f.metadata.get("doc") and f.metadata.get("check") is not None, (name, f.name)
+        if name == "bnb":  # it branches over a parameterisation on a box: never over the full C by default
+            reason = be.can_pose(loop, K, (), opts)
+            assert reason is not None and "parameterization" in reason
+            r = be.solve(loop, K, (), opts)
+            assert r.backend == name and r.status is solvers.Status.NOT_SUPPORTED and r.message == reason
+            continue
         assert be.can_pose(loop, K, (), opts) is None
         r = be.solve(loop, K, (), opts)
         assert r.backend == name and r.ok and r.route != "none"

@@ -185,3 +185,11 @@ def test_pi_without_penalty_or_budget_is_unbounded_on_every_backend(backend: str
     r = solvers.maximize(loop, pictl.PI(), backend)
     assert r.status is Status.UNBOUNDED and r.value is None
     assert "spectral radius" in r.message
+
+
+@pytest.mark.parametrize("ref", REFERENCES, ids=[r.name for r in REFERENCES])
+def test_bnb_says_why_it_cannot_pose_a_reference_problem_without_a_box(ref: Reference) -> None:
+    # the bnb backend branches over a box of at most 3 parameters: without box= it is not_supported
+    opts = {} if ref.parameterization is None else {"parameterization": ref.parameterization}
+    r = solvers.maximize(ref.loop, ref.objective, "bnb", constraints=ref.constraints, **opts)
+    assert r.status is Status.NOT_SUPPORTED and r.value is None and r.message
