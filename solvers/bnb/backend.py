@@ -108,7 +108,9 @@ class BnbBackend:
         reason = self.can_pose(loop, objective, cons, options)
         if reason is not None:
             return Result(Status.NOT_SUPPORTED, reason, self.name, route="none")
-        weights, lam = objective_weights(objective)  # type: ignore[misc]
+        wl = objective_weights(objective)
+        assert not isinstance(wl, str)  # can_pose checked it
+        weights, lam = wl
         par = options.parameterization
         lo, hi = _box(loop, par, options)
         maxima = local_maxima(loop, objective, par, lo, hi, options.grid)

@@ -74,7 +74,8 @@ def deviation_bound(par: Any, lo: Array, hi: Array, centre: Array) -> float:
     if not callable(fn):
         raise InvalidParameterError(
             "the bnb backend needs a bound of |C(theta) - C(centre)|_2 on a box: parameterization "
-            f"{type(par).__name__} (not pictl.Rotation or pictl.FullMatrix) must provide a method deviation_bound(lo, hi, centre) -> float"
+            f"{type(par).__name__} (not pictl.Rotation or pictl.FullMatrix) must provide a method "
+            "deviation_bound(lo, hi, centre) -> float"
         )
     out = float(fn(np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(centre, dtype=float)))
     if not (math.isfinite(out) and out >= 0.0):
@@ -93,7 +94,7 @@ def _stein(R: Array, rhs: Array) -> tuple[Array, Array]:
 
 
 def _lmax(X: Array) -> Array:
-    return np.linalg.eigvalsh(X)[..., -1]
+    return np.asarray(np.linalg.eigvalsh(X)[..., -1], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -144,7 +145,7 @@ class Enclosure:
     def bound(self, lo: Array, hi: Array, centre: Array) -> BoxBound:
         """The upper bound on the box ``[lo, hi]`` (see the module docstring)."""
         dev = deviation_bound(self.par, lo, hi, centre)
-        eps = self.V_norm * dev
+        eps = float(self.V_norm * dev)
         Cc = self.par.matrix(centre)
         Rc = self.closed_loop(centre)
         if eps == 0.0:

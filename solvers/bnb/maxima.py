@@ -61,7 +61,7 @@ def local_maxima(
     target = np.arange(flat.size)
     offsets = [o for o in itertools.product((-1, 0, 1), repeat=len(shape)) if any(o)]
     for i in range(flat.size):
-        idx = np.unravel_index(i, shape)
+        idx = tuple(int(a) for a in np.unravel_index(i, shape))
         best, bv = i, (flat[i], i)
         for o in offsets:  # ties go to the larger index: a plateau ascends to one point, never in a cycle
             j = tuple(int(a + b) for a, b in zip(idx, o, strict=True))

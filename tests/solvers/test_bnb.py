@@ -90,8 +90,8 @@ def test_a_narrow_peak_the_grid_misses_is_found_and_certified() -> None:
     assert np.allclose(r.stats["theta"], Bump.peak, atol=1e-4)
     g0, g1 = np.linspace(0.6, 0.8, 100), np.linspace(0.3, 0.5, 100)
     grid_best = max(obj.value(loop, par.matrix([x, y])) for x in g0 for y in g1)
-    assert grid_best < peak - 0.4
-    assert r.stats["boxes"] > 10 and any(x["certified_global"] for x in r.stats["maxima"])  # the 100 x 100 grid sees only the flat floor
+    assert grid_best < peak - 0.4  # the 100 x 100 grid sees only the flat floor
+    assert r.stats["boxes"] > 10 and any(x["certified_global"] for x in r.stats["maxima"])
 
 
 @pytest.mark.parametrize("seed", range(4))
