@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 import pictl
+import solvers
 from pictl import cases
 from solvers.app import figures
 from solvers.app._report_types import CaseContext, CaseResult, Comparison
@@ -24,6 +25,7 @@ __all__ = [
     "resonance_case",
     "magic_circle_case",
     "multistep_case",
+    "multistep_certificate",
     "multistep_maxima",
     "MAGIC_OMEGAS",
     "MULTISTEP",
@@ -44,7 +46,7 @@ MAGIC_PAPER: dict[float, dict[str, Any]] = {
 }
 MAGIC_SWEEP_POINTS = 48
 #: Sec 5 / Fig. 2: c, m, the lead times and the grid over [0, pi].
-MULTISTEP: dict[str, Any] = {"c": 0.8, "m": 0.05, "taus": (1, 2, 3, 4), "grid": 2001}
+MULTISTEP: dict[str, Any] = {"c": 0.8, "m": 0.05, "taus": (1, 2, 3, 4), "grid": 2001, "bnb_tol": 1e-7}
 #: Two maxima whose PI differ by less than this (relative) are both global.
 GLOBAL_RTOL = 1e-9
 
@@ -346,6 +348,32 @@ def multistep_maxima(tau: int, c: float, m: float, grid: int = 2001) -> list[dic
     return [{"phi": p, "pi": v, "global": bool(v >= top - GLOBAL_RTOL * abs(top))} for p, v in mx]
 
 
+def multistep_certificate(tau: int, c: float, m: float) -> dict[str, Any]:
+    """The global maximum of ``I_tau`` over ``phi in [0, pi]`` certified by branch and bound (backend ``bnb``).
+
+    Returns ``certified``, ``bound``, ``value``, ``gap``, ``boxes`` and the local maxima of its grid
+    scan with their basins (``bnb_maxima``).
+    """
+    D = cases.oscillator_noise(m)
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), D)
+    r = solvers.maximize(loop, pictl.PI(tau), "bnb", parameterization=pictl.Rotation(),
+                         box={"c": (c, c), "phi": (0.0, np.pi)}, tol=float(MULTISTEP["bnb_tol"]))
+    maxima = [{"phi": x["theta"][1], "pi": x["value"], "certified_global": x["certified_global"],
+               "basin": {"count": x["basin"]["count"], "phi": [x["basin"]["lo"][1], x["basin"]["hi"][1]]}}
+              for x in r.stats.get("maxima", [])]
+    return {"certified": bool(r.certified), "bound": r.bound, "value": r.value, "gap": r.stats.get("gap"),
+            "boxes": r.iterations, "tol": float(MULTISTEP["bnb_tol"]), "bnb_maxima": maxima}
+
+
+def _basins(entry: dict[str, Any]) -> None:
+    """Mark each Brent maximum ``certified`` (a global one within the certified bound) with its bnb basin."""
+    tol = entry["tol"] * max(1.0, abs(entry["bound"] or 0.0))
+    for x in entry["maxima"]:
+        near = [b for b in entry["bnb_maxima"] if abs(b["phi"] - x["phi"]) < 1e-4]
+        x["basin"] = near[0]["basin"] if near else None
+        x["certified"] = bool(entry["certified"] and x["global"] and entry["bound"] - x["pi"] <= tol)
+
+
 def multistep_case(ctx: CaseContext) -> CaseResult:
     """Sec 5 and Fig. 2: PI over tau steps (Eq. 36) of the random world, c = 0.8, m = 0.05."""
     c, m, taus = MULTISTEP["c"], MULTISTEP["m"], MULTISTEP["taus"]
@@ -354,7 +382,9 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
     curves = {}
     for tau in taus:
         curves[tau] = cases.random_world_landscape(phi, c, m, tau)
-        entries.append({"tau": tau, "maxima": multistep_maxima(tau, c, m, int(MULTISTEP["grid"]))})
+        entries.append({"tau": tau, "maxima": multistep_maxima(tau, c, m, int(MULTISTEP["grid"])),
+                        **multistep_certificate(tau, c, m)})
+        _basins(entries[-1])
     decreasing = bool(all(np.all(curves[t + 1] < curves[t]) for t in taus[:-1]))
 
     def count(tau: int, glob: bool) -> int:
@@ -429,13 +459,25 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
             decreasing,
         ),
     ]
+    certified = all(e["certified"] for e in entries)
+    comps.append(Comparison(
+        "global maxima certified (branch and bound, backend bnb)",
+        "the global maxima of Fig. 2 are global",
+        "certified for tau = " + ", ".join(f"{e['tau']} (bound {e['bound']:.10f}, gap {e['gap']:.1e}, "
+                                           f"{e['boxes']} boxes)" for e in entries),
+        certified,
+        "A rigorous upper bound on every box of phi (Stein supersolutions and a second-order Taylor enclosure, "
+        "docs/math.md Sec 11) meets the best exact value within tol * max(1, |bound|), tol = "
+        f"{MULTISTEP['bnb_tol']:g}. The local maxima and their basins come from a grid scan, not a certificate.",
+    ))
     path = ctx.figure_path("multistep.png")
     if path is not None:
         figures.multistep_figure(phi, curves, entries, c, m, path)
     data = {"multistep": entries, "multistep_params": {"c": c, "m": m}}
     summary = (
         f"Random world R = c U(phi), D = diag(1 - m, 1 + m) with c = {c}, m = {m}: the exact tau-step PI "
-        "(Eq. 36) over phi in [0, pi]. Maxima from a 2001-point grid refined by Brent search to 1e-10 rad."
+        "(Eq. 36) over phi in [0, pi]. Maxima from a 2001-point grid refined by Brent search to 1e-10 rad; "
+        "the global maxima are certified by branch and bound (backend bnb), each maximum listed with its basin."
     )
     return CaseResult("multistep", "Sec 5 PI over several time steps (Fig. 2)", data, comps, summary, path)
 

@@ -90,7 +90,7 @@ def _stein(R: Array, rhs: Array) -> tuple[Array, Array]:
     X = np.linalg.solve(K, rhs.reshape(k, n * n, 1)).reshape(k, n, n)
     X = 0.5 * (X + np.swapaxes(X, 1, 2))
     res = R @ X @ np.swapaxes(R, 1, 2) + rhs - X
-    return X, np.linalg.norm(res, 2, axis=(1, 2))
+    return X, np.sqrt(np.sum(res * res, axis=(1, 2)))  # Frobenius >= spectral norm
 
 
 def _lmax(X: Array) -> Array:
@@ -203,19 +203,20 @@ class Enclosure:
         good = kk * b < 1.0
         if not np.any(good):
             return None
-        best: tuple[float, float, float, float] | None = None
-        for i in np.flatnonzero(good):
-            s = a[i] / (1.0 - kk[i] * b[i]) * (1.0 + _ULP)
-            # Sigma <= A_true + k s B_true; A_true <= A + |ResA| b I and B_true <= B + |ResB| b I
-            up = A[i] + kk[i] * s * B[i] + (res[i] + kk[i] * s * resB[i]) * b[i] * np.eye(n)
-            sign, ld = np.linalg.slogdet(up)
-            if sign <= 0:
-                continue
-            ld = float(ld) + n * 4.0 * np.finfo(float).eps * max(1.0, float(np.linalg.cond(up)))
-            s_one = b[i] / (1.0 - kk[i] * b[i]) * (1.0 + _ULP)  # >= lambda_max(Stein(R(theta), I))
-            if best is None or ld < best[0]:
-                best = (ld, float(s), float(al[i]), float(s_one))
-        return best
+        i = np.flatnonzero(good)
+        s = a[i] / (1.0 - kk[i] * b[i]) * (1.0 + _ULP)
+        # Sigma <= A_true + k s B_true; A_true <= A + |ResA| b I and B_true <= B + |ResB| b I
+        up = (A[i] + (kk[i] * s)[:, None, None] * B[i]
+              + ((res[i] + kk[i] * s * resB[i]) * b[i])[:, None, None] * np.eye(n))
+        ev = np.linalg.eigvalsh(up)
+        pos = ev[:, 0] > 0.0
+        if not np.any(pos):
+            return None
+        ld = np.where(pos, np.sum(np.log(np.where(pos[:, None], ev, 1.0)), axis=1)
+                      + n * 4.0 * np.finfo(float).eps * ev[:, -1] / np.where(pos, ev[:, 0], 1.0), np.inf)
+        j = int(np.argmin(ld))
+        s_one = b[i[j]] / (1.0 - kk[i[j]] * b[i[j]]) * (1.0 + _ULP)  # >= lambda_max(Stein(R(theta), I))
+        return float(ld[j]), float(s[j]), float(al[i[j]]), float(s_one)
 
     def _trace_lower(self, Rc: Array, eps: float, alphas: Array, s: float) -> float:
         """A lower bound of ``tr Sigma`` on the box."""

@@ -83,7 +83,7 @@ def taylor_remainder(
     n = Rc.shape[0]
     nR = float(np.linalg.norm(Rc, 2))
     lin = 2.0 * eps * nR + eps * eps
-    nS = float(np.linalg.norm(Sigma_c, 2))
+    nS = float(np.linalg.eigvalsh(Sigma_c)[-1])
     dS = lin * nS * s_one
     total = 0.0
     wsum = 0.5 * sum(weights.values())
@@ -98,7 +98,7 @@ def taylor_remainder(
         dQ = [0.0]
         X = []
         for k in range(taumax - 1):
-            nQ = float(np.linalg.norm(Qc[k], 2))
+            nQ = float(np.linalg.eigvalsh(Qc[k])[-1])
             X.append(lin * dQ[k] + eps * eps * nQ)
             dQ.append((nR + eps) ** 2 * dQ[k] + lin * nQ)
         powers = [np.eye(n)]
