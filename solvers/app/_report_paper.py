@@ -351,18 +351,29 @@ def multistep_maxima(tau: int, c: float, m: float, grid: int = 2001) -> list[dic
 def multistep_certificate(tau: int, c: float, m: float) -> dict[str, Any]:
     """The global maximum of ``I_tau`` over ``phi in [0, pi]`` certified by branch and bound (backend ``bnb``).
 
-    Returns ``certified``, ``bound``, ``value``, ``gap``, ``boxes`` and the local maxima of its grid
-    scan with their basins (``bnb_maxima``).
+    The landscape is symmetric under ``phi -> pi - phi`` (``R -> -S R S`` with ``S = diag(1, -1)``
+    and ``S D S = D``), so the search runs on ``[0, pi/2]`` and its maxima are mirrored. Returns
+    ``certified``, ``bound``, ``value``, ``gap``, ``boxes`` and the local maxima of its grid scan with
+    their basins (``bnb_maxima``: a basin is the phi interval of the grid starts that ascend to the
+    maximum and their count on the 201-point grid of ``[0, pi/2]``, mirrored).
     """
     D = cases.oscillator_noise(m)
     loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), D)
     r = solvers.maximize(loop, pictl.PI(tau), "bnb", parameterization=pictl.Rotation(),
-                         box={"c": (c, c), "phi": (0.0, np.pi)}, tol=float(MULTISTEP["bnb_tol"]))
-    maxima = [{"phi": x["theta"][1], "pi": x["value"], "certified_global": x["certified_global"],
-               "basin": {"count": x["basin"]["count"], "phi": [x["basin"]["lo"][1], x["basin"]["hi"][1]]}}
-              for x in r.stats.get("maxima", [])]
+                         box={"c": (c, c), "phi": (0.0, np.pi / 2)}, tol=float(MULTISTEP["bnb_tol"]))
+    maxima = []
+    for x in r.stats.get("maxima", []):
+        p, (a, b) = x["theta"][1], (x["basin"]["lo"][1], x["basin"]["hi"][1])
+        if abs(p - np.pi / 2) < 1e-6:  # on the axis: the basin is symmetric
+            mirrored = [(p, a, np.pi - a)]
+        else:
+            mirrored = [(p, a, b), (np.pi - p, np.pi - b, np.pi - a)]
+        for q, lo, hi in mirrored:
+            maxima.append({"phi": q, "pi": x["value"], "certified_global": x["certified_global"],
+                           "basin": {"count": x["basin"]["count"], "phi": [lo, hi]}})
     return {"certified": bool(r.certified), "bound": r.bound, "value": r.value, "gap": r.stats.get("gap"),
-            "boxes": r.iterations, "tol": float(MULTISTEP["bnb_tol"]), "bnb_maxima": maxima}
+            "boxes": r.iterations, "tol": float(MULTISTEP["bnb_tol"]),
+            "bnb_maxima": sorted(maxima, key=lambda x: x["phi"])}
 
 
 def _basins(entry: dict[str, Any]) -> None:

@@ -45,7 +45,7 @@ Array = NDArray[np.float64]
 #: Multiples of ``eps / |R_c|_2`` tried as ``alpha``.
 ALPHA_FACTORS = np.array([0.125, 0.35, 1.0, 2.8, 8.0])
 #: Below this ``eps`` only the second-order enclosure is computed (it is the smaller one there).
-FIRST_ORDER_EPS = 1e-3
+FIRST_ORDER_EPS = 0.05
 #: Relative rounding allowance per matrix product (a few ulps of the norm).
 _ULP = 8.0 * np.finfo(float).eps
 

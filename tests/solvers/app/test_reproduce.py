@@ -81,6 +81,10 @@ def test_multistep_json_maxima(capsys: pytest.CaptureFixture[str]) -> None:
     globals_ = [min(x["phi"] for x in e["maxima"] if x["global"]) for e in ms]
     assert globals_ == sorted(globals_, reverse=True)  # frequency of the global maxima decreases with tau
     assert ms[0]["maxima"][0]["phi"] == pytest.approx(np.pi / 2, abs=1e-6)
+    # the global maxima are certified by branch and bound (backend bnb); every maximum has its basin
+    for e in ms:
+        assert e["certified"] and 0.0 <= e["gap"] <= e["tol"] * max(1.0, abs(e["bound"]))
+        assert all(x["basin"] is not None and x["certified"] == x["global"] for x in e["maxima"])
 
 
 def test_multistep_maxima_function_is_symmetric() -> None:
