@@ -89,5 +89,9 @@ def rescaled(result: Result, loop: LinearLoop, objective: Objective, k: float) -
     bound = None if result.bound is None else result.bound * k
     optima = tuple(LocalOptimum(o.value * k, o.C, o.start) for o in result.local_optima)
     note = f"; the objective's weights were divided by {k:.3g} for the solver and scaled back"
-    return dataclasses.replace(result, value=value, bound=bound, local_optima=optima,
+    stats = dict(result.stats)
+    if isinstance(stats.get("maxima"), list):  # bnb: the local maxima and the gap in the caller's units
+        stats["maxima"] = [{**x, "value": x["value"] * k} for x in stats["maxima"]]
+        stats["gap"] = stats.get("gap", 0.0) * k
+    return dataclasses.replace(result, value=value, bound=bound, local_optima=optima, stats=stats,
                                message=result.message + note)

@@ -44,7 +44,8 @@ Array = NDArray[np.float64]
 
 #: Multiples of ``eps / |R_c|_2`` tried as ``alpha``.
 ALPHA_FACTORS = np.array([0.125, 0.35, 1.0, 2.8, 8.0])
-#: Below this ``eps`` only the second-order enclosure is computed (it is the smaller one there).
+#: Below this ``eps`` the first-order enclosure is computed only where the second-order one fails
+#: (the second-order one is the smaller there: measured on the Fig. 2 landscape).
 FIRST_ORDER_EPS = 0.05
 #: Relative rounding allowance per matrix product (a few ulps of the norm).
 _ULP = 8.0 * np.finfo(float).eps
@@ -156,24 +157,27 @@ class Enclosure:
         if sig is None:
             return BoxBound(None, self._value(Cc), eps)
         logdet_up, s, _, s_one = sig
-        total = math.inf
-        if eps > FIRST_ORDER_EPS:  # below, the second-order enclosure is the smaller one (measured)
-            total = 0.0
-            if self.weights:
-                lo_q = self._logdet_q_lower(Rc, eps, alphas, s)
-                total = sum(w * 0.5 * (logdet_up - lo_q[t]) for t, w in self.weights.items())
-            if self.lam > 0.0:
-                total -= self.lam * self._trace_lower(Rc, eps, alphas, s)
+        value: float | None = None
+        second = math.inf
         try:
-            value, G = self.objective.value_and_gradient(self.loop, Cc)
+            v, G = self.objective.value_and_gradient(self.loop, Cc)
             Sigma_c, _ = _stein(Rc[None], self.D[None])
+            value = float(v)
+            second = value + linear_max(self.par, G, lo, hi, centre, dev) + taylor_remainder(
+                Rc, Sigma_c[0], self.D, eps, s_one, self.weights, self.lam) + 1e-13 * (1.0 + abs(value))
         except (PictlError, np.linalg.LinAlgError, FloatingPointError):
-            return BoxBound(None if math.isinf(total) else float(total), None, eps, 1)
-        second = float(value) + linear_max(self.par, G, lo, hi, centre, dev) + taylor_remainder(
-            Rc, Sigma_c[0], self.D, eps, s_one, self.weights, self.lam) + 1e-13 * (1.0 + abs(float(value)))
-        if second < total:
-            return BoxBound(second, float(value), eps, 2)
-        return BoxBound(None if math.isinf(total) else float(total), float(value), eps, 1)
+            pass
+        if eps <= FIRST_ORDER_EPS and math.isfinite(second):  # the second-order bound is the smaller one here
+            return BoxBound(second, value, eps, 2)
+        first = 0.0
+        if self.weights:
+            lo_q = self._logdet_q_lower(Rc, eps, alphas, s)
+            first = sum(w * 0.5 * (logdet_up - lo_q[t]) for t, w in self.weights.items())
+        if self.lam > 0.0:
+            first -= self.lam * self._trace_lower(Rc, eps, alphas, s)
+        if second < first:
+            return BoxBound(second, value, eps, 2)
+        return BoxBound(float(first), value, eps, 1)
 
     def _value(self, C: Array) -> float | None:
         try:

@@ -163,3 +163,12 @@ def test_max_boxes_gives_a_bound_and_a_gap_never_optimal() -> None:
     r = _run(parameterization=pictl.Rotation(), box=BOX, max_boxes=5)
     assert r.status is Status.LOCAL_OPTIMUM and r.bound is not None and r.bound > r.value
     assert r.stats["gap"] > 0 and "without closing the gap" in r.message
+
+
+def test_large_weights_are_scaled_back_in_the_maxima() -> None:
+    obj = 50.0 * pictl.PI(2)  # the front door divides the weights by 50 for the backend
+    r = solvers.maximize(FIG2, obj, "bnb", parameterization=pictl.Rotation(), box={"c": (CC, CC), "phi": (0.2, 0.7)},
+                         tol=1e-7)
+    assert r.status is Status.OPTIMAL and r.value == pytest.approx(50.0 * 0.5277174565073477, abs=1e-8)
+    assert r.stats["maxima"][0]["value"] == pytest.approx(r.value, abs=1e-9)
+    assert r.bound is not None and r.stats["gap"] == pytest.approx(r.bound - r.value, abs=1e-9)

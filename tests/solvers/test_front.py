@@ -29,7 +29,7 @@ def test_registry_reports_without_importing() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     avail, casadi_loaded, cvxpy_loaded = json.loads(out.stdout)
-    assert avail == {"casadi": True, "cvxpy": True}
+    assert avail == {"casadi": True, "cvxpy": True, "bnb": True}
     assert not casadi_loaded and not cvxpy_loaded
 
 
