@@ -36,7 +36,7 @@ def main(path: Path) -> None:
 
     results = {}
     for backend, ok in solvers.available().items():
-        if not ok:
+        if not ok or backend == "bnb":  # bnb branches over a parameterisation on a box, not over the full C
             continue
         opts = {"starts": 4, "seed": 0} if backend == "casadi" else {}
         r = solvers.maximize(loop, K, backend, constraints=spec.budgets, **opts)

@@ -44,13 +44,15 @@ def maximize(
     loop : pictl.LinearLoop
     objective : pictl.Objective
         For example ``pictl.PI() - 0.1 * pictl.StatePower()``.
-    backend : {"auto", "casadi", "cvxpy"}
+    backend : {"auto", "casadi", "cvxpy", "bnb"}
         ``cvxpy``: the certified convex route; by default a barrier Newton method on the
         exact log-det program with a duality-gap certificate, cvxpy + Clarabel as its
         conic fallback (``method="conic"`` forces it). ``casadi``: multistart CasADi +
         IPOPT (exact local optima of any objective). ``auto`` (default) takes cvxpy when
         it can pose the problem with the options given, else CasADi: options only CasADi
         takes (``starts``, ``initial``, ``parameterization``, ...) select CasADi.
+        ``bnb``: certified global maxima over a ``box`` of at most 3 parameters of a
+        ``parameterization`` by branch and bound (:mod:`solvers.bnb`); never chosen by ``auto``.
     constraints : sequence of pictl.Budget
         Budgets such as ``pictl.StatePower() <= 2.0``.
     **options

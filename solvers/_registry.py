@@ -66,6 +66,8 @@ def choose(
                 f"unknown option(s) {', '.join(map(repr, unknown))} for backend 'auto': neither the cvxpy nor the "
                 f"casadi backend takes them; cvxpy takes {', '.join(sorted(names))}; casadi takes "
                 f"{', '.join(sorted(BACKENDS['casadi'].Options.__dataclass_fields__))}"
+                + ("; the bnb backend takes them, but auto never chooses it: pass backend='bnb'"
+                   if set(unknown) <= set(BACKENDS["bnb"].Options.__dataclass_fields__) else "")
             )
         if set(options) <= names and available()["cvxpy"]:
             try:

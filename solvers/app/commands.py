@@ -137,7 +137,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         raise PictlError(f"{spec.path}: [objective]: missing table; 'pictl solve' needs an objective, e.g. "
                          "[objective] pi_tau = 1, state_power = 0.1")
     if args.backend == "all":
-        names = [b for b, ok in available().items() if ok]
+        # the backends over the full C (bnb branches over a parameterisation on a box, which a loop file lacks)
+        names = [b for b, ok in available().items() if ok and b in BACKEND_OPTIONS]
     else:
         names = [args.backend]
     options = {"starts": args.starts, "seed": args.seed, "method": args.method, "solver": args.solver}

@@ -157,6 +157,8 @@ def test_unsupported_objectives_and_auto_never_choose_bnb() -> None:
                          box=BOX)
     assert r.status is Status.NOT_SUPPORTED and "MotorPower" in r.message
     assert solvers.maximize(FIG2, pictl.PI() - 0.1 * pictl.StatePower()).backend != "bnb"
+    with pytest.raises(pictl.InvalidParameterError, match="auto never chooses it: pass backend='bnb'"):
+        solvers.maximize(FIG2, pictl.PI(), parameterization=pictl.Rotation(), box=BOX)
 
 
 def test_max_boxes_gives_a_bound_and_a_gap_never_optimal() -> None:
