@@ -190,7 +190,7 @@ class Enclosure:
         on the box, or None."""
         n = self.n
         Ra = np.sqrt(1.0 + alphas)[:, None, None] * Rc[None]
-        rho = np.max(np.abs(np.linalg.eigvals(Ra)), axis=1)
+        rho = np.sqrt(1.0 + alphas) * float(np.max(np.abs(np.linalg.eigvals(Rc))))
         ok = rho < 1.0 - 1e-12
         if not np.any(ok):
             return None
