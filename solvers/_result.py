@@ -157,7 +157,7 @@ ROUTES: dict[str, str] = {
                     "over C (Newton-CG for one-step PI, else L-BFGS-B)",
     "bnb": "best-first branch and bound over a box of at most 3 parameters, every box bounded rigorously "
            "(Stein supersolutions and a second-order Taylor enclosure), certified when the gap closes; local "
-           "maxima from a grid scan",
+           "maxima from a grid scan, each certified on its basin's box",
     "none": "decided without a solve (infeasible budget, unsupported problem, ...)",
 }
 #: Suffixes a motor-power relaxation route may carry.

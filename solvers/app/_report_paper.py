@@ -370,6 +370,7 @@ def multistep_certificate(tau: int, c: float, m: float) -> dict[str, Any]:
             mirrored = [(p, a, b), (np.pi - p, np.pi - b, np.pi - a)]
         for q, lo, hi in mirrored:
             maxima.append({"phi": q, "pi": x["value"], "certified_global": x["certified_global"],
+                           "certified_local": x["certified_local"], "basin_bound": x["basin_bound"],
                            "basin": {"count": x["basin"]["count"], "phi": [lo, hi]}})
     return {"certified": bool(r.certified), "bound": r.bound, "value": r.value, "gap": r.stats.get("gap"),
             "boxes": r.iterations, "tol": float(MULTISTEP["bnb_tol"]),
@@ -377,12 +378,15 @@ def multistep_certificate(tau: int, c: float, m: float) -> dict[str, Any]:
 
 
 def _basins(entry: dict[str, Any]) -> None:
-    """Mark each Brent maximum ``certified`` (a global one within the certified bound) with its bnb basin."""
+    """Mark each Brent maximum ``certified`` (a global one within the certified bound) and
+    ``certified_local`` (the maximum of its basin's interval, by branch and bound there), with its basin."""
     tol = entry["tol"] * max(1.0, abs(entry["bound"] or 0.0))
     for x in entry["maxima"]:
         near = [b for b in entry["bnb_maxima"] if abs(b["phi"] - x["phi"]) < 1e-4]
         x["basin"] = near[0]["basin"] if near else None
         x["certified"] = bool(entry["certified"] and x["global"] and entry["bound"] - x["pi"] <= tol)
+        x["certified_local"] = bool(near and near[0]["certified_local"])
+        x["basin_bound"] = near[0]["basin_bound"] if near else None
 
 
 def multistep_case(ctx: CaseContext) -> CaseResult:
@@ -471,15 +475,19 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
         ),
     ]
     certified = all(e["certified"] for e in entries)
+    local = [x for e in entries for x in e["maxima"]]
+    n_local = sum(x["certified_local"] for x in local)
     comps.append(Comparison(
         "global maxima certified (branch and bound, backend bnb)",
         "the global maxima of Fig. 2 are global",
         "certified for tau = " + ", ".join(f"{e['tau']} (bound {e['bound']:.10f}, gap {e['gap']:.1e}, "
-                                           f"{e['boxes']} boxes)" for e in entries),
-        certified,
+                                           f"{e['boxes']} boxes)" for e in entries)
+        + f"; {n_local} of {len(local)} maxima certified on their basins",
+        certified and n_local == len(local),
         "A rigorous upper bound on every box of phi (Stein supersolutions and a second-order Taylor enclosure, "
         "docs/math.md Sec 11) meets the best exact value within tol * max(1, |bound|), tol = "
-        f"{MULTISTEP['bnb_tol']:g}. The local maxima and their basins come from a grid scan, not a certificate.",
+        f"{MULTISTEP['bnb_tol']:g}. Every local maximum is certified the same way as the maximum of its basin "
+        "(the phi interval of the grid starts that ascend to it) by a branch and bound on that interval.",
     ))
     path = ctx.figure_path("multistep.png")
     if path is not None:
@@ -488,7 +496,8 @@ def multistep_case(ctx: CaseContext) -> CaseResult:
     summary = (
         f"Random world R = c U(phi), D = diag(1 - m, 1 + m) with c = {c}, m = {m}: the exact tau-step PI "
         "(Eq. 36) over phi in [0, pi]. Maxima from a 2001-point grid refined by Brent search to 1e-10 rad; "
-        "the global maxima are certified by branch and bound (backend bnb), each maximum listed with its basin."
+        "the global maxima are certified by branch and bound (backend bnb), and each local maximum as the maximum "
+        "of its basin, listed with the basin."
     )
     return CaseResult("multistep", "Sec 5 PI over several time steps (Fig. 2)", data, comps, summary, path)
 

@@ -4,7 +4,8 @@ Route ``"bnb"``: best-first branch and bound on a box of ``theta`` (``C = C(thet
 rigorous upper bound on every box (:mod:`solvers.bnb.enclosure`, valid up to double-precision
 rounding, guarded by residual checks), for ``sum_tau w_tau PI(tau) - lam StatePower()`` with
 ``w_tau, lam >= 0``. The local maxima and their basins come from a grid scan with bounded
-refinement (:mod:`solvers.bnb.maxima`): they are not certified, only the global one is.
+refinement (:mod:`solvers.bnb.maxima`), each certified as the maximum of its basin's box by the
+same branch and bound there (``certify_local``); that the grid found every one is not proven.
 Never chosen by ``backend="auto"``.
 """
 

@@ -73,6 +73,9 @@ class BnbOptions:
         Most boxes bounded (200000); then the status is ``local_optimum`` with bound and gap.
     grid : int
         Points per free dimension of the local-maxima scan (201; at most 20000 in all).
+    certify_local : bool
+        Certify each local maximum of the grid scan as the maximum of its basin's box by a branch
+        and bound on that box (default True).
     verbose : bool
         Print the search's progress.
     """
@@ -85,4 +88,5 @@ class BnbOptions:
     max_boxes: int = option(200_000, "most boxes bounded (int >= 1, default 200000)", Integer(1, 10**9))
     grid: int = option(201, "grid points per free dimension of the local-maxima scan (int >= 2, default 201)",
                        Integer(2, MAX_GRID_POINTS))
+    certify_local: bool = option(True, "bool: certify each local maximum on its basin's box (default True)", Flag())
     verbose: bool = option(False, "bool: print the search's progress", Flag())

@@ -14,7 +14,7 @@ import numpy as np
 
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, PictlError, UnstableLoopError
 from solvers._checks import check_problem
-from solvers._result import LocalOptimum, Result, Status, gap_status
+from solvers._result import LocalOptimum, Result, Status, gap_status, tolerance
 from solvers.bnb.backend import BnbBackend, objective_weights
 from solvers.bnb.enclosure import Enclosure, deviation_bound
 from solvers.bnb.maxima import CLUSTER_TOL, Maximum, local_maxima
@@ -96,19 +96,51 @@ def solve(
     if all(np.max(np.abs(mx.theta - theta)) > CLUSTER_TOL for mx in maxima):  # a peak between grid points
         maxima = sorted([*maxima, Maximum(theta, value, 0, theta.copy(), theta.copy())], key=lambda x: -x.value)
     rows = []
+    local_boxes = 0
     for mx in maxima:
         glob = status is Status.OPTIMAL and out.bound - mx.value <= tol_abs
+        cert = _basin_certificate(enc, mx, lo, hi, options) if options.certify_local and not glob else None
+        local_boxes += 0 if cert is None else int(cert["boxes"])
         rows.append({"theta": mx.theta.tolist(), "value": mx.value, "certified_global": bool(glob),
+                     "certified_local": bool(glob or (cert is not None and cert["certified"])),
+                     "basin_bound": out.bound if glob else (None if cert is None else cert["bound"]),
                      "basin": {"count": mx.basin_count, "lo": mx.basin_lo.tolist(), "hi": mx.basin_hi.tolist()}})
     head = (f"global maximum {value:.12g} certified by branch and bound: bound {out.bound:.12g}, gap {gap:.2e} "
             f"<= tol {tol_abs:.1e}" if status is Status.OPTIMAL else
             f"branch and bound stopped after {out.boxes} boxes without closing the gap: bound {out.bound:.12g}, "
             f"value {value:.12g}, gap {gap:.2e}")
-    msg = (f"{head} ({out.boxes} boxes); {len(maxima)} local maxima from a grid scan with bounded refinement "
-           "(not certified, only the global maximum is)")
+    n_local = sum(r["certified_local"] for r in rows)
+    how = (f"{n_local} of them certified as the maximum of their basin's box by branch and bound"
+           if options.certify_local else "not certified (certify_local=False)")
+    msg = (f"{head} ({out.boxes} boxes); {len(maxima)} local maxima from a grid scan with bounded refinement, "
+           f"{how}")
     stats = {"theta": theta.tolist(), "boxes": out.boxes, "pruned": out.pruned, "gap": gap, "maxima": rows,
-             "names": list(par.names)}
+             "names": list(par.names), "local_boxes": local_boxes}
     optima = tuple(LocalOptimum(mx.value, par.matrix(mx.theta), i) for i, mx in enumerate(maxima))
     return Result(status, msg, backend.name, value=value, route="bnb", C=C, R=loop.closed_loop(C),
                   bound=out.bound, iterations=out.boxes, solve_time=time.perf_counter() - t0, stats=stats,
                   local_optima=optima)
+
+
+
+def _basin_certificate(enc: Enclosure, mx: Maximum, lo: np.ndarray, hi: np.ndarray,
+                       options: BnbOptions) -> dict[str, Any]:
+    """Branch and bound on the box of a local maximum's basin: is its value the box's maximum?
+
+    Certified when the maximum lies strictly inside the basin's box along every free side (or on
+    a side that is the search box's own boundary: a maximum of the problem on the box), and the
+    box's upper bound is within ``tol * max(1, |bound|)`` of the maximum's exact value: no point of
+    the box exceeds it by more than that, so it is a local maximum to within tol. A basin of one
+    grid point gets no certificate.
+    """
+    a, b = np.maximum(mx.basin_lo, lo), np.minimum(mx.basin_hi, hi)
+    free = hi > lo
+    t = mx.theta
+    left = (a < t) | ((t == lo) & (a < b))
+    right = (t < b) | ((t == hi) & (a < b))
+    inside = bool(np.all(~free | (left & right)))
+    if not inside:
+        return {"certified": False, "bound": None, "boxes": 0}
+    sub = branch_and_bound(enc, a, b, options.tol, options.max_boxes, incumbent=(mx.value, mx.theta))
+    ok = sub.closed and sub.bound - mx.value <= tolerance(sub.bound, options.tol)
+    return {"certified": bool(ok), "bound": float(sub.bound), "boxes": sub.boxes}

@@ -33,7 +33,8 @@ def _dense_maxima(tau: int) -> list[tuple[float, float]]:
 
 @pytest.mark.parametrize("tau", [1, 2, 3, 4])
 def test_fig2_global_maxima_are_certified(tau: int) -> None:
-    r = solvers.maximize(FIG2, pictl.PI(tau), "bnb", parameterization=pictl.Rotation(), box=BOX, tol=1e-8)
+    r = solvers.maximize(FIG2, pictl.PI(tau), "bnb", parameterization=pictl.Rotation(), box=BOX, tol=1e-8,
+                         certify_local=False)
     assert r.status is Status.OPTIMAL and r.certified and r.route == "bnb", str(r)
     dense = _dense_maxima(tau)
     top = max(v for _, v in dense)
@@ -48,6 +49,25 @@ def test_fig2_global_maxima_are_certified(tau: int) -> None:
     assert len(glob) == (1 if tau == 1 else 2)
     assert sum(x["basin"]["count"] for x in r.stats["maxima"]) == 201
     assert len(r.local_optima) == len(r.stats["maxima"])
+
+
+def test_every_local_maximum_of_fig2_is_certified_on_its_basin() -> None:
+    # tau = 4 on [0, pi/2]: the global maximum and a local one at phi = 1.152 (value 0.1837175553)
+    half = {"c": (CC, CC), "phi": (0.0, math.pi / 2)}
+    r = solvers.maximize(FIG2, pictl.PI(4), "bnb", parameterization=pictl.Rotation(), box=half, tol=1e-7)
+    assert r.status is Status.OPTIMAL, str(r)
+    rows = r.stats["maxima"]
+    assert [x["certified_global"] for x in rows] == [True, False]
+    assert all(x["certified_local"] for x in rows) and r.stats["local_boxes"] > 0
+    local = rows[1]
+    assert local["theta"][1] == pytest.approx(1.152, abs=1e-3)
+    assert local["value"] == pytest.approx(0.1837175553, abs=1e-9)
+    assert 0.0 <= local["basin_bound"] - local["value"] <= 1e-7 * max(1.0, local["basin_bound"])
+    assert "2 of them certified as the maximum of their basin's box" in r.message
+    off = solvers.maximize(FIG2, pictl.PI(4), "bnb", parameterization=pictl.Rotation(), box=half, tol=1e-7,
+                           certify_local=False)
+    assert [x["certified_local"] for x in off.stats["maxima"]] == [True, False]  # the global one needs no run
+    assert off.stats["local_boxes"] == 0 and "not certified (certify_local=False)" in off.message
 
 
 class Bump:

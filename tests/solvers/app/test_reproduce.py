@@ -85,6 +85,7 @@ def test_multistep_json_maxima(capsys: pytest.CaptureFixture[str]) -> None:
     for e in ms:
         assert e["certified"] and 0.0 <= e["gap"] <= e["tol"] * max(1.0, abs(e["bound"]))
         assert all(x["basin"] is not None and x["certified"] == x["global"] for x in e["maxima"])
+        assert all(x["certified_local"] and x["basin_bound"] >= x["pi"] - 1e-12 for x in e["maxima"])
 
 
 def test_multistep_maxima_function_is_symmetric() -> None:
