@@ -19,8 +19,11 @@ The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``.
 
 from __future__ import annotations
 
+import functools
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import scipy.linalg as sla
@@ -34,6 +37,8 @@ Array = NDArray[np.float64]
 
 RADIUS0 = 1.0
 ETA_MAX = 0.5
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 _ERRORS = (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError)
 
@@ -164,27 +169,25 @@ def _to_boundary(prec: _Preconditioner, p: Array, d: Array, radius: float) -> fl
     return (-b + np.sqrt(disc)) / (2.0 * a) if a > 0 else 0.0
 
 
-def newton_cg(
-    loop: LinearLoop,
-    objective: Objective,
-    C0: Array,
-    *,
-    gtol: float = 1e-9,
-    max_iter: int = 500,
-    max_cg: int | None = None,
-) -> NewtonOutcome:
-    """Maximise ``objective`` over C from a stabilising ``C0`` by trust-region Newton-CG.
+def _steering_quietly(fn: _F) -> _F:
+    """Run ``fn`` with :class:`pictl.AccuracyWarning` silenced.
 
-    See :func:`_newton_cg`. Gradients, Hessian-vector products and the preconditioner only
-    steer the steps, so their :class:`pictl.AccuracyWarning` near the stability boundary is
-    not shown; every accepted value is checked to pictl's accuracy target (:func:`_evaluate`).
+    Gradients, Hessian-vector products and the preconditioner only steer the Newton steps, so
+    their accuracy warnings near the stability boundary are not shown; every accepted value is
+    checked to pictl's accuracy target (:func:`_evaluate` turns the warning into a rejection).
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", AccuracyWarning)
-        return _newton_cg(loop, objective, C0, gtol=gtol, max_iter=max_iter, max_cg=max_cg)
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", AccuracyWarning)
+            return fn(*args, **kwargs)
+
+    return cast(_F, run)
 
 
-def _newton_cg(
+@_steering_quietly
+def newton_cg(
     loop: LinearLoop,
     objective: Objective,
     C0: Array,
