@@ -59,7 +59,7 @@ CERTIFIED_TARGET = 0.5
 CASADI_TARGET = 1.0
 #: ``--no-pure-ipopt``: the table shows only the backend's CasADi route (IPOPT after the presolve).
 SKIP_PURE_IPOPT = False
-PRESOLVE_NAME = {"newton-cg": "Newton-CG", "lbfgs": "L-BFGS-B"}
+PRESOLVE_NAME = {"newton-cg": "Newton-CG", "lbfgs": "L-BFGS-B", "lbfgs+newton-cg": "L-BFGS-B + Newton-CG"}
 
 
 def make_loop(n: int, m: int) -> pictl.LinearLoop:

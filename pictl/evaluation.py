@@ -29,6 +29,10 @@ __all__ = ["LoopEvaluation", "evaluate", "analyze"]
 
 Array = NDArray[np.float64]
 
+#: From this size on a one-step PI that is provably at least 0.4 nats is read from the
+#: log-determinants of the factors the gradient needs, skipping the SVD of the whitened form.
+_WITNESS_MIN_N = 50
+
 
 class LoopEvaluation:
     """A loop, a controller, and the quantities derived from them, computed once.
@@ -127,6 +131,8 @@ class LoopEvaluation:
         PictlError
             The tau-step conditional covariance (Eq. 34) is numerically not positive definite.
         """
+        if check_tau(tau) == 1 and self.loop.n >= _WITNESS_MIN_N and self._pi_is_large():
+            return float(0.5 * (self.logdet_Sigma - self.logdet_D))
         # in the original coordinates: R^tau of the Schur form carries its backward error (2.9e-15
         # relative on a PI of 3.5e-6 nats where the original R gives 6e-16)
         val = float(whitened_pi(self.R, self.Sigma, self.loop.noise_covariance, check_tau(tau)))
@@ -135,6 +141,24 @@ class LoopEvaluation:
                 f"the {tau}-step conditional covariance (Eq. 34) is numerically not positive definite"
             )
         return val
+
+    def _pi_is_large(self) -> bool:
+        """True when some ``s_i^2 > 1/2`` in :func:`~pictl.information.whitened_pi` is proven cheaply.
+
+        ``max s_i^2 = 1 - min_x x^T D x / x^T Sigma x``; the Schur vectors of the four largest
+        diagonal entries of ``Y`` are tried as ``x`` (O(n^2)). A witness with ``x^T D x < 0.45
+        x^T Sigma x`` means a one-step PI of at least 0.4 nats, where the difference of the
+        log-determinants (from the Cholesky factor of ``Y`` the gradient needs anyway) is the
+        accurate form, and no SVD or change of coordinates is needed. Used from
+        ``n = _WITNESS_MIN_N`` on, where the SVD is a measurable part of a value and gradient (at
+        n = 200 it and its change of coordinates were 15 % of one); below, the whitened form runs
+        as before.
+        """
+        y = np.diagonal(self.Y)
+        idx = np.argsort(y)[-4:]
+        Ui = self.lyap.U[:, idx]
+        dq = np.einsum("ij,ij->j", Ui, self.loop.noise_covariance @ Ui)
+        return bool(np.any(dq < 0.45 * y[idx]))
 
     @cached_property
     def D_schur(self) -> Array:

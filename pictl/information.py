@@ -424,14 +424,22 @@ def whitened_pi(R: Array, Sigma: Array, D: Array, tau: int) -> Array | float:
             pd = np.linalg.eigvalsh(0.5 * (Sg + np.swapaxes(Sg, -1, -2)))[..., 0] > 0
             ok &= pd
             L = np.linalg.cholesky(np.where(pd[..., None, None], Sg, eye))
-        A = np.linalg.matrix_power(np.where(ok[..., None, None], R, 0.0), tau)
-        M = np.linalg.solve(L, A @ L)  # L^-1 R^tau L (L is triangular; a stack-wide solve)
-        s2 = np.linalg.svd(M, compute_uv=False) ** 2
-        out = -0.5 * np.sum(np.log1p(-np.minimum(s2, 0.5)), axis=-1)
-        large = np.max(s2, axis=-1) > 0.5
+        Om = D if tau == 1 else _conditional(R, D, tau)
+        # max s_i^2 = 1 - min_x x^T Om x / x^T Sigma x, so a diagonal entry with Om_ii < 0.45 Sigma_ii
+        # proves max s_i^2 > 1/2 (the log-determinant difference is the accurate form) without the SVD
+        witness = np.any(np.diagonal(Om, axis1=-2, axis2=-1) < 0.45 * np.diagonal(Sg, axis1=-2, axis2=-1), axis=-1)
+        logdet_sigma = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+        if np.all(witness | ~ok):
+            large = np.ones(shape[:-2], dtype=bool)
+            out = np.zeros(shape[:-2])
+        else:
+            A = np.linalg.matrix_power(np.where(ok[..., None, None], R, 0.0), tau)
+            M = np.linalg.solve(L, A @ L)  # L^-1 R^tau L (L is triangular; a stack-wide solve)
+            s2 = np.linalg.svd(M, compute_uv=False) ** 2
+            out = -0.5 * np.sum(np.log1p(-np.minimum(s2, 0.5)), axis=-1)
+            large = np.max(s2, axis=-1) > 0.5
         if np.any(large & ok):
-            Om = D if tau == 1 else _conditional(R, D, tau)
-            diff = 0.5 * (np.asarray(logdet_spd(Sg)) - np.asarray(logdet_spd(Om)))
+            diff = 0.5 * (logdet_sigma - np.asarray(logdet_spd(np.where(ok[..., None, None], Om, eye))))
             out = np.where(large, diff, out)
     out = np.where(ok, out + 0.0, np.nan)  # + 0.0: no -0.0 for a loop without information
     return float(out) if np.ndim(out) == 0 else out

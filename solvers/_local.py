@@ -26,23 +26,23 @@ import scipy.optimize as so
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import (
+    AccuracyWarning,
     Budget,
     Combination,
     InvalidParameterError,
     LinearLoop,
-    LoopEvaluation,
     Objective,
     Parameterization,
     PictlError,
     spectral_radius,
     stabilizing_controller,
 )
+from solvers._evaluator import Evaluator
 from solvers._newton_cg import newton_cg
 
 __all__ = [
     "MAX_ITER",
     "CSpaceOutcome",
-    "Evaluator",
     "local_optimum",
     "random_stabilizing_starts",
 ]
@@ -59,7 +59,12 @@ SLSQP_MAX_SIZE = 400
 MAX_ITER = 20000
 #: Restarts of L-BFGS-B with scaled variables after a line search that did not converge.
 RESTARTS = 3
-METHODS = ("auto", "lbfgs", "newton-cg", "auglag", "slsqp")
+METHODS = ("auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "auglag", "slsqp")
+
+#: ``lbfgs+newton-cg`` hands over from L-BFGS-B to Newton-CG at this gradient max-norm (measured:
+#: ``PI(2) - 0.1 StatePower()`` at n = 100, m = 50 took 26 s with the switch anywhere in 1e-3..1e-2,
+#: against 34 s for L-BFGS-B alone, which stopped at 7.9e-7).
+SWITCH_GTOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -103,124 +108,6 @@ class CSpaceOutcome:
     grad_norm: float = float("nan")
     violation: float = 0.0
     multipliers: tuple[float, ...] = ()
-
-
-class Evaluator:
-    """Exact values and gradients over a flat decision vector, with one Schur factorisation per point.
-
-    Parameters
-    ----------
-    loop : pictl.LinearLoop
-    objective : pictl.Objective
-        To maximise.
-    constraints : sequence of pictl.Budget
-    parameterization : pictl.Parameterization, optional
-        ``C = parameterization.matrix(x)``; else ``x`` is ``C.ravel()``.
-
-    Notes
-    -----
-    :meth:`at` caches the last point: asking for the objective and the budget terms at the
-    same ``x`` (as SLSQP and IPOPT do) costs one forward Lyapunov solve; each gradient one
-    adjoint solve on the same factorisation.
-    """
-
-    def __init__(
-        self,
-        loop: LinearLoop,
-        objective: Objective,
-        constraints: Sequence[Budget] = (),
-        parameterization: Parameterization | None = None,
-    ) -> None:
-        self.loop = loop
-        self.objective = objective
-        self.constraints = tuple(constraints)
-        self.par = parameterization
-        self.count = 0
-        self._x: Array | None = None
-        self._ev: LoopEvaluation | None = None
-        self._err: Exception | None = None
-
-    @property
-    def size(self) -> int:
-        """Number of decision variables (``m n``, or the parameter count)."""
-        if self.par is None:
-            return self.loop.m * self.loop.n
-        return len(self.par.names)
-
-    def matrix(self, x: Array) -> Array:
-        """The controller at ``x``."""
-        if self.par is None:
-            return np.asarray(x, dtype=float).reshape(self.loop.m, self.loop.n)
-        return self.par.matrix(x)
-
-    def at(self, x: Array) -> LoopEvaluation | None:
-        """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""
-        x = np.asarray(x, dtype=float)
-        if self._x is not None and self._x.shape == x.shape and np.array_equal(self._x, x):
-            return self._ev
-        self._x = x.copy()
-        try:
-            ev = LoopEvaluation(self.loop, self.matrix(x))
-            _ = ev.logdet_Sigma  # forces the forward solve and the Cholesky factor
-            self._ev, self._err = ev, None
-        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
-            self._ev, self._err = None, exc
-        return self._ev
-
-    def _chain(self, g: Array) -> Array:
-        if self.par is None:
-            return g.ravel()
-        assert self._x is not None  # set by at(), which every caller runs first
-        J = self.par.jacobian(self._x)
-        return np.einsum("pij,ij->p", J, g)
-
-    def value_grad(self, x: Array, objective: Objective | None = None) -> tuple[float, Array] | None:
-        """Value and gradient of ``objective`` (default: the problem's) at ``x``; None if unstable."""
-        ev = self.at(x)
-        if ev is None:
-            return None
-        obj = self.objective if objective is None else objective
-        self.count += 1
-        try:
-            val, sb, rb, cb = obj._contribute(ev, True)
-            g = ev.gradient_C(sb, rb, cb)
-        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError):
-            return None
-        if not (np.isfinite(val) and np.all(np.isfinite(g))):
-            return None
-        return float(val), self._chain(g)
-
-    def value(self, x: Array, objective: Objective | None = None) -> float | None:
-        """Value of ``objective`` (default: the problem's) at ``x``; None if unstable."""
-        ev = self.at(x)
-        if ev is None:
-            return None
-        obj = self.objective if objective is None else objective
-        try:
-            v = float(obj.evaluate(ev))
-        except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError):
-            return None
-        return v if np.isfinite(v) else None
-
-    def budget_values(self, x: Array) -> Array | None:
-        """``term_i(x)`` for every budget; None if unstable."""
-        out = []
-        for b in self.constraints:
-            v = self.value(x, b.term)
-            if v is None:
-                return None
-            out.append(v)
-        return np.asarray(out)
-
-    def violation(self, x: Array) -> float:
-        """Largest relative budget violation at ``x`` (inf when unstable)."""
-        if not self.constraints:
-            return 0.0 if self.at(x) is not None else float("inf")
-        vals = self.budget_values(x)
-        if vals is None:
-            return float("inf")
-        lim = np.array([b.limit for b in self.constraints])
-        return float(np.max(np.maximum(vals - lim, 0.0) / lim))
 
 
 def random_stabilizing_starts(
@@ -361,9 +248,12 @@ def local_optimum(
         Optimise over ``theta`` with ``C = parameterization.matrix(theta)``; needs ``theta0``.
     theta0 : array_like, optional
         Start of a parameterised solve.
-    method : {"auto", "lbfgs", "newton-cg", "auglag", "slsqp"}
+    method : {"auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "auglag", "slsqp"}
         ``lbfgs``: no budgets. ``newton-cg``: no budgets, over C: trust-region Newton-CG on exact
-        Hessian-vector products (:mod:`solvers._newton_cg`). ``auglag``: augmented Lagrangian
+        Hessian-vector products (:mod:`solvers._newton_cg`). ``lbfgs+newton-cg``: no budgets, over
+        C: L-BFGS-B until the gradient's max-norm is ``SWITCH_GTOL``, then Newton-CG (its
+        quadratic convergence where the objective is concave, without its long steps through a
+        non-concave region far from the optimum). ``auglag``: augmented Lagrangian
         with L-BFGS-B inner solves.
         ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets,
         with budgets ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50, m = 2 in
@@ -392,10 +282,10 @@ def local_optimum(
     cons = tuple(constraints)
     if method not in METHODS:
         raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
-    if method in ("lbfgs", "newton-cg") and cons:
+    if method in ("lbfgs", "newton-cg", "lbfgs+newton-cg") and cons:
         raise InvalidParameterError(f"method {method!r} takes no budgets: use 'auglag' or 'slsqp'")
-    if method == "newton-cg" and parameterization is not None:
-        raise InvalidParameterError("method 'newton-cg' optimises over the entries of C: drop parameterization")
+    if method in ("newton-cg", "lbfgs+newton-cg") and parameterization is not None:
+        raise InvalidParameterError(f"method {method!r} optimises over the entries of C: drop parameterization")
     ev = Evaluator(loop, objective, cons, parameterization)
     x0 = _start(loop, ev, C0, theta0)
     if ev.at(x0) is None:
@@ -406,15 +296,27 @@ def local_optimum(
         x, iters, msg, ok, mult = _solve_slsqp(ev, x0, gtol, max_iter)
     elif method == "newton-cg":
         x, iters, msg, ok, mult = _solve_newton(ev, x0, gtol, max_iter)
+    elif method == "lbfgs+newton-cg":
+        x, iters, msg, ok, mult = _solve_hybrid(ev, x0, gtol, ftol, max_iter, maxcor)
     elif cons:
         x, iters, msg, ok, mult = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
     else:
         x, iters, msg, ok, mult = _solve_free(ev, x0, gtol, ftol, max_iter, maxcor)
-    vg = ev.value_grad(x)
-    if vg is None:  # pragma: no cover - every method returns a stable point
-        raise PictlError("the controller-space solve ended outside the stable region")
-    lag = objective - Combination(tuple((mu, b.term) for mu, b in zip(mult, cons, strict=True))) if cons else None
-    g = ev.value_grad(x, lag)[1] if lag is not None else vg[1]  # type: ignore[index]
+    # the end point's check: an accuracy warning here (an end point at the stability boundary) goes
+    # into the message, which is what the caller reads (the route may still be superseded by another)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", AccuracyWarning)
+        vg = ev.value_grad(x)
+        if vg is None:  # pragma: no cover - every method returns a stable point
+            raise PictlError("the controller-space solve ended outside the stable region")
+        lag = objective - Combination(tuple((mu, b.term) for mu, b in zip(mult, cons, strict=True))) if cons else None
+        g = ev.value_grad(x, lag)[1] if lag is not None else vg[1]  # type: ignore[index]
+    inexact = [w for w in caught if issubclass(w.category, AccuracyWarning)]
+    for w in caught:
+        if not issubclass(w.category, AccuracyWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if inexact:
+        msg += f"; at the end point {inexact[0].message}"
     viol = ev.violation(x)
     gmax = float(np.max(np.abs(g))) if g.size else 0.0
     # first-order tolerance: L-BFGS-B's (x10); with budgets the augmented Lagrangian's KKT test
@@ -463,6 +365,20 @@ def _solve_newton(
     out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000))
     ev.count += out.evaluations + 1
     return out.C.ravel(), out.iterations, out.message, out.converged, ()
+
+
+def _solve_hybrid(
+    ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    """L-BFGS-B to ``max(gtol, SWITCH_GTOL)``, then Newton-CG to ``gtol`` (the better end point is kept)."""
+    x1, it1, msg1, ok1, _ = _solve_free(ev, x0, max(gtol, SWITCH_GTOL), ftol, max_iter, maxcor)
+    if gtol >= SWITCH_GTOL:
+        return x1, it1, msg1, ok1, ()
+    x2, it2, msg2, ok2, _ = _solve_newton(ev, x1, gtol, max_iter)
+    v1, v2 = ev.value(x1), ev.value(x2)
+    if v2 is None or (v1 is not None and v2 < v1):  # pragma: no cover - Newton-CG accepts only increases
+        return x1, it1, f"{msg1}; then {msg2} (not kept)", ok1, ()
+    return x2, it1 + it2, f"{msg1} (to {SWITCH_GTOL:g}); then {msg2}", ok2, ()
 
 
 def _solve_auglag(

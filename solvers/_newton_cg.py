@@ -14,7 +14,10 @@ to it that the Lyapunov solve misses pictl's accuracy target, is rejected and th
 every iterate is stable and accurately evaluated. Negative curvature (the objective is not
 concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
 
-The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``.
+The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``. A run whose trial
+points keep missing the accuracy target (``STALL_INACCURATE`` of them: an optimum beyond what
+double precision evaluates in C, at the stability boundary) stops with a message starting with
+``STALLED``, so that the caller hands over to a lifted route instead of creeping on.
 """
 
 from __future__ import annotations
@@ -31,12 +34,22 @@ from numpy.typing import NDArray
 
 from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
-__all__ = ["NewtonOutcome", "newton_cg", "preferred_method"]
+__all__ = ["STALLED", "NewtonOutcome", "newton_cg", "preferred_method"]
 
 Array = NDArray[np.float64]
 
 RADIUS0 = 1.0
 ETA_MAX = 0.5
+#: Newton-CG gives up once this many trial points missed the Lyapunov accuracy target: the
+#: iterates creep along the stability boundary (an optimum with 1 - rho beyond what double
+#: precision evaluates, for example under a tiny state-power penalty), where the lifted routes are
+#: the ones that reach it (measured: n = 30, m = 3, lam = 1e-6: 359 iterations over 30 s, 39 such
+#: trial points, had gained 74 of the 103 nats to the optimum; the lifted Newton route took 7 s).
+STALL_INACCURATE = 10
+#: The words that start the message of a run stopped by ``STALL_INACCURATE``.
+STALLED = "stalled at the stability boundary"
+#: CG stops once the model's gradient at the step is below this fraction of ``gtol``.
+ENOUGH = 0.1
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -78,11 +91,13 @@ def preferred_method(objective: Objective) -> str:
     """The faster unconstrained local route over C for ``objective``, by measurement (bench/bench_scale.py).
 
     ``"newton-cg"`` when every PI term is one-step (n = 100-200: 0.25-0.5x the time of L-BFGS-B),
-    else ``"lbfgs"`` (``PI(2)`` at n = 100, m = 50: Newton-CG took 2.1x L-BFGS-B's time, a long
-    non-concave phase of about 200 trust-region steps with 5300 Hessian-vector products).
+    else ``"lbfgs+newton-cg"``: for ``PI(2)`` at n = 100, m = 50 Newton-CG from the start took
+    2.1x L-BFGS-B's time (a long non-concave phase of about 200 trust-region steps with 5300
+    Hessian-vector products), L-BFGS-B alone stalled at a gradient of 7.9e-7 after 2369
+    iterations (34 s), and L-BFGS-B to 1e-3 then Newton-CG reached 1.8e-10 in 26 s.
     """
     one_step = objective.weights().tau_max == 1
-    return "newton-cg" if one_step else "lbfgs"
+    return "newton-cg" if one_step else "lbfgs+newton-cg"
 
 
 class _Preconditioner:
@@ -105,8 +120,8 @@ class _Preconditioner:
         return np.asarray(sla.cho_solve(self._s, Y.T, check_finite=False).T, dtype=np.float64)
 
 
-def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | None:
-    """The trial point evaluated, or None when it is unstable or below pictl's accuracy target.
+def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | str:
+    """The trial point evaluated, or why not: ``"inaccurate"`` below pictl's accuracy target, else ``"unstable"``.
 
     A trial point so close to the stability boundary that the Lyapunov solve misses its accuracy
     target (:class:`pictl.AccuracyWarning`) is rejected like an unstable one, so the radius
@@ -117,15 +132,22 @@ def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEva
             warnings.simplefilter("error", AccuracyWarning)
             ev = LoopEvaluation(loop, C)
             v = float(objective.evaluate(ev))
-    except (*_ERRORS, AccuracyWarning):
-        return None
-    return (ev, v) if np.isfinite(v) else None
+    except AccuracyWarning:
+        return "inaccurate"
+    except _ERRORS:
+        return "unstable"
+    return (ev, v) if np.isfinite(v) else "unstable"
 
 
 def _steihaug(
-    hess: HessianAtPoint, prec: _Preconditioner, g: Array, radius: float, tol: float, max_cg: int
+    hess: HessianAtPoint, prec: _Preconditioner, g: Array, radius: float, tol: float, max_cg: int,
+    enough: float = 0.0,
 ) -> tuple[Array, Array, bool, int]:
     """Approximately minimise ``-<g, p> - <p, H p> / 2`` (H the objective's Hessian) within ``|p|_M <= radius``.
+
+    CG stops when the preconditioned residual is at most ``tol``, or when the model's gradient
+    at ``p`` has max-norm at most ``enough`` (the step then reaches the outer stopping test, and
+    further CG iterations would only polish below it).
 
     Returns ``(p, Hp, on_boundary, cg_iterations)``; ``Hp`` is the objective's Hessian applied to ``p``.
     """
@@ -152,7 +174,7 @@ def _steihaug(
         r = r + alpha * Bd
         z = prec.solve(r)
         rz_new = float(np.sum(r * z))
-        if rz_new <= tol * tol:
+        if rz_new <= tol * tol or float(np.max(np.abs(r))) <= enough:
             break
         d = -z + (rz_new / rz) * d
         rz = rz_new
@@ -230,7 +252,7 @@ def newton_cg(
     g = hess.gradient
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
     radius = RADIUS0 * max(gnorm, 1e-3)  # first step: relative to the length of the preconditioned gradient
-    products = evaluations = 0
+    products = evaluations = inaccurate = 0
     it = 0
     msg = "iteration limit"
     for it in range(1, max_iter + 1):
@@ -241,11 +263,18 @@ def newton_cg(
             break
         # forcing sequence: superlinear convergence (eta ~ sqrt of the gradient's norm)
         tol = min(ETA_MAX, np.sqrt(gnorm)) * gnorm
-        p, Hp, boundary, k = _steihaug(hess, prec, g, radius, tol, cg_cap)
+        p, Hp, boundary, k = _steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
         products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
-        trial = _evaluate(loop, objective, C + p)
+        evaluated = _evaluate(loop, objective, C + p)
         evaluations += 1
+        trial = None if isinstance(evaluated, str) else evaluated
+        if evaluated == "inaccurate":
+            inaccurate += 1
+            if inaccurate >= STALL_INACCURATE:
+                msg = (f"{STALLED} ({inaccurate} trial points below the Lyapunov "
+                       f"accuracy target, spectral radius {ev.lyap.spectral_radius:.9g})")
+                break
         ratio = -np.inf if trial is None or not pred > 0 else (trial[1] - f) / pred
         pnorm = float(np.sqrt(np.sum(p * prec.apply(p))))
         if ratio < 0.25:

@@ -140,7 +140,8 @@ ROUTES: dict[str, str] = {
     "newton->clarabel": "Newton could not certify; the Clarabel route gave the answer",
     "newton->scs": "Newton could not certify; the SCS route gave the answer",
     "cspace+dual": "a local solve over the entries of C (trust-region Newton-CG on exact Hessian-vector products "
-                   "for one-step PI, else L-BFGS-B; SLSQP or an augmented Lagrangian with budgets), certified "
+                   "for one-step PI, else L-BFGS-B handing over to Newton-CG; SLSQP or an augmented Lagrangian "
+                   "with budgets), certified "
                    "by the Lagrange dual of the convex program (motor power: of its lifted relaxation)",
     "cspace+dual->newton": "the controller-space route did not certify; the Newton route gave the answer",
     "cspace+dual->newton->clarabel": "neither the controller-space route nor Newton certified; Clarabel answered",
@@ -154,7 +155,7 @@ ROUTES: dict[str, str] = {
     "lmi+scs": "as lmi+clarabel, with SCS",
     "ipopt": "CasADi multistart IPOPT on the Lyapunov-constrained NLP (exact Hessians)",
     "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks, after a presolve "
-                    "over C (Newton-CG for one-step PI, else L-BFGS-B)",
+                    "over C (Newton-CG for one-step PI, else L-BFGS-B then Newton-CG)",
     "bnb": "best-first branch and bound over a box of at most 3 parameters, every box bounded rigorously "
            "(Stein supersolutions and a second-order Taylor enclosure), certified when the gap closes; local "
            "maxima from a grid scan, each certified on its basin's box",

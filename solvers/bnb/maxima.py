@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import LinearLoop, Objective
-from solvers._local import Evaluator
+from solvers._evaluator import Evaluator
 from solvers.bnb.options import MAX_GRID_POINTS
 
 __all__ = ["Maximum", "local_maxima"]

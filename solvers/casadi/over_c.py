@@ -29,7 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
-from solvers._local import Evaluator, local_optimum, random_stabilizing_starts
+from solvers._evaluator import Evaluator
+from solvers._local import local_optimum, random_stabilizing_starts
 from solvers._native import captured_output, interrupts_noted
 from solvers._newton_cg import preferred_method
 from solvers._result import LocalOptimum, Result, Status
@@ -192,7 +193,7 @@ class _Jacobian(ca.Callback):
 
 
 def _presolved(loop: LinearLoop, objective: Objective, par: Parameterization | None, xs: Array) -> Array:
-    """End point of a local run from ``xs``: over C the faster of Newton-CG and L-BFGS-B
+    """End point of a local run from ``xs``: over C Newton-CG or L-BFGS-B then Newton-CG
     (:func:`solvers._newton_cg.preferred_method`), over theta L-BFGS-B."""
     if par is None:
         out = local_optimum(loop, objective, C0=xs.reshape(loop.m, loop.n), method=preferred_method(objective))
@@ -248,7 +249,7 @@ def solve_cspace(
         augmented-system solves), while a pictl evaluation costs about 3 ms; hence 6.
     presolve : bool
         Without budgets: run :func:`solvers._local.local_optimum` (over C Newton-CG for one-step
-        PI, else L-BFGS-B; over theta L-BFGS-B) from each start
+        PI, else L-BFGS-B then Newton-CG; over theta L-BFGS-B) from each start
         first and hand its end point to IPOPT, which then only checks (and if needed improves)
         the KKT point. IPOPT's per-iteration overhead makes the pure IPOPT route several times
         slower than L-BFGS-B over C; this keeps IPOPT's status reporting at about L-BFGS-B cost.

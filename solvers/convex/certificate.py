@@ -20,11 +20,18 @@ the optimum has a singular R, ``Sigma - D = R Sigma R^T`` is singular and Z live
 null space N: ``Z = N Y N^T``. Y and eta are fitted by least squares to ``K V = 0``, Y is
 projected onto the PSD cone, K onto ``P K P``, and the bound is then minimised over
 (Y, eta) by a few damped Newton steps (g is convex in them).
+
+Without a binding budget a cheaper dual point comes first: from the candidate's adjoint state
+``G = R^T G R + w/2 Sigma^{-1} - lam I``, ``K = -(G + N Y N^T)`` (``R^T N = 0`` ends the Stein series
+of Z after one term), so ``K V = 0`` is a least-squares fit of Y with no Stein solve per entry and
+no cap on the null-space dimension (``docs/math.md``, Sec 7). When its gap is at rounding level
+it is the answer; otherwise the better of it and the fitted family is.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +39,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from pictl import (
+    AccuracyWarning,
     LinearLoop,
     LoopEvaluation,
     PictlError,
@@ -48,6 +56,10 @@ Array = NDArray[np.float64]
 MAX_NULL_DIM = 24
 #: Eigenvalues of Sigma - D below this (relative to the largest) are null-space candidates.
 NULL_RTOL = 1e-3
+
+#: The adjoint-state dual point is returned at once when its gap is below this (relative to
+#: ``max(1, |value|)``): the fitted family (a Stein solve per entry of Y) could only gain rounding.
+DIRECT_ENOUGH = 1e-10
 
 
 @dataclass(frozen=True)
@@ -227,6 +239,12 @@ def certify(
     N = U_x[:, :dmax]
     trS = float(np.trace(S))
     use_eta = budget is not None and trS >= budget * (1.0 - 1e-6)
+    direct = None if use_eta else _adjoint_candidate(ev, Sinv, ev_x, U_x, null_rtol * scale, Pj, w, lam, logdet_D)
+    if direct is not None and direct[0] - value <= DIRECT_ENOUGH * max(1.0, abs(value)):
+        g, K, Z, d = direct
+        return Certificate(g, value, g - value, True,
+                           f"dual bound from the adjoint state, null-space dimension {d}, eta = 0",
+                           K=K, Z=Z, eta=0.0, null_dim=d, stein_solves=1, seconds=time.perf_counter() - t0)
     # affine family: K = K0 + sum_j theta_j K_j, Z = sum_j theta_j Z_j, M = M0 + sum_j theta_j M_j
     K0 = stein(lam * I - 0.5 * w * Sinv)
     dirs_K: list[Array] = []
@@ -264,6 +282,8 @@ def certify(
         g, K, Z, eta = out
         if best is None or g < best[0]:
             best = (g, K, Z, eta, d)
+    if direct is not None and (best is None or direct[0] < best[0]):
+        best = (direct[0], direct[1], direct[2], 0.0, direct[3])
     secs = time.perf_counter() - t0
     if best is None:
         return Certificate(float("inf"), value, float("inf"), False,
@@ -275,6 +295,52 @@ def certify(
     return Certificate(g, value, g - value, True,
                        f"dual bound with null-space dimension {d} (of {dmax} candidates), eta = {eta:.6g}",
                        K=K, Z=Z, eta=eta, null_dim=d, stein_solves=stein.count, seconds=secs)
+
+
+def _adjoint_candidate(
+    ev: LoopEvaluation, Sinv: Array, ev_x: Array, U_x: Array, null_tol: float, Pj: Array,
+    w: float, lam: float, logdet_D: float,
+) -> tuple[float, Array, Array, int] | None:
+    """A dual point from the adjoint state of the candidate, with Z of any null-space dimension.
+
+    With ``G = R^T G R + w/2 Sigma^{-1} - lam I`` (one adjoint Stein solve on the candidate's own
+    Schur factors), ``K = -(G + Z)`` satisfies the stationarity ``M = w/2 Sigma^{-1}``: when
+    ``K V = 0``, ``T^T K T = R^T K R``, and for ``Z = N Y N^T`` with ``N`` spanning the null space of
+    ``Sigma - D = R Sigma R^T`` (so ``R^T N = 0``) the Stein series of ``Z`` stops after its first
+    term. ``K V = 0`` then asks ``N Y (N^T V) = -G V``: Y by least squares, projected onto the PSD
+    cone, K onto ``P K P``, and the bound evaluated exactly at the resulting point (valid whatever
+    the fit's residual). No Stein solve per entry of Y, so the null-space dimension is not capped
+    (measured at n = 200, m = 20, dimension 13: 0.08 s against 8.9 s for the fitted family).
+
+    Returns ``(g, K, Z, d)`` for the best dimension tried, or None when no M was positive definite.
+    """
+    n, V, T, D = ev.loop.n, ev.loop.V, ev.loop.T, ev.loop.noise_covariance
+    try:
+        with warnings.catch_warnings():  # G only steers the dual point; the bound is evaluated exactly
+            warnings.simplefilter("ignore", AccuracyWarning)
+            G = ev.lyap.solve_adjoint(0.5 * w * Sinv - lam * np.eye(n))
+    except PictlError:
+        return None
+    GV = G @ V
+    dmax = min(int(np.sum(ev_x <= null_tol)), V.shape[1])
+    dims = {0, dmax} | {k for k in range(1, dmax + 1) if k < ev_x.size and ev_x[k] > 10.0 * max(ev_x[k - 1], 0.0)}
+    best: tuple[float, Array, Array, int] | None = None
+    for d in sorted(dims):
+        if d:
+            N = U_x[:, :d]
+            Y = -(N.T @ GV) @ np.linalg.pinv(N.T @ V)
+            lam_y, Uy = np.linalg.eigh(0.5 * (Y + Y.T))
+            Z = N @ ((Uy * np.clip(lam_y, 0.0, None)) @ Uy.T) @ N.T
+            Z = 0.5 * (Z + Z.T)
+        else:
+            Z = np.zeros((n, n))
+        K = Pj @ (-(G + Z)) @ Pj
+        K = 0.5 * (K + K.T)
+        M = lam * np.eye(n) - K + T.T @ K @ T - Z
+        g, _ = _g(0.5 * (M + M.T), K, Z, D, w, 0.0, None, logdet_D)
+        if np.isfinite(g) and (best is None or g < best[0]):
+            best = (g, K, Z, d)
+    return best
 
 
 def _fit_kv(K0: Array, dirs: list[Array], V: Array) -> Array:

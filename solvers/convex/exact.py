@@ -65,10 +65,13 @@ def solve_state(
             Sigma_t, bound, iterations, route = nw.Sigma_t, nw.bound + const, nw.iterations, "newton"
             stats.update(method="newton", solver="newton (barrier interior point)")
             notes.append(nw.message)
-        elif opts.method == "newton":
-            return result(Status.FAILED, f"{nw.message}; method='newton' has no fallback (try method='conic')",
-                          loop, None, None, None, nw.iterations, t0, stats, "newton")
         else:
+            early = _stopped_early(loop, objective, cons, coords, nw, const, stats, opts, t0)
+            if early is not None:
+                return early
+            if opts.method == "newton":
+                return result(Status.FAILED, f"{nw.message}; method='newton' has no fallback (try method='conic')",
+                              loop, None, None, None, nw.iterations, t0, stats, "newton")
             notes.append(f"Newton solver could not certify ({nw.message}); fell back to cvxpy")
             route = f"newton->{opts.solver}"
     elif opts.method == "newton":
@@ -90,6 +93,31 @@ def solve_state(
         return result(Status.FAILED, "no bound", loop, None, None, None, iterations, t0, stats, route)
     return _verify(loop, objective, cons, coords, Sigma_t, bound, solver_ok, iterations, notes, stats, opts, t0, route,
                    dual_from)
+
+
+def _stopped_early(
+    loop: LinearLoop,
+    objective: Objective,
+    cons: tuple[Budget, ...],
+    coords: VCoordinates,
+    nw: NewtonOutcome,
+    const: float,
+    stats: dict[str, Any],
+    opts: ConvexOptions,
+    t0: float,
+) -> Result | None:
+    """The answer from a Newton run that stopped before its own target, when it is still certified.
+
+    The barrier method's dual point is dual feasible at every step (``Lambda``, ``G`` positive
+    definite), so its bound is valid whenever it is finite; the one rule (:func:`gap_status` on the
+    exact value at the recovered controller) decides. None when that is not ``optimal`` (the
+    caller falls back as before).
+    """
+    if nw.Sigma_t is None or not np.isfinite(nw.bound):
+        return None
+    res = _verify(loop, objective, cons, coords, nw.Sigma_t, nw.bound + const, True, nw.iterations,
+                  [f"{nw.message}; its dual point is feasible at every step"], dict(stats), opts, t0, "newton")
+    return res if res.status is Status.OPTIMAL else None
 
 
 def _verify(

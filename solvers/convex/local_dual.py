@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, spectral_radius
 from solvers._local import MAX_ITER, CSpaceOutcome, local_optimum
-from solvers._newton_cg import preferred_method
+from solvers._newton_cg import STALLED, preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import Certificate, certify
 from solvers.convex.duals import lifted_certificate
@@ -231,6 +231,8 @@ def certified_optimum(
                       f"{cert.null_dim}", flush=True)
             if gap_status(local.value, bound_now, local.violation, verify_tol) is Status.OPTIMAL:
                 break
+            if STALLED in local.message:
+                break  # polishing cannot help: the optimum is beyond what the local route evaluates
             x_start, mult, g = local.C, local.multipliers or None, g * 1e-2
     except PictlError as exc:
         return CertifiedOutcome(Status.FAILED, f"local solve failed: {exc}", seconds=time.perf_counter() - t0,

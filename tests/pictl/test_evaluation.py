@@ -36,3 +36,19 @@ def test_evaluation_quantities() -> None:
     np.testing.assert_allclose(L @ L.T, ev.Y, atol=1e-12 * np.abs(ev.Y).max())
     # objectives evaluated on a shared evaluation give the same values
     assert pictl.PI().evaluate(ev) == pytest.approx(pictl.PI().value(loop, C), rel=1e-14)
+
+
+@pytest.mark.parametrize(("scale", "large"), [(1.0, True), (1e-3, False)])
+def test_one_step_pi_read_from_the_factors_agrees_with_the_whitened_form(scale: float, large: bool) -> None:
+    """At n >= 50 a one-step PI proven >= 0.4 nats comes from the log-determinants (no SVD)."""
+    loop = pictl.random_loop(60, 6, seed=11, spectral_radius=0.9)
+    C = np.zeros((6, 60))
+    if not large:  # a nearly silent world: PI far below 0.4 nats, the whitened form must run
+        loop = pictl.LinearLoop(scale * loop.T, loop.V, loop.noise_covariance)
+    ev = pictl.evaluate(loop, C)
+    assert ev._pi_is_large() is large
+    R = loop.closed_loop(C)
+    Sigma = sla.solve_discrete_lyapunov(R, loop.noise_covariance)
+    whitened = pictl.information.whitened_pi(R, Sigma, loop.noise_covariance, 1)
+    assert ev.pi == pytest.approx(whitened, rel=1e-11)
+    assert ev.pi == pytest.approx(pictl.predictive_information(R, loop.noise_covariance), rel=1e-11)

@@ -65,9 +65,14 @@ def test_singular_optimum_needs_z_on_the_null_space(monkeypatch: pytest.MonkeyPa
     C = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower()).C
     full = certify(loop, C, lam=0.1)
     assert full.valid and full.null_dim >= 1 and full.gap < 1e-8
-    monkeypatch.setattr(certmod, "MAX_NULL_DIM", 0)  # Z = 0: the trap of docs/math.md, Sec 7
-    no_z = certify(loop, C, lam=0.1, refine_steps=0)
+    no_z = certify(loop, C, lam=0.1, refine_steps=0, null_rtol=-1.0)  # Z = 0: the trap of docs/math.md, Sec 7
     assert not no_z.valid or no_z.gap > 100 * max(full.gap, 1e-12)
+    # the fitted family (a Stein solve per entry of Y) and the adjoint-state point agree
+    assert "adjoint state" in full.reason
+    monkeypatch.setattr(certmod, "DIRECT_ENOUGH", -np.inf)
+    fitted = certify(loop, C, lam=0.1)
+    assert fitted.valid and fitted.null_dim == full.null_dim
+    assert fitted.bound == pytest.approx(full.bound, abs=1e-10)
 
 
 def test_any_dual_feasible_point_bounds_the_optimum() -> None:

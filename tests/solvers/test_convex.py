@@ -504,3 +504,19 @@ def test_an_unconstrained_problem_is_never_infeasible() -> None:
         r = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
     assert r.status is Status.FAILED, r.message
     assert "the problem has no constraints and the loop is stabilisable" in r.message
+
+
+def test_newton_stopped_early_is_certified_by_its_dual_point_or_fails() -> None:
+    """A barrier run cut off before its own 1e-9 target: the one rule decides on its dual bound."""
+    loop = pictl.random_loop(8, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    full = solvers.maximize(loop, K, "cvxpy", method="newton")
+    assert full.status is solvers.Status.OPTIMAL
+    assert full.value == pytest.approx(0.9010971641432, rel=1e-9)
+    cut = solvers.maximize(loop, K, "cvxpy", method="newton", max_iter=41)  # gap 1.7e-7: within verify_tol
+    assert cut.status is solvers.Status.OPTIMAL, cut.message
+    assert "stopped (max_iter)" in cut.message and "feasible at every step" in cut.message
+    assert cut.value == pytest.approx(full.value, rel=1e-9)
+    assert cut.value <= cut.bound <= cut.value + 1e-6
+    early = solvers.maximize(loop, K, "cvxpy", method="newton", max_iter=36)  # gap 5.8e-5: no claim
+    assert early.status is solvers.Status.FAILED and early.bound is None

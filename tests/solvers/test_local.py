@@ -8,7 +8,8 @@ import pytest
 
 import pictl
 import solvers
-from solvers._local import Evaluator, local_optimum, random_stabilizing_starts
+from solvers._evaluator import Evaluator
+from solvers._local import local_optimum, random_stabilizing_starts
 
 
 def under_actuated(n: int, m: int, seed: int) -> pictl.LinearLoop:
@@ -144,9 +145,16 @@ def test_restarted_line_search_converges_on_an_active_budget() -> None:
     assert out.grad_norm <= 1e-6 * (1 + abs(out.value))
 
 
-def test_cvxpy_does_not_report_the_unmoved_start_as_a_local_optimum() -> None:
+def test_optimum_beyond_the_local_route_is_certified_by_the_lifted_one() -> None:
+    """Under a tiny penalty the optimum sits where C-space solves lose accuracy (1 - rho ~ 1e-6)."""
     loop = pictl.random_loop(30, 3, seed=0, spectral_radius=0.8)
-    res = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
-    # the local route stalls at the stability boundary and the lifted fallbacks do not certify
-    assert res.status is solvers.Status.FAILED, res.message
+    with pytest.warns(pictl.AccuracyWarning, match="far from normal"):  # the exact value at the recovered C
+        res = solvers.maximize(loop, pictl.PI() - 1e-6 * pictl.StatePower(), backend="cvxpy")
+    # the local route stalls at the stability boundary (no claim from it, no polish rounds), and the
+    # lifted Newton route, stopped at its iteration limit, is certified by its dual point
+    assert res.status is solvers.Status.OPTIMAL, res.message
+    assert res.route == "cspace+dual->newton"
+    assert "stalled at the stability boundary" in res.message and "after 1 round(s)" in res.message
     assert "first-order conditions not met: gradient max-norm" in res.message
+    assert res.value == pytest.approx(121.0942012, rel=1e-8)
+    assert res.value <= res.bound <= res.value + 1e-6 * abs(res.value)

@@ -19,12 +19,14 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("method", ["newton-cg", "lbfgs+newton-cg"])
 @pytest.mark.parametrize(("shape", "K", "expected"), CASES,
                          ids=lambda x: repr(x) if isinstance(x, pictl.Objective) else None)
-def test_reaches_the_lbfgs_optimum(shape: tuple[int, int, int], K: pictl.Objective, expected: float) -> None:
+def test_reaches_the_lbfgs_optimum(shape: tuple[int, int, int], K: pictl.Objective, expected: float,
+                                   method: str) -> None:
     n, m, seed = shape
     loop = pictl.random_loop(n, m, seed=seed, spectral_radius=0.8)
-    out = local_optimum(loop, K, method="newton-cg", gtol=1e-9)
+    out = local_optimum(loop, K, method=method, gtol=1e-9)
     ref = local_optimum(loop, K, method="lbfgs", gtol=1e-10)
     assert out.converged, out.message
     assert out.value == pytest.approx(expected, rel=1e-6)
@@ -66,6 +68,10 @@ def test_bad_starts_and_arguments_get_typed_errors() -> None:
         local_optimum(loop, K, method="newton-cg", C0=np.zeros((5, 2)))
     with pytest.raises(pictl.InvalidParameterError, match="budgets"):
         local_optimum(loop, K, (pictl.StatePower() <= 10.0,), method="newton-cg")
+    with pytest.raises(pictl.InvalidParameterError, match="takes no budgets"):
+        local_optimum(loop, K, (pictl.StatePower() <= 10.0,), method="lbfgs+newton-cg")
+    with pytest.raises(pictl.InvalidParameterError, match="entries of C"):
+        local_optimum(loop, K, method="lbfgs+newton-cg", parameterization=pictl.FullMatrix(2, 5), theta0=np.zeros(10))
     with pytest.raises(pictl.InvalidParameterError, match="parameterization"):
         local_optimum(loop, K, method="newton-cg", parameterization=pictl.FullMatrix(2, 5), theta0=np.zeros(10))
     with pytest.raises(pictl.UnstableLoopError):
@@ -74,7 +80,19 @@ def test_bad_starts_and_arguments_get_typed_errors() -> None:
 
 def test_the_faster_route_is_chosen_by_the_objective() -> None:
     assert preferred_method(pictl.PI() - 0.1 * pictl.StatePower() - 0.2 * pictl.MotorPower()) == "newton-cg"
-    assert preferred_method(pictl.PI(2) - 0.1 * pictl.StatePower()) == "lbfgs"
+    assert preferred_method(pictl.PI(2) - 0.1 * pictl.StatePower()) == "lbfgs+newton-cg"
     loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
     out = certified_optimum(loop, pictl.PI(2) - 0.1 * pictl.StatePower())  # local only: not certifiable
     assert out.local is not None and out.local.message.startswith("L-BFGS-B")
+
+
+def test_stalls_at_the_stability_boundary_and_hands_over() -> None:
+    """A tiny state-power penalty puts the optimum where the Lyapunov solves lose their accuracy."""
+    loop = pictl.random_loop(8, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 1e-8 * pictl.StatePower()
+    out = newton_cg(loop, K, np.zeros((1, 8)), gtol=1e-6)
+    assert not out.converged
+    assert "stalled at the stability boundary" in out.message
+    assert out.iterations < 100
+    cert = certified_optimum(loop, K)
+    assert cert.rounds == 1 and cert.status is solvers.Status.FAILED  # no polish rounds on a stalled run
