@@ -152,7 +152,7 @@ def table(cases: list[tuple[int, int]], casadi_n: set[int], failed: list[str]) -
 
 def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None:
     """Failed starts over tau = 2 and 3 multistarts: pure IPOPT over C, and the backend's route (presolved)."""
-    for presolve in (False, True):
+    for presolve in (True,) if SKIP_PURE_IPOPT else (False, True):
         total = bad = 0
         statuses: dict[str, int] = {}
         for n, m in cases:
@@ -165,7 +165,7 @@ def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None
                     statuses[s.return_status] = statuses.get(s.return_status, 0) + 1
         frac = bad / max(total, 1)
         good = frac < 0.05
-        what = "casadi backend route (L-BFGS-B presolve + IPOPT)" if presolve else "pure IPOPT over C"
+        what = "casadi backend route (L-BFGS-B + Newton-CG presolve, IPOPT)" if presolve else "pure IPOPT over C"
         print(f"scale: {what}, tau = 2 and 3, 3 starts on {cases}: {bad}/{total} failed starts "
               f"({100 * frac:.0f} %, target < 5 %), statuses {statuses} "
               f"[{('ok' if good else 'MISSED') if presolve else 'info: the target is judged on the backend route'}]",
@@ -287,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
     ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm", "big"), help="run one part")
     ap.add_argument("--no-pure-ipopt", action="store_true",
-                    help="skip the pure-IPOPT reference rows of the table (informational; minutes each at m = 50)")
+                    help="skip the pure-IPOPT reference rows of the table and the multistart "
+                         "(informational; minutes each at m = 50)")
     args = ap.parse_args(argv)
     global SKIP_PURE_IPOPT
     SKIP_PURE_IPOPT = bool(args.no_pure_ipopt)
