@@ -42,7 +42,8 @@ class ConvexOptions:
         ``newton``, ``conic`` run that route first. Motor-power problems always use cvxpy.
     initial : array_like or None
         A start for the controller-space route (for example the previous optimum of a
-        related problem: a warm start).
+        related problem: a warm start). It must stabilise the loop: an unstable start raises
+        :class:`pictl.UnstableLoopError` before any solve, as in the CasADi backend.
     solver : {"clarabel", "scs"}
         Conic solver used through cvxpy (default Clarabel).
     tol : float or None

@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from pictl import Budget, LinearLoop, Objective, uncontrollable_modes
+from pictl import Budget, LinearLoop, Objective, UnstableLoopError, spectral_radius, uncontrollable_modes
 from solvers._blas_threads import single_blas_thread
 from solvers._result import Result, Status
 from solvers.convex.exact import solve_state
@@ -72,7 +72,11 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
     """
     t0 = time.perf_counter()
     if opts.initial is not None:  # checked whichever route runs (ShapeError naming the expected shape)
-        loop.check_controller(opts.initial, "initial")
+        C0 = loop.check_controller(opts.initial, "initial")
+        rho = float(spectral_radius(loop.closed_loop(C0)))
+        if not rho < 1.0:  # as the CasADi backend answers a start that does not stabilise
+            raise UnstableLoopError(f"initial gives an unstable closed loop (spectral radius {rho:.6g} >= 1): "
+                                    "a start must be a stabilising controller", rho)
     if opts.parameterization is not None:
         return Result(Status.NOT_SUPPORTED, PARAMETERIZATION_MESSAGE.format(par=opts.parameterization), BACKEND,
                       solve_time=time.perf_counter() - t0)

@@ -520,3 +520,18 @@ def test_newton_stopped_early_is_certified_by_its_dual_point_or_fails() -> None:
     assert cut.value <= cut.bound <= cut.value + 1e-6
     early = solvers.maximize(loop, K, "cvxpy", method="newton", max_iter=36)  # gap 5.8e-5: no claim
     assert early.status is solvers.Status.FAILED and early.bound is None
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+def test_a_bad_warm_start_gets_a_typed_error_before_any_solve(backend: str) -> None:
+    loop = pictl.random_loop(30, 3, seed=2, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+
+    def start(C: np.ndarray) -> object:
+        return C if backend == "cvxpy" else [C]
+
+    with pytest.raises(pictl.ShapeError, match=r"initial.* must have shape \(3, 30\), got \(30, 3\)"):
+        solvers.maximize(loop, K, backend, initial=start(np.zeros((30, 3))))
+    with pytest.raises(pictl.UnstableLoopError, match="initial.* gives an unstable closed loop") as err:
+        solvers.maximize(loop, K, backend, initial=start(np.full((3, 30), 5.0)))
+    assert err.value.spectral_radius == pytest.approx(48.568, rel=1e-4)
