@@ -20,7 +20,7 @@ from pictl._errors import PictlError
 from pictl._lazy import sla
 from pictl.checks import check_tau
 from pictl.display import html_fields, repr_fields
-from pictl.information import _GAUSS, conditional_entropy, whitened_pi
+from pictl.information import _GAUSS, WITNESS, conditional_entropy, whitened_pi
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import SchurLyapunov
 
@@ -29,7 +29,7 @@ __all__ = ["LoopEvaluation", "evaluate", "analyze"]
 
 Array = NDArray[np.float64]
 
-#: From this size on a one-step PI that is provably at least 0.4 nats is read from the
+#: From this size on a one-step PI that is provably at least 0.399 nats is read from the
 #: log-determinants of the factors the gradient needs, skipping the SVD of the whitened form.
 _WITNESS_MIN_N = 50
 
@@ -147,7 +147,7 @@ class LoopEvaluation:
 
         ``max s_i^2 = 1 - min_x x^T D x / x^T Sigma x``; the Schur vectors of the four largest
         diagonal entries of ``Y`` are tried as ``x`` (O(n^2)). A witness with ``x^T D x < 0.45
-        x^T Sigma x`` means a one-step PI of at least 0.4 nats, where the difference of the
+        x^T Sigma x`` means a one-step PI of at least 0.399 nats (-ln(0.45) / 2), where the difference of the
         log-determinants (from the Cholesky factor of ``Y`` the gradient needs anyway) is the
         accurate form, and no SVD or change of coordinates is needed. Used from
         ``n = _WITNESS_MIN_N`` on, where the SVD is a measurable part of a value and gradient (at
@@ -158,7 +158,7 @@ class LoopEvaluation:
         idx = np.argsort(y)[-4:]
         Ui = self.lyap.U[:, idx]
         dq = np.einsum("ij,ij->j", Ui, self.loop.noise_covariance @ Ui)
-        return bool(np.any(dq < 0.45 * y[idx]))
+        return bool(np.any(dq < WITNESS * y[idx]))  # the test of :func:`~pictl.information.whitened_pi`
 
     @cached_property
     def D_schur(self) -> Array:

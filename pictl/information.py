@@ -30,6 +30,10 @@ __all__ = [
 
 Array = NDArray[np.float64]
 _GAUSS = 0.5 * np.log(2.0 * np.pi * np.e)  # entropy constant per dimension
+#: ``x^T Om x < WITNESS x^T Sigma x`` for some ``x`` proves that the whitened form has a singular value
+#: with ``s^2 > 1 - WITNESS > 1/2``: the PI is at least ``-ln(WITNESS) / 2 = 0.399`` nats and the
+#: log-determinant difference is the accurate form.
+WITNESS = 0.45
 
 
 def logdet_spd(X: ArrayLike) -> Array | float:
@@ -425,9 +429,10 @@ def whitened_pi(R: Array, Sigma: Array, D: Array, tau: int) -> Array | float:
             ok &= pd
             L = np.linalg.cholesky(np.where(pd[..., None, None], Sg, eye))
         Om = D if tau == 1 else _conditional(R, D, tau)
-        # max s_i^2 = 1 - min_x x^T Om x / x^T Sigma x, so a diagonal entry with Om_ii < 0.45 Sigma_ii
+        # max s_i^2 = 1 - min_x x^T Om x / x^T Sigma x, so a diagonal entry with Om_ii < WITNESS Sigma_ii
         # proves max s_i^2 > 1/2 (the log-determinant difference is the accurate form) without the SVD
-        witness = np.any(np.diagonal(Om, axis1=-2, axis2=-1) < 0.45 * np.diagonal(Sg, axis1=-2, axis2=-1), axis=-1)
+        witness = np.any(np.diagonal(Om, axis1=-2, axis2=-1) < WITNESS * np.diagonal(Sg, axis1=-2, axis2=-1),
+                         axis=-1)
         logdet_sigma = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
         if np.all(witness | ~ok):
             large = np.ones(shape[:-2], dtype=bool)

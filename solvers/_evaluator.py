@@ -69,6 +69,10 @@ class Evaluator:
             return np.asarray(x, dtype=float).reshape(self.loop.m, self.loop.n)
         return self.par.matrix(x)
 
+    def forget(self) -> None:
+        """Drop the cached point, so that the next call solves (and warns) afresh."""
+        self._x, self._ev, self._err = None, None, None
+
     def at(self, x: Array) -> LoopEvaluation | None:
         """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""
         x = np.asarray(x, dtype=float)

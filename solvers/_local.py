@@ -306,6 +306,7 @@ def local_optimum(
     # into the message, which is what the caller reads (the route may still be superseded by another)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AccuracyWarning)
+        ev.forget()  # the forward solve at the end point too, not only the adjoint one
         vg = ev.value_grad(x)
         if vg is None:  # pragma: no cover - every method returns a stable point
             raise PictlError("the controller-space solve ended outside the stable region")

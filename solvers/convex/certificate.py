@@ -110,7 +110,8 @@ def dual_bound(
     """The Lagrange dual value ``g(K, Z, eta)`` for any dual point, with its validity checks.
 
     ``K`` is projected onto ``P K P`` (P the orthogonal projector onto range(V)^perp) and
-    symmetrised, ``Z`` symmetrised; the bound is returned only when ``Z >= 0``, ``eta >= 0``
+    symmetrised, ``Z`` symmetrised; the bound is returned only when ``Z >= 0`` (up to rounding:
+    smallest eigenvalue at least ``-n eps max(1, |Z|)``, as a low-rank ``Z`` has), ``eta >= 0``
     and ``M = (lam + eta) I - K + T^T K T - Z`` is positive definite (weak duality then makes
     it an upper bound on the convex program, hence on the objective over every C).
 
@@ -128,8 +129,11 @@ def dual_bound(
     Zs: Array = 0.5 * (Za + Za.T)
     if eta < 0 or (eta > 0 and budget is None):
         return float("inf"), f"eta = {eta:g}: a budget multiplier must be >= 0 and needs a budget"
-    if n and float(np.linalg.eigvalsh(Zs)[0]) < 0.0:
-        return float("inf"), "Z is not positive semidefinite"
+    if n:
+        ez = np.linalg.eigvalsh(Zs)
+        # a low-rank Z = N Y N^T (as certify builds it) has zero eigenvalues that come out as -1e-17
+        if float(ez[0]) < -n * np.finfo(float).eps * max(float(np.max(np.abs(ez))), 1.0):
+            return float("inf"), f"Z is not positive semidefinite (smallest eigenvalue {float(ez[0]):.3g})"
     M = (lam + eta) * np.eye(n) - Kp + T.T @ Kp @ T - Zs
     M = 0.5 * (M + M.T)
     return _g(M, Kp, Zs, D, w, eta, budget, float(loop.noise_logdet))

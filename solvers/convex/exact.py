@@ -115,8 +115,9 @@ def _stopped_early(
     """
     if nw.Sigma_t is None or not np.isfinite(nw.bound):
         return None
+    early = dict(stats, method="newton", solver="newton (barrier interior point)")
     res = _verify(loop, objective, cons, coords, nw.Sigma_t, nw.bound + const, True, nw.iterations,
-                  [f"{nw.message}; its dual point is feasible at every step"], dict(stats), opts, t0, "newton")
+                  [f"{nw.message}; its dual point is feasible at every step"], early, opts, t0, "newton")
     return res if res.status is Status.OPTIMAL else None
 
 

@@ -308,15 +308,34 @@ def newton_solve(
     Ls, Lx = fact
     # barrier weight: t * |f| about the barrier parameter, so the first centring is short
     t = float(_T0) * nu_bar / max(1.0, abs(f_val(Ls, float(np.trace(S)))))
+    def dual_value(Lx: Array, M: Array, tM: float, trS: float) -> float:
+        # the dual point of the barrier at parameter tM (valid for any Lambda >= 0, eta >= 0, G > 0)
+        Lam = _inv_chol(Lx) / tM
+        eta = (1.0 / (budget - trS)) / tM if budget is not None else 0.0
+        Mdual = -M / tM if k else np.zeros((0, 0))
+        G = (lam + eta) * I - Lam - (AT_op(Mdual) if k else 0.0)
+        Lg = _chol(0.5 * (G + G.T))
+        if Lg is None:
+            return float(np.inf)
+        return float(
+            0.5 * w * (n * np.log(0.5 * w) - _logdet_chol(Lg))
+            - 0.5 * w * n
+            - float(np.sum(Lam * Dt))
+            - (float(np.sum(Mdual * bb)) if k else 0.0)
+            + (eta * budget if budget is not None else 0.0)
+        )
+
     converged = False
     last_M = np.zeros((k, k))
+    t_M = t  # the barrier parameter last_M belongs to
+    centred = np.inf  # the best dual value at a completed centring (a stop mid-centring keeps it)
     while iters < max_iter:
         # centring
         inner_ok = False
         while iters < max_iter:
             Delta, M, dec2 = newton_system(S, Ls, Lx, t)
             iters += 1
-            last_M = M
+            last_M, t_M = M, t
             infeas = float(np.linalg.norm(bb - A_op(S)))
             eq_scale = max(1.0, float(np.linalg.norm(bb)), float(np.linalg.norm(S)) * max(1.0, b_norm2))
             final = nu_bar / t <= tol * max(1.0, abs(f_val(Ls, float(np.trace(S)))))
@@ -363,27 +382,13 @@ def newton_solve(
             break
         if not inner_ok:
             break
+        centred = min(centred, dual_value(Lx, last_M, t_M, float(np.trace(S))))
         t *= mu
-    # dual point and Lagrange dual value (valid for any Lambda >= 0, eta >= 0, G > 0)
-    Xi = _inv_chol(Lx)
+    # dual point and Lagrange dual value at the end (with the barrier parameter its M belongs to), or
+    # the last completed centring's when that is lower (a run stopped mid-centring)
     trS = float(np.trace(S))
     primal = f_val(Ls, trS)
-    Lam = Xi / t
-    eta = (1.0 / (budget - trS)) / t if budget is not None else 0.0
-    Mdual = -last_M / t if k else np.zeros((0, 0))
-    G = (lam + eta) * I - Lam - (AT_op(Mdual) if k else 0.0)
-    G = 0.5 * (G + G.T)
-    Lg = _chol(G)
-    if Lg is None:
-        bound = np.inf
-    else:
-        bound = (
-            0.5 * w * (n * np.log(0.5 * w) - _logdet_chol(Lg))
-            - 0.5 * w * n
-            - float(np.sum(Lam * Dt))
-            - (float(np.sum(Mdual * bb)) if k else 0.0)
-            + (eta * budget if budget is not None else 0.0)
-        )
+    bound = min(dual_value(Lx, last_M, t_M, trS), centred)
     gap_rel = (bound - primal) / max(1.0, abs(primal))
     if converged:
         return NewtonOutcome(

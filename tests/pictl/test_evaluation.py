@@ -40,7 +40,7 @@ def test_evaluation_quantities() -> None:
 
 @pytest.mark.parametrize(("scale", "large"), [(1.0, True), (1e-3, False)])
 def test_one_step_pi_read_from_the_factors_agrees_with_the_whitened_form(scale: float, large: bool) -> None:
-    """At n >= 50 a one-step PI proven >= 0.4 nats comes from the log-determinants (no SVD)."""
+    """At n >= 50 a one-step PI proven >= 0.399 nats comes from the log-determinants (no SVD)."""
     loop = pictl.random_loop(60, 6, seed=11, spectral_radius=0.9)
     C = np.zeros((6, 60))
     if not large:  # a nearly silent world: PI far below 0.4 nats, the whitened form must run
@@ -52,3 +52,9 @@ def test_one_step_pi_read_from_the_factors_agrees_with_the_whitened_form(scale: 
     whitened = pictl.information.whitened_pi(R, Sigma, loop.noise_covariance, 1)
     assert ev.pi == pytest.approx(whitened, rel=1e-11)
     assert ev.pi == pytest.approx(pictl.predictive_information(R, loop.noise_covariance), rel=1e-11)
+    # independent references, written out: the SVD form of Eq. 37 and the log-determinant difference
+    L = np.linalg.cholesky(Sigma)
+    s2 = np.linalg.svd(np.linalg.solve(L, R @ L), compute_uv=False) ** 2
+    assert ev.pi == pytest.approx(-0.5 * np.sum(np.log1p(-s2)), rel=1e-9)
+    logdet = np.linalg.slogdet(Sigma)[1] - np.linalg.slogdet(loop.noise_covariance)[1]
+    assert ev.pi == pytest.approx(0.5 * logdet, rel=1e-9, abs=1e-12)

@@ -69,10 +69,14 @@ def test_singular_optimum_needs_z_on_the_null_space(monkeypatch: pytest.MonkeyPa
     assert not no_z.valid or no_z.gap > 100 * max(full.gap, 1e-12)
     # the fitted family (a Stein solve per entry of Y) and the adjoint-state point agree
     assert "adjoint state" in full.reason
-    monkeypatch.setattr(certmod, "DIRECT_ENOUGH", -np.inf)
+    again, why = certmod.dual_bound(loop, full.K, full.Z, w=1.0, lam=0.1)  # the public check accepts it
+    assert why == "" and again == pytest.approx(full.bound, abs=1e-12)
+    monkeypatch.setattr(certmod, "_adjoint_candidate", lambda *args: None)
     fitted = certify(loop, C, lam=0.1)
-    assert fitted.valid and fitted.null_dim == full.null_dim
+    assert fitted.valid and fitted.null_dim == full.null_dim and "adjoint state" not in fitted.reason
     assert fitted.bound == pytest.approx(full.bound, abs=1e-10)
+    again, why = certmod.dual_bound(loop, fitted.K, fitted.Z, w=1.0, lam=0.1)
+    assert why == "" and again == pytest.approx(fitted.bound, abs=1e-12)
 
 
 def test_any_dual_feasible_point_bounds_the_optimum() -> None:

@@ -518,7 +518,8 @@ def test_newton_stopped_early_is_certified_by_its_dual_point_or_fails() -> None:
     assert "stopped (max_iter)" in cut.message and "feasible at every step" in cut.message
     assert cut.value == pytest.approx(full.value, rel=1e-9)
     assert cut.value <= cut.bound <= cut.value + 1e-6
-    early = solvers.maximize(loop, K, "cvxpy", method="newton", max_iter=36)  # gap 5.8e-5: no claim
+    assert cut.stats["method"] == full.stats["method"] == "newton"
+    early = solvers.maximize(loop, K, "cvxpy", method="newton", max_iter=36)  # relative gap 2.1e-6: no claim
     assert early.status is solvers.Status.FAILED and early.bound is None
 
 

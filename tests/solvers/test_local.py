@@ -3,6 +3,8 @@ parameterisations, robustness at the edge of the stable region."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ import pictl
 import solvers
 from solvers._evaluator import Evaluator
 from solvers._local import local_optimum, random_stabilizing_starts
+from solvers._newton_cg import newton_cg
 
 
 def under_actuated(n: int, m: int, seed: int) -> pictl.LinearLoop:
@@ -158,3 +161,15 @@ def test_optimum_beyond_the_local_route_is_certified_by_the_lifted_one() -> None
     assert "first-order conditions not met: gradient max-norm" in res.message
     assert res.value == pytest.approx(121.0942012, rel=1e-8)
     assert res.value <= res.bound <= res.value + 1e-6 * abs(res.value)
+
+
+def test_an_end_point_at_the_accuracy_limit_is_named_in_the_message() -> None:
+    loop = pictl.random_loop(8, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 1e-8 * pictl.StatePower()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pictl.AccuracyWarning)  # the iterates on the way warn as they go
+        edge = newton_cg(loop, K, np.zeros((1, 8)), gtol=1e-6).C
+        out = local_optimum(loop, K, method="lbfgs", C0=1.000000075 * edge, gtol=1e-6, max_iter=3)
+    assert not out.converged
+    assert "at the end point the Lyapunov solve for R" in out.message
+    assert "first-order conditions not met" in out.message
