@@ -384,11 +384,15 @@ def newton_solve(
             break
         centred = min(centred, dual_value(Lx, last_M, t_M, float(np.trace(S))))
         t *= mu
-    # dual point and Lagrange dual value at the end (with the barrier parameter its M belongs to), or
-    # the last completed centring's when that is lower (a run stopped mid-centring)
+    # dual point and Lagrange dual value at the end (with the barrier parameter its M belongs to); a run
+    # stopped before its target also keeps the best completed centring's (a stop mid-centring). A
+    # converged run reports its own end point only: when that is not dual feasible the caller falls
+    # back to the conic route rather than verifying a loose bound from early in the path.
     trS = float(np.trace(S))
     primal = f_val(Ls, trS)
-    bound = min(dual_value(Lx, last_M, t_M, trS), centred)
+    bound = dual_value(Lx, last_M, t_M, trS)
+    if not converged:
+        bound = min(bound, centred)
     gap_rel = (bound - primal) / max(1.0, abs(primal))
     if converged:
         return NewtonOutcome(
