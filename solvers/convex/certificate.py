@@ -120,11 +120,7 @@ def dual_bound(
     (bound, reason)
         ``bound = inf`` and a reason when the point is not dual feasible.
     """
-    T, D = loop.T, loop.noise_covariance
-    n = T.shape[0]
-    P = _projector(loop.V)
-    Ka: Array = np.asarray(K, dtype=float)
-    Kp: Array = P @ (0.5 * (Ka + Ka.T)) @ P
+    n = loop.n
     Za: Array = np.asarray(Z, dtype=float)
     Zs: Array = 0.5 * (Za + Za.T)
     if eta < 0 or (eta > 0 and budget is None):
@@ -134,9 +130,25 @@ def dual_bound(
         # a low-rank Z = N Y N^T (as certify builds it) has zero eigenvalues that come out as -1e-17
         if float(ez[0]) < -n * np.finfo(float).eps * max(float(np.max(np.abs(ez))), 1.0):
             return float("inf"), f"Z is not positive semidefinite (smallest eigenvalue {float(ez[0]):.3g})"
-    M = (lam + eta) * np.eye(n) - Kp + T.T @ Kp @ T - Zs
-    M = 0.5 * (M + M.T)
-    return _g(M, Kp, Zs, D, w, eta, budget, float(loop.noise_logdet))
+    g, _Kp, why = _dual_value(loop, _projector(loop.V), np.asarray(K, dtype=float), Zs, w, lam, eta, budget)
+    return g, why
+
+
+def _dual_value(
+    loop: LinearLoop, P: Array, K: Array, Z: Array, w: float, lam: float, eta: float, budget: float | None,
+) -> tuple[float, Array, str]:
+    """``g`` at ``(P sym(K) P, Z, eta)`` for a symmetric ``Z >= 0`` (the caller's to check), with that K."""
+    T = loop.T
+    Kp: Array = P @ (0.5 * (K + K.T)) @ P
+    M = (lam + eta) * np.eye(loop.n) - Kp + T.T @ Kp @ T - Z
+    g, why = _g(0.5 * (M + M.T), Kp, Z, loop.noise_covariance, w, eta, budget, float(loop.noise_logdet))
+    return g, Kp, why
+
+
+def _psd_part(Y: Array) -> Array:
+    """The projection of a symmetric matrix onto the PSD cone (negative eigenvalues set to 0)."""
+    lam_y, U = np.linalg.eigh(0.5 * (Y + Y.T))
+    return np.asarray((U * np.clip(lam_y, 0.0, None)) @ U.T, dtype=np.float64)
 
 
 def _g(M: Array, K: Array, Z: Array, D: Array, w: float, eta: float, budget: float | None,
@@ -243,7 +255,7 @@ def certify(
     N = U_x[:, :dmax]
     trS = float(np.trace(S))
     use_eta = budget is not None and trS >= budget * (1.0 - 1e-6)
-    direct = None if use_eta else _adjoint_candidate(ev, Sinv, ev_x, U_x, null_rtol * scale, Pj, w, lam, logdet_D)
+    direct = None if use_eta else _adjoint_candidate(ev, Sinv, ev_x, U_x, null_rtol * scale, Pj, w, lam)
     if direct is not None and direct[0] - value <= DIRECT_ENOUGH * max(1.0, abs(value)):
         g, K, Z, d = direct
         return Certificate(g, value, g - value, True,
@@ -303,7 +315,7 @@ def certify(
 
 def _adjoint_candidate(
     ev: LoopEvaluation, Sinv: Array, ev_x: Array, U_x: Array, null_tol: float, Pj: Array,
-    w: float, lam: float, logdet_D: float,
+    w: float, lam: float,
 ) -> tuple[float, Array, Array, int] | None:
     """A dual point from the adjoint state of the candidate, with Z of any null-space dimension.
 
@@ -318,7 +330,7 @@ def _adjoint_candidate(
 
     Returns ``(g, K, Z, d)`` for the best dimension tried, or None when no M was positive definite.
     """
-    n, V, T, D = ev.loop.n, ev.loop.V, ev.loop.T, ev.loop.noise_covariance
+    n, V = ev.loop.n, ev.loop.V
     try:
         with warnings.catch_warnings():  # G only steers the dual point; the bound is evaluated exactly
             warnings.simplefilter("ignore", AccuracyWarning)
@@ -332,16 +344,11 @@ def _adjoint_candidate(
     for d in sorted(dims):
         if d:
             N = U_x[:, :d]
-            Y = -(N.T @ GV) @ np.linalg.pinv(N.T @ V)
-            lam_y, Uy = np.linalg.eigh(0.5 * (Y + Y.T))
-            Z = N @ ((Uy * np.clip(lam_y, 0.0, None)) @ Uy.T) @ N.T
+            Z = N @ _psd_part(-(N.T @ GV) @ np.linalg.pinv(N.T @ V)) @ N.T
             Z = 0.5 * (Z + Z.T)
         else:
             Z = np.zeros((n, n))
-        K = Pj @ (-(G + Z)) @ Pj
-        K = 0.5 * (K + K.T)
-        M = lam * np.eye(n) - K + T.T @ K @ T - Z
-        g, _ = _g(0.5 * (M + M.T), K, Z, D, w, 0.0, None, logdet_D)
+        g, K, _ = _dual_value(ev.loop, Pj, -(G + Z), Z, w, lam, 0.0, None)
         if np.isfinite(g) and (best is None or g < best[0]):
             best = (g, K, Z, d)
     return best
@@ -368,9 +375,7 @@ def _project_theta(theta: Array, pairs: list[tuple[int, int]], d: int, use_eta: 
     """Project Y onto the PSD cone and eta onto eta >= 0."""
     out = theta.copy()
     if d:
-        Y = _y_matrix(theta, pairs, d)
-        lam_y, U = np.linalg.eigh(Y)
-        Yp = (U * np.clip(lam_y, 0.0, None)) @ U.T
+        Yp = _psd_part(_y_matrix(theta, pairs, d))
         for k, (i, j) in enumerate(pairs):
             out[k] = Yp[i, j]
     if use_eta:
