@@ -200,6 +200,39 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
           flush=True)
 
 
+def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:
+    """One state-power budget at scale: the multiplier route against the augmented Lagrangian it replaced.
+
+    ``P`` is ``Tr Sigma`` at the certified optimum of ``PI() - 0.15 StatePower()``, so the budget's
+    optimum is known (strong duality): ``v_pen + 0.15 P`` with multiplier 0.15. Then a trade-off
+    curve (``solvers.tradeoff``, cvxpy backend) with and without warm starts.
+    """
+    loop = make_loop(n, m)
+    tp, pen = timed(lambda: certified_optimum(loop, pictl.PI() - 0.15 * pictl.StatePower()))
+    assert pen.C is not None and pen.value is not None
+    P = float(pictl.StatePower().value(loop, pen.C))
+    exact = pen.value + 0.15 * P
+    cons = [pictl.StatePower() <= P]
+    tn_, new = timed(lambda: certified_optimum(loop, pictl.PI(), cons))
+    to, old = timed(lambda: certified_optimum(loop, pictl.PI(), cons, budget_method="auglag"))  # the route before
+    for name, t, out in (("multiplier route", tn_, new), ("augmented Lagrangian", to, old)):
+        dv = float("nan") if out.value is None else out.value - exact
+        print(f"scale: budget n = {n}, m = {m}: {name} {t:.2f}s ({out.status.value}, value - exact {dv:.1e})",
+              flush=True)
+    print(f"scale: budget n = {n}, m = {m}: multiplier route / augmented Lagrangian {tn_ / to:.2f}x; "
+          f"the penalised solve alone {tp:.2f}s", flush=True)
+    tloop = make_loop(tn, tm)
+    times = {}
+    for warm in (False, True):
+        t, tr = timed(lambda w=warm: solvers.tradeoff(tloop, pictl.StatePower(), levels=levels, backend="cvxpy",
+                                                       warm_start=w))
+        times[warm] = t
+        print(f"scale: tradeoff n = {tn}, m = {tm}, {levels} levels, warm_start={warm}: {t:.2f}s, statuses "
+              f"{sorted({p.status.value for p in tr.points})}, routes {sorted({p.route for p in tr.points})}",
+              flush=True)
+    print(f"scale: tradeoff warm / cold {times[True] / times[False]:.2f}x", flush=True)
+
+
 def big(n: int, m: int) -> None:
     """The certified optimum at n = 500, m = 50 and the baseline's time (issue 20, reported)."""
     loop = make_loop(n, m)
@@ -285,7 +318,8 @@ def scaling_figure(routes: dict[str, tuple[list[int], list[float]]], path: Path)
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes only (a few minutes)")
-    ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm", "big"), help="run one part")
+    ap.add_argument("--only", choices=("table", "multistart", "sweep", "warm", "big", "budget"),
+                    help="run one part")
     ap.add_argument("--no-pure-ipopt", action="store_true",
                     help="skip the pure-IPOPT reference rows of the table and the multistart "
                          "(informational; minutes each at m = 50)")
@@ -303,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
                 multistart_failures([(20, 2), (20, 10)] if small else [(100, 5), (100, 50)], failed)
             elif args.only == "big":
                 big(500, 50)
+            elif args.only == "budget":
+                budget(*((50, 10, 50, 10, 4) if small else (100, 10, 50, 10, 6)))
             elif args.only == "sweep":
                 sweep([10, 20, 30, 40] if small else [10, 20, 30, 50, 100, 150, 200], lifted_max=30,
                       casadi_max=40 if small else 100, lifted_casadi_max=20)
@@ -322,6 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         multistart_failures([(100, 5), (100, 50)], failed)
         sweep([10, 20, 30, 50, 100, 150, 200], lifted_max=30, casadi_max=100, lifted_casadi_max=20)
         warm_sweep(50, 5, [0.1, 0.12, 0.15, 0.2])
+        budget(100, 10, 50, 10, 6)
     if failed:
         print(f"scale: MISSED: {', '.join(failed)}", flush=True)
         return 1

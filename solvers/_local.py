@@ -6,9 +6,12 @@ exact adjoint route (one real Schur factorisation of ``R = T + V C`` for the for
 Lyapunov equation, Eq. 13, and the adjoint one; O(n^3) per evaluation):
 
 * no budget: scipy L-BFGS-B with tight tolerances;
-* budgets ``term <= limit`` (:class:`pictl.Budget`): an augmented Lagrangian whose inner
-  problems are L-BFGS-B runs (``method="auglag"``, default) or SLSQP with the budgets'
-  exact gradients (``method="slsqp"``, for small ``n m``).
+* one budget ``term <= limit`` (:class:`pictl.Budget`) over C: Newton-CG on the penalised
+  objective ``f - eta term`` with ``eta`` found by Newton's method on the budget
+  (``method="penalty-newton"``, :mod:`solvers._budget_newton`);
+* several budgets, or a parameterisation: an augmented Lagrangian whose inner problems are
+  L-BFGS-B runs (``method="auglag"``) or SLSQP with the budgets' exact gradients
+  (``method="slsqp"``, for small ``n m``).
 
 Leaving the stable region (spectral radius of R >= 1, Eq. 13 has no solution) returns a
 huge finite value to the line search, which then backtracks.
@@ -37,8 +40,9 @@ from pictl import (
     spectral_radius,
     stabilizing_controller,
 )
+from solvers._budget_newton import penalty_newton
 from solvers._evaluator import Evaluator
-from solvers._newton_cg import newton_cg
+from solvers._newton_cg import NewtonOutcome, newton_cg, preferred_method
 
 __all__ = [
     "MAX_ITER",
@@ -53,13 +57,14 @@ Array = NDArray[np.float64]
 BAD_VALUE = 1e10
 #: Largest penalty parameter of the augmented Lagrangian (relative budgets ``term / limit - 1``).
 RHO_MAX = 1e7
-#: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems).
+#: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems); above
+#: it one budget over C is met through its multiplier (``penalty-newton``), several by ``auglag``.
 SLSQP_MAX_SIZE = 400
 #: Default iteration limit of each L-BFGS-B run.
 MAX_ITER = 20000
 #: Restarts of L-BFGS-B with scaled variables after a line search that did not converge.
 RESTARTS = 3
-METHODS = ("auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "auglag", "slsqp")
+METHODS = ("auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "penalty-newton", "auglag", "slsqp")
 
 #: ``lbfgs+newton-cg`` hands over from L-BFGS-B to Newton-CG at this gradient max-norm (measured:
 #: ``PI(2) - 0.1 StatePower()`` at n = 100, m = 50 took 26 s with the switch anywhere in 1e-3..1e-2,
@@ -248,16 +253,20 @@ def local_optimum(
         Optimise over ``theta`` with ``C = parameterization.matrix(theta)``; needs ``theta0``.
     theta0 : array_like, optional
         Start of a parameterised solve.
-    method : {"auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "auglag", "slsqp"}
+    method : {"auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "penalty-newton", "auglag", "slsqp"}
         ``lbfgs``: no budgets. ``newton-cg``: no budgets, over C: trust-region Newton-CG on exact
         Hessian-vector products (:mod:`solvers._newton_cg`). ``lbfgs+newton-cg``: no budgets, over
         C: L-BFGS-B until the gradient's max-norm is ``SWITCH_GTOL``, then Newton-CG (its
         quadratic convergence where the objective is concave, without its long steps through a
-        non-concave region far from the optimum). ``auglag``: augmented Lagrangian
+        non-concave region far from the optimum). ``penalty-newton``: one budget with a positive
+        limit, over C: Newton-CG on ``f - eta term``, ``eta`` by Newton on the budget
+        (:func:`solvers._budget_newton.penalty_newton`). ``auglag``: augmented Lagrangian
         with L-BFGS-B inner solves.
-        ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets,
+        ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets;
         with budgets ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50, m = 2 in
-        0.6 s where the augmented Lagrangian takes 5 s), ``auglag`` above.
+        0.7 s where the augmented Lagrangian takes 10 s and ``penalty-newton`` 0.8 s), above it
+        ``penalty-newton`` for one budget over C (n = 100, m = 10: 5-8 s where the augmented
+        Lagrangian took 32-39 s), else ``auglag``.
     gtol, ftol : float
         L-BFGS-B tolerances (projected-gradient max-norm; relative decrease).
     max_iter : int
@@ -284,20 +293,30 @@ def local_optimum(
         raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
     if method in ("lbfgs", "newton-cg", "lbfgs+newton-cg") and cons:
         raise InvalidParameterError(f"method {method!r} takes no budgets: use 'auglag' or 'slsqp'")
-    if method in ("newton-cg", "lbfgs+newton-cg") and parameterization is not None:
+    if method == "penalty-newton" and not (len(cons) == 1 and cons[0].limit > 0.0):
+        raise InvalidParameterError("method 'penalty-newton' takes exactly one budget with a positive limit, "
+                                    f"got {list(cons)!r:.80}")
+    if method in ("newton-cg", "lbfgs+newton-cg", "penalty-newton") and parameterization is not None:
         raise InvalidParameterError(f"method {method!r} optimises over the entries of C: drop parameterization")
     ev = Evaluator(loop, objective, cons, parameterization)
     x0 = _start(loop, ev, C0, theta0)
     if ev.at(x0) is None:
         raise InvalidParameterError(f"C0: the start does not give a stable loop ({ev._err})")
     if method == "auto" and cons:
-        method = "slsqp" if ev.size <= SLSQP_MAX_SIZE else "auglag"
+        if ev.size <= SLSQP_MAX_SIZE:
+            method = "slsqp"
+        elif len(cons) == 1 and cons[0].limit > 0.0 and parameterization is None:
+            method = "penalty-newton"
+        else:
+            method = "auglag"
     if method == "slsqp":
         x, iters, msg, ok, mult = _solve_slsqp(ev, x0, gtol, max_iter)
     elif method == "newton-cg":
         x, iters, msg, ok, mult = _solve_newton(ev, x0, gtol, max_iter)
     elif method == "lbfgs+newton-cg":
         x, iters, msg, ok, mult = _solve_hybrid(ev, x0, gtol, ftol, max_iter, maxcor)
+    elif method == "penalty-newton":
+        x, iters, msg, ok, mult = _solve_penalty(ev, x0, gtol, ftol, max_iter, maxcor, multipliers)
     elif cons:
         x, iters, msg, ok, mult = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
     else:
@@ -380,6 +399,32 @@ def _solve_hybrid(
     if v2 is None or (v1 is not None and v2 < v1):  # pragma: no cover - Newton-CG accepts only increases
         return x1, it1, f"{msg1}; then {msg2} (not kept)", ok1, ()
     return x2, it1 + it2, f"{msg1} (to {SWITCH_GTOL:g}); then {msg2}", ok2, ()
+
+
+def _solve_penalty(
+    ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int,
+    multipliers: Sequence[float] | None,
+) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+    """One budget by Newton on its multiplier; each penalised problem by Newton-CG (the first one of a
+    multi-step PI after L-BFGS-B to ``SWITCH_GTOL``, as :func:`_solve_hybrid` does)."""
+    presolve = [preferred_method(ev.objective) == "lbfgs+newton-cg"]
+    lbfgs_iters = [0]
+
+    def inner(objective: Objective, C: Array, g: float) -> NewtonOutcome:
+        if presolve[0] and g < SWITCH_GTOL:
+            presolve[0] = False
+            sub = Evaluator(ev.loop, objective)
+            x1, it1, _, _, _ = _solve_free(sub, C.ravel(), SWITCH_GTOL, ftol, max_iter, maxcor)
+            lbfgs_iters[0] += it1
+            ev.count += sub.count
+            C = sub.matrix(x1)
+        return newton_cg(ev.loop, objective, C, gtol=g, max_iter=min(max_iter, 1000))
+
+    eta0 = float(multipliers[0]) if multipliers is not None and len(multipliers) == 1 else None
+    out = penalty_newton(ev.loop, ev.objective, ev.constraints[0], ev.matrix(x0), inner, gtol=gtol, eta0=eta0)
+    ev.count += out.evaluations + out.solves
+    return (out.C.ravel(), out.iterations + lbfgs_iters[0], f"Newton on the budget's multiplier: {out.message}",
+            out.converged, (out.eta,))
 
 
 def _solve_auglag(

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
-__all__ = ["STALLED", "NewtonOutcome", "newton_cg", "preferred_method"]
+__all__ = ["STALLED", "NewtonOutcome", "Preconditioner", "newton_cg", "preferred_method", "steihaug"]
 
 Array = NDArray[np.float64]
 
@@ -100,7 +100,7 @@ def preferred_method(objective: Objective) -> str:
     return "newton-cg" if one_step else "lbfgs+newton-cg"
 
 
-class _Preconditioner:
+class Preconditioner:
     """``M[dC] = A dC Sigma`` with ``A = V^T Q V`` and its inverse (Cholesky of both factors)."""
 
     def __init__(self, ev: LoopEvaluation) -> None:
@@ -139,8 +139,8 @@ def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEva
     return (ev, v) if np.isfinite(v) else "unstable"
 
 
-def _steihaug(
-    hess: HessianAtPoint, prec: _Preconditioner, g: Array, radius: float, tol: float, max_cg: int,
+def steihaug(
+    hess: HessianAtPoint, prec: Preconditioner, g: Array, radius: float, tol: float, max_cg: int,
     enough: float = 0.0,
 ) -> tuple[Array, Array, bool, int]:
     """Approximately minimise ``-<g, p> - <p, H p> / 2`` (H the objective's Hessian) within ``|p|_M <= radius``.
@@ -148,6 +148,9 @@ def _steihaug(
     CG stops when the preconditioned residual is at most ``tol``, or when the model's gradient
     at ``p`` has max-norm at most ``enough`` (the step then reaches the outer stopping test, and
     further CG iterations would only polish below it).
+
+    With ``radius = inf`` there is no trust region: CG solves ``-H p = g`` and ``on_boundary``
+    reports negative curvature (``p`` is then the last iterate before it).
 
     Returns ``(p, Hp, on_boundary, cg_iterations)``; ``Hp`` is the objective's Hessian applied to ``p``.
     """
@@ -163,11 +166,13 @@ def _steihaug(
         Bd = -hess.product(d)
         dBd = float(np.sum(d * Bd))
         if dBd <= 0.0:
+            if not np.isfinite(radius):  # no trust region: report the negative curvature, at p
+                return p, -Bp, True, k
             tau = _to_boundary(prec, p, d, radius)
             return p + tau * d, -(Bp + tau * Bd), True, k
         alpha = rz / dBd
         p_new = p + alpha * d
-        if float(np.sum(p_new * prec.apply(p_new))) >= radius * radius:
+        if np.isfinite(radius) and float(np.sum(p_new * prec.apply(p_new))) >= radius * radius:
             tau = _to_boundary(prec, p, d, radius)
             return p + tau * d, -(Bp + tau * Bd), True, k
         p, Bp = p_new, Bp + alpha * Bd
@@ -181,7 +186,7 @@ def _steihaug(
     return p, -Bp, False, k
 
 
-def _to_boundary(prec: _Preconditioner, p: Array, d: Array, radius: float) -> float:
+def _to_boundary(prec: Preconditioner, p: Array, d: Array, radius: float) -> float:
     """``tau >= 0`` with ``|p + tau d|_M = radius``."""
     Mp, Md = prec.apply(p), prec.apply(d)
     a = float(np.sum(d * Md))
@@ -248,7 +253,7 @@ def newton_cg(
     ev = LoopEvaluation(loop, C0)
     hess = HessianAtPoint(objective, ev)
     f, C = hess.value, np.array(C0, dtype=float)
-    prec = _Preconditioner(ev)
+    prec = Preconditioner(ev)
     g = hess.gradient
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
     radius = RADIUS0 * max(gnorm, 1e-3)  # first step: relative to the length of the preconditioned gradient
@@ -263,7 +268,7 @@ def newton_cg(
             break
         # forcing sequence: superlinear convergence (eta ~ sqrt of the gradient's norm)
         tol = min(ETA_MAX, np.sqrt(gnorm)) * gnorm
-        p, Hp, boundary, k = _steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
+        p, Hp, boundary, k = steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
         products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
         evaluated = _evaluate(loop, objective, C + p)
@@ -286,7 +291,7 @@ def newton_cg(
             C = C + p
             try:
                 hess = HessianAtPoint(objective, ev)
-                prec = _Preconditioner(ev)
+                prec = Preconditioner(ev)
             except _ERRORS as exc:  # pragma: no cover - the value at this point was finite
                 msg = f"stopped: {exc}"
                 break

@@ -11,7 +11,11 @@ exactly the result of ``solvers.maximize(loop, pictl.PI(tau), backend, constrain
   the relaxation is tight);
 * CasADi (``backend="casadi"``, ``tau > 1``, or CasADi-only options): local optima, warm-started
   from the previous point's controller (``initial=[C_prev]``; later points then use
-  ``starts=1``, a continuation, unless ``starts`` is given). The convex backend takes no start.
+  ``starts=1``, a continuation, unless ``starts`` is given).
+* the convex backend's controller-space route (large loops, :func:`solvers.convex.routes.plan`)
+  starts each point from the previous point's controller too (``initial=C_prev``): its
+  one-budget solve (:mod:`solvers._budget_newton`) reads the previous multiplier off that
+  start, so a point costs a few warm penalised Newton solves. The lifted routes take no start.
 
 Automatic levels
 ----------------
@@ -363,10 +367,27 @@ def _reach(loop: LinearLoop, term: StatePower | MotorPower, include: Sequence[Ar
     return max(powers, default=None)
 
 
-def _resolve(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl.Budget], backend: str,
-             options: Mapping[str, Any]) -> str:
-    """The backend :func:`solvers.maximize` will use for these arguments (decided by ``choose``)."""
-    return choose(backend, loop, objective, tuple(cons), options)[0].name
+def _warm_options(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl.Budget], backend: str,
+                  options: Mapping[str, Any], C_prev: Array) -> dict[str, Any]:
+    """``options`` with the previous point's controller as the start, where the route that runs takes one.
+
+    The backend is the one :func:`solvers.maximize` will use for these arguments (decided by
+    ``choose``); a start the caller gave (``initial``) is kept.
+    """
+    opts = dict(options)
+    if "initial" in options:
+        return opts
+    chosen, parsed = choose(backend, loop, objective, tuple(cons), options)
+    if chosen.name == "casadi":
+        opts["initial"] = [C_prev]
+        opts.setdefault("starts", 1)
+    elif chosen.name == "cvxpy":
+        from solvers.convex.problem import analyse
+        from solvers.convex.routes import takes_start
+
+        if takes_start(loop, parsed, analyse(loop, objective, tuple(cons)).motor):
+            opts["initial"] = C_prev
+    return opts
 
 
 def tradeoff(
@@ -397,7 +418,8 @@ def tradeoff(
     span : float, default 10
         Upper end of the automatic levels (module docstring).
     warm_start : bool, default True
-        Start each CasADi point from the previous point's controller.
+        Start each point from the previous point's controller where the route takes a start
+        (CasADi; the convex backend's controller-space route).
     include : sequence of (m, n) controllers, optional
         Controllers whose power the automatic levels must reach (:func:`default_levels`'s
         ``reach``), so that their points sit within the curve; default the LQR gain of
@@ -443,10 +465,8 @@ def tradeoff(
     for level in arr:
         cons = [term <= float(level)]
         opts = dict(options)
-        if warm_start and prev is not None and prev.ok and prev.C is not None \
-                and _resolve(loop, objective, cons, backend, opts) == "casadi" and "initial" not in options:
-            opts["initial"] = [np.asarray(prev.C)]
-            opts.setdefault("starts", 1)
+        if warm_start and prev is not None and prev.ok and prev.C is not None:
+            opts = _warm_options(loop, objective, cons, backend, options, np.asarray(prev.C))
         res = maximize(loop, objective, backend, constraints=cons, **opts)
         points.append(res)
         if res.ok and res.C is not None:

@@ -67,7 +67,7 @@ class WarmStart:
     C : ndarray (m, n)
         The previous optimum (used as the start when it stabilises the new loop).
     multipliers : tuple of float
-        The previous budget multipliers (augmented-Lagrangian start).
+        The previous budget multipliers (the start of the multiplier route or the augmented Lagrangian).
     """
 
     C: Array
@@ -136,14 +136,15 @@ def certified_optimum(
     max_rounds: int = 3,
     verbose: bool = False,
     max_iter: int | None = None,
+    budget_method: str = "auto",
 ) -> CertifiedOutcome:
     """Global optimum by a local solve over C plus the Lagrange dual certificate.
 
     1. :func:`solvers._local.local_optimum` from ``C0`` (else ``warm.C`` when it stabilises
        this loop, else :func:`pictl.stabilizing_controller`) with ``gtol``: trust-region
        Newton-CG on exact Hessian-vector products without budgets (one-step PI:
-       :func:`solvers._newton_cg.preferred_method`),
-       else the augmented Lagrangian or SLSQP;
+       :func:`solvers._newton_cg.preferred_method`), with one budget Newton on its multiplier
+       (:mod:`solvers._budget_newton`), else the augmented Lagrangian or SLSQP;
     2. :func:`certify` at the result;
     3. if the gap exceeds ``verify_tol * max(1, |bound|)``: polish (the local solve again from
        its end point with a 100x tighter ``gtol`` and the dual refined by more Newton steps)
@@ -168,6 +169,9 @@ def certified_optimum(
         Print one line per round (local solve, gap, null-space dimension of the certificate).
     max_iter : int, optional
         L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._local.local_optimum`).
+    budget_method : {"auto", "penalty-newton", "auglag", "slsqp"}
+        The local method with budgets (:func:`solvers._local.local_optimum`; ``auto``: SLSQP on
+        small problems, else Newton on the multiplier of one budget, else the augmented Lagrangian).
 
     Returns
     -------
@@ -202,7 +206,7 @@ def certified_optimum(
             t1 = time.perf_counter()
             local = local_optimum(loop, objective, cons, C0=x_start, gtol=g, ftol=min(1e-12, g * 1e-6),
                                   multipliers=mult, max_iter=MAX_ITER if max_iter is None else max_iter,
-                                  method=preferred_method(objective) if not cons else "auto")
+                                  method=preferred_method(objective) if not cons else budget_method)
             timings["local"] += time.perf_counter() - t1
             if why_not is not None:
                 break

@@ -17,7 +17,8 @@ import numpy as np
 from pictl import LinearLoop
 from solvers.convex.options import ConvexOptions
 
-__all__ = ["AUTO_CSPACE_ROWS", "LIFTED_MAX_ROWS", "MOTOR_LIFTED_MAX_ROWS", "RoutePlan", "lifted_rows", "plan"]
+__all__ = ["AUTO_CSPACE_ROWS", "LIFTED_MAX_ROWS", "MOTOR_LIFTED_MAX_ROWS", "RoutePlan", "lifted_rows", "plan",
+           "takes_start"]
 
 #: ``method="auto"`` takes the controller-space route above this many equality rows ``q``; at
 #: and below it the lifted Newton method (measured in bench/bench_scale.py: the two are within
@@ -65,3 +66,8 @@ def plan(loop: LinearLoop, opts: ConvexOptions, motor: bool) -> RoutePlan:
     if not cspace:
         return RoutePlan("lifted", None)
     return RoutePlan("cspace", None if opts.method == "cspace" or rows > LIFTED_MAX_ROWS else "lifted")
+
+
+def takes_start(loop: LinearLoop, opts: ConvexOptions, motor: bool) -> bool:
+    """Whether the route that runs first uses ``opts.initial`` (only the controller-space route does)."""
+    return plan(loop, opts, motor).first == "cspace"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
@@ -88,6 +89,34 @@ def test_casadi_curve_is_warm_started_and_matches_certified_curve() -> None:
     sep = solvers.maximize(LOOP, pictl.PI(), "casadi", constraints=[pictl.StatePower() <= float(convex.levels[1])],
                            initial=[local.points[0].C], starts=1)
     assert local.points[1].value == pytest.approx(sep.value, rel=1e-9)
+
+
+def test_convex_curve_at_scale_is_warm_started_on_the_controller_space_route(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # n - rank V = 15: 120 rows of the lifted program, so the cvxpy backend runs the route over C
+    loop = pictl.random_loop(16, 1, seed=4, spectral_radius=0.7)
+    levels = default_levels(loop, pictl.StatePower(), 3)
+    cold = solvers.tradeoff(loop, pictl.StatePower(), levels=levels, backend="cvxpy", warm_start=False)
+    starts: list[object] = []
+    module = importlib.import_module("solvers.tradeoff")  # the name solvers.tradeoff is the function
+    real = module.maximize
+
+    def spy(*args: object, **kwargs: object) -> solvers.Result:
+        starts.append(kwargs.get("initial"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, "maximize", spy)
+    warm = solvers.tradeoff(loop, pictl.StatePower(), levels=levels, backend="cvxpy")
+    assert all(p.route == "cspace+dual" and p.status is solvers.Status.OPTIMAL for p in warm.points)
+    assert starts[0] is None
+    for k in (1, 2):  # each later point starts from the previous point's controller
+        np.testing.assert_array_equal(starts[k], warm.points[k - 1].C)
+    np.testing.assert_allclose(warm.values, cold.values, rtol=1e-9)
+    # the lifted route takes no start, so a small loop's curve passes none
+    starts.clear()
+    solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.8, 1.5], backend="cvxpy")
+    assert starts == [None, None]
 
 
 def test_tau_two_curve_uses_casadi() -> None:

@@ -1,0 +1,272 @@
+"""One budget through its multiplier: Newton-CG on ``f - eta term``, ``eta`` by Newton on the budget.
+
+A local maximum of ``f(C)`` subject to one budget ``g(C) = term(C) <= P`` with the budget active
+is a stationary point of the penalised objective ``f - eta g`` (Eq. 28 with the multiplier as the
+penalty) at the multiplier ``eta > 0`` for which ``g(C(eta)) = P``. Along the path of penalised
+optima the implicit-function theorem gives
+
+    dC/deta = H^{-1} grad g,   dg/deta = <grad g, H^{-1} grad g> < 0,
+
+with ``H`` the (negative definite) Hessian of ``f - eta g`` at ``C(eta)``: one conjugate-gradient
+solve on pictl's exact Hessian-vector products (:class:`pictl.HessianAtPoint`). So ``eta`` is
+found by Newton's method on ``phi(eta) = g(C(eta)) / P - 1`` in ``log eta`` (steps capped at a
+factor of 10, bisection inside the bracket once both signs are seen), each penalised problem is
+solved by trust-region Newton-CG (:func:`solvers._newton_cg.newton_cg`) from the tangent
+prediction ``C + dC/deta d eta``, and early penalised solves stop at a looser gradient test.
+
+Measured (bench/bench_scale.py, ``--only budget``): ``PI()`` under ``StatePower() <= P`` at
+n = 100, m = 10 in 4 penalised solves, against 3171 L-BFGS-B iterations of the augmented
+Lagrangian. For the convex case (one-step PI, state-power budget) the point is the global
+optimum, which the caller's certificate checks; otherwise it is a KKT point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pictl import Budget, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, spectral_radius
+from solvers._newton_cg import STALLED, NewtonOutcome, Preconditioner, steihaug
+
+__all__ = ["BUDGET_RTOL", "MultiplierOutcome", "penalty_newton"]
+
+Array = NDArray[np.float64]
+
+#: The budget is met when ``|g / P - 1|`` is at most this (and the last penalised solve was at ``gtol``).
+BUDGET_RTOL = 1e-10
+#: Penalised solves while ``eta`` is still far from its value stop at this gradient max-norm (at most).
+LOOSE_GTOL = 1e-4
+#: Newton steps in ``log eta`` are capped at this (a factor of 10).
+STEP_CAP = math.log(10.0)
+#: The tangent solve stops at this relative residual (in the preconditioner's norm): the multiplier's
+#: Newton step needs a few digits of ``dg/deta`` only.
+TANGENT_RTOL = 1e-3
+#: A penalised solve at the looser tolerance brackets the multiplier only where ``|phi|`` exceeds this.
+SURE_SIGN = 1e-3
+#: Multiplier updates at most.
+MAX_OUTER = 40
+#: Failed penalised solves tolerated (each moves the multiplier by a factor of 10 or into its bracket).
+MAX_FAILURES = 8
+#: Below this multiple of the first ``eta`` the budget is taken as inactive and ``eta = 0`` is tried.
+ETA_FLOOR = 1e-12
+
+#: A penalised solve from a start at a gradient tolerance: ``inner(objective, C, gtol)``.
+InnerSolve = Callable[[Objective, Array, float], NewtonOutcome]
+
+
+@dataclass(frozen=True)
+class MultiplierOutcome:
+    """End of :func:`penalty_newton`.
+
+    Attributes
+    ----------
+    C : ndarray (m, n)
+        The last penalised optimum.
+    eta : float
+        Its multiplier (the penalty on the budgeted term).
+    phi : float
+        ``term(C) / limit - 1`` there (<= 0: the budget holds).
+    iterations : int
+        Newton-CG iterations over all penalised solves.
+    products : int
+        Hessian-vector products (penalised solves and the tangent solves).
+    solves : int
+        Penalised solves.
+    evaluations : int
+        Points evaluated by the penalised solves.
+    converged : bool
+        The last penalised solve met ``gtol`` and the budget holds to :data:`BUDGET_RTOL`
+        (or ``eta = 0`` and the budget holds).
+    message : str
+    """
+
+    C: Array
+    eta: float
+    phi: float
+    iterations: int
+    products: int
+    solves: int
+    evaluations: int
+    converged: bool
+    message: str
+
+
+def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array) -> tuple[Array | None, float, int]:
+    """``(dC/deta, dg/deta, products)`` at a penalised optimum; ``dC/deta`` is None where the Hessian
+    is not negative definite.
+
+    Solves ``H p = -grad g`` (``dC/deta = -p``) by the Newton route's preconditioned CG
+    (:func:`solvers._newton_cg.steihaug` without a trust region) to the relative residual
+    :data:`TANGENT_RTOL` in the preconditioner's norm.
+    """
+    ev = LoopEvaluation(loop, C)
+    hess = HessianAtPoint(penalised, ev)
+    prec = Preconditioner(ev)
+    b = np.asarray(budget.term.gradient(loop, C), dtype=float)
+    size = math.sqrt(float(np.sum(b * prec.solve(b))))
+    p, _, negative, k = steihaug(hess, prec, b, math.inf, TANGENT_RTOL * size, b.size)
+    if negative:
+        return None, float("nan"), k
+    return -p, -float(np.sum(b * p)), k
+
+
+def _reciprocal_step(phi: float, dphi: float) -> float:
+    """The step in ``log eta`` to the root of ``phi`` from the model ``g / P = a / eta + b``.
+
+    ``phi = g / P - 1`` and ``dphi = d phi / d log eta < 0`` fix ``a`` and ``b``; a power budget
+    grows like ``1 / eta`` as the penalty vanishes, which the model follows and a Newton step in
+    ``log eta`` does not (from a multiplier at half its value that step undershoots by about half).
+    Where the model has no root (``b >= 1``) the Newton step in ``log eta``.
+    """
+    a = -dphi  # a / eta in units of P
+    b = phi + 1.0 - a
+    if b < 1.0:
+        return math.log(a / (1.0 - b))
+    return -phi / dphi
+
+
+def _between(lo: float, hi: float | None, guess: float) -> float:
+    """A multiplier strictly inside the bracket ``(lo, hi)`` (``guess`` without an upper end)."""
+    if hi is None:
+        return guess
+    return math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+
+
+def _stable(loop: LinearLoop, C: Array) -> bool:
+    return bool(float(spectral_radius(loop.T + loop.V @ C)) < 1.0)
+
+
+def penalty_newton(
+    loop: LinearLoop,
+    objective: Objective,
+    budget: Budget,
+    C0: Array,
+    inner: InnerSolve,
+    *,
+    gtol: float,
+    eta0: float | None = None,
+) -> MultiplierOutcome:
+    """Maximise ``objective`` subject to one budget by Newton on its multiplier (module docstring).
+
+    Parameters
+    ----------
+    loop : pictl.LinearLoop
+    objective : pictl.Objective
+        Any objective with second derivatives over C (all of pictl's).
+    budget : pictl.Budget
+        ``term <= limit`` with ``limit > 0``.
+    C0 : ndarray (m, n)
+        A stabilising start.
+    inner : callable
+        ``inner(penalised_objective, C, gtol) -> NewtonOutcome``: one penalised solve.
+    gtol : float
+        Gradient max-norm of the last penalised solve.
+    eta0 : float, optional
+        First multiplier (a warm start); default the least-squares multiplier
+        ``<grad f, grad g> / |grad g|^2`` at ``C0`` (exact at a penalised optimum of a related
+        problem), else ``(|f| + 1) / limit`` (for example at ``C = 0`` under a motor-power budget,
+        where the term and its gradient vanish).
+
+    Returns
+    -------
+    MultiplierOutcome
+
+    Raises
+    ------
+    pictl.PictlError
+        ``C0`` does not give a stable loop.
+    """
+    P = float(budget.limit)
+    term = budget.term
+    if eta0 is None or not eta0 > 0.0:
+        f0, gf = objective.value_and_gradient(loop, C0)
+        g0, gg = term.value_and_gradient(loop, C0)
+        ls = float(np.sum(gf * gg)) / max(float(np.sum(gg * gg)), 1e-300)
+        eta0 = ls if ls > 0.0 and np.isfinite(ls) else (abs(float(f0)) + 1.0) / P
+    eta = first = float(eta0)
+    floor = ETA_FLOOR * first
+    C = np.array(C0, dtype=float)
+    good = C.copy()  # the last start known to be stable
+    lo: float | None = None  # largest eta seen with the budget violated
+    hi: float | None = None  # smallest eta seen with the budget slack
+    iterations = products = solves = evaluations = failures = 0
+    phi = float("inf")
+    last = "no penalised solve ran"
+    for _ in range(MAX_OUTER):
+        g_k = gtol if eta == 0.0 or abs(phi) <= 1e-6 else max(gtol, min(LOOSE_GTOL, 1e-2 * abs(phi)))
+        penalised = objective - eta * term if eta > 0.0 else objective
+        out = inner(penalised, C, g_k)
+        solves += 1
+        iterations += out.iterations
+        products += out.products
+        evaluations += out.evaluations
+        last = out.message
+        if not out.converged or STALLED in out.message:
+            failures += 1
+            if failures > MAX_FAILURES:
+                return MultiplierOutcome(out.C, eta, phi, iterations, products, solves, evaluations, False,
+                                         f"{failures} penalised solves failed (eta {eta:.6g}); last: {last}")
+            # an end point that breaks the budget, or one at the stability boundary (a tiny penalty, or
+            # none at all): the multiplier must grow; else the penalty dominates and it must shrink.
+            # Restart from the last stable start.
+            if STALLED in out.message or float(term.value(loop, out.C)) > P:
+                lo = eta if lo is None else max(lo, eta)
+                eta = _between(lo, hi, 10.0 * max(eta, first))
+            else:
+                hi = eta if hi is None else min(hi, eta)
+                eta = _between(0.0 if lo is None else lo, hi, 0.1 * eta)
+            C = good.copy()
+            continue
+        C = out.C
+        good = C.copy()
+        phi = float(term.value(loop, C)) / P - 1.0
+        if eta == 0.0:
+            if phi <= 0.0:
+                return MultiplierOutcome(C, 0.0, phi, iterations, products, solves, evaluations, True,
+                                         f"the budget is inactive (multiplier 0) after {solves} penalised "
+                                         f"solves; last: {last}")
+            lo = 0.0  # the unpenalised optimum breaks the budget
+            eta = _between(lo, hi, first)
+            continue
+        if abs(phi) <= BUDGET_RTOL:
+            if g_k == gtol:
+                return MultiplierOutcome(C, eta, phi, iterations, products, solves, evaluations, True,
+                                         f"multiplier {eta:.12g} meets the budget to {abs(phi):.1e} (relative) "
+                                         f"after {solves} penalised solves; last: {last}")
+            continue  # the same eta once more at the final tolerance
+        if g_k == gtol or abs(phi) > SURE_SIGN:  # a loosely solved point near the root brackets nothing
+            if phi > 0.0:
+                lo = eta if lo is None else max(lo, eta)
+            else:
+                hi = eta if hi is None else min(hi, eta)
+        dC, dg, k = _tangent(loop, penalised, budget, C)
+        products += k
+        dphi = eta * dg / P  # d phi / d log eta (NaN where the Hessian is not negative definite)
+        if dC is not None and dphi < 0.0:
+            step = _reciprocal_step(phi, dphi)
+        else:  # not concave here: move by a factor of 2 the way the sign says
+            step = math.log(2.0) if phi > 0.0 else -math.log(2.0)
+        new = eta * math.exp(max(-STEP_CAP, min(STEP_CAP, step)))
+        if lo is not None and hi is not None and not lo < new < hi:
+            new = _between(lo, hi, new)
+        if new < floor and lo is None:
+            new = 0.0  # the budget looks inactive: try the unpenalised problem
+        pred = None if dC is None else C + dC * (new - eta)
+        if pred is not None and _stable(loop, pred):
+            C = pred
+        elif abs(phi) <= 1e-6:
+            # no tangent to follow: a step along grad g to the budget (the Lagrangian's gradient moves
+            # by its Hessian times a step of relative size |phi|, below what the penalised solve resolves)
+            gg = np.asarray(term.gradient(loop, C), dtype=float)
+            corr = C - (phi * P / max(float(np.sum(gg * gg)), 1e-300)) * gg
+            if _stable(loop, corr):
+                C = corr
+        eta = new
+    return MultiplierOutcome(C, eta, phi, iterations, products, solves, evaluations, False,
+                             f"no multiplier met the budget after {MAX_OUTER} updates (last |g/P - 1| "
+                             f"{abs(phi):.2e}, eta {eta:.6g}); last: {last}")
+

@@ -1,0 +1,141 @@
+"""One budget through its multiplier (solvers._budget_newton): the KKT correspondence with the
+penalised problem, inactive budgets, motor power and multi-step PI, warm multipliers, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pictl
+import solvers
+from solvers._budget_newton import penalty_newton
+from solvers._local import SLSQP_MAX_SIZE, local_optimum
+from solvers._newton_cg import NewtonOutcome, newton_cg
+from solvers.convex.local_dual import certified_optimum
+
+
+def small_loop() -> pictl.LinearLoop:
+    return pictl.random_loop(4, 2, seed=1, spectral_radius=0.6)
+
+
+def penalised_optimum(loop: pictl.LinearLoop, lam: float) -> tuple[float, float, np.ndarray]:
+    """``(value, Tr Sigma, C)`` of ``max PI - lam StatePower`` (certified by the lifted program)."""
+    res = solvers.maximize(loop, pictl.PI() - lam * pictl.StatePower(), "cvxpy")
+    assert res.status is solvers.Status.OPTIMAL
+    C = np.asarray(res.C)
+    return float(res.value), float(pictl.StatePower().value(loop, C)), C
+
+
+def test_the_multiplier_of_a_budget_at_a_penalised_optimum_is_the_penalty() -> None:
+    # strong duality of the convex program: with P = Tr Sigma at the optimum of PI - 0.3 StatePower,
+    # max PI s.t. Tr Sigma <= P is attained there, with multiplier 0.3 and value v_pen + 0.3 P
+    loop = small_loop()
+    v_pen, P, _ = penalised_optimum(loop, 0.3)
+    out = local_optimum(loop, pictl.PI(), (pictl.StatePower() <= P,), method="penalty-newton")
+    assert out.converged, out.message
+    assert out.violation <= 1e-9
+    assert out.multipliers[0] == pytest.approx(0.3, rel=1e-6)
+    assert out.value == pytest.approx(v_pen + 0.3 * P, rel=1e-9)
+    assert "Newton on the budget's multiplier" in out.message
+
+
+@pytest.mark.parametrize("method", ["slsqp", "penalty-newton"])
+def test_an_inactive_budget_has_multiplier_zero(method: str) -> None:
+    loop = small_loop()
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    v_pen, P, _ = penalised_optimum(loop, 0.3)
+    out = local_optimum(loop, obj, (pictl.StatePower() <= 2.0 * P,), method=method, gtol=1e-8)
+    assert out.converged, out.message
+    assert out.value == pytest.approx(v_pen, abs=1e-8)
+    assert out.multipliers[0] == pytest.approx(0.0, abs=1e-8)
+    if method == "penalty-newton":
+        assert "the budget is inactive (multiplier 0)" in out.message
+
+
+@pytest.mark.parametrize(
+    ("objective", "term"),
+    [
+        (pictl.PI() - 0.1 * pictl.StatePower(), pictl.MotorPower()),
+        (pictl.PI(2), pictl.StatePower()),
+    ],
+    ids=["motor-budget", "pi2-state-budget"],
+)
+def test_agrees_with_slsqp_on_other_budgets(objective: pictl.Objective, term: pictl.Term) -> None:
+    # a KKT point: SLSQP started there stays, with the same multiplier (PI(2) is not concave, so
+    # the two methods from one cold start may end at different KKT points: here 0.322 and 0.287)
+    loop = pictl.random_loop(5, 2, seed=3, spectral_radius=0.7)
+    P = 0.9 * float(term.value(loop, local_optimum(loop, objective - 0.2 * term).C))
+    cons = (term <= P,)
+    out = local_optimum(loop, objective, cons, method="penalty-newton", gtol=1e-8)
+    ref = local_optimum(loop, objective, cons, method="slsqp", gtol=1e-10, C0=out.C)
+    assert ref.converged and out.converged, (ref.message, out.message)
+    assert out.violation <= 1e-9
+    assert out.value == pytest.approx(ref.value, abs=1e-8)
+    assert out.multipliers[0] == pytest.approx(ref.multipliers[0], rel=1e-5)
+    assert out.multipliers[0] > 0.0
+
+
+def _counting_inner(loop: pictl.LinearLoop, calls: list[float]):
+    def inner(objective: pictl.Objective, C: np.ndarray, g: float) -> NewtonOutcome:
+        calls.append(g)
+        return newton_cg(loop, objective, C, gtol=g)
+
+    return inner
+
+
+def test_a_warm_multiplier_needs_no_multiplier_update() -> None:
+    loop = small_loop()
+    _, P, C = penalised_optimum(loop, 0.3)
+    calls: list[float] = []
+    out = penalty_newton(loop, pictl.PI(), pictl.StatePower() <= P, C, _counting_inner(loop, calls),
+                         gtol=1e-7, eta0=0.3)
+    assert out.converged, out.message
+    assert out.eta == pytest.approx(0.3, rel=1e-6)
+    assert out.solves <= 3  # a solve at the looser tolerance, one Newton step on eta, the last at gtol
+    assert calls[-1] == 1e-7
+
+
+def test_a_multiplier_far_too_small_still_reaches_the_budget() -> None:
+    # at eta = 1e-6 the penalised optimum sits near the stability boundary; the iteration grows eta
+    loop = small_loop()
+    v_pen, P, _ = penalised_optimum(loop, 0.3)
+    calls: list[float] = []
+    out = penalty_newton(loop, pictl.PI(), pictl.StatePower() <= P, pictl.stabilizing_controller(loop),
+                         _counting_inner(loop, calls), gtol=1e-8, eta0=1e-6)
+    assert out.converged, out.message
+    assert out.eta == pytest.approx(0.3, rel=1e-6)
+    assert pictl.PI().value(loop, out.C) == pytest.approx(v_pen + 0.3 * P, rel=1e-9)
+
+
+def test_auto_meets_one_budget_at_scale_through_its_multiplier() -> None:
+    # above SLSQP_MAX_SIZE decision variables; the certificate closes the gap at the KKT point
+    loop = pictl.random_loop(41, 10, seed=2, spectral_radius=0.8)
+    assert loop.m * loop.n > SLSQP_MAX_SIZE
+    pen = certified_optimum(loop, pictl.PI() - 0.15 * pictl.StatePower())
+    assert pen.status is solvers.Status.OPTIMAL and pen.C is not None and pen.value is not None
+    P = float(pictl.StatePower().value(loop, pen.C))
+    out = certified_optimum(loop, pictl.PI(), [pictl.StatePower() <= P])
+    assert out.status is solvers.Status.OPTIMAL, out.message
+    assert out.local is not None and "Newton on the budget's multiplier" in out.local.message
+    assert out.value == pytest.approx(pen.value + 0.15 * P, rel=1e-9)
+    assert out.local.multipliers[0] == pytest.approx(0.15, rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("constraints", "match"),
+    [
+        ((), "exactly one budget"),
+        ((pictl.StatePower() <= 5.0, pictl.MotorPower() <= 1.0), "exactly one budget"),
+        ((pictl.MotorPower() <= 0.0,), "positive limit"),
+    ],
+)
+def test_bad_budgets_are_refused(constraints: tuple[pictl.Budget, ...], match: str) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match=match):
+        local_optimum(small_loop(), pictl.PI(), constraints, method="penalty-newton")
+
+
+def test_a_parameterisation_is_refused() -> None:
+    loop = pictl.LinearLoop(0.4 * pictl.rotation(0.8), np.eye(2), np.eye(2))
+    with pytest.raises(pictl.InvalidParameterError, match="drop parameterization"):
+        local_optimum(loop, pictl.PI(), (pictl.StatePower() <= 5.0,), method="penalty-newton",
+                      parameterization=pictl.Rotation(), theta0=[0.1, 0.3])
