@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, spectral_radius
-from solvers._newton_cg import STALLED, NewtonOutcome, Preconditioner, steihaug
+from solvers._newton_cg import NewtonOutcome, Preconditioner, stationarity_tol, steihaug
 
 __all__ = ["BUDGET_RTOL", "MultiplierOutcome", "penalty_newton"]
 
@@ -49,8 +49,11 @@ TANGENT_RTOL = 1e-3
 SURE_SIGN = 1e-3
 #: Multiplier updates at most.
 MAX_OUTER = 40
-#: Failed penalised solves tolerated (each moves the multiplier by a factor of 10 or into its bracket).
+#: Failed penalised solves tolerated (each moves the multiplier by a factor of 10, or inside its
+#: bracket, the way the failed end point says; near the root it is solved again at the final tolerance).
 MAX_FAILURES = 8
+#: Above this multiple of the first ``eta`` with the budget still broken, the budget is called infeasible.
+ETA_CEIL = 1e10
 #: Below this multiple of the first ``eta`` the budget is taken as inactive and ``eta = 0`` is tried.
 ETA_FLOOR = 1e-12
 
@@ -184,20 +187,29 @@ def penalty_newton(
     term = budget.term
     if eta0 is None or not eta0 > 0.0:
         f0, gf = objective.value_and_gradient(loop, C0)
-        g0, gg = term.value_and_gradient(loop, C0)
+        _, gg = term.value_and_gradient(loop, C0)
         ls = float(np.sum(gf * gg)) / max(float(np.sum(gg * gg)), 1e-300)
         eta0 = ls if ls > 0.0 and np.isfinite(ls) else (abs(float(f0)) + 1.0) / P
     eta = first = float(eta0)
     floor = ETA_FLOOR * first
     C = np.array(C0, dtype=float)
-    good = C.copy()  # the last start known to be stable
-    lo: float | None = None  # largest eta seen with the budget violated
-    hi: float | None = None  # smallest eta seen with the budget slack
-    iterations = products = solves = evaluations = failures = 0
+    good = C.copy()  # the last penalised optimum (or the start): where a failed solve restarts
+    best: tuple[Array, float, float] | None = None  # (C, eta, phi) of the last usable penalised solve
+    lo: float | None = None  # largest eta seen with the budget broken
+    hi: float | None = None  # smallest positive eta seen with the budget slack
+    iterations = products = solves = evaluations = failures = capped_down = 0
     phi = float("inf")
+    tight = False  # the next penalised solve at the final tolerance
     last = "no penalised solve ran"
+
+    def done(ok: bool, why: str) -> MultiplierOutcome:
+        Cb, eb, pb = best if best is not None else (np.array(C0, dtype=float), first, float("nan"))
+        return MultiplierOutcome(Cb, eb, pb, iterations, products, solves, evaluations, ok,
+                                 f"{why} after {solves} penalised solves; last: {last}")
+
     for _ in range(MAX_OUTER):
-        g_k = gtol if eta == 0.0 or abs(phi) <= 1e-6 else max(gtol, min(LOOSE_GTOL, 1e-2 * abs(phi)))
+        exact = tight or eta == 0.0 or abs(phi) <= 1e-6
+        g_k = gtol if exact else max(gtol, min(LOOSE_GTOL, 1e-2 * abs(phi)))
         penalised = objective - eta * term if eta > 0.0 else objective
         out = inner(penalised, C, g_k)
         solves += 1
@@ -205,56 +217,65 @@ def penalty_newton(
         products += out.products
         evaluations += out.evaluations
         last = out.message
-        if not out.converged or STALLED in out.message:
+        phi = float(term.value(loop, out.C)) / P - 1.0
+        if not _usable(out, g_k):
             failures += 1
             if failures > MAX_FAILURES:
-                return MultiplierOutcome(out.C, eta, phi, iterations, products, solves, evaluations, False,
-                                         f"{failures} penalised solves failed (eta {eta:.6g}); last: {last}")
-            # an end point that breaks the budget, or one at the stability boundary (a tiny penalty, or
-            # none at all): the multiplier must grow; else the penalty dominates and it must shrink.
-            # Restart from the last stable start.
-            if STALLED in out.message or float(term.value(loop, out.C)) > P:
+                return done(False, f"{failures} penalised solves failed (eta {eta:.6g})")
+            C = good.copy()
+            tight = True
+            if out.stalled or phi > SURE_SIGN:
+                # at the stability boundary (a tiny penalty, or none) or breaking the budget: eta must grow
                 lo = eta if lo is None else max(lo, eta)
                 eta = _between(lo, hi, 10.0 * max(eta, first))
-            else:
+            elif phi < -SURE_SIGN and eta > 0.0:  # the penalty dominates: eta must shrink
                 hi = eta if hi is None else min(hi, eta)
                 eta = _between(0.0 if lo is None else lo, hi, 0.1 * eta)
-            C = good.copy()
+            # else near the root: the same eta again from the last penalised optimum, at the final tolerance
             continue
         C = out.C
         good = C.copy()
-        phi = float(term.value(loop, C)) / P - 1.0
+        best = (C, eta, phi)
         if eta == 0.0:
             if phi <= 0.0:
-                return MultiplierOutcome(C, 0.0, phi, iterations, products, solves, evaluations, True,
-                                         f"the budget is inactive (multiplier 0) after {solves} penalised "
-                                         f"solves; last: {last}")
+                return done(True, "the budget is inactive (multiplier 0)")
             lo = 0.0  # the unpenalised optimum breaks the budget
             eta = _between(lo, hi, first)
+            tight = False
             continue
         if abs(phi) <= BUDGET_RTOL:
-            if g_k == gtol:
-                return MultiplierOutcome(C, eta, phi, iterations, products, solves, evaluations, True,
-                                         f"multiplier {eta:.12g} meets the budget to {abs(phi):.1e} (relative) "
-                                         f"after {solves} penalised solves; last: {last}")
-            continue  # the same eta once more at the final tolerance
-        if g_k == gtol or abs(phi) > SURE_SIGN:  # a loosely solved point near the root brackets nothing
+            if exact:
+                return done(True, f"multiplier {eta:.12g} meets the budget to {abs(phi):.1e} (relative)")
+            tight = True  # the same eta once more at the final tolerance
+            continue
+        if exact or abs(phi) > SURE_SIGN:  # a loosely solved point near the root brackets nothing
             if phi > 0.0:
                 lo = eta if lo is None else max(lo, eta)
             else:
                 hi = eta if hi is None else min(hi, eta)
+            if lo is not None and hi is not None and not lo < hi:  # phi not monotone (another local optimum)
+                lo, hi = (eta, None) if phi > 0.0 else (None, eta)
+        if phi > 0.0 and eta > ETA_CEIL * first:
+            return done(False, f"the budgeted term stays {phi:.2e} (relative) above the limit as the multiplier "
+                               f"grows to {eta:.3g}: the budget looks infeasible (below the least power a "
+                               "stabilising controller reaches)")
         dC, dg, k = _tangent(loop, penalised, budget, C)
         products += k
         dphi = eta * dg / P  # d phi / d log eta (NaN where the Hessian is not negative definite)
         if dC is not None and dphi < 0.0:
             step = _reciprocal_step(phi, dphi)
-        else:  # not concave here: move by a factor of 2 the way the sign says
+            falling = step < -STEP_CAP
+        else:  # not concave here, or the term does not move with eta: a factor of 2 the way the sign says
             step = math.log(2.0) if phi > 0.0 else -math.log(2.0)
+            falling = phi < 0.0
+        capped_down = capped_down + 1 if falling else 0
         new = eta * math.exp(max(-STEP_CAP, min(STEP_CAP, step)))
+        tight = False
         if lo is not None and hi is not None and not lo < new < hi:
             new = _between(lo, hi, new)
-        if new < floor and lo is None:
-            new = 0.0  # the budget looks inactive: try the unpenalised problem
+            tight = True  # a bisection point must give a sign that counts
+        if lo is None and (new < floor or capped_down >= 2):
+            new = 0.0  # the budget looks inactive (slack twice, eta falling as fast as allowed): try eta = 0
         pred = None if dC is None else C + dC * (new - eta)
         if pred is not None and _stable(loop, pred):
             C = pred
@@ -266,7 +287,16 @@ def penalty_newton(
             if _stable(loop, corr):
                 C = corr
         eta = new
-    return MultiplierOutcome(C, eta, phi, iterations, products, solves, evaluations, False,
-                             f"no multiplier met the budget after {MAX_OUTER} updates (last |g/P - 1| "
-                             f"{abs(phi):.2e}, eta {eta:.6g}); last: {last}")
+    return done(False, f"no multiplier met the budget in {MAX_OUTER} updates (last |g/P - 1| {abs(phi):.2e}, "
+                       f"eta {eta:.6g})")
 
+
+def _usable(out: NewtonOutcome, gtol: float) -> bool:
+    """A penalised solve whose end point is a stationary point to :func:`solvers._local.local_optimum`'s test.
+
+    Met ``gtol``, or stopped short of it (a trust region collapsed at the rounding floor) within
+    :func:`solvers._newton_cg.stationarity_tol`; never one stopped at the stability boundary.
+    """
+    if out.stalled:
+        return False
+    return out.converged or out.grad_max <= stationarity_tol(gtol, out.value)

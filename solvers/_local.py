@@ -23,6 +23,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.optimize as so
@@ -42,7 +43,7 @@ from pictl import (
 )
 from solvers._budget_newton import penalty_newton
 from solvers._evaluator import Evaluator
-from solvers._newton_cg import NewtonOutcome, newton_cg, preferred_method
+from solvers._newton_cg import NewtonOutcome, newton_cg, preferred_method, stationarity_tol
 
 __all__ = [
     "MAX_ITER",
@@ -57,8 +58,8 @@ Array = NDArray[np.float64]
 BAD_VALUE = 1e10
 #: Largest penalty parameter of the augmented Lagrangian (relative budgets ``term / limit - 1``).
 RHO_MAX = 1e7
-#: Largest number of decision variables for which ``auto`` uses SLSQP (dense QP subproblems); above
-#: it one budget over C is met through its multiplier (``penalty-newton``), several by ``auglag``.
+#: Largest number of decision variables for which ``auto`` uses SLSQP for several budgets (dense QP
+#: subproblems); one budget over C is met through its multiplier (``penalty-newton``) at any size.
 SLSQP_MAX_SIZE = 400
 #: Default iteration limit of each L-BFGS-B run.
 MAX_ITER = 20000
@@ -70,6 +71,17 @@ METHODS = ("auto", "lbfgs", "newton-cg", "lbfgs+newton-cg", "penalty-newton", "a
 #: ``PI(2) - 0.1 StatePower()`` at n = 100, m = 50 took 26 s with the switch anywhere in 1e-3..1e-2,
 #: against 34 s for L-BFGS-B alone, which stopped at 7.9e-7).
 SWITCH_GTOL = 1e-3
+
+
+class _Run(NamedTuple):
+    """What one method returns to :func:`local_optimum` before its end check."""
+
+    x: Array
+    iterations: int
+    message: str
+    ok: bool
+    multipliers: tuple[float, ...]
+    stalled: bool = False
 
 
 @dataclass(frozen=True)
@@ -100,6 +112,9 @@ class CSpaceOutcome:
         Largest relative budget violation ``max(0, term - limit) / limit`` (0 without budgets).
     multipliers : tuple of float
         Budget multipliers (augmented Lagrangian or SLSQP estimate), one per budget.
+    stalled : bool
+        Newton-CG stopped at the stability boundary (:data:`solvers._newton_cg.STALLED`): the
+        optimum lies beyond what the route over C evaluates, polishing cannot help.
     """
 
     C: Array
@@ -113,6 +128,7 @@ class CSpaceOutcome:
     grad_norm: float = float("nan")
     violation: float = 0.0
     multipliers: tuple[float, ...] = ()
+    stalled: bool = False
 
 
 def random_stabilizing_starts(
@@ -263,10 +279,11 @@ def local_optimum(
         (:func:`solvers._budget_newton.penalty_newton`). ``auglag``: augmented Lagrangian
         with L-BFGS-B inner solves.
         ``slsqp``: SQP with the budgets' exact gradients. ``auto``: ``lbfgs`` without budgets;
-        with budgets ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50, m = 2 in
-        0.7 s where the augmented Lagrangian takes 10 s and ``penalty-newton`` 0.8 s), above it
-        ``penalty-newton`` for one budget over C (n = 100, m = 10: 5-8 s where the augmented
-        Lagrangian took 32-39 s), else ``auglag``.
+        ``penalty-newton`` for one budget with a positive limit over C (n = 100, m = 10: 5.7 s
+        where the augmented Lagrangian took 35 s; n = 40, m = 4 under a motor budget: 0.27 s where
+        SLSQP's end points broke the budget by about 1e-9 and the certified route polished for
+        10 s); several budgets: ``slsqp`` up to ``SLSQP_MAX_SIZE`` variables (measured: n = 50,
+        m = 2 in 0.7 s where the augmented Lagrangian takes 10 s), ``auglag`` above.
     gtol, ftol : float
         L-BFGS-B tolerances (projected-gradient max-norm; relative decrease).
     max_iter : int
@@ -303,24 +320,23 @@ def local_optimum(
     if ev.at(x0) is None:
         raise InvalidParameterError(f"C0: the start does not give a stable loop ({ev._err})")
     if method == "auto" and cons:
-        if ev.size <= SLSQP_MAX_SIZE:
-            method = "slsqp"
-        elif len(cons) == 1 and cons[0].limit > 0.0 and parameterization is None:
+        if len(cons) == 1 and cons[0].limit > 0.0 and parameterization is None:
             method = "penalty-newton"
         else:
-            method = "auglag"
+            method = "slsqp" if ev.size <= SLSQP_MAX_SIZE else "auglag"
     if method == "slsqp":
-        x, iters, msg, ok, mult = _solve_slsqp(ev, x0, gtol, max_iter)
+        run = _solve_slsqp(ev, x0, gtol, max_iter)
     elif method == "newton-cg":
-        x, iters, msg, ok, mult = _solve_newton(ev, x0, gtol, max_iter)
+        run = _solve_newton(ev, x0, gtol, max_iter)
     elif method == "lbfgs+newton-cg":
-        x, iters, msg, ok, mult = _solve_hybrid(ev, x0, gtol, ftol, max_iter, maxcor)
+        run = _solve_hybrid(ev, x0, gtol, ftol, max_iter, maxcor)
     elif method == "penalty-newton":
-        x, iters, msg, ok, mult = _solve_penalty(ev, x0, gtol, ftol, max_iter, maxcor, multipliers)
+        run = _solve_penalty(ev, x0, gtol, ftol, max_iter, maxcor, multipliers)
     elif cons:
-        x, iters, msg, ok, mult = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
+        run = _solve_auglag(ev, x0, gtol, ftol, max_iter, maxcor, feas_tol, multipliers)
     else:
-        x, iters, msg, ok, mult = _solve_free(ev, x0, gtol, ftol, max_iter, maxcor)
+        run = _solve_free(ev, x0, gtol, ftol, max_iter, maxcor)
+    x, iters, msg, ok, mult = run.x, run.iterations, run.message, run.ok, run.multipliers
     # the end point's check: an accuracy warning here (an end point at the stability boundary) goes
     # into the message, which is what the caller reads (the route may still be superseded by another)
     with warnings.catch_warnings(record=True) as caught:
@@ -340,13 +356,23 @@ def local_optimum(
     viol = ev.violation(x)
     gmax = float(np.max(np.abs(g))) if g.size else 0.0
     # first-order tolerance: L-BFGS-B's (x10); with budgets the augmented Lagrangian's KKT test
-    stationary = gmax <= max(10.0 * max(gtol, 1e-8), 1e-6 if cons else 0.0) * (1.0 + abs(vg[0]))
+    kkt_tol = stationarity_tol(gtol, vg[0], bool(cons))
+    stationary = gmax <= kkt_tol
+    if cons:  # complementary slackness: a budget with a positive multiplier must be active
+        vals = ev.budget_values(x)
+        slack = 0.0 if vals is None else float(sum(
+            max(0.0, u) * max(0.0, b.limit - v) for u, b, v in zip(mult, cons, vals, strict=True)))
+        if slack > kkt_tol:
+            stationary = False
+            msg += (f"; complementary slackness not met: multipliers times slacks {slack:.3g} "
+                    f"(tolerance {kkt_tol:.1e})")
     if not ok and stationary:
         ok = True  # e.g. L-BFGS-B's ABNORMAL line-search exit at a point that is stationary to tolerance
         msg += f" (accepted: gradient max-norm {gmax:.2e})"
     elif not stationary:  # a local optimum is claimed only where the first-order conditions hold
         ok = False
-        msg += f"; first-order conditions not met: gradient max-norm {gmax:.3g}"
+        if gmax > kkt_tol:
+            msg += f"; first-order conditions not met: gradient max-norm {gmax:.3g}"
     ok = ok and viol <= feas_tol
     if viol > feas_tol:
         msg += f"; budget violated by {viol:.3g} (relative)"
@@ -355,7 +381,7 @@ def local_optimum(
         C=np.array(C), theta=None if parameterization is None else np.array(x), value=vg[0],
         iterations=iters, evaluations=ev.count, converged=bool(ok), message=msg,
         seconds=time.perf_counter() - t0, grad_norm=gmax,
-        violation=viol, multipliers=tuple(float(u) for u in mult),
+        violation=viol, multipliers=tuple(float(u) for u in mult), stalled=run.stalled,
     )
 
 
@@ -371,40 +397,41 @@ def _negated(ev: Evaluator, objective: Objective, bad: float) -> Callable[[Array
 
 def _solve_free(
     ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     f0 = ev.value(x0)
     bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))
     res = _lbfgs(_negated(ev, ev.objective, bad), x0, gtol, ftol, max_iter, maxcor)
     x = res.x if ev.at(res.x) is not None else x0
-    return x, int(res.nit), f"L-BFGS-B: {res.message}", bool(res.success), ()
+    return _Run(x, int(res.nit), f"L-BFGS-B: {res.message}", bool(res.success), ())
 
 
 def _solve_newton(
     ev: Evaluator, x0: Array, gtol: float, max_iter: int
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000))
     ev.count += out.evaluations + 1
-    return out.C.ravel(), out.iterations, out.message, out.converged, ()
+    return _Run(out.C.ravel(), out.iterations, out.message, out.converged, (), out.stalled)
 
 
 def _solve_hybrid(
     ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     """L-BFGS-B to ``max(gtol, SWITCH_GTOL)``, then Newton-CG to ``gtol`` (the better end point is kept)."""
-    x1, it1, msg1, ok1, _ = _solve_free(ev, x0, max(gtol, SWITCH_GTOL), ftol, max_iter, maxcor)
+    first = _solve_free(ev, x0, max(gtol, SWITCH_GTOL), ftol, max_iter, maxcor)
     if gtol >= SWITCH_GTOL:
-        return x1, it1, msg1, ok1, ()
-    x2, it2, msg2, ok2, _ = _solve_newton(ev, x1, gtol, max_iter)
-    v1, v2 = ev.value(x1), ev.value(x2)
+        return first
+    second = _solve_newton(ev, first.x, gtol, max_iter)
+    v1, v2 = ev.value(first.x), ev.value(second.x)
     if v2 is None or (v1 is not None and v2 < v1):  # pragma: no cover - Newton-CG accepts only increases
-        return x1, it1, f"{msg1}; then {msg2} (not kept)", ok1, ()
-    return x2, it1 + it2, f"{msg1} (to {SWITCH_GTOL:g}); then {msg2}", ok2, ()
+        return first._replace(message=f"{first.message}; then {second.message} (not kept)")
+    return second._replace(iterations=first.iterations + second.iterations,
+                           message=f"{first.message} (to {SWITCH_GTOL:g}); then {second.message}")
 
 
 def _solve_penalty(
     ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int,
     multipliers: Sequence[float] | None,
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     """One budget by Newton on its multiplier; each penalised problem by Newton-CG (the first one of a
     multi-step PI after L-BFGS-B to ``SWITCH_GTOL``, as :func:`_solve_hybrid` does)."""
     presolve = [preferred_method(ev.objective) == "lbfgs+newton-cg"]
@@ -414,23 +441,23 @@ def _solve_penalty(
         if presolve[0] and g < SWITCH_GTOL:
             presolve[0] = False
             sub = Evaluator(ev.loop, objective)
-            x1, it1, _, _, _ = _solve_free(sub, C.ravel(), SWITCH_GTOL, ftol, max_iter, maxcor)
-            lbfgs_iters[0] += it1
+            pre = _solve_free(sub, C.ravel(), SWITCH_GTOL, ftol, max_iter, maxcor)
+            lbfgs_iters[0] += pre.iterations
             ev.count += sub.count
-            C = sub.matrix(x1)
+            C = sub.matrix(pre.x)
         return newton_cg(ev.loop, objective, C, gtol=g, max_iter=min(max_iter, 1000))
 
     eta0 = float(multipliers[0]) if multipliers is not None and len(multipliers) == 1 else None
     out = penalty_newton(ev.loop, ev.objective, ev.constraints[0], ev.matrix(x0), inner, gtol=gtol, eta0=eta0)
     ev.count += out.evaluations + out.solves
-    return (out.C.ravel(), out.iterations + lbfgs_iters[0], f"Newton on the budget's multiplier: {out.message}",
-            out.converged, (out.eta,))
+    return _Run(out.C.ravel(), out.iterations + lbfgs_iters[0], f"Newton on the budget's multiplier: {out.message}",
+                out.converged, (out.eta,))
 
 
 def _solve_auglag(
     ev: Evaluator, x0: Array, gtol: float, ftol: float, max_iter: int, maxcor: int,
     feas_tol: float, multipliers: Sequence[float] | None,
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     """Augmented Lagrangian (Powell-Hestenes-Rockafellar) for ``term_i <= limit_i``, L-BFGS-B inside.
 
     Each inner problem maximises ``f - sum_i psi(g_i, y_i, rho)`` with ``g_i = term_i / limit_i - 1``
@@ -481,11 +508,11 @@ def _solve_auglag(
         comp = float(np.max(np.abs(np.minimum(-gv, y))))
         msg = f"augmented Lagrangian: {iters} L-BFGS-B iterations, violation {viol:.2e}, rho {rho:g}"
         if viol <= feas_tol and comp <= max(feas_tol, 1e-9) and (inner_ok or _kkt(ev, x, y / lim) <= kkt_tol):
-            return x, iters, msg, True, tuple(y / lim)
+            return _Run(x, iters, msg, True, tuple(y / lim))
         if viol > 0.25 * prev_viol and rho < RHO_MAX:
             rho *= 10.0
         prev_viol = viol
-    return x, iters, msg + " (did not converge)", False, tuple(y / lim)
+    return _Run(x, iters, msg + " (did not converge)", False, tuple(y / lim))
 
 
 def _kkt(ev: Evaluator, x: Array, mu: Array) -> float:
@@ -497,7 +524,7 @@ def _kkt(ev: Evaluator, x: Array, mu: Array) -> float:
 
 def _solve_slsqp(
     ev: Evaluator, x0: Array, gtol: float, max_iter: int
-) -> tuple[Array, int, str, bool, tuple[float, ...]]:
+) -> _Run:
     cons = ev.constraints
     f0 = ev.value(x0)
     bad = BAD_VALUE * (1.0 + abs(f0 if f0 is not None else 0.0))
@@ -527,4 +554,4 @@ def _solve_slsqp(
     if mult is not None:
         mult = mult.get("ineq", []) if isinstance(mult, dict) else mult
         mu = tuple(float(u) / b.limit for u, b in zip(np.atleast_1d(mult), cons, strict=False))
-    return x, int(res.nit), f"SLSQP: {res.message}", bool(res.success), mu
+    return _Run(x, int(res.nit), f"SLSQP: {res.message}", bool(res.success), mu)

@@ -34,7 +34,8 @@ from numpy.typing import NDArray
 
 from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
-__all__ = ["STALLED", "NewtonOutcome", "Preconditioner", "newton_cg", "preferred_method", "steihaug"]
+__all__ = ["STALLED", "NewtonOutcome", "Preconditioner", "newton_cg", "preferred_method", "stationarity_tol",
+           "steihaug"]
 
 Array = NDArray[np.float64]
 
@@ -75,6 +76,8 @@ class NewtonOutcome:
     converged : bool
         ``grad_max <= gtol``.
     message : str
+    stalled : bool
+        Stopped by ``STALL_INACCURATE`` (the message then starts its reason with :data:`STALLED`).
     """
 
     C: Array
@@ -85,6 +88,7 @@ class NewtonOutcome:
     evaluations: int
     converged: bool
     message: str
+    stalled: bool = False
 
 
 def preferred_method(objective: Objective) -> str:
@@ -258,6 +262,7 @@ def newton_cg(
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
     radius = RADIUS0 * max(gnorm, 1e-3)  # first step: relative to the length of the preconditioned gradient
     products = evaluations = inaccurate = 0
+    stalled = False
     it = 0
     msg = "iteration limit"
     for it in range(1, max_iter + 1):
@@ -279,6 +284,7 @@ def newton_cg(
             if inaccurate >= STALL_INACCURATE:
                 msg = (f"{STALLED} ({inaccurate} trial points below the Lyapunov "
                        f"accuracy target, spectral radius {ev.lyap.spectral_radius:.9g})")
+                stalled = True
                 break
         ratio = -np.inf if trial is None or not pred > 0 else (trial[1] - f) / pred
         pnorm = float(np.sqrt(np.sum(p * prec.apply(p))))
@@ -302,4 +308,15 @@ def newton_cg(
             break
     gmax = float(np.max(np.abs(g))) if g.size else 0.0
     return NewtonOutcome(C, float(f), gmax, it, products, evaluations, gmax <= gtol,
-                         f"trust-region Newton-CG: {msg}; {it} iterations, {products} Hessian-vector products")
+                         f"trust-region Newton-CG: {msg}; {it} iterations, {products} Hessian-vector products",
+                         stalled)
+
+
+def stationarity_tol(gtol: float, value: float, budgets: bool = False) -> float:
+    """The gradient max-norm at which the local routes over C accept a stationary point.
+
+    ``10 max(gtol, 1e-8) (1 + |value|)`` (L-BFGS-B's test with a margin), at least
+    ``1e-6 (1 + |value|)`` with budgets (the augmented Lagrangian's KKT test). The one rule of
+    :func:`solvers._local.local_optimum`'s end check and of the multiplier route's penalised solves.
+    """
+    return max(10.0 * max(gtol, 1e-8), 1e-6 if budgets else 0.0) * (1.0 + abs(value))

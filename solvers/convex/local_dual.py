@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, spectral_radius
 from solvers._local import MAX_ITER, CSpaceOutcome, local_optimum
-from solvers._newton_cg import STALLED, preferred_method
+from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import Certificate, certify
 from solvers.convex.duals import lifted_certificate
@@ -170,8 +170,8 @@ def certified_optimum(
     max_iter : int, optional
         L-BFGS-B iteration limit of each local solve (default that of :func:`solvers._local.local_optimum`).
     budget_method : {"auto", "penalty-newton", "auglag", "slsqp"}
-        The local method with budgets (:func:`solvers._local.local_optimum`; ``auto``: SLSQP on
-        small problems, else Newton on the multiplier of one budget, else the augmented Lagrangian).
+        The local method with budgets (:func:`solvers._local.local_optimum`; ``auto``: Newton on
+        the multiplier of one budget; several: SLSQP on small problems, else the augmented Lagrangian).
 
     Returns
     -------
@@ -235,7 +235,7 @@ def certified_optimum(
                       f"{cert.null_dim}", flush=True)
             if gap_status(local.value, bound_now, local.violation, verify_tol) is Status.OPTIMAL:
                 break
-            if STALLED in local.message:
+            if local.stalled:
                 break  # polishing cannot help: the optimum is beyond what the local route evaluates
             x_start, mult, g = local.C, local.multipliers or None, g * 1e-2
     except PictlError as exc:

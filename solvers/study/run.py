@@ -180,7 +180,10 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             cluster = distributed.LocalCluster(
                 n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None,
                 scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # no dashboard; its HTTP server on a free port
-                silence_logs=logging.ERROR, env={**_THREAD_ENV, "PYTHONPATH": path},
+                # CRITICAL: a worker whose heartbeat meets the scheduler already gone (Ctrl-C reaches
+                # the whole process group) logs an ERROR with a traceback; a task's own failure comes
+                # back through its future, so nothing the sweep reports is lost
+                silence_logs=logging.CRITICAL, env={**_THREAD_ENV, "PYTHONPATH": path},
             )
             client = distributed.Client(cluster, set_as_default=False)
         else:

@@ -139,3 +139,67 @@ def test_a_parameterisation_is_refused() -> None:
     with pytest.raises(pictl.InvalidParameterError, match="drop parameterization"):
         local_optimum(loop, pictl.PI(), (pictl.StatePower() <= 5.0,), method="penalty-newton",
                       parameterization=pictl.Rotation(), theta0=[0.1, 0.3])
+
+
+def test_a_tight_tolerance_on_a_stiff_budget_still_meets_it() -> None:
+    # gtol 1e-9 (the default) with a multiplier near 278: the last penalised solves stop at the
+    # rounding floor ("trust region collapsed"), which must not throw the point at the root away.
+    # Reference: the augmented Lagrangian on the same problem (-21.43306860698838, eta 278.380740)
+    loop = pictl.random_loop(41, 10, seed=2, spectral_radius=0.8)
+    out = local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower(), (pictl.MotorPower() <= 1e-3,))
+    assert out.converged, out.message
+    assert "Newton on the budget's multiplier" in out.message
+    assert out.violation <= 1e-9
+    assert pictl.MotorPower().value(loop, out.C) == pytest.approx(1e-3, rel=1e-9)
+    assert out.value == pytest.approx(-21.43306860698838, rel=1e-9)
+    assert out.multipliers[0] == pytest.approx(278.380740, rel=1e-6)
+
+
+def test_an_infeasible_budget_is_named() -> None:
+    # the least state power of a stabilising controller here is about 9.1; a budget of 5 is below it
+    loop = small_loop()
+    out = local_optimum(loop, pictl.PI(), (pictl.StatePower() <= 5.0,), method="penalty-newton")
+    assert not out.converged
+    assert "the budget looks infeasible" in out.message
+    assert out.violation > 0.5
+
+
+def test_a_failed_solve_near_the_root_is_solved_again_at_the_same_multiplier() -> None:
+    loop = small_loop()
+    v_pen, P, _ = penalised_optimum(loop, 0.3)
+    calls: list[float] = []
+    real = _counting_inner(loop, calls)
+    failed: list[float] = []
+
+    def flaky(objective: pictl.Objective, C: np.ndarray, g: float) -> NewtonOutcome:
+        out = real(objective, C, g)
+        if g == 1e-8 and not failed:  # the first solve at the final tolerance gives up
+            failed.append(g)
+            return NewtonOutcome(out.C, out.value, 1.0, out.iterations, out.products, out.evaluations, False,
+                                 "trust-region Newton-CG: iteration limit")
+        return out
+
+    out = penalty_newton(loop, pictl.PI(), pictl.StatePower() <= P, pictl.stabilizing_controller(loop), flaky,
+                         gtol=1e-8)
+    assert failed and out.converged, out.message
+    assert out.eta == pytest.approx(0.3, rel=1e-6)
+    assert pictl.PI().value(loop, out.C) == pytest.approx(v_pen + 0.3 * P, rel=1e-9)
+
+
+def test_the_end_check_asks_for_complementary_slackness(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a route that claims a positive multiplier at a point where the budget is slack is no KKT point
+    import solvers._local as local_mod
+
+    loop = small_loop()
+    C = local_optimum(loop, pictl.PI() - 0.3 * pictl.StatePower(), gtol=1e-10).C
+    P = float(pictl.StatePower().value(loop, C))
+
+    def slack_claim(ev, x0, gtol, ftol, max_iter, maxcor, multipliers):  # type: ignore[no-untyped-def]
+        return local_mod._Run(C.ravel(), 1, "a route's claim", True, (0.3,))
+
+    monkeypatch.setattr(local_mod, "_solve_penalty", slack_claim)
+    # PI under Tr Sigma <= 2 P: at C the Lagrangian PI - 0.3 Tr Sigma is stationary, the budget is not active
+    out = local_optimum(loop, pictl.PI(), (pictl.StatePower() <= 2.0 * P,), method="penalty-newton")
+    assert not out.converged
+    assert "complementary slackness not met" in out.message
+    assert "first-order conditions not met" not in out.message  # the gradient test itself passed
