@@ -309,7 +309,7 @@ def local_optimum(
     if method not in METHODS:
         raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
     if method in ("lbfgs", "newton-cg", "lbfgs+newton-cg") and cons:
-        raise InvalidParameterError(f"method {method!r} takes no budgets: use 'auglag' or 'slsqp'")
+        raise InvalidParameterError(f"method {method!r} takes no budgets: use 'penalty-newton', 'auglag' or 'slsqp'")
     if method == "penalty-newton" and not (len(cons) == 1 and cons[0].limit > 0.0):
         raise InvalidParameterError("method 'penalty-newton' takes exactly one budget with a positive limit, "
                                     f"got {list(cons)!r:.80}")
@@ -434,15 +434,16 @@ def _solve_penalty(
 ) -> _Run:
     """One budget by Newton on its multiplier; each penalised problem by Newton-CG (the first one of a
     multi-step PI after L-BFGS-B to ``SWITCH_GTOL``, as :func:`_solve_hybrid` does)."""
-    presolve = [preferred_method(ev.objective) == "lbfgs+newton-cg"]
-    lbfgs_iters = [0]
+    presolve = preferred_method(ev.objective) == "lbfgs+newton-cg"
+    lbfgs_iters = 0
 
     def inner(objective: Objective, C: Array, g: float) -> NewtonOutcome:
-        if presolve[0] and g < SWITCH_GTOL:
-            presolve[0] = False
+        nonlocal presolve, lbfgs_iters
+        if presolve and g < SWITCH_GTOL:
+            presolve = False
             sub = Evaluator(ev.loop, objective)
             pre = _solve_free(sub, C.ravel(), SWITCH_GTOL, ftol, max_iter, maxcor)
-            lbfgs_iters[0] += pre.iterations
+            lbfgs_iters += pre.iterations
             ev.count += sub.count
             C = sub.matrix(pre.x)
         return newton_cg(ev.loop, objective, C, gtol=g, max_iter=min(max_iter, 1000))
@@ -450,7 +451,7 @@ def _solve_penalty(
     eta0 = float(multipliers[0]) if multipliers is not None and len(multipliers) == 1 else None
     out = penalty_newton(ev.loop, ev.objective, ev.constraints[0], ev.matrix(x0), inner, gtol=gtol, eta0=eta0)
     ev.count += out.evaluations + out.solves
-    return _Run(out.C.ravel(), out.iterations + lbfgs_iters[0], f"Newton on the budget's multiplier: {out.message}",
+    return _Run(out.C.ravel(), out.iterations + lbfgs_iters, f"Newton on the budget's multiplier: {out.message}",
                 out.converged, (out.eta,))
 
 

@@ -53,6 +53,8 @@ from pictl.records import plain
 from solvers._front import maximize
 from solvers._registry import choose
 from solvers._result import Result, Status
+from solvers.convex.problem import analyse
+from solvers.convex.routes import takes_start
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -381,12 +383,8 @@ def _warm_options(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl
     if chosen.name == "casadi":
         opts["initial"] = [C_prev]
         opts.setdefault("starts", 1)
-    elif chosen.name == "cvxpy":
-        from solvers.convex.problem import analyse
-        from solvers.convex.routes import takes_start
-
-        if takes_start(loop, parsed, analyse(loop, objective, tuple(cons)).motor):
-            opts["initial"] = C_prev
+    elif chosen.name == "cvxpy" and takes_start(loop, parsed, analyse(loop, objective, tuple(cons)).motor):
+        opts["initial"] = C_prev
     return opts
 
 
