@@ -52,9 +52,10 @@ MAX_OUTER = 40
 #: Failed penalised solves tolerated (each moves the multiplier by a factor of 10, or inside its
 #: bracket, the way the failed end point says; near the root it is solved again at the final tolerance).
 MAX_FAILURES = 8
-#: Above this multiple of the first ``eta`` with the budget still broken, the budget is called infeasible.
+#: Above this multiple of ``(|f| + 1) / limit`` with the budget still broken, it is called infeasible.
 ETA_CEIL = 1e10
-#: Below this multiple of the first ``eta`` the budget is taken as inactive and ``eta = 0`` is tried.
+#: Below this multiple of the first ``eta`` (or of ``(|f| + 1) / limit``) the budget is taken as
+#: inactive and ``eta = 0`` is tried.
 ETA_FLOOR = 1e-12
 
 #: A penalised solve from a start at a gradient tolerance: ``inner(objective, C, gtol)``.
@@ -85,6 +86,9 @@ class MultiplierOutcome:
         The last penalised solve met ``gtol`` and the budget holds to :data:`BUDGET_RTOL`
         (or ``eta = 0`` and the budget holds).
     message : str
+    stalled : bool
+        The route stopped because the penalised optima reach the stability boundary (a supremum
+        there, not a stationary point): the lifted routes are the ones to try.
     """
 
     C: Array
@@ -96,6 +100,7 @@ class MultiplierOutcome:
     evaluations: int
     converged: bool
     message: str
+    stalled: bool = False
 
 
 def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array) -> tuple[Array | None, float, int]:
@@ -117,19 +122,21 @@ def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array) -
     return -p, -float(np.sum(b * p)), k
 
 
-def _reciprocal_step(phi: float, dphi: float) -> float:
-    """The step in ``log eta`` to the root of ``phi`` from the model ``g / P = a / eta + b``.
+def _reciprocal_step(phi: float, dphi: float) -> tuple[float, bool]:
+    """The step in ``log eta`` to the root of ``phi`` from the model ``g / P = a / eta + b``, and
+    whether the model has a root.
 
     ``phi = g / P - 1`` and ``dphi = d phi / d log eta < 0`` fix ``a`` and ``b``; a power budget
     grows like ``1 / eta`` as the penalty vanishes, which the model follows and a Newton step in
     ``log eta`` does not (from a multiplier at half its value that step undershoots by about half).
-    Where the model has no root (``b >= 1``) the Newton step in ``log eta``.
+    Where the model has no root (``b >= 1``: the term levels off above the limit as ``eta`` grows)
+    the Newton step in ``log eta``.
     """
     a = -dphi  # a / eta in units of P
     b = phi + 1.0 - a
     if b < 1.0:
-        return math.log(a / (1.0 - b))
-    return -phi / dphi
+        return math.log(a / (1.0 - b)), True
+    return -phi / dphi, False
 
 
 def _between(lo: float, hi: float | None, guess: float) -> float:
@@ -137,6 +144,18 @@ def _between(lo: float, hi: float | None, guess: float) -> float:
     if hi is None:
         return guess
     return math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+
+
+def _up(eta: float, hi: float | None) -> float:
+    """A larger multiplier after a failed solve: 10x, or halfway (geometrically) to ``hi``."""
+    return math.sqrt(eta * hi) if hi is not None and hi > eta else 10.0 * eta
+
+
+def _down(eta: float, lo: float | None) -> float:
+    """A smaller multiplier after a failed solve: 0.1x, or halfway (geometrically) to ``lo``."""
+    if lo is None or lo >= eta:
+        return 0.1 * eta
+    return math.sqrt(lo * eta) if lo > 0.0 else 0.5 * eta
 
 
 def _stable(loop: LinearLoop, C: Array) -> bool:
@@ -185,27 +204,34 @@ def penalty_newton(
     """
     P = float(budget.limit)
     term = budget.term
+    f0, gf = objective.value_and_gradient(loop, C0)
+    scale = (abs(float(f0)) + 1.0) / P  # a multiplier of the objective's size per unit of the limit
     if eta0 is None or not eta0 > 0.0:
-        f0, gf = objective.value_and_gradient(loop, C0)
         _, gg = term.value_and_gradient(loop, C0)
         ls = float(np.sum(gf * gg)) / max(float(np.sum(gg * gg)), 1e-300)
-        eta0 = ls if ls > 0.0 and np.isfinite(ls) else (abs(float(f0)) + 1.0) / P
+        # the least-squares multiplier, unless it is rounding noise (a start where the budget is slack)
+        eta0 = ls if np.isfinite(ls) and ls * P >= 1e-6 * (1.0 + abs(float(f0))) else scale
     eta = first = float(eta0)
-    floor = ETA_FLOOR * first
+    floor = ETA_FLOOR * min(first, scale)
     C = np.array(C0, dtype=float)
     good = C.copy()  # the last penalised optimum (or the start): where a failed solve restarts
     best: tuple[Array, float, float] | None = None  # (C, eta, phi) of the last usable penalised solve
-    lo: float | None = None  # largest eta seen with the budget broken
+    lo: float | None = None  # largest eta known too small (the budget broken there, or a stall)
     hi: float | None = None  # smallest positive eta seen with the budget slack
-    iterations = products = solves = evaluations = failures = capped_down = 0
+    stalled_lo = False  # lo comes from a solve stalled at the stability boundary
+    iterations = products = solves = evaluations = failures = capped_down = no_root = 0
     phi = float("inf")
     tight = False  # the next penalised solve at the final tolerance
+    retry: float | None = None  # the eta of a failed solve being tried once more
     last = "no penalised solve ran"
 
-    def done(ok: bool, why: str) -> MultiplierOutcome:
-        Cb, eb, pb = best if best is not None else (np.array(C0, dtype=float), first, float("nan"))
+    def done(ok: bool, why: str, stalled: bool = False) -> MultiplierOutcome:
+        if best is None:
+            return MultiplierOutcome(np.array(C0, dtype=float), 0.0, float("nan"), iterations, products, solves,
+                                     evaluations, False, f"{why}; no usable penalised solve; last: {last}", stalled)
+        Cb, eb, pb = best
         return MultiplierOutcome(Cb, eb, pb, iterations, products, solves, evaluations, ok,
-                                 f"{why} after {solves} penalised solves; last: {last}")
+                                 f"{why} after {solves} penalised solves; last: {last}", stalled)
 
     for _ in range(MAX_OUTER):
         exact = tight or eta == 0.0 or abs(phi) <= 1e-6
@@ -217,29 +243,34 @@ def penalty_newton(
         products += out.products
         evaluations += out.evaluations
         last = out.message
-        phi = float(term.value(loop, out.C)) / P - 1.0
+        phi_end = float(term.value(loop, out.C)) / P - 1.0
         if not _usable(out, g_k):
             failures += 1
             if failures > MAX_FAILURES:
-                return done(False, f"{failures} penalised solves failed (eta {eta:.6g})")
+                return done(False, f"{failures} penalised solves failed (eta {eta:.6g})", out.stalled)
             C = good.copy()
-            tight = True
-            if out.stalled or phi > SURE_SIGN:
-                # at the stability boundary (a tiny penalty, or none) or breaking the budget: eta must grow
-                lo = eta if lo is None else max(lo, eta)
-                eta = _between(lo, hi, 10.0 * max(eta, first))
-            elif phi < -SURE_SIGN and eta > 0.0:  # the penalty dominates: eta must shrink
-                hi = eta if hi is None else min(hi, eta)
-                eta = _between(0.0 if lo is None else lo, hi, 0.1 * eta)
-            # else near the root: the same eta again from the last penalised optimum, at the final tolerance
+            tight = False
+            if out.stalled:  # the penalised optimum lies at the stability boundary: eta must grow
+                lo, stalled_lo = (eta, True) if lo is None or eta >= lo else (lo, stalled_lo)
+                eta = _up(max(eta, first) if eta == 0.0 else eta, hi)
+            elif phi_end > SURE_SIGN and eta > 0.0:  # an end point (not an optimum) breaking the budget
+                eta = _up(eta, hi)
+            elif phi_end < -SURE_SIGN and eta > 0.0:  # an end point with the budget slack
+                eta = _down(eta, lo)
+            elif retry == eta:
+                return done(False, f"the penalised solve at eta {eta:.6g} failed twice")
+            else:  # near the root, or slack at eta = 0: once more from the last penalised optimum, tightly
+                retry, tight = eta, True
             continue
         C = out.C
         good = C.copy()
+        phi = phi_end
         best = (C, eta, phi)
+        retry = None
         if eta == 0.0:
             if phi <= 0.0:
                 return done(True, "the budget is inactive (multiplier 0)")
-            lo = 0.0  # the unpenalised optimum breaks the budget
+            lo, stalled_lo = 0.0, False  # the unpenalised optimum breaks the budget
             eta = _between(lo, hi, first)
             tight = False
             continue
@@ -250,12 +281,18 @@ def penalty_newton(
             continue
         if exact or abs(phi) > SURE_SIGN:  # a loosely solved point near the root brackets nothing
             if phi > 0.0:
-                lo = eta if lo is None else max(lo, eta)
+                if lo is None or eta >= lo:
+                    lo, stalled_lo = eta, False
             else:
                 hi = eta if hi is None else min(hi, eta)
             if lo is not None and hi is not None and not lo < hi:  # phi not monotone (another local optimum)
                 lo, hi = (eta, None) if phi > 0.0 else (None, eta)
-        if phi > 0.0 and eta > ETA_CEIL * first:
+        if lo is not None and hi is not None and hi <= lo * (1.0 + 1e-9):
+            why = ("the budget is slack at every multiplier above the one where the penalised optimum reaches "
+                   "the stability boundary: the supremum lies there, not at a stationary point") if stalled_lo \
+                else f"the bracket of the multiplier closed at {eta:.6g} without meeting the budget"
+            return done(False, why, stalled_lo)
+        if phi > 0.0 and eta > ETA_CEIL * scale:
             return done(False, f"the budgeted term stays {phi:.2e} (relative) above the limit as the multiplier "
                                f"grows to {eta:.3g}: the budget looks infeasible (below the least power a "
                                "stabilising controller reaches)")
@@ -263,19 +300,25 @@ def penalty_newton(
         products += k
         dphi = eta * dg / P  # d phi / d log eta (NaN where the Hessian is not negative definite)
         if dC is not None and dphi < 0.0:
-            step = _reciprocal_step(phi, dphi)
-            falling = step < -STEP_CAP
+            step, has_root = _reciprocal_step(phi, dphi)
+            no_root = no_root + 1 if phi > SURE_SIGN and not has_root else 0
+            if no_root >= 2:
+                return done(False, f"the budgeted term stays {phi:.2e} (relative) above the limit and levels off "
+                                   f"as the multiplier grows (at {eta:.3g}): the budget looks infeasible (below "
+                                   "the least power a stabilising controller reaches)")
+            inactive = has_root and phi < 0.0 and eta * math.exp(step) < floor
+            capped_down = 0
         else:  # not concave here, or the term does not move with eta: a factor of 2 the way the sign says
             step = math.log(2.0) if phi > 0.0 else -math.log(2.0)
-            falling = phi < 0.0
-        capped_down = capped_down + 1 if falling else 0
+            capped_down = capped_down + 1 if phi < 0.0 else 0
+            inactive = capped_down >= 2
         new = eta * math.exp(max(-STEP_CAP, min(STEP_CAP, step)))
         tight = False
         if lo is not None and hi is not None and not lo < new < hi:
             new = _between(lo, hi, new)
-            tight = True  # a bisection point must give a sign that counts
-        if lo is None and (new < floor or capped_down >= 2):
-            new = 0.0  # the budget looks inactive (slack twice, eta falling as fast as allowed): try eta = 0
+            tight = abs(phi) <= SURE_SIGN  # a bisection point near the root must give a sign that counts
+        if lo is None and (inactive or new < floor):
+            new = 0.0  # the budget looks inactive: try the unpenalised problem
         pred = None if dC is None else C + dC * (new - eta)
         if pred is not None and _stable(loop, pred):
             C = pred
@@ -292,10 +335,12 @@ def penalty_newton(
 
 
 def _usable(out: NewtonOutcome, gtol: float) -> bool:
-    """A penalised solve whose end point is a stationary point to :func:`solvers._local.local_optimum`'s test.
+    """A penalised solve whose end point is a stationary point of the penalised (unconstrained) problem.
 
     Met ``gtol``, or stopped short of it (a trust region collapsed at the rounding floor) within
-    :func:`solvers._newton_cg.stationarity_tol`; never one stopped at the stability boundary.
+    :func:`solvers._newton_cg.stationarity_tol` without budgets, the rule
+    :func:`solvers._local.local_optimum` applies to an unconstrained end point; never one stopped
+    at the stability boundary.
     """
     if out.stalled:
         return False

@@ -360,8 +360,9 @@ def local_optimum(
     stationary = gmax <= kkt_tol
     if cons:  # complementary slackness: a budget with a positive multiplier must be active
         vals = ev.budget_values(x)
+        # a slack within feas_tol of the limit is as good as active (a violation that small passes too)
         slack = 0.0 if vals is None else float(sum(
-            max(0.0, u) * max(0.0, b.limit - v) for u, b, v in zip(mult, cons, vals, strict=True)))
+            max(0.0, u) * max(0.0, b.limit * (1.0 - feas_tol) - v) for u, b, v in zip(mult, cons, vals, strict=True)))
         if slack > kkt_tol:
             stationary = False
             msg += (f"; complementary slackness not met: multipliers times slacks {slack:.3g} "
@@ -452,7 +453,7 @@ def _solve_penalty(
     out = penalty_newton(ev.loop, ev.objective, ev.constraints[0], ev.matrix(x0), inner, gtol=gtol, eta0=eta0)
     ev.count += out.evaluations + out.solves
     return _Run(out.C.ravel(), out.iterations + lbfgs_iters, f"Newton on the budget's multiplier: {out.message}",
-                out.converged, (out.eta,))
+                out.converged, (out.eta,), out.stalled)
 
 
 def _solve_auglag(

@@ -140,8 +140,9 @@ ROUTES: dict[str, str] = {
     "newton->clarabel": "Newton could not certify; the Clarabel route gave the answer",
     "newton->scs": "Newton could not certify; the SCS route gave the answer",
     "cspace+dual": "a local solve over the entries of C (trust-region Newton-CG on exact Hessian-vector products "
-                   "for one-step PI, else L-BFGS-B handing over to Newton-CG; SLSQP or an augmented Lagrangian "
-                   "with budgets), certified "
+                   "for one-step PI, else L-BFGS-B handing over to Newton-CG; with one budget the same on the "
+                   "penalised objective and Newton on the budget's multiplier, with several SLSQP or an augmented "
+                   "Lagrangian), certified "
                    "by the Lagrange dual of the convex program (motor power: of its lifted relaxation)",
     "cspace+dual->newton": "the controller-space route did not certify; the Newton route gave the answer",
     "cspace+dual->newton->clarabel": "neither the controller-space route nor Newton certified; Clarabel answered",

@@ -148,8 +148,9 @@ def _polish(
 ) -> tuple[Array | None, str]:
     """Local polish from ``C0``: :func:`solvers._local.local_optimum` on pictl's exact gradient.
 
-    The shared local route over C (L-BFGS-B without budgets, SLSQP or the augmented
-    Lagrangian with them), so that this backend needs no other backend. Returns the polished
+    The shared local route over C (L-BFGS-B without budgets, Newton on the multiplier of one
+    budget, SLSQP or the augmented Lagrangian with several), so that this backend needs no other
+    backend. Returns the polished
     controller (None when the route raised) and a note for the message.
     """
     try:

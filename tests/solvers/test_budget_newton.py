@@ -3,6 +3,8 @@ penalised problem, inactive budgets, motor power and multi-step PI, warm multipl
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -203,3 +205,45 @@ def test_the_end_check_asks_for_complementary_slackness(monkeypatch: pytest.Monk
     assert not out.converged
     assert "complementary slackness not met" in out.message
     assert "first-order conditions not met" not in out.message  # the gradient test itself passed
+
+
+def test_a_start_where_the_budget_is_slack_is_no_infeasibility() -> None:
+    # from the unconstrained optimum the least-squares multiplier is rounding noise (4.7e-10); the
+    # route starts from the objective's own scale instead. Reference: SLSQP, -2.54020731266 with 7.97301
+    loop = pictl.random_loop(4, 2, seed=1, spectral_radius=0.6)
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    free = local_optimum(loop, obj, gtol=1e-12)
+    out = local_optimum(loop, obj, (pictl.MotorPower() <= 1e-3,), C0=free.C)
+    assert out.converged, out.message
+    assert out.value == pytest.approx(-2.54020731266, rel=1e-9)
+    assert out.multipliers[0] == pytest.approx(7.97301, rel=1e-5)
+
+
+def test_a_truncated_solve_does_not_bracket_the_multiplier() -> None:
+    # one penalised solve cut to a single Newton step, at a multiplier 2.5x the root (7.97301)
+    loop = pictl.random_loop(4, 2, seed=1, spectral_radius=0.6)
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    C0 = newton_cg(loop, obj, np.zeros((2, 4)), gtol=1e-9).C
+    calls: list[float] = []
+
+    def truncated(objective: pictl.Objective, C: np.ndarray, g: float) -> NewtonOutcome:
+        calls.append(g)
+        return newton_cg(loop, objective, C, gtol=g, max_iter=1 if len(calls) == 1 else 1000)
+
+    out = penalty_newton(loop, obj, pictl.MotorPower() <= 1e-3, C0, truncated, gtol=1e-9, eta0=20.0)
+    assert out.converged, out.message
+    assert out.eta == pytest.approx(7.97301, rel=1e-5)
+
+
+def test_a_supremum_at_the_stability_boundary_is_reported_as_stalled() -> None:
+    # PI - 1e-8 StatePower under a huge motor budget: the penalised optima run to the stability
+    # boundary as eta falls; the route says so, and the certified route stops after one round
+    loop = pictl.random_loop(8, 1, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 1e-8 * pictl.StatePower()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pictl.AccuracyWarning)  # end points near the boundary carry one
+        out = local_optimum(loop, K, (pictl.MotorPower() <= 1e6,), gtol=1e-6)
+        cert = certified_optimum(loop, K, [pictl.MotorPower() <= 1e6])
+    assert not out.converged and out.stalled
+    assert "the supremum lies there" in out.message
+    assert cert.status is not solvers.Status.OPTIMAL and cert.rounds == 1
