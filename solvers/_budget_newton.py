@@ -159,7 +159,13 @@ def _down(eta: float, lo: float | None) -> float:
 
 
 def _stable(loop: LinearLoop, C: Array) -> bool:
-    return bool(float(spectral_radius(loop.T + loop.V @ C)) < 1.0)
+    return bool(float(spectral_radius(loop.closed_loop(C))) < 1.0)
+
+
+def _infeasible(phi: float, eta: float, how: str) -> str:
+    """The words for a budget the term stays above as the multiplier grows."""
+    return (f"the budgeted term stays {phi:.2e} (relative) above the limit {how} (at multiplier {eta:.3g}): "
+            "the budget looks infeasible (below the least power a stabilising controller reaches)")
 
 
 def penalty_newton(
@@ -293,9 +299,7 @@ def penalty_newton(
                 else f"the bracket of the multiplier closed at {eta:.6g} without meeting the budget"
             return done(False, why, stalled_lo)
         if phi > 0.0 and eta > ETA_CEIL * scale:
-            return done(False, f"the budgeted term stays {phi:.2e} (relative) above the limit as the multiplier "
-                               f"grows to {eta:.3g}: the budget looks infeasible (below the least power a "
-                               "stabilising controller reaches)")
+            return done(False, _infeasible(phi, eta, "as the multiplier grows"))
         dC, dg, k = _tangent(loop, penalised, budget, C)
         products += k
         dphi = eta * dg / P  # d phi / d log eta (NaN where the Hessian is not negative definite)
@@ -303,9 +307,7 @@ def penalty_newton(
             step, has_root = _reciprocal_step(phi, dphi)
             no_root = no_root + 1 if phi > SURE_SIGN and not has_root else 0
             if no_root >= 2:
-                return done(False, f"the budgeted term stays {phi:.2e} (relative) above the limit and levels off "
-                                   f"as the multiplier grows (at {eta:.3g}): the budget looks infeasible (below "
-                                   "the least power a stabilising controller reaches)")
+                return done(False, _infeasible(phi, eta, "and levels off as the multiplier grows"))
             inactive = has_root and phi < 0.0 and eta * math.exp(step) < floor
             capped_down = 0
         else:  # not concave here, or the term does not move with eta: a factor of 2 the way the sign says
