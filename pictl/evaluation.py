@@ -251,16 +251,16 @@ class LoopEvaluation:
     def gradient_from_adjoint(self, Z: Array, R_bar_schur: Array | None = None, C_bar: Array | None = None) -> Array:
         """``dF/dC = C_bar + V^T U (R_bar + 2 Z S Y) U^T`` from the adjoint state ``Z`` (Schur coordinates)."""
         n, m = self.loop.n, self.loop.m
-        U, S, Y = self.lyap.U, self.lyap.S, self.Y
+        lyap, U, Y = self.lyap, self.lyap.U, self.Y
         if m < n:
             # V^T U (R_bar + 2 Z S Y) U^T from the left: every product is m x n x n.
             Vs_T = self.V_schur.T
-            total = 2.0 * (((Vs_T @ Z) @ S) @ Y)
+            total = 2.0 * (lyap.times_S(Vs_T @ Z) @ Y)
             if R_bar_schur is not None:
                 total += Vs_T @ R_bar_schur
             grad = total @ U.T
         else:
-            total_s = 2.0 * ((Z @ S) @ Y)
+            total_s = 2.0 * ((Z @ lyap.S) @ Y)
             if R_bar_schur is not None:
                 total_s += R_bar_schur
             grad = self.loop.V.T @ (U @ total_s @ U.T)

@@ -8,7 +8,7 @@ from helpers import random_spd
 
 import pictl
 from pictl.hessian import HessianAtPoint
-from pictl.lyapunov import _LEAF
+from pictl.sylvester import LEAF
 
 TERMS = [
     pictl.PI(),
@@ -74,8 +74,8 @@ def test_product_is_symmetric_and_linear(K: pictl.Objective) -> None:
 
 
 def test_product_on_the_blocked_route() -> None:
-    # n > _LEAF: the Stein solves go through the recursive blocked Sylvester scheme
-    n, m = _LEAF + 6, 3
+    # n > LEAF: the Stein solves go through the recursive blocked Sylvester scheme
+    n, m = LEAF + 6, 3
     loop, C = loop_and_controller(1, n, m)
     K = pictl.PI(2) - 0.1 * pictl.StatePower()
     E = np.random.default_rng(4).standard_normal((m, n)) / np.sqrt(n * m)

@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
-from pictl.lyapunov import _LEAF, _split, stable_2x2, stein_2x2
+from pictl.lyapunov import stable_2x2, stein_2x2
+from pictl.sylvester import LEAF
 
 
 def random_stable(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
@@ -111,9 +112,9 @@ def test_stationary_covariance_residual_below_1e10(seed: int, n: int, rho: float
     np.testing.assert_array_equal(X, X.T)
 
 
-@pytest.mark.parametrize("n", [1, 3, 20, _LEAF, _LEAF + 1, 97, 130])
+@pytest.mark.parametrize("n", [1, 3, 20, LEAF, LEAF + 1, 97, 130])
 def test_schur_lyapunov_forward_and_adjoint_match_scipy(n: int) -> None:
-    # sizes above _LEAF exercise the recursive blocked solver (two levels at 130)
+    # sizes above LEAF exercise the recursive blocked solver (two levels at 130)
     rng = np.random.default_rng(n)
     R = random_stable(rng, n, 0.97)
     Q = random_spd(rng, n)
@@ -140,32 +141,6 @@ def test_schur_coordinates_round_trip() -> None:
     Z = lyap.solve_schur(lyap.to_schur(D), adjoint=True)
     np.testing.assert_allclose(Z - lyap.S.T @ Z @ lyap.S, lyap.to_schur(D), atol=1e-11 * np.abs(Z).max())
     np.testing.assert_allclose(lyap.from_schur(Y), pictl.stationary_covariance(R, D), atol=1e-11 * np.abs(Y).max())
-
-
-def test_blocked_solver_with_many_complex_pairs() -> None:
-    # a block-diagonal of rotations, scrambled: every 2x2 Schur block is a complex pair,
-    # so a split that cut a block would decouple its two rows and break the residual
-    rng = np.random.default_rng(11)
-    n = 2 * (_LEAF + 13)
-    radii = rng.uniform(0.3, 0.98, n // 2)
-    angles = rng.uniform(0.1, 3.0, n // 2)
-    blocks = [r * pictl.rotation(a) for r, a in zip(radii, angles, strict=True)]
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    R = Q @ sla.block_diag(*blocks) @ Q.T
-    lyap = pictl.SchurLyapunov(R)
-    assert np.count_nonzero(np.diag(lyap.S, -1)) == n // 2
-    D = random_spd(rng, n)
-    assert rel_residual(R, D, lyap.solve(D)) < 1e-12
-    assert rel_residual(R.T, D, lyap.solve_adjoint(D)) < 1e-12
-
-
-def test_split_never_cuts_a_block() -> None:
-    sub = np.zeros(9, dtype=bool)
-    sub[4] = True  # rows 4 and 5 form a 2x2 block
-    assert _split(sub, 0, 10) == 6  # the middle (5) would cut the block
-    assert _split(sub, 0, 8) == 4
-    sub[:] = False
-    assert _split(sub, 0, 10) == 5
 
 
 def test_spectral_radius_attribute_and_unstable() -> None:
@@ -284,3 +259,64 @@ def test_schur_lyapunov_right_hand_side_checked(method: str, bad: object) -> Non
 def test_schur_lyapunov_rejects_strings() -> None:
     with pytest.raises(pictl.ShapeError, match="R must be a real numeric array"):
         pictl.SchurLyapunov("abc")  # type: ignore[arg-type]
+
+
+def _direct(monkeypatch: pytest.MonkeyPatch, R: np.ndarray) -> pictl.SchurLyapunov:
+    """The same factorisation on the direct route (the Schur form of R itself)."""
+    with monkeypatch.context() as mp:
+        mp.setattr(pictl.lyapunov, "CAYLEY_SCHUR_MIN_N", 10**9)
+        lyap = pictl.SchurLyapunov(R)
+    assert lyap.route == "direct"
+    return lyap
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cayley_route_agrees_with_the_direct_route(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(seed)
+    n = 70
+    R = random_stable(rng, n, 0.95)
+    D = random_spd(rng, n)
+    lyap = pictl.SchurLyapunov(R)
+    assert lyap.route == "cayley"
+    ref = _direct(monkeypatch, R)
+    assert lyap.spectral_radius == pytest.approx(ref.spectral_radius, rel=1e-13)
+    S, U = lyap.S, lyap.U
+    assert np.all(np.tril(S, -2) == 0.0)
+    np.testing.assert_allclose(U @ S @ U.T, R, atol=1e-13 * n)
+    np.testing.assert_allclose(U.T @ U, np.eye(n), atol=1e-13)
+    # the same quasi-triangular block pattern as the direct factor (same eigenvalues, pairs kept)
+    assert np.count_nonzero(np.diagonal(S, -1)) == np.count_nonzero(np.diagonal(ref.S, -1))
+    for X, Xr in ((lyap.solve(D), ref.solve(D)), (lyap.solve_adjoint(D), ref.solve_adjoint(D))):
+        np.testing.assert_allclose(X, Xr, rtol=1e-11, atol=1e-12 * np.abs(Xr).max())
+    assert rel_residual(R, D, lyap.solve(D)) < 1e-13
+    assert rel_residual(R.T, D, lyap.solve_adjoint(D)) < 1e-13
+    A = rng.standard_normal((5, n))
+    np.testing.assert_allclose(lyap.times_S(A), A @ S, atol=1e-13 * np.abs(A @ S).max())
+
+
+def test_cayley_route_not_taken_near_minus_one_or_the_boundary() -> None:
+    rng = np.random.default_rng(4)
+    n = 60
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    base = np.diag(rng.uniform(-0.8, 0.8, n))
+    D = random_spd(rng, n)
+    # R + I well conditioned; an eigenvalue near -1 (cond(R + I) ~ 1e5); within 1e-8 of the boundary
+    for lam, route in ((-0.5, "cayley"), (-0.99999, "direct"), (1.0 - 1e-10, "direct")):
+        d = base.copy()
+        d[0, 0] = lam
+        R = Q @ d @ Q.T
+        lyap = pictl.SchurLyapunov(R)
+        assert lyap.route == route, lam
+        assert lyap.spectral_radius == pytest.approx(float(np.max(np.abs(np.diag(d)))), rel=1e-12)
+        if lam > 0.99:
+            continue  # the boundary case: the solve's accuracy is the near-boundary tests' business
+        X = lyap.solve(D)
+        assert rel_residual(R, D, X) < 1e-12
+
+
+def test_cayley_route_unstable_loop_names_its_radius() -> None:
+    rng = np.random.default_rng(5)
+    R = random_stable(rng, 60, 1.2)
+    with pytest.raises(pictl.UnstableLoopError) as info:
+        pictl.SchurLyapunov(R)
+    assert info.value.spectral_radius == pytest.approx(1.2, rel=1e-12)

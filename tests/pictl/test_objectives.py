@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pictl
-from pictl.lyapunov import _LEAF
+from pictl.sylvester import LEAF
 
 
 def random_loop(seed: int, n: int, m: int, rho: float = 0.7) -> tuple[pictl.LinearLoop, np.ndarray]:
@@ -139,9 +139,9 @@ def test_gradient_fully_and_over_actuated(K: pictl.Objective) -> None:
         np.testing.assert_allclose(g, pictl.finite_difference_gradient(K, loop, C), rtol=1e-6, atol=1e-8)
 
 
-@pytest.mark.parametrize("n, m", [(_LEAF + 6, 20), (_LEAF + 6, _LEAF + 6)])
+@pytest.mark.parametrize("n, m", [(LEAF + 6, 20), (LEAF + 6, LEAF + 6)])
 def test_directional_derivative_at_larger_n(n: int, m: int) -> None:
-    # n > _LEAF runs the blocked Lyapunov recursion in both the forward and the adjoint solve
+    # n > LEAF runs the blocked Lyapunov recursion in both the forward and the adjoint solve
     loop, C = random_loop(n + m, n, m, rho=0.9)
     H = np.random.default_rng(5).standard_normal(C.shape)
     H /= np.linalg.norm(H)
