@@ -94,15 +94,18 @@ def _no_select(re: float, im: float) -> int:  # pragma: no cover - never called 
     return 0
 
 
-def _real_schur(R: Array) -> tuple[Array, Array, Array, Array]:
-    """Real Schur form ``R = U S U^T`` and the eigenvalues ``wr + i wi`` (LAPACK ``dgees``)."""
+def _real_schur(R: Array, overwrite: bool = False) -> tuple[Array, Array, Array, Array]:
+    """Real Schur form ``R = U S U^T`` and the eigenvalues ``wr + i wi`` (LAPACK ``dgees``).
+
+    ``overwrite`` lets LAPACK work in ``R`` itself (no copy when it is Fortran-ordered).
+    """
     n = R.shape[0]
     key = ("gees", n)
     lwork = _LWORK.get(key)
     if lwork is None:
         work = sla.lapack.dgees(_no_select, R, lwork=-1)[-2]
         lwork = _LWORK[key] = max(int(work[0]), 3 * n, 1)
-    S, _sdim, wr, wi, U, _work, info = sla.lapack.dgees(_no_select, R, lwork=lwork)
+    S, _sdim, wr, wi, U, _work, info = sla.lapack.dgees(_no_select, R, lwork=lwork, overwrite_a=overwrite)
     if info != 0:
         raise PictlError(f"the Schur factorisation of R did not converge (LAPACK dgees info {info})")
     return S, U, wr, wi
@@ -133,17 +136,19 @@ def _cayley_schur(R: Array, eye: Array) -> tuple[Array, Array, float] | None:
     measured 0.70-0.71x the time of ``R``'s Schur form at n = 100-400, for an LU solve of
     0.03x. This is the matrix ``scipy.linalg.solve_discrete_lyapunov`` factorises too.
     """
-    A = R + eye
-    lu, piv, info = sla.lapack.dgetrf(A)
+    # Fortran-ordered work arrays, so that LAPACK factorises and solves in place (no copies)
+    A = np.add(R, eye, order="F")
+    anorm = float(np.max(np.sum(np.abs(A), axis=0)))
+    lu, piv, info = sla.lapack.dgetrf(A, overwrite_a=True)
     if info != 0:  # R has the eigenvalue -1 (to working precision)
         return None
-    rcond, info = sla.lapack.dgecon(lu, float(np.max(np.sum(np.abs(A), axis=0))), norm="1")
+    rcond, info = sla.lapack.dgecon(lu, anorm, norm="1")
     if info != 0 or not rcond >= CAYLEY_RCOND_MIN:
         return None
-    K, info = sla.lapack.dgetrs(lu, piv, R - eye)
+    K, info = sla.lapack.dgetrs(lu, piv, np.subtract(R, eye, order="F"), overwrite_b=True)
     if info != 0:  # pragma: no cover - after a successful getrf
         return None
-    TK, U, kr, ki = _real_schur(K)
+    TK, U, kr, ki = _real_schur(K, overwrite=True)
     rho = float(np.max(np.hypot(1.0 + kr, ki) / np.hypot(1.0 - kr, ki)))
     if abs(rho - 1.0) < _BOUNDARY_RECHECK:
         return None

@@ -3,8 +3,8 @@
 The Stein equations of the closed loop (Eq. 13 and its adjoint) become this Sylvester equation
 through the Cayley transform of the Schur factor of ``R`` (:class:`pictl.SchurLyapunov`). The
 recursion splits ``K`` into ``[[K11, K12], [0, K22]]`` (never inside a 2 x 2 block) and reduces the
-work to matrix products and LAPACK ``trsyl`` calls on diagonal blocks of at most :data:`LEAF`
-rows (Jonsson & Kagstrom's RECSY scheme).
+work to matrix products and LAPACK ``trsyl`` calls on blocks of at most :data:`LEAF` rows
+(:data:`LYAPUNOV_LEAF` for the symmetric diagonal ones; Jonsson & Kagstrom's RECSY scheme).
 """
 
 from __future__ import annotations
@@ -15,12 +15,16 @@ from numpy.typing import NDArray
 from pictl._errors import InvalidParameterError
 from pictl._lazy import sla
 
-__all__ = ["LEAF", "BlockedSylvester", "split_point"]
+__all__ = ["LEAF", "LYAPUNOV_LEAF", "BlockedSylvester", "split_point"]
 
 Array = NDArray[np.float64]
 
-#: Diagonal blocks up to this size are handed to LAPACK ``trsyl`` directly.
+#: Blocks of the Sylvester recursion up to this size are handed to LAPACK ``trsyl`` directly.
 LEAF = 64
+#: Diagonal (symmetric) blocks up to this size are handed to ``trsyl``; splitting them further
+#: lets the recursion compute each off-diagonal block once (``X21 = X12^T``). One forward solve,
+#: measured against 64: 0.73x at n = 60, 0.86x at n = 100, 0.94-0.95x at n = 200 and 400.
+LYAPUNOV_LEAF = 32
 
 
 def split_point(sub: NDArray[np.bool_], lo: int, hi: int) -> int:
@@ -36,7 +40,8 @@ class BlockedSylvester:
 
     The recursion splits ``K`` into ``[[K11, K12], [0, K22]]`` (never inside a 2 x 2
     block) and reduces to matrix products (BLAS-3) and small ``trsyl`` calls on
-    diagonal blocks of at most ``LEAF`` rows (Jonsson & Kagstrom's RECSY scheme).
+    blocks of at most ``LEAF`` rows (``LYAPUNOV_LEAF`` on the diagonal; Jonsson & Kagstrom's
+    RECSY scheme).
     """
 
     def __init__(self, K: Array) -> None:
@@ -73,7 +78,7 @@ class BlockedSylvester:
 
     def lyapunov(self, lo: int, hi: int, C: Array) -> Array:
         """Solve ``K[r,r] X + X K[r,r]^T = C`` for symmetric ``C``, ``r = [lo, hi)``."""
-        if hi - lo <= LEAF:
+        if hi - lo <= LYAPUNOV_LEAF:
             return self._leaf(lo, hi, lo, hi, C)
         K = self.K
         m = split_point(self.sub, lo, hi)

@@ -8,14 +8,14 @@ import scipy.linalg as sla
 from helpers import random_spd
 
 import pictl
-from pictl.sylvester import LEAF, BlockedSylvester, split_point
+from pictl.sylvester import LEAF, LYAPUNOV_LEAF, BlockedSylvester, split_point
 
 
 def rel_residual(R: np.ndarray, D: np.ndarray, X: np.ndarray) -> float:
     return float(np.linalg.norm(X - R @ X @ R.T - D) / np.linalg.norm(X))
 
 
-@pytest.mark.parametrize("n", [5, LEAF, LEAF + 1, 3 * LEAF + 7])
+@pytest.mark.parametrize("n", [5, LYAPUNOV_LEAF + 1, LEAF, LEAF + 1, 3 * LEAF + 7])
 def test_blocked_solver_matches_scipy_sylvester(n: int) -> None:
     rng = np.random.default_rng(n)
     K, _ = sla.schur(rng.standard_normal((n, n)) - 3.0 * np.eye(n), output="real")  # stable: K + K^T solvable
