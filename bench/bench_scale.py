@@ -204,7 +204,8 @@ def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:
     """One state-power budget at scale: the multiplier route against the augmented Lagrangian it replaced.
 
     ``P`` is ``Tr Sigma`` at the certified optimum of ``PI() - 0.15 StatePower()``, so the budget's
-    optimum is known (strong duality): ``v_pen + 0.15 P`` with multiplier 0.15. Then a trade-off
+    optimum is known (strong duality): ``v_pen + 0.15 P`` with multiplier 0.15. The CasADi route
+    over C (one start) is timed with and without its presolve on the same budget. Then a trade-off
     curve (``solvers.tradeoff``, cvxpy backend) with and without warm starts.
     """
     loop = make_loop(n, m)
@@ -221,6 +222,17 @@ def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:
               flush=True)
     print(f"scale: budget n = {n}, m = {m}: multiplier route / augmented Lagrangian {tn_ / to:.2f}x; "
           f"the penalised solve alone {tp:.2f}s", flush=True)
+    # the CasADi backend's route over C, one start: presolved (IPOPT then warm) against IPOPT alone
+    t_ca = {}
+    for pre in (True, False):
+        t, ko = timed(lambda p=pre: solve_cspace(loop, pictl.PI(), cons, presolve=p))
+        t_ca[pre] = t
+        dv = float("nan") if ko.value is None else ko.value - exact
+        print(f"scale: budget n = {n}, m = {m}: ipopt-cspace {'presolved' if pre else 'IPOPT alone'} {t:.2f}s "
+              f"({[st.return_status for st in ko.starts]}, {[st.iterations for st in ko.starts]} IPOPT iterations, "
+              f"value - exact {dv:.1e})", flush=True)
+    print(f"scale: budget n = {n}, m = {m}: ipopt-cspace presolved / IPOPT alone {t_ca[True] / t_ca[False]:.2f}x",
+          flush=True)
     tloop = make_loop(tn, tm)
     times = {}
     for warm in (False, True):

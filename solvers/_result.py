@@ -156,7 +156,8 @@ ROUTES: dict[str, str] = {
     "lmi+scs": "as lmi+clarabel, with SCS",
     "ipopt": "CasADi multistart IPOPT on the Lyapunov-constrained NLP (exact Hessians)",
     "ipopt-cspace": "CasADi IPOPT over C only, pictl's exact gradients through callbacks, after a presolve "
-                    "over C (Newton-CG for one-step PI, else L-BFGS-B then Newton-CG)",
+                    "over C (Newton-CG for one-step PI, else L-BFGS-B then Newton-CG; with budgets the local route "
+                    "with budgets, IPOPT then warm on its point and multipliers)",
     "bnb": "best-first branch and bound over a box of at most 3 parameters, every box bounded rigorously "
            "(Stein supersolutions and a second-order Taylor enclosure), certified when the gap closes; local "
            "maxima from a grid scan, each certified on its basin's box",

@@ -185,8 +185,8 @@ class CasadiOptions:
     method : {"auto", "lifted", "cspace"}
         ``lifted``: C and Sigma as variables, the Lyapunov equation as constraints, exact
         Hessians (route ``"ipopt"``). ``cspace``: only C, pictl's exact values and gradients
-        through CasADi callbacks, a limited-memory Hessian, an L-BFGS-B presolve without
-        budgets (route ``"ipopt-cspace"``); it needs the full C without bounds. ``auto``
+        through CasADi callbacks, a limited-memory Hessian, a presolve by the local routes over C
+        (with budgets too; route ``"ipopt-cspace"``); it needs the full C without bounds. ``auto``
         (default): lifted up to n = 24 sensors, controller space above (measured in
         bench/bench_scale.py).
     """

@@ -9,7 +9,8 @@ and the budget terms with pictl's Schur-Lyapunov route (Eq. 13, 16, 36), and its
 is a second Callback returning pictl's exact adjoint gradients (one Schur factorisation
 serves value and gradients at a point). IPOPT runs with
 ``hessian_approximation = limited-memory``; budgets ``term <= limit`` are IPOPT inequality
-constraints with their exact gradients.
+constraints with their exact gradients. Every start is presolved by pictl's local routes over C
+(:func:`solvers._local.local_optimum`, with the budgets), so IPOPT mostly confirms a KKT point.
 
 Outside the stable region (spectral radius of R >= 1) the callbacks return NaN, which IPOPT
 treats as an evaluation error at a trial point and answers by shortening the step.
@@ -28,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import pictl
-from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization
+from pictl import Budget, InvalidParameterError, LinearLoop, Objective, Parameterization, PictlError
 from solvers._evaluator import Evaluator
 from solvers._local import local_optimum, random_stabilizing_starts
 from solvers._native import captured_output, interrupts_noted
@@ -203,6 +204,40 @@ def _presolved(loop: LinearLoop, objective: Objective, par: Parameterization | N
     return np.asarray(out.theta, dtype=float)
 
 
+#: IPOPT options of a start on a presolved optimum with budgets: the presolve's point and
+#: multipliers as they are, a barrier of 1e-9 (the point is on the budget's boundary; a larger
+#: barrier first walks back into the interior). Measured on ``PI()`` under ``Tr Sigma <= P``:
+#: 2 IPOPT iterations at n = 50 and 100, m = 10, against 509 and 752 from the cold start.
+WARM_BUDGET_OPTIONS: dict[str, Any] = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-9,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_bound_frac": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_slack_bound_frac": 1e-9,
+    "acceptable_iter": 3,
+}
+
+
+def _presolved_with_budgets(
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], xs: Array
+) -> tuple[Array, Array] | None:
+    """A local optimum under the budgets from ``xs`` and its multipliers, or None when none was found.
+
+    :func:`solvers._local.local_optimum` with ``method="auto"`` (Newton on the multiplier of one
+    budget, SLSQP or the augmented Lagrangian for several); its end point counts only when the
+    local route reports convergence (first-order conditions and every budget met).
+    """
+    try:
+        out = local_optimum(loop, objective, cons, C0=xs.reshape(loop.m, loop.n))
+    except PictlError:
+        return None
+    if not out.converged or len(out.multipliers) != len(cons):
+        return None
+    return np.asarray(out.C, dtype=float).ravel(), np.asarray(out.multipliers, dtype=float)
+
+
 def solve_cspace(
     loop: LinearLoop,
     objective: Objective,
@@ -248,11 +283,14 @@ def solve_cspace(
         work per iteration is about 26 ms with 6 pairs and 78 ms with 20 (its low-rank
         augmented-system solves), while a pictl evaluation costs about 3 ms; hence 6.
     presolve : bool
-        Without budgets: run :func:`solvers._local.local_optimum` (over C Newton-CG for one-step
-        PI, else L-BFGS-B then Newton-CG; over theta L-BFGS-B) from each start
-        first and hand its end point to IPOPT, which then only checks (and if needed improves)
-        the KKT point. IPOPT's per-iteration overhead makes the pure IPOPT route several times
-        slower than L-BFGS-B over C; this keeps IPOPT's status reporting at about L-BFGS-B cost.
+        Run :func:`solvers._local.local_optimum` from each start first and hand its end point to
+        IPOPT, which then only checks (and if needed improves) the KKT point. Without budgets:
+        over C Newton-CG for one-step PI, else L-BFGS-B then Newton-CG; over theta L-BFGS-B.
+        With budgets, over C: the local route with budgets (Newton on the multiplier of one
+        budget); when it converges, IPOPT starts warm on its point and multipliers
+        (:data:`WARM_BUDGET_OPTIONS`), else cold from the start as without a presolve. IPOPT's
+        per-iteration overhead makes the pure IPOPT route several times slower than the local
+        routes over C; this keeps IPOPT's status reporting at about their cost.
     verbose : bool
         Let IPOPT print (``print_level`` 5).
     capture_log : bool
@@ -297,14 +335,24 @@ def solve_cspace(
     }
     if presolve and not cons:
         opts["acceptable_iter"] = 3  # IPOPT starts at an L-BFGS-B optimum: confirm it, do not grind on
-    if ipopt:
-        opts.update({k.removeprefix("ipopt."): v for k, v in ipopt.items()})
+    user = {k.removeprefix("ipopt."): v for k, v in (ipopt or {}).items()}
+    opts.update(user)
     cb = _Values("pictl_cspace", ev)
     x = ca.MX.sym("x", ev.size)
     fg = cb(x)
-    solver = ca.nlpsol("pictl_cspace_nlp", "ipopt", {"x": x, "f": fg[0], "g": fg[1]},
-                       {"ipopt": opts, "print_time": False, "error_on_fail": False,
-                        "show_eval_warnings": False, "calc_lam_p": False})
+    nlp = {"x": x, "f": fg[0], "g": fg[1]}
+    built: dict[bool, Any] = {}
+
+    def solver_for(warm: bool) -> Any:
+        """The IPOPT solver, cold or in warm-start mode (built on first use; the user's options win)."""
+        if warm not in built:
+            o = {**opts, **WARM_BUDGET_OPTIONS, **user} if warm else opts
+            built[warm] = ca.nlpsol("pictl_cspace_nlp", "ipopt", nlp,
+                                    {"ipopt": o, "print_time": False, "error_on_fail": False,
+                                     "show_eval_warnings": False, "calc_lam_p": False})
+        return built[warm]
+
+    budget_presolve = presolve and bool(cons) and parameterization is None
     # IPOPT relaxes each bound by bound_relax_factor * max(1, |bound|): offset it, so that a
     # budget is met by the exact value (a start whose exact value breaks one is no success)
     relax = float(opts.get("bound_relax_factor", 1e-8))
@@ -315,11 +363,17 @@ def solve_cspace(
     with interrupts_noted() as interrupts:  # IPOPT swallows Ctrl-C as a failed start: raised after each one
         for xs in x_starts:
             t1 = time.perf_counter()
+            args: dict[str, Any] = {"lbg": lbg, "ubg": ubg}
             if presolve and not cons:
                 xs = _presolved(loop, objective, parameterization, xs)
+            elif budget_presolve:
+                pre = _presolved_with_budgets(loop, objective, cons, xs)
+                if pre is not None:
+                    xs, args["lam_g0"] = pre
+            solver = solver_for("lam_g0" in args)
             with captured_output(not verbose) as printed:
                 try:
-                    sol = solver(x0=xs, lbg=lbg, ubg=ubg)
+                    sol = solver(x0=xs, **args)
                     xf = np.asarray(sol["x"], dtype=float).reshape(-1)
                     stats = dict(solver.stats())
                     status = str(stats.get("return_status", "unknown"))
@@ -370,7 +424,7 @@ def solve_in_cspace(
     C0 = user_starts[0].reshape(loop.m, loop.n, order="F") if user_starts else None
     out = solve_cspace(
         loop, objective, constraints, C0=C0, starts=opts.starts, seed=opts.seed, tol=opts.tol,
-        max_iter=max(opts.ipopt_max_iter, _MIN_ITER), presolve=not constraints, verbose=opts.verbose,
+        max_iter=max(opts.ipopt_max_iter, _MIN_ITER), presolve=True, verbose=opts.verbose,
         capture_log=False, ipopt={k: v for k, v in opts.ipopt if k != "max_iter"},
     )
     summary = [{"status": s.return_status, "value": s.value, "iterations": s.iterations, "seconds": s.seconds}

@@ -42,6 +42,34 @@ def test_budget_constraint_with_exact_gradient() -> None:
     assert out.value == pytest.approx(ref.value, abs=1e-6)
 
 
+def test_budget_presolve_starts_ipopt_on_the_optimum() -> None:
+    # strong duality gives the exact optimum: the budget at the optimum of PI - lam SP holds
+    # the value v(lam) + lam P with multiplier lam
+    loop = pictl.random_loop(12, 3, seed=4, spectral_radius=0.8)
+    lam = 0.2
+    pen = local_optimum(loop, pictl.PI() - lam * pictl.StatePower(), method="newton-cg")
+    P = pictl.StatePower().value(loop, pen.C)
+    exact = pen.value + lam * P
+    cons = (pictl.StatePower() <= P,)
+    out = solve_cspace(loop, pictl.PI(), cons, presolve=True)
+    assert out.success, out.message
+    assert out.starts[0].iterations <= 5  # IPOPT confirms the presolved KKT point
+    assert out.value == pytest.approx(exact, rel=1e-9)
+    assert out.C is not None and pictl.StatePower().value(loop, out.C) <= P
+    alone = solve_cspace(loop, pictl.PI(), cons)
+    assert alone.success and alone.value == pytest.approx(exact, rel=1e-7)
+    assert alone.starts[0].iterations > out.starts[0].iterations
+
+
+def test_budget_presolve_that_fails_leaves_ipopt_its_cold_start() -> None:
+    # Tr Sigma >= Tr D for every controller: a budget below it cannot be met
+    loop = loop_of(5, 2, 0)
+    cons = (pictl.StatePower() <= 0.9 * float(np.trace(loop.noise_covariance)),)
+    out = solve_cspace(loop, pictl.PI(), cons, presolve=True, max_iter=200)
+    assert not out.success and out.C is None
+    assert "every IPOPT start failed" in out.message
+
+
 def test_parameterization() -> None:
     w, omega = 0.4, 0.8
     loop = pictl.LinearLoop(w * pictl.rotation(omega), np.eye(2), np.eye(2))
