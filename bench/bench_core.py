@@ -10,7 +10,7 @@ median of several repeats is reported.
     (closed form of Eq. 34/36): under 2 s and at least 1000x (aim 2000x, as for tau = 1).
 (b) ``(pictl.PI() - lam * pictl.StatePower()).value_and_gradient(loop, C)`` at
     n = 10, 50, 200, 500, against ONE ``scipy.linalg.solve_discrete_lyapunov(R, D)``
-    at the same n. Target: ratio <= 1.5 at n = 200.
+    at the same n. Target: ratio <= 1.0 at n = 200 (issue 20; 1.5 before).
 
 BLAS threading: both sides of every ratio run with the same BLAS, single-threaded by
 default (``PICTL_BENCH_THREADS=1``, set before numpy is imported). On this shared
@@ -51,7 +51,7 @@ SPEEDUP_TARGET = 1000.0
 TAU2_AIM = 2000.0
 SIZES = (10, 50, 200, 500)
 RATIO_TARGET_N = 200
-RATIO_TARGET = 1.5
+RATIO_TARGET = 1.0  # issue 20 (1.5 before it)
 LAM = 0.1
 
 

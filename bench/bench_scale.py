@@ -190,14 +190,17 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
         if abs(cold.value - warm.value) > 1e-7 * (1 + abs(cold.value)) or warm.status is not solvers.Status.OPTIMAL:
             print(f"scale:   warm start lam = {lam:g}: {warm.status.value}, value {warm.value} vs cold {cold.value}",
                   flush=True)
-        t_cold += tc
-        t_warm += tw
-        it_cold += cold.local.iterations if cold.local else 0
-        it_warm += warm.local.iterations if warm.local else 0
+        if prev is not None:  # a re-solve (the first point has no previous optimum: both runs are cold)
+            t_cold += tc
+            t_warm += tw
+            it_cold += cold.local.iterations if cold.local else 0
+            it_warm += warm.local.iterations if warm.local else 0
+            print(f"scale:   re-solve lam = {lam:g}{'' if lp is loop else ', perturbed world'}: cold {tc:.3f}s, "
+                  f"warm {tw:.3f}s ({tw / tc:.2f}x)", flush=True)
         prev = warm.warm
-    print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02: cold {t_cold:.2f}s "
-          f"({it_cold} local iterations), warm {t_warm:.2f}s ({it_warm}): {t_warm / t_cold:.2f}x of cold",
-          flush=True)
+    print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02, the {len(worlds) - 1} "
+          f"re-solves: cold {t_cold:.2f}s ({it_cold} local iterations), warm {t_warm:.2f}s ({it_warm}): "
+          f"{t_warm / t_cold:.2f}x of cold (target <= 1/3)", flush=True)
 
 
 def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:

@@ -118,7 +118,8 @@ CAYLEY_SCHUR_MIN_N = 48
 #: condition number); below, the Schur form of ``R`` itself is computed.
 CAYLEY_RCOND_MIN = 1e-4
 
-#: A spectral radius within this of 1 from the Cayley-first route is decided on ``R``'s own Schur form.
+#: A spectral radius from the Cayley-first route within this (times ``max(1, |T_K|_1)``) of 1, or
+#: above, is decided on ``R``'s own Schur form.
 _BOUNDARY_RECHECK = 1e-8
 
 
@@ -127,8 +128,9 @@ def _cayley_schur(R: Array, eye: Array) -> tuple[Array, Array, float] | None:
 
     Returns ``(T_K, U, rho)`` with ``rho`` the spectral radius of ``R`` read off the eigenvalues
     ``k`` of ``K`` (``lambda = (1 + k) / (1 - k)``), or None when ``R + I`` is ill-conditioned
-    (reciprocal condition number below :data:`CAYLEY_RCOND_MIN`) or ``rho`` is within
-    :data:`_BOUNDARY_RECHECK` of 1; the caller then factorises ``R``.
+    (reciprocal condition number below :data:`CAYLEY_RCOND_MIN`), or ``rho`` is not below
+    ``1 - _BOUNDARY_RECHECK max(1, |T_K|_1)`` (close to the stability boundary, or beyond it);
+    the caller then factorises ``R``.
 
     ``U`` is also a Schur basis of ``R``, and ``T_K`` is exactly the ``K = (S + I)^{-1} (S - I)``
     the Stein solves need. The QR iteration converges faster on ``K`` than on ``R`` (its
@@ -149,8 +151,13 @@ def _cayley_schur(R: Array, eye: Array) -> tuple[Array, Array, float] | None:
     if info != 0:  # pragma: no cover - after a successful getrf
         return None
     TK, U, kr, ki = _real_schur(K, overwrite=True)
-    rho = float(np.max(np.hypot(1.0 + kr, ki) / np.hypot(1.0 - kr, ki)))
-    if abs(rho - 1.0) < _BOUNDARY_RECHECK:
+    with np.errstate(divide="ignore", invalid="ignore"):  # 1 - k rounds to 0 for an R of norm ~1e16
+        rho = float(np.max(np.hypot(1.0 + kr, ki) / np.hypot(1.0 - kr, ki)))
+    # The eigenvalues of K carry an error of about eps |K| (times their condition number), and
+    # |K| reaches 1 / rcond: the window around 1 grows with it (measured: |K| ~ 400 misjudged a
+    # radius near 1 by 1.3e-7 where the direct route was within 2e-9). Unstable loops are
+    # decided on R itself too, so that the radius an UnstableLoopError carries is R's own.
+    if not rho < 1.0 - _BOUNDARY_RECHECK * max(1.0, float(np.max(np.sum(np.abs(TK), axis=0)))):
         return None
     return TK, U, rho
 
@@ -213,8 +220,8 @@ class SchurLyapunov:
         Largest eigenvalue modulus of ``R``.
     route : {"cayley", "direct"}
         Which matrix was factorised: the Cayley transform ``(R + I)^{-1} (R - I)`` (from
-        ``n = CAYLEY_SCHUR_MIN_N`` on, when ``R + I`` is well conditioned and ``R`` not within
-        1e-8 of the stability boundary; see :func:`_cayley_schur`) or ``R`` itself.
+        ``n = CAYLEY_SCHUR_MIN_N`` on, when ``R + I`` is well conditioned and ``R`` clearly
+        stable; see :func:`_cayley_schur`) or ``R`` itself.
 
     Raises
     ------

@@ -302,7 +302,7 @@ def local_optimum(
     Raises
     ------
     InvalidParameterError
-        Unknown ``method``, missing ``theta0``, or a loop that cannot be stabilised.
+        Unknown ``method``, missing ``theta0``, a budget with limit 0, or a loop that cannot be stabilised.
     """
     t0 = time.perf_counter()
     cons = tuple(constraints)
@@ -310,6 +310,10 @@ def local_optimum(
         raise InvalidParameterError(f"method must be one of {list(METHODS)}, got {method!r:.40}")
     if method in ("lbfgs", "newton-cg", "lbfgs+newton-cg") and cons:
         raise InvalidParameterError(f"method {method!r} takes no budgets: use 'penalty-newton', 'auglag' or 'slsqp'")
+    if any(c.limit <= 0.0 for c in cons):
+        raise InvalidParameterError(
+            "constraints: a budget with limit 0 holds its term at its floor (a degenerate KKT point the local "
+            f"routes cannot meet); solvers.maximize solves such budgets directly, got {list(cons)!r:.80}")
     if method == "penalty-newton" and not (len(cons) == 1 and cons[0].limit > 0.0):
         raise InvalidParameterError("method 'penalty-newton' takes exactly one budget with a positive limit, "
                                     f"got {list(cons)!r:.80}")

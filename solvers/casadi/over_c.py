@@ -221,21 +221,40 @@ WARM_BUDGET_OPTIONS: dict[str, Any] = {
 
 
 def _presolved_with_budgets(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], xs: Array
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], limits: Array, xs: Array
 ) -> tuple[Array, Array] | None:
     """A local optimum under the budgets from ``xs`` and its multipliers, or None when none was found.
 
     :func:`solvers._local.local_optimum` with ``method="auto"`` (Newton on the multiplier of one
-    budget, SLSQP or the augmented Lagrangian for several); its end point counts only when the
-    local route reports convergence (first-order conditions and every budget met).
+    budget, SLSQP or the augmented Lagrangian for several) under the limits IPOPT sees
+    (``limits``: each budget's limit less IPOPT's bound relaxation, so that a point IPOPT accepts
+    as it is meets every budget exactly); its end point counts only when the local route reports
+    convergence (first-order conditions, every budget met) and it meets the budgets exactly.
     """
+    tight = tuple(b.term <= float(lim) for b, lim in zip(cons, limits, strict=True))
     try:
-        out = local_optimum(loop, objective, cons, C0=xs.reshape(loop.m, loop.n))
+        out = local_optimum(loop, objective, tight, C0=xs.reshape(loop.m, loop.n))
     except PictlError:
         return None
-    if not out.converged or len(out.multipliers) != len(cons):
+    C = np.asarray(out.C, dtype=float)
+    if (not out.converged or len(out.multipliers) != len(cons)
+            or any(float(b.term.value(loop, C)) > b.limit for b in cons)):
         return None
-    return np.asarray(out.C, dtype=float).ravel(), np.asarray(out.multipliers, dtype=float)
+    return C.ravel(), np.asarray(out.multipliers, dtype=float)
+
+
+def _run_ipopt(solver: Any, x0: Array, args: dict[str, Any], verbose: bool) -> tuple[Array, str, int, str]:
+    """One IPOPT run: ``(x, return status, iterations, captured output)``; a CasADi error is a status."""
+    with captured_output(not verbose) as printed:
+        try:
+            sol = solver(x0=x0, **args)
+            xf = np.asarray(sol["x"], dtype=float).reshape(-1)
+            stats = dict(solver.stats())
+            status = str(stats.get("return_status", "unknown"))
+            iters = int(stats.get("iter_count", 0))
+        except RuntimeError as exc:  # CasADi wraps callback/IPOPT errors
+            xf, status, iters = x0, f"exception: {exc}", 0
+    return xf, status, iters, printed.text
 
 
 def solve_cspace(
@@ -287,8 +306,10 @@ def solve_cspace(
         IPOPT, which then only checks (and if needed improves) the KKT point. Without budgets:
         over C Newton-CG for one-step PI, else L-BFGS-B then Newton-CG; over theta L-BFGS-B.
         With budgets, over C: the local route with budgets (Newton on the multiplier of one
-        budget); when it converges, IPOPT starts warm on its point and multipliers
-        (:data:`WARM_BUDGET_OPTIONS`), else cold from the start as without a presolve. IPOPT's
+        budget) under the limits IPOPT sees; when it converges, IPOPT starts warm on its point and
+        multipliers (:data:`WARM_BUDGET_OPTIONS`), else (and when the warm run does not end on a
+        point that meets every budget exactly) cold from the start as without a presolve; over
+        theta or with a zero limit, cold. IPOPT's
         per-iteration overhead makes the pure IPOPT route several times slower than the local
         routes over C; this keeps IPOPT's status reporting at about their cost.
     verbose : bool
@@ -352,11 +373,13 @@ def solve_cspace(
                                      "show_eval_warnings": False, "calc_lam_p": False})
         return built[warm]
 
-    budget_presolve = presolve and bool(cons) and parameterization is None
     # IPOPT relaxes each bound by bound_relax_factor * max(1, |bound|): offset it, so that a
     # budget is met by the exact value (a start whose exact value breaks one is no success)
     relax = float(opts.get("bound_relax_factor", 1e-8))
     ubg = np.array([b.limit - relax * max(1.0, abs(b.limit)) for b in cons])
+    # over theta, and with a limit at or below the relaxation (a term held at its floor, a degenerate
+    # KKT point), IPOPT starts cold
+    budget_presolve = presolve and bool(cons) and parameterization is None and bool(np.all(ubg > 0.0))
     lbg = np.full(len(cons), -np.inf)
     results: list[StartOutcome] = []
     log_parts: list[str] = []
@@ -364,27 +387,25 @@ def solve_cspace(
         for xs in x_starts:
             t1 = time.perf_counter()
             args: dict[str, Any] = {"lbg": lbg, "ubg": ubg}
-            if presolve and not cons:
-                xs = _presolved(loop, objective, parameterization, xs)
-            elif budget_presolve:
-                pre = _presolved_with_budgets(loop, objective, cons, xs)
+            x_cold = xs
+            if budget_presolve:
+                pre = _presolved_with_budgets(loop, objective, cons, ubg, xs)
                 if pre is not None:
                     xs, args["lam_g0"] = pre
-            solver = solver_for("lam_g0" in args)
-            with captured_output(not verbose) as printed:
-                try:
-                    sol = solver(x0=xs, **args)
-                    xf = np.asarray(sol["x"], dtype=float).reshape(-1)
-                    stats = dict(solver.stats())
-                    status = str(stats.get("return_status", "unknown"))
-                    iters = int(stats.get("iter_count", 0))
-                except RuntimeError as exc:  # CasADi wraps callback/IPOPT errors
-                    xf, status, iters = xs, f"exception: {exc}", 0
-            interrupts.check()
-            if capture_log:
-                log_parts.append(printed.text)
+            elif presolve and not cons:
+                xs = _presolved(loop, objective, parameterization, xs)
+            xf, status, iters, text = _run_ipopt(solver_for("lam_g0" in args), xs, args, verbose)
             value = ev.value(xf)
             ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
+            if not ok and "lam_g0" in args:  # the warm start did not end feasible: IPOPT from the start, cold
+                interrupts.check()
+                xf, status, iters, more = _run_ipopt(solver_for(False), x_cold, {"lbg": lbg, "ubg": ubg}, verbose)
+                text += more
+                value = ev.value(xf)
+                ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
+            interrupts.check()
+            if capture_log:
+                log_parts.append(text)
             results.append(StartOutcome(value, np.array(ev.matrix(xf)), xf.copy(), status, bool(ok), iters,
                                         time.perf_counter() - t1))
     good = [r for r in results if r.success and r.value is not None]

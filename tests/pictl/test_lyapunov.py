@@ -320,3 +320,27 @@ def test_cayley_route_unstable_loop_names_its_radius() -> None:
     with pytest.raises(pictl.UnstableLoopError) as info:
         pictl.SchurLyapunov(R)
     assert info.value.spectral_radius == pytest.approx(1.2, rel=1e-12)
+    # the eigenvalue -1 exactly: R + I is singular, the direct route says unstable
+    R = np.diag(np.r_[-1.0, np.linspace(-0.5, 0.5, 59)])
+    with pytest.raises(pictl.UnstableLoopError) as info:
+        pictl.SchurLyapunov(R)
+    assert info.value.spectral_radius == pytest.approx(1.0, abs=1e-15)
+
+
+def test_cayley_route_hands_the_boundary_and_huge_loops_to_the_direct_route() -> None:
+    rng = np.random.default_rng(0)
+    n = 60
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    # an eigenvalue near -1 (|K| ~ 400, rcond still above the limit) and a non-normal pair near +1:
+    # K's eigenvalues misjudge the radius by ~1e-7 there, so R's own Schur form decides
+    d = np.diag(np.r_[-0.995, 1.0 - 5e-8, 1.0 - 1e-6, rng.uniform(-0.5, 0.5, n - 3)])
+    d[1, 2] = 10.0
+    R = Q @ d @ Q.T
+    lyap = pictl.SchurLyapunov(R)
+    assert lyap.route == "direct"
+    assert lyap.spectral_radius == pytest.approx(float(np.max(np.abs(np.linalg.eigvals(R)))), abs=1e-9)
+    # a loop of norm 1e16: 1 - k rounds to 0 on the Cayley route (no warning, the radius is R's own)
+    R = 1e16 * rng.standard_normal((n, n))
+    with pytest.raises(pictl.UnstableLoopError) as info:
+        pictl.SchurLyapunov(R)
+    assert info.value.spectral_radius == pytest.approx(float(np.max(np.abs(np.linalg.eigvals(R)))), rel=1e-12)

@@ -128,7 +128,7 @@ def test_auto_meets_one_budget_at_scale_through_its_multiplier() -> None:
     [
         ((), "exactly one budget"),
         ((pictl.StatePower() <= 5.0, pictl.MotorPower() <= 1.0), "exactly one budget"),
-        ((pictl.MotorPower() <= 0.0,), "positive limit"),
+        ((pictl.MotorPower() <= 0.0,), "limit 0"),
     ],
 )
 def test_bad_budgets_are_refused(constraints: tuple[pictl.Budget, ...], match: str) -> None:

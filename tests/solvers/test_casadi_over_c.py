@@ -70,6 +70,28 @@ def test_budget_presolve_that_fails_leaves_ipopt_its_cold_start() -> None:
     assert "every IPOPT start failed" in out.message
 
 
+def test_budget_presolve_on_the_boundary_meets_the_budget_exactly() -> None:
+    # the presolve meets the budget to its own tolerance (1e-9 relative): IPOPT would accept that
+    # point as it is, so the presolve works under IPOPT's limit and the warm end point meets the
+    # budget exactly (before: "every IPOPT start failed (Solve_Succeeded)")
+    loop = pictl.random_loop(6, 2, seed=1, spectral_radius=0.85)
+    obj, term = pictl.PI(3), pictl.MotorPower()
+    lim = 0.95 * term.value(loop, local_optimum(loop, obj - 0.3 * term).C)
+    out = solve_cspace(loop, obj, (term <= lim,), presolve=True)
+    assert out.success, out.message
+    assert out.C is not None and term.value(loop, out.C) <= lim
+    cold = solve_cspace(loop, obj, (term <= lim,))
+    assert cold.success and out.value == pytest.approx(cold.value, abs=1e-7)
+
+
+def test_zero_limit_budget_is_no_crash() -> None:
+    loop = loop_of(4, 2, 0)
+    out = solve_cspace(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,), presolve=True, max_iter=50)
+    assert isinstance(out.success, bool)  # IPOPT ran cold: an outcome, not a ZeroDivisionError
+    with pytest.raises(pictl.InvalidParameterError, match="limit 0"):
+        local_optimum(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,))
+
+
 def test_parameterization() -> None:
     w, omega = 0.4, 0.8
     loop = pictl.LinearLoop(w * pictl.rotation(omega), np.eye(2), np.eye(2))
