@@ -16,7 +16,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import PictlError
+from pictl._errors import InvalidParameterError, PictlError
 from pictl._lazy import sla
 from pictl.checks import check_tau
 from pictl.display import html_fields, repr_fields
@@ -248,16 +248,27 @@ class LoopEvaluation:
             return np.zeros((n, n))
         return self.lyap.solve_schur(0.5 * (sigma_bar_schur + sigma_bar_schur.T), adjoint=True)
 
-    def gradient_from_adjoint(self, Z: Array, R_bar_schur: Array | None = None, C_bar: Array | None = None) -> Array:
-        """``dF/dC = C_bar + V^T U (R_bar + 2 Z S Y) U^T`` from the adjoint state ``Z`` (Schur coordinates)."""
+    def gradient_from_adjoint(
+        self, Z: Array, R_bar_schur: Array | None = None, C_bar: Array | None = None, *,
+        R_bar_left: Array | None = None,
+    ) -> Array:
+        """``dF/dC = C_bar + V^T U (R_bar + 2 Z S Y) U^T`` from the adjoint state ``Z`` (Schur coordinates).
+
+        ``R_bar_left`` is ``U^T V`` transposed times ``R_bar`` (shape ``(m, n)``), for a caller that
+        has the direct term only in that thin form; it needs ``m < n`` and adds to ``R_bar_schur``.
+        """
         n, m = self.loop.n, self.loop.m
         lyap, U, Y = self.lyap, self.lyap.U, self.Y
+        if R_bar_left is not None and m >= n:
+            raise InvalidParameterError(f"R_bar_left: the thin form needs m < n, got m = {m}, n = {n}")
         if m < n:
             # V^T U (R_bar + 2 Z S Y) U^T from the left: every product is m x n x n.
             Vs_T = self.V_schur.T
             total = 2.0 * (lyap.times_S(Vs_T @ Z) @ Y)
             if R_bar_schur is not None:
                 total += Vs_T @ R_bar_schur
+            if R_bar_left is not None:
+                total += R_bar_left
             grad = total @ U.T
         else:
             total_s = 2.0 * ((Z @ lyap.S) @ Y)

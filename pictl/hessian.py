@@ -117,6 +117,14 @@ class HessianAtPoint:
         self._lin = objective._linearize(ev)
         self._YS_T: Array = ev.Y @ ev.lyap.S.T  # Y S^T, reused by every forward tangent
         self._ZS: Array = self._Z @ ev.lyap.S
+        # m < n: dS = V_s dCs has rank m (V_s = U^T V), so the products with dS run through the
+        # m x n factors: V_s^T Z S, V_s^T Z V_s and V_s^T Z (each once per point)
+        self._thin = ev.loop.m < ev.loop.n
+        if self._thin:
+            Vs_T = ev.V_schur.T
+            self._VsZ: Array = Vs_T @ self._Z
+            self._VsZS: Array = Vs_T @ self._ZS
+            self._VsZVs: Array = self._VsZ @ ev.V_schur
         self.products = 0
 
     def tangent(self, dC: ArrayLike) -> Tangent:
@@ -126,7 +134,7 @@ class HessianAtPoint:
         U = ev.lyap.U
         dCs = dC @ U
         dS = ev.V_schur @ dCs
-        W = dS @ self._YS_T
+        W = ev.V_schur @ (dCs @ self._YS_T) if self._thin else dS @ self._YS_T  # dS Y S^T
         dY = ev.lyap.solve_schur(W + W.T)
         return Tangent(dC, dCs, dS, sym(dY))
 
@@ -136,13 +144,19 @@ class HessianAtPoint:
         t = self.tangent(dC)
         dsb, drb, dcb = self._lin(t)
         S, Y = ev.lyap.S, ev.Y
-        W = t.dS.T @ self._ZS  # dS^T Z S
+        W = t.dCs.T @ self._VsZS if self._thin else t.dS.T @ self._ZS  # dS^T Z S
         rhs = W + W.T if dsb is None else dsb + W + W.T
         dZ = ev.lyap.solve_schur(sym(rhs), adjoint=True)
+        self.products += 1
+        if self._thin:
+            # V_s^T times the direct term 2 Z (dS Y + S dY) (+ dR_bar), from the m x n factors
+            left = 2.0 * ((self._VsZVs @ t.dCs) @ Y + self._VsZS @ t.dY)
+            if drb is not None:
+                left += ev.V_schur.T @ drb
+            return ev.gradient_from_adjoint(dZ, C_bar=dcb, R_bar_left=left)
         direct = 2.0 * (self._Z @ (t.dS @ Y + S @ t.dY))
         if drb is not None:
             direct += drb
-        self.products += 1
         return ev.gradient_from_adjoint(dZ, direct, dcb)
 
 

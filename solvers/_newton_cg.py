@@ -13,6 +13,9 @@ trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solut
 to it that the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so
 every iterate is stable and accurately evaluated. Negative curvature (the objective is not
 concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
+In the end game (gradient within ``FLOOR_GTOL`` of ``gtol``) a step whose predicted increase is
+at the rounding of the value (``NOISE``) is accepted when it shrinks the gradient's max-norm and
+does not lower the value beyond that rounding: the values can no longer judge it, the gradient can.
 
 The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``. A run whose trial
 points keep missing the accuracy target (``STALL_INACCURATE`` of them: an optimum beyond what
@@ -51,6 +54,12 @@ STALL_INACCURATE = 10
 STALLED = "stalled at the stability boundary"
 #: CG stops once the model's gradient at the step is below this fraction of ``gtol``.
 ENOUGH = 0.1
+#: A predicted increase below this times ``1 + |f|`` is at the rounding of the value (a few
+#: hundred ulps of it): such a step is judged by the gradient it leads to, not by the values.
+NOISE = 1e-13
+#: ... only within this factor of ``gtol`` (far from a stationary point, a tiny predicted increase
+#: relative to a huge value is the stability boundary's business, not rounding).
+FLOOR_GTOL = 100.0
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -292,11 +301,23 @@ def newton_cg(
             radius = 0.25 * pnorm
         elif ratio > 0.75 and boundary:
             radius = 2.0 * radius
-        if trial is not None and ratio > 1e-4:
+        at_floor: HessianAtPoint | None = None
+        if (trial is not None and not ratio > 1e-4 and 0.0 < pred <= NOISE * (1.0 + abs(f))
+                and gmax <= FLOOR_GTOL * gtol):
+            # the end game: the model's increase is below the rounding of f, so the values cannot
+            # judge the step; the gradient can (the step counts when it shrinks its max-norm)
+            try:
+                at_floor = HessianAtPoint(objective, trial[0])
+            except _ERRORS:  # pragma: no cover - the value at this point was finite
+                at_floor = None
+            if at_floor is not None and not (trial[1] >= f - NOISE * (1.0 + abs(f))
+                                             and float(np.max(np.abs(at_floor.gradient))) < gmax):
+                at_floor = None
+        if trial is not None and (ratio > 1e-4 or at_floor is not None):
             ev, f = trial
             C = C + p
             try:
-                hess = HessianAtPoint(objective, ev)
+                hess = at_floor if at_floor is not None else HessianAtPoint(objective, ev)
                 prec = Preconditioner(ev)
             except _ERRORS as exc:  # pragma: no cover - the value at this point was finite
                 msg = f"stopped: {exc}"

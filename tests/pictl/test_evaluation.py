@@ -58,3 +58,19 @@ def test_one_step_pi_read_from_the_factors_agrees_with_the_whitened_form(scale: 
     assert ev.pi == pytest.approx(-0.5 * np.sum(np.log1p(-s2)), rel=1e-9)
     logdet = np.linalg.slogdet(Sigma)[1] - np.linalg.slogdet(loop.noise_covariance)[1]
     assert ev.pi == pytest.approx(0.5 * logdet, rel=1e-9, abs=1e-12)
+
+
+def test_gradient_from_adjoint_thin_direct_term() -> None:
+    # R_bar given as V_s^T R_bar (m x n) gives the same gradient as the full R_bar; it needs m < n
+    loop = pictl.random_loop(7, 3, seed=2, spectral_radius=0.7)
+    ev = pictl.LoopEvaluation(loop, np.zeros((3, 7)))
+    rng = np.random.default_rng(0)
+    Z = rng.standard_normal((7, 7))
+    Z = Z + Z.T
+    Rb = rng.standard_normal((7, 7))
+    full = ev.gradient_from_adjoint(Z, Rb)
+    thin = ev.gradient_from_adjoint(Z, R_bar_left=ev.V_schur.T @ Rb)
+    np.testing.assert_allclose(thin, full, rtol=1e-13, atol=1e-14 * np.abs(full).max())
+    square = pictl.LoopEvaluation(pictl.random_loop(3, 3, seed=2, spectral_radius=0.7), np.zeros((3, 3)))
+    with pytest.raises(pictl.InvalidParameterError, match="R_bar_left"):
+        square.gradient_from_adjoint(np.eye(3), R_bar_left=np.zeros((3, 3)))
