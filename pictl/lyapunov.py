@@ -135,8 +135,8 @@ def _cayley_schur(R: Array, eye: Array) -> tuple[Array, Array, float] | None:
     ``U`` is also a Schur basis of ``R``, and ``T_K`` is exactly the ``K = (S + I)^{-1} (S - I)``
     the Stein solves need. The QR iteration converges faster on ``K`` than on ``R`` (its
     eigenvalues, the unit disc mapped onto the left half-plane, are better separated):
-    measured 0.70-0.71x the time of ``R``'s Schur form at n = 100-400, for an LU solve of
-    0.03x. This is the matrix ``scipy.linalg.solve_discrete_lyapunov`` factorises too.
+    measured 0.70-0.71x the time of ``R``'s Schur form at n = 100-400, for an LU factorisation
+    and solve of about 0.06x. This is the matrix ``scipy.linalg.solve_discrete_lyapunov`` factorises too.
     """
     # Fortran-ordered work arrays, so that LAPACK factorises and solves in place (no copies)
     A = np.add(R, eye, order="F")

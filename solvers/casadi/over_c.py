@@ -380,6 +380,11 @@ def solve_cspace(
     # over theta, and with a limit at or below the relaxation (a term held at its floor, a degenerate
     # KKT point), IPOPT starts cold
     budget_presolve = presolve and bool(cons) and parameterization is None and bool(np.all(ubg > 0.0))
+
+    def judged(xf: Array, status: str) -> tuple[float | None, bool]:
+        """The exact value at ``xf`` and whether the start succeeded (every budget met exactly)."""
+        value = ev.value(xf)
+        return value, status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
     lbg = np.full(len(cons), -np.inf)
     results: list[StartOutcome] = []
     log_parts: list[str] = []
@@ -395,14 +400,12 @@ def solve_cspace(
             elif presolve and not cons:
                 xs = _presolved(loop, objective, parameterization, xs)
             xf, status, iters, text = _run_ipopt(solver_for("lam_g0" in args), xs, args, verbose)
-            value = ev.value(xf)
-            ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
+            value, ok = judged(xf, status)
             if not ok and "lam_g0" in args:  # the warm start did not end feasible: IPOPT from the start, cold
                 interrupts.check()
                 xf, status, iters, more = _run_ipopt(solver_for(False), x_cold, {"lbg": lbg, "ubg": ubg}, verbose)
                 text += more
-                value = ev.value(xf)
-                ok = status in SUCCESS_STATUSES and value is not None and ev.violation(xf) <= 0.0
+                value, ok = judged(xf, status)
             interrupts.check()
             if capture_log:
                 log_parts.append(text)
