@@ -118,13 +118,12 @@ class HessianAtPoint:
         self._YS_T: Array = ev.Y @ ev.lyap.S.T  # Y S^T, reused by every forward tangent
         self._ZS: Array = self._Z @ ev.lyap.S
         # m < n: dS = V_s dCs has rank m (V_s = U^T V), so the products with dS run through the
-        # m x n factors: V_s^T Z S, V_s^T Z V_s and V_s^T Z (each once per point)
+        # m x n factors V_s^T Z S and V_s^T Z V_s (each once per point)
         self._thin = ev.loop.m < ev.loop.n
         if self._thin:
             Vs_T = ev.V_schur.T
-            self._VsZ: Array = Vs_T @ self._Z
             self._VsZS: Array = Vs_T @ self._ZS
-            self._VsZVs: Array = self._VsZ @ ev.V_schur
+            self._VsZVs: Array = (Vs_T @ self._Z) @ ev.V_schur
         self.products = 0
 
     def tangent(self, dC: ArrayLike) -> Tangent:

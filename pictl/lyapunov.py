@@ -274,9 +274,9 @@ class SchurLyapunov:
             K = eye - 2.0 * Minv
             self.route = "direct"
         else:
-            # K's Schur factor is the Cayley transform of S, so M^{-1} = (I - K) / 2 needs no inverse
+            # K's Schur factor is the Cayley transform of S, so M^{-1} = (I - K) / 2 needs no inverse;
+            # the loop is stable (_cayley_schur hands every other one to the direct route)
             K, self.U, self.spectral_radius = cayley
-            check_stable(self.spectral_radius)
             self._S = None
             Minv = 0.5 * (eye - K)
             self.route = "cayley"

@@ -314,7 +314,7 @@ def local_optimum(
         raise InvalidParameterError(
             "constraints: a budget with limit 0 holds its term at its floor (a degenerate KKT point the local "
             f"routes cannot meet); solvers.maximize solves such budgets directly, got {list(cons)!r:.80}")
-    if method == "penalty-newton" and not (len(cons) == 1 and cons[0].limit > 0.0):
+    if method == "penalty-newton" and len(cons) != 1:  # a zero limit is refused above
         raise InvalidParameterError("method 'penalty-newton' takes exactly one budget with a positive limit, "
                                     f"got {list(cons)!r:.80}")
     if method in ("newton-cg", "lbfgs+newton-cg", "penalty-newton") and parameterization is not None:
@@ -324,7 +324,7 @@ def local_optimum(
     if ev.at(x0) is None:
         raise InvalidParameterError(f"C0: the start does not give a stable loop ({ev._err})")
     if method == "auto" and cons:
-        if len(cons) == 1 and cons[0].limit > 0.0 and parameterization is None:
+        if len(cons) == 1 and parameterization is None:
             method = "penalty-newton"
         else:
             method = "slsqp" if ev.size <= SLSQP_MAX_SIZE else "auglag"
