@@ -297,8 +297,10 @@ class Verdict:
         ``dK/dC`` (or ``dK/dtheta``).
     gradient_norm : float
     gradient_scale : float
-        ``sum_i |w_i| |grad term_i|``: the size of the competing term gradients,
-        against which stationarity is judged.
+        ``max(sum_i |w_i| |grad term_i|, 1 + |K|)``: the size of the competing term
+        gradients, against which stationarity is judged, and at least the value's
+        own scale (a single term has nothing to compete with: its own gradient would
+        make every point, its exact maximum included, relative 1).
     relative_gradient : float
         ``gradient_norm / gradient_scale``.
     stationary : bool
@@ -400,7 +402,7 @@ def judge(
     optimum_sigma : array_like, shape (n, n), optional
         Stationary covariance at the optimum, compared with ``Sigma(C)``.
     rtol : float, default 1e-6
-        Stationary when ``|grad K| <= rtol * sum_i |w_i| |grad term_i|``.
+        Stationary when ``|grad K| <= rtol * max(sum_i |w_i| |grad term_i|, 1 + |K|)``.
     hessian : bool or "auto"
         Compute the Hessian (``"auto"``: when there are at most 100 parameters).
     h : float, optional
@@ -457,7 +459,10 @@ def judge(
         else:
             tg = term.parameter_gradient(loop, parameterization, theta)[1]
         scale += abs(w) * float(np.linalg.norm(tg))
-    rel = gnorm / scale if scale > 0 else (0.0 if gnorm == 0 else float("inf"))
+    # at least the value's own scale: a single term has no competing term, and its own gradient
+    # would make every point relative 1 (its exact maximum included)
+    scale = max(scale, 1.0 + abs(float(value)))
+    rel = gnorm / scale
     stationary = rel <= rtol
 
     eig: Array | None = None

@@ -10,6 +10,7 @@ import pytest
 import pictl
 from pictl import learning as L
 from pictl.learning._other_rules import _Frozen  # a custom rule in the one private form
+from pictl.learning.parameterizations import FixedGainRotation
 
 
 @pytest.mark.parametrize("n", [2, 5])
@@ -50,6 +51,22 @@ def test_under_actuated_eq29_fixed_point_is_not_stationary() -> None:
     assert v.gradient_norm > 0.5 and v.relative_gradient > 0.05
     assert not v.normal
     assert "NOT stationary" in str(v)
+
+
+@pytest.mark.parametrize(("w", "omega", "c"), [(0.5, 0.7, 0.4), (0.3, -1.2, 0.6)])
+def test_single_term_maximum_is_stationary(w: float, omega: float, c: float) -> None:
+    """Sec 4.2.1: PI alone over the phase of ``C = c U(phi)`` peaks at resonance, phi = omega.
+
+    ``R R^T = (c + w)^2 I`` there, so PI = -ln(1 - (c + w)^2) (Eq. 26 per dimension); a single
+    term has no competing gradient, and the verdict judges it against the value's scale.
+    """
+    loop = pictl.LinearLoop(w * pictl.controllers.rotation(omega), np.eye(2), np.eye(2))
+    v = L.judge(loop, pictl.PI(), np.array([omega]), parameterization=FixedGainRotation(c))
+    assert v.value == pytest.approx(-np.log(1.0 - (c + w) ** 2), rel=1e-12)
+    assert v.gradient_scale == pytest.approx(1.0 + v.value, rel=1e-12)
+    assert v.stationary and v.kind == "maximum" and v.relative_gradient < 1e-12
+    off = L.judge(loop, pictl.PI(), np.array([omega + 0.3]), parameterization=FixedGainRotation(c))
+    assert not off.stationary and off.kind == "not stationary" and off.relative_gradient > 0.01
 
 
 def test_under_actuated_record_shows_the_gap() -> None:
