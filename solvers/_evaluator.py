@@ -140,4 +140,5 @@ class Evaluator:
         if vals is None:
             return float("inf")
         lim = np.array([b.limit for b in self.constraints])
-        return float(np.max(np.maximum(vals - lim, 0.0) / lim))
+        # a zero limit (refused by the local routes, allowed by pictl.Budget) counts any excess as huge, not NaN
+        return float(np.max(np.maximum(vals - lim, 0.0) / np.maximum(lim, 1e-300)))

@@ -109,6 +109,15 @@ def test_evaluator_returns_none_outside_the_stable_region() -> None:
     assert ev.violation(np.full(3, 50.0)) == float("inf")
 
 
+def test_evaluator_violation_of_a_zero_limit_is_a_number() -> None:
+    """A zero limit is refused by the local routes, but the one violation measure stays a number."""
+    loop = under_actuated(3, 1, 0)
+    C = np.full(3, 0.1)
+    ev = Evaluator(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,))
+    assert ev.violation(C) > 1e200  # not NaN
+    assert Evaluator(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,)).violation(np.zeros(3)) == 0.0
+
+
 def test_bad_arguments() -> None:
     loop = under_actuated(3, 1, 0)
     with pytest.raises(pictl.InvalidParameterError, match="method"):
