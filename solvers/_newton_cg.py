@@ -8,7 +8,9 @@ trust region lives in the norm of the preconditioner
     M[dC] = (V^T Q V) dC Sigma,   Q = R^T Q R + I,
 
 the Kronecker part of the Hessian of the state-power term (positive definite; measured at n = 30,
-m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). A
+m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). The
+first step is Newton's own (CG without a trust region, to its tolerance or to negative curvature)
+and its length sets the radius, so a warm start near an optimum is not held to a few short steps. A
 trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution), or so close
 to it that the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so
 every iterate is stable and accurately evaluated. Negative curvature (the objective is not
@@ -269,7 +271,10 @@ def newton_cg(
     prec = Preconditioner(ev)
     g = hess.gradient
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
-    radius = RADIUS0 * max(gnorm, 1e-3)  # first step: relative to the length of the preconditioned gradient
+    # the first step is Newton's own (CG to its tolerance or to negative curvature, no trust region);
+    # its length sets the radius (a radius from the gradient's length held warm starts, whose
+    # gradient is small, to several short steps before the full Newton step fitted)
+    radius = np.inf
     products = evaluations = inaccurate = 0
     stalled = False
     it = 0
@@ -297,7 +302,11 @@ def newton_cg(
                 break
         ratio = -np.inf if trial is None or not pred > 0 else (trial[1] - f) / pred
         pnorm = float(np.sqrt(np.sum(p * prec.apply(p))))
-        if ratio < 0.25:
+        if not np.isfinite(radius):
+            # after the first step: its length (a quarter of it if it failed); the gradient's
+            # length when CG met negative curvature at once (no step to measure)
+            radius = (pnorm if ratio >= 0.25 else 0.25 * pnorm) if pnorm > 0 else RADIUS0 * max(gnorm, 1e-3)
+        elif ratio < 0.25:
             radius = 0.25 * pnorm
         elif ratio > 0.75 and boundary:
             radius = 2.0 * radius

@@ -59,6 +59,24 @@ def test_iterates_stay_stable_from_near_the_boundary() -> None:
     assert out.value >= ref.value - 1e-7 * (1.0 + abs(ref.value))
 
 
+def test_a_warm_start_takes_newtons_own_first_step() -> None:
+    """From the optimum of a nearby world the first step is the Newton step, not a gradient-sized one.
+
+    The previous rule (a first radius proportional to the gradient's length) spent 6 iterations
+    here and 36 on the cold solve; the value is the cold solve's either way.
+    """
+    loop = pictl.random_loop(20, 2, seed=3, spectral_radius=0.8)
+    K = pictl.PI() - 0.2 * pictl.StatePower()
+    C0 = np.asarray(pictl.stabilizing_controller(loop))
+    first = newton_cg(loop, K, C0, gtol=1e-9)
+    moved = pictl.LinearLoop(loop.T * 1.01, loop.V, loop.noise_covariance)
+    warm = newton_cg(moved, K, first.C, gtol=1e-9)
+    cold = newton_cg(moved, K, C0, gtol=1e-9)
+    assert first.converged and warm.converged and cold.converged
+    assert warm.iterations <= 5 and first.iterations <= 20
+    assert warm.value == pytest.approx(cold.value, rel=1e-12)
+
+
 def test_bad_starts_and_arguments_get_typed_errors() -> None:
     loop = pictl.random_loop(5, 2, seed=3, spectral_radius=0.7)
     K = pictl.PI() - 0.1 * pictl.StatePower()
