@@ -50,6 +50,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from solvers.casadi.callback import DenseCallback
+
 __all__ = ["BUDGET_KINDS", "Model", "ModelSpec", "TriIndex", "build_model"]
 
 Array = NDArray[np.float64]
@@ -99,25 +101,12 @@ class TriIndex:
         return (self.P_np @ np.asarray(s, dtype=float)).reshape(self.n, self.n, order="F")
 
 
-class _SpdLogdetInverse(ca.Callback):
+class _SpdLogdetInverse(DenseCallback):
     """``S -> (ln det S, S^{-1})`` by Cholesky; NaN outputs when ``S`` is not positive definite."""
 
     def __init__(self, name: str, n: int) -> None:
-        ca.Callback.__init__(self)
         self._n = n
-        self.construct(name, {"enable_fd": False})
-
-    def get_n_in(self) -> int:
-        return 1
-
-    def get_n_out(self) -> int:
-        return 2
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self._n, self._n)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(1, 1) if i == 0 else ca.Sparsity.dense(self._n, self._n)
+        super().__init__(name, [(n, n)], [(1, 1), (n, n)])
 
     # Reverse mode (CasADi's NLP factory asks for it; IPOPT itself uses the hand-written derivatives):
     # d ln det S = Tr(S^-1 dS), d S^-1 = -S^-1 dS S^-1.

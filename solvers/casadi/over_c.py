@@ -35,6 +35,7 @@ from solvers._local import local_optimum, random_stabilizing_starts
 from solvers._native import captured_output, interrupts_noted
 from solvers._newton_cg import preferred_method
 from solvers._result import LocalOptimum, Result, Status
+from solvers.casadi.callback import DenseCallback
 from solvers.casadi.options import CasadiOptions
 from solvers.casadi.outcome import BACKEND
 
@@ -107,28 +108,15 @@ class CasadiCSpaceOutcome:
     log: str = ""
 
 
-class _Values(ca.Callback):
+class _Values(DenseCallback):
     """``x -> (-f(x), term_1(x), ..., term_b(x))``; NaN outside the stable region."""
 
     def __init__(self, name: str, ev: Evaluator) -> None:
-        ca.Callback.__init__(self)
         self._ev = ev
         self._nx = ev.size
         self._nb = len(ev.constraints)
         self._jac: _Jacobian | None = None
-        self.construct(name, {"enable_fd": False})
-
-    def get_n_in(self) -> int:
-        return 1
-
-    def get_n_out(self) -> int:
-        return 2
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self._nx, 1)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(1, 1) if i == 0 else ca.Sparsity.dense(self._nb, 1)
+        super().__init__(name, [(self._nx, 1)], [(1, 1), (self._nb, 1)])
 
     def eval(self, arg: Sequence[Any]) -> list[Any]:
         x = np.asarray(arg[0], dtype=float).reshape(-1)
@@ -146,35 +134,22 @@ class _Values(ca.Callback):
         return self._jac
 
 
-class _Jacobian(ca.Callback):
+class _Jacobian(DenseCallback):
     """``(x, f, g) -> (d(-f)/dx, dg/dx)`` from pictl's adjoint gradients."""
 
     def __init__(self, name: str, ev: Evaluator, inames: list[str], onames: list[str], opts: dict[str, Any]) -> None:
-        ca.Callback.__init__(self)
         self._ev = ev
         self._nx = ev.size
         self._nb = len(ev.constraints)
         self._inames, self._onames = inames, onames
-        self.construct(name, {**opts, "enable_fd": False})
-
-    def get_n_in(self) -> int:
-        return 3
-
-    def get_n_out(self) -> int:
-        return 2
+        # one block per (output, input) pair: (-f, x) and (g, x)
+        super().__init__(name, [(self._nx, 1), (1, 1), (self._nb, 1)], [(1, self._nx), (self._nb, self._nx)], opts)
 
     def get_name_in(self, i: int) -> str:
         return self._inames[i]
 
     def get_name_out(self, i: int) -> str:
         return self._onames[i]
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return [ca.Sparsity.dense(self._nx, 1), ca.Sparsity.dense(1, 1), ca.Sparsity.dense(self._nb, 1)][i]
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        # one block per (output, input) pair: (-f, x) and (g, x)
-        return ca.Sparsity.dense(1 if i == 0 else self._nb, self._nx)
 
     def eval(self, arg: Sequence[Any]) -> list[Any]:
         x = np.asarray(arg[0], dtype=float).reshape(-1)
