@@ -174,6 +174,11 @@ def multistart_failures(cases: list[tuple[int, int]], failed: list[str]) -> None
             failed.append("casadi multistart failures")
 
 
+#: Cold and warm solves of each re-solve are timed this many times, interleaved, and the medians
+#: compared (one run of 0.1-0.5 s swung the sum's ratio 0.54-0.71x on this shared machine).
+WARM_REPEATS = 3
+
+
 def warm_sweep(n: int, m: int, lams: list[float]) -> None:
     """Issue item 5: a penalty sweep and a perturbed world, each re-solved from the previous optimum."""
     loop = make_loop(n, m)
@@ -184,8 +189,13 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
                                    for k in (1, 2)]
     for lam, lp in zip([*lams, lams[-1], lams[-1]], worlds, strict=True):
         obj = pictl.PI() - lam * pictl.StatePower()
-        tc, cold = timed(lambda lp=lp, ob=obj: certified_optimum(lp, ob))
-        tw, warm = timed(lambda lp=lp, ob=obj, pv=prev: certified_optimum(lp, ob, warm=pv))
+        cold_times, warm_times = [], []
+        for _ in range(WARM_REPEATS if prev is not None else 1):
+            tc, cold = timed(lambda lp=lp, ob=obj: certified_optimum(lp, ob))
+            tw, warm = timed(lambda lp=lp, ob=obj, pv=prev: certified_optimum(lp, ob, warm=pv))
+            cold_times.append(tc)
+            warm_times.append(tw)
+        tc, tw = float(np.median(cold_times)), float(np.median(warm_times))
         assert cold.value is not None and warm.value is not None
         if abs(cold.value - warm.value) > 1e-7 * (1 + abs(cold.value)) or warm.status is not solvers.Status.OPTIMAL:
             print(f"scale:   warm start lam = {lam:g}: {warm.status.value}, value {warm.value} vs cold {cold.value}",
@@ -199,7 +209,8 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
                   f"warm {tw:.3f}s ({tw / tc:.2f}x)", flush=True)
         prev = warm.warm
     print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02, the {len(worlds) - 1} "
-          f"re-solves: cold {t_cold:.2f}s ({it_cold} local iterations), warm {t_warm:.2f}s ({it_warm}): "
+          f"re-solves (medians of {WARM_REPEATS}): cold {t_cold:.2f}s ({it_cold} local iterations), "
+          f"warm {t_warm:.2f}s ({it_warm}): "
           f"{t_warm / t_cold:.2f}x of cold (target <= 1/3)", flush=True)
 
 
