@@ -140,5 +140,7 @@ class Evaluator:
         if vals is None:
             return float("inf")
         lim = np.array([b.limit for b in self.constraints])
-        # a zero limit (refused by the local routes, allowed by pictl.Budget) counts any excess as huge, not NaN
-        return float(np.max(np.maximum(vals - lim, 0.0) / np.maximum(lim, 1e-300)))
+        excess = np.maximum(vals - lim, 0.0)
+        # a zero limit (refused by the local routes, allowed by pictl.Budget): any excess is infinite, none is 0
+        rel = np.divide(excess, lim, out=np.where(excess > 0.0, np.inf, 0.0), where=lim > 0.0)
+        return float(np.max(rel))

@@ -10,14 +10,17 @@ trust region lives in the norm of the preconditioner
 the Kronecker part of the Hessian of the state-power term (positive definite; measured at n = 30,
 m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). The
 first step is Newton's own (CG without a trust region, to its tolerance or to negative curvature)
-and its length sets the radius, so a warm start near an optimum is not held to a few short steps. A
+and its length sets the radius (never below the gradient-sized radius a start would otherwise
+have after a success, never above it after a failure), so a warm start near an optimum is not
+held to a few short steps. A
 trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution), or so close
 to it that the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so
 every iterate is stable and accurately evaluated. Negative curvature (the objective is not
 concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
 In the end game (gradient within ``FLOOR_GTOL`` of ``gtol``) a step whose predicted increase is
 at the rounding of the value (``NOISE``) is accepted when it shrinks the gradient's max-norm and
-does not lower the value beyond that rounding: the values can no longer judge it, the gradient can.
+does not lower the value beyond that rounding: the values can no longer judge it, the gradient can
+(and the trust radius stays: the ratio of two rounding errors says nothing of the model).
 
 The stopping test is L-BFGS-B's: the max-norm of the gradient at most ``gtol``. A run whose trial
 points keep missing the accuracy target (``STALL_INACCURATE`` of them: an optimum beyond what
@@ -61,7 +64,7 @@ ENOUGH = 0.1
 NOISE = 1e-13
 #: ... only within this factor of ``gtol`` (far from a stationary point, a tiny predicted increase
 #: relative to a huge value is the stability boundary's business, not rounding).
-FLOOR_GTOL = 100.0
+FLOOR_GTOL = 1000.0
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -289,6 +292,11 @@ def newton_cg(
         tol = min(ETA_MAX, np.sqrt(gnorm)) * gnorm
         p, Hp, boundary, k = steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
         products += k
+        if not np.isfinite(radius) and not np.any(p):
+            # negative curvature at once: no Newton step to measure; the gradient-sized radius
+            radius = RADIUS0 * max(gnorm, 1e-3)
+            p, Hp, boundary, k = steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
+            products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
         evaluated = _evaluate(loop, objective, C + p)
         evaluations += 1
@@ -302,14 +310,6 @@ def newton_cg(
                 break
         ratio = -np.inf if trial is None or not pred > 0 else (trial[1] - f) / pred
         pnorm = float(np.sqrt(np.sum(p * prec.apply(p))))
-        if not np.isfinite(radius):
-            # after the first step: its length (a quarter of it if it failed); the gradient's
-            # length when CG met negative curvature at once (no step to measure)
-            radius = (pnorm if ratio >= 0.25 else 0.25 * pnorm) if pnorm > 0 else RADIUS0 * max(gnorm, 1e-3)
-        elif ratio < 0.25:
-            radius = 0.25 * pnorm
-        elif ratio > 0.75 and boundary:
-            radius = 2.0 * radius
         at_floor: HessianAtPoint | None = None
         if (trial is not None and not ratio > 1e-4 and 0.0 < pred <= NOISE * (1.0 + abs(f))
                 and gmax <= FLOOR_GTOL * gtol):
@@ -322,6 +322,24 @@ def newton_cg(
             if at_floor is not None and not (trial[1] >= f - NOISE * (1.0 + abs(f))
                                              and float(np.max(np.abs(at_floor.gradient))) < gmax):
                 at_floor = None
+        if not np.isfinite(radius):
+            # after the first step: its length if it succeeded (or the gradient judged it), a
+            # quarter of it if not, bounded by the gradient-sized radius a start would otherwise
+            # have (never below it after a success: a tiny first step must not cap the next;
+            # never above it after a failure)
+            start = RADIUS0 * max(gnorm, 1e-3)
+            if not np.isfinite(pnorm):
+                radius = start
+            elif ratio >= 0.25 or at_floor is not None:
+                radius = max(pnorm, start)
+            else:
+                radius = min(0.25 * pnorm, start)
+        elif at_floor is not None:
+            pass  # judged by the gradient: the noisy ratio says nothing of the model, the radius stays
+        elif ratio < 0.25:
+            radius = 0.25 * pnorm
+        elif ratio > 0.75 and boundary:
+            radius = 2.0 * radius
         if trial is not None and (ratio > 1e-4 or at_floor is not None):
             ev, f = trial
             C = C + p

@@ -297,12 +297,15 @@ class Verdict:
         ``dK/dC`` (or ``dK/dtheta``).
     gradient_norm : float
     gradient_scale : float
-        ``max(sum_i |w_i| |grad term_i|, 1 + |K|)``: the size of the competing term
-        gradients, against which stationarity is judged, and at least the value's
-        own scale (a single term has nothing to compete with: its own gradient would
-        make every point, its exact maximum included, relative 1).
+        ``sum_i |w_i| |grad term_i|``: the size of the competing term gradients,
+        against which stationarity is judged.
     relative_gradient : float
-        ``gradient_norm / gradient_scale``.
+        ``gradient_norm / gradient_scale``. For a single term, which has no competing
+        gradient (its own would make every point, its exact maximum included, relative
+        1), the relative increase a Newton step predicts, ``g^T |H|^+ g / (2 |K|)`` over
+        the Hessian's eigendirections above ``1e-6`` of its largest, when the Hessian is
+        computed. Both are
+        unchanged when ``K``, the units of ``C`` (``V -> a V``) or ``theta`` are rescaled.
     stationary : bool
         ``relative_gradient <= rtol``.
     rtol : float
@@ -376,6 +379,26 @@ class Verdict:
         return "\n".join(lines)
 
 
+def _newton_gain(gc: Array, eig: Array, value: float) -> float:
+    """``sum_i gc_i^2 / (2 |eig_i|) / |value|`` over the eigendirections with ``|eig_i| > 1e-6 max |eig|``.
+
+    The relative change of the value a Newton step predicts, with the gradient ``gc`` in the
+    Hessian's eigenbasis: the single-term stationarity measure of :func:`judge` (units of the
+    value over units of the value, whatever the units of the parameters: the threshold is
+    relative, unlike the flat-direction count's absolute floor). Infinite for a nonzero gradient
+    on an all-zero Hessian.
+    """
+    top = float(np.max(np.abs(eig))) if eig.size else 0.0
+    if top == 0.0:
+        gain = 0.0 if not np.any(gc) else float("inf")
+    else:
+        keep = np.abs(eig) > 1e-6 * top
+        gain = 0.5 * float(np.sum(gc[keep] ** 2 / np.abs(eig[keep])))
+    if value != 0.0:
+        return gain / abs(value)
+    return 0.0 if gain == 0.0 else float("inf")
+
+
 def judge(
     loop: LinearLoop,
     objective: Objective,
@@ -402,7 +425,10 @@ def judge(
     optimum_sigma : array_like, shape (n, n), optional
         Stationary covariance at the optimum, compared with ``Sigma(C)``.
     rtol : float, default 1e-6
-        Stationary when ``|grad K| <= rtol * max(sum_i |w_i| |grad term_i|, 1 + |K|)``.
+        Stationary when ``|grad K| <= rtol * sum_i |w_i| |grad term_i|``; a single term
+        (no competing gradient) when a Newton step would raise ``|K|`` by at most
+        ``rtol`` (relative), which needs the Hessian (without it a single term is
+        stationary only where its gradient is exactly zero).
     hessian : bool or "auto"
         Compute the Hessian (``"auto"``: when there are at most 100 parameters).
     h : float, optional
@@ -459,11 +485,8 @@ def judge(
         else:
             tg = term.parameter_gradient(loop, parameterization, theta)[1]
         scale += abs(w) * float(np.linalg.norm(tg))
-    # at least the value's own scale: a single term has no competing term, and its own gradient
-    # would make every point relative 1 (its exact maximum included)
-    scale = max(scale, 1.0 + abs(float(value)))
-    rel = gnorm / scale
-    stationary = rel <= rtol
+    rel = gnorm / scale if scale > 0 else (0.0 if gnorm == 0 else float("inf"))
+    single = sum(1 for w, _ in objective.terms if w != 0) <= 1
 
     eig: Array | None = None
     flat = 0
@@ -473,12 +496,16 @@ def judge(
         H = finite_difference_jacobian(lambda x: np.asarray(grad(x)[1], dtype=float), x0, step,
                                        undefined=(UnstableLoopError,))
         H = 0.5 * (H + H.T)
-        hess_eig = np.asarray(np.linalg.eigvalsh(H), dtype=float)
+        hess_eig, vecs = np.linalg.eigh(H)
+        hess_eig = np.asarray(hess_eig, dtype=float)
         htol = 1e-6 * max(float(np.max(np.abs(hess_eig))), 1e-300) + 1e-9
         flat = int(np.count_nonzero(np.abs(hess_eig) <= htol))
         pos = int(np.count_nonzero(hess_eig > htol))
         neg = int(np.count_nonzero(hess_eig < -htol))
         eig = hess_eig
+        if single:
+            rel = _newton_gain(vecs.T @ g, hess_eig, float(value))
+    stationary = rel <= rtol
     if not stationary:
         kind = StationaryKind.NOT_STATIONARY
     elif eig is None:

@@ -114,7 +114,9 @@ def test_evaluator_violation_of_a_zero_limit_is_a_number() -> None:
     loop = under_actuated(3, 1, 0)
     C = np.full(3, 0.1)
     ev = Evaluator(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,))
-    assert ev.violation(C) > 1e200  # not NaN
+    assert ev.violation(C) == float("inf")  # not NaN
+    big = pictl.LinearLoop(0.9 * np.eye(2), np.eye(2), 1e8 * np.eye(2))  # an excess of 5e8: no overflow warning
+    assert Evaluator(big, pictl.PI(), (pictl.StatePower() <= 0.0,)).violation(np.zeros(4)) == float("inf")
     assert Evaluator(loop, pictl.PI(), (pictl.MotorPower() <= 0.0,)).violation(np.zeros(3)) == 0.0
 
 

@@ -58,15 +58,41 @@ def test_single_term_maximum_is_stationary(w: float, omega: float, c: float) -> 
     """Sec 4.2.1: PI alone over the phase of ``C = c U(phi)`` peaks at resonance, phi = omega.
 
     ``R R^T = (c + w)^2 I`` there, so PI = -ln(1 - (c + w)^2) (Eq. 26 per dimension); a single
-    term has no competing gradient, and the verdict judges it against the value's scale.
+    term has no competing gradient, and the verdict judges it by the relative gain of a Newton step.
     """
     loop = pictl.LinearLoop(w * pictl.controllers.rotation(omega), np.eye(2), np.eye(2))
     v = L.judge(loop, pictl.PI(), np.array([omega]), parameterization=FixedGainRotation(c))
     assert v.value == pytest.approx(-np.log(1.0 - (c + w) ** 2), rel=1e-12)
-    assert v.gradient_scale == pytest.approx(1.0 + v.value, rel=1e-12)
     assert v.stationary and v.kind == "maximum" and v.relative_gradient < 1e-12
     off = L.judge(loop, pictl.PI(), np.array([omega + 0.3]), parameterization=FixedGainRotation(c))
     assert not off.stationary and off.kind == "not stationary" and off.relative_gradient > 0.01
+    # the measure does not see the units: the same loop with all noise 1e-8 x, K = 1e-8 PI
+    quiet = pictl.LinearLoop(loop.T, loop.V, 1e-8 * np.eye(2))
+    off8 = L.judge(quiet, 1e-8 * pictl.PI(), np.array([omega + 0.3]), parameterization=FixedGainRotation(c))
+    assert off8.relative_gradient == pytest.approx(off.relative_gradient, rel=1e-6) and not off8.stationary
+
+
+@pytest.mark.parametrize("a", [1.0, 1e-3, 1e-6])
+def test_verdicts_do_not_depend_on_units(a: float) -> None:
+    """Rescaling the actuation (V -> a V, C -> C / a: the same R) or the noise leaves the verdict alone.
+
+    Eq. 30's paired objective is sigma^2 PI (one term); Eq. 29's under-actuated fixed point (Sec 6.2)
+    is judged on two competing terms.
+    """
+    T = np.array([[0.5, 0.2], [-0.1, 0.3]])
+    C = 0.1 * np.eye(2)
+    for noise in (1.0, 1e-8):
+        loop = pictl.LinearLoop(T, a * np.eye(2), noise * np.eye(2))
+        v = L.judge(loop, L.eq30(0.01).paired_objective(loop), C / a)
+        assert not v.stationary and v.relative_gradient > 0.01
+    ua = pictl.paper.under_actuated_loop()
+    rule = L.eq29(0.01, 0.002)
+    fp = L.find_fixed_point(rule, ua, np.zeros((1, 3)), tol=1e-13)
+    scaled = pictl.LinearLoop(ua.T, a * ua.V, ua.noise_covariance)
+    v1 = L.judge(ua, rule.paired_objective(ua), fp.C)
+    va = L.judge(scaled, rule.paired_objective(scaled), fp.C / a)
+    assert va.relative_gradient == pytest.approx(v1.relative_gradient, rel=1e-6)
+    assert not va.stationary
 
 
 def test_under_actuated_record_shows_the_gap() -> None:
