@@ -63,7 +63,8 @@ def test_a_warm_start_takes_newtons_own_first_step() -> None:
     """From the optimum of a nearby world the first step is the Newton step, not a gradient-sized one.
 
     The previous rule (a first radius proportional to the gradient's length) spent 6 iterations
-    here and 36 on the cold solve; the value is the cold solve's either way.
+    here; its cold solve stopped after 36 without converging (a Newton step at the rounding floor
+    rejected, then the radius collapsed). The value is the cold solve's either way.
     """
     loop = pictl.random_loop(20, 2, seed=3, spectral_radius=0.8)
     K = pictl.PI() - 0.2 * pictl.StatePower()
