@@ -328,6 +328,9 @@ class Verdict:
         The given optimum and ``optimum_value - value``.
     sigma_gap : float or None
         ``|Sigma - Sigma*|_F / |Sigma*|_F`` against the given optimal covariance.
+    measure : {"relative gradient", "Newton gain"}
+        What ``relative_gradient`` holds: the ratio to the competing term gradients, or (a
+        single term, with the Hessian) the relative gain of a Newton step.
     """
 
     objective: str
@@ -350,6 +353,7 @@ class Verdict:
     optimum_value: float | None = None
     gap: float | None = None
     sigma_gap: float | None = None
+    measure: str = "relative gradient"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (:func:`pictl.records.record_dict`: arrays as nested lists, NaN as None)."""
@@ -365,7 +369,7 @@ class Verdict:
             + (f" ({self.flat_directions} flat directions)" if self.flat_directions else ""),
             f"  K(C)              : {self.value:.6g}",
             f"  PI                : {self.pi:.6g} nats",
-            f"  |grad K|          : {self.gradient_norm:.3g} (relative {self.relative_gradient:.3g}; "
+            f"  |grad K|          : {self.gradient_norm:.3g} ({self.measure} {self.relative_gradient:.3g}; "
             f"stationary if <= {self.rtol:g}) -> {'stationary' if self.stationary else 'NOT stationary'}",
             f"  Hessian eigs      : {arr(self.hessian_eigenvalues)}",
             f"  R R^T spectrum    : {arr(self.rrt_spectrum)}",
@@ -487,6 +491,7 @@ def judge(
         scale += abs(w) * float(np.linalg.norm(tg))
     rel = gnorm / scale if scale > 0 else (0.0 if gnorm == 0 else float("inf"))
     single = sum(1 for w, _ in objective.terms if w != 0) <= 1
+    measure = "relative gradient"
 
     eig: Array | None = None
     flat = 0
@@ -505,6 +510,7 @@ def judge(
         eig = hess_eig
         if single:
             rel = _newton_gain(vecs.T @ g, hess_eig, float(value))
+            measure = "Newton gain"
     stationary = rel <= rtol
     if not stationary:
         kind = StationaryKind.NOT_STATIONARY
@@ -548,4 +554,5 @@ def judge(
         optimum_value=None if optimum_value is None else float(optimum_value),
         gap=gap,
         sigma_gap=sgap,
+        measure=measure,
     )

@@ -64,6 +64,7 @@ def test_single_term_maximum_is_stationary(w: float, omega: float, c: float) -> 
     v = L.judge(loop, pictl.PI(), np.array([omega]), parameterization=FixedGainRotation(c))
     assert v.value == pytest.approx(-np.log(1.0 - (c + w) ** 2), rel=1e-12)
     assert v.stationary and v.kind == "maximum" and v.relative_gradient < 1e-12
+    assert v.measure == "Newton gain" and "Newton gain" in str(v) and v.to_dict()["measure"] == "Newton gain"
     off = L.judge(loop, pictl.PI(), np.array([omega + 0.3]), parameterization=FixedGainRotation(c))
     assert not off.stationary and off.kind == "not stationary" and off.relative_gradient > 0.01
     # the measure does not see the units: the same loop with all noise 1e-8 x, K = 1e-8 PI
@@ -92,7 +93,7 @@ def test_verdicts_do_not_depend_on_units(a: float) -> None:
     v1 = L.judge(ua, rule.paired_objective(ua), fp.C)
     va = L.judge(scaled, rule.paired_objective(scaled), fp.C / a)
     assert va.relative_gradient == pytest.approx(v1.relative_gradient, rel=1e-6)
-    assert not va.stationary
+    assert not va.stationary and va.measure == "relative gradient"
 
 
 def test_under_actuated_record_shows_the_gap() -> None:
