@@ -304,8 +304,8 @@ class Verdict:
         gradient (its own would make every point, its exact maximum included, relative
         1), the relative increase a Newton step predicts, ``g^T |H|^+ g / (2 |K|)`` over
         the Hessian's eigendirections above ``1e-6`` of its largest, when the Hessian is
-        computed. Both are
-        unchanged when ``K``, the units of ``C`` (``V -> a V``) or ``theta`` are rescaled.
+        computed (``measure`` says which). Both are unchanged when ``K``, the units of
+        ``C`` (``V -> a V``) or ``theta`` are rescaled.
     stationary : bool
         ``relative_gradient <= rtol``.
     rtol : float
