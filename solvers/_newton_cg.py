@@ -278,6 +278,7 @@ def newton_cg(
     # its length sets the radius (a radius from the gradient's length held warm starts, whose
     # gradient is small, to several short steps before the full Newton step fitted)
     radius = np.inf
+    start_radius = RADIUS0 * max(gnorm, 1e-3)  # what a gradient-sized first radius would be
     products = evaluations = inaccurate = 0
     stalled = False
     it = 0
@@ -294,7 +295,7 @@ def newton_cg(
         products += k
         if not np.isfinite(radius) and not np.any(p):
             # negative curvature at once: no Newton step to measure; the gradient-sized radius
-            radius = RADIUS0 * max(gnorm, 1e-3)
+            radius = start_radius
             p, Hp, boundary, k = steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
             products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
@@ -327,13 +328,12 @@ def newton_cg(
             # quarter of it if not, bounded by the gradient-sized radius a start would otherwise
             # have (never below it after a success: a tiny first step must not cap the next;
             # never above it after a failure)
-            start = RADIUS0 * max(gnorm, 1e-3)
             if not np.isfinite(pnorm):
-                radius = start
+                radius = start_radius
             elif ratio >= 0.25 or at_floor is not None:
-                radius = max(pnorm, start)
+                radius = max(pnorm, start_radius)
             else:
-                radius = min(0.25 * pnorm, start)
+                radius = min(0.25 * pnorm, start_radius)
         elif at_floor is not None:
             pass  # judged by the gradient: the noisy ratio says nothing of the model, the radius stays
         elif ratio < 0.25:
