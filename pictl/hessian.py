@@ -126,6 +126,11 @@ class HessianAtPoint:
             self._VsZVs: Array = (Vs_T @ self._Z) @ ev.V_schur
         self.products = 0
 
+    @property
+    def adjoint_schur(self) -> Array:
+        """The adjoint state ``G`` of the gradient (``G = R^T G R + Sigma_bar``) in Schur coordinates of ``R``."""
+        return self._Z
+
     def tangent(self, dC: ArrayLike) -> Tangent:
         """The :class:`Tangent` of a direction ``dC`` (one forward Stein solve)."""
         ev = self.ev

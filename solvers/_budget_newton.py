@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, spectral_radius
-from solvers._newton_cg import NewtonOutcome, Preconditioner, stationarity_tol, steihaug
+from solvers._newton_cg import NewtonOutcome, preconditioner, stationarity_tol, steihaug
 
 __all__ = ["BUDGET_RTOL", "MultiplierOutcome", "penalty_newton"]
 
@@ -113,7 +113,7 @@ def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array) -
     """
     ev = LoopEvaluation(loop, C)
     hess = HessianAtPoint(penalised, ev)
-    prec = Preconditioner(ev)
+    prec = preconditioner(penalised, hess)
     b = np.asarray(budget.term.gradient(loop, C), dtype=float)
     size = math.sqrt(float(np.sum(b * prec.solve(b))))
     p, _, negative, k = steihaug(hess, prec, b, math.inf, TANGENT_RTOL * size, b.size)

@@ -42,8 +42,8 @@ from numpy.typing import NDArray
 
 from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
 
-__all__ = ["STALLED", "NewtonOutcome", "Preconditioner", "newton_cg", "preferred_method", "stationarity_tol",
-           "steihaug"]
+__all__ = ["STALLED", "KroneckerSumPreconditioner", "Metric", "NewtonOutcome", "Preconditioner", "newton_cg",
+           "preconditioner", "preferred_method", "stationarity_tol", "steihaug"]
 
 Array = NDArray[np.float64]
 
@@ -138,6 +138,84 @@ class Preconditioner:
         return np.asarray(sla.cho_solve(self._s, Y.T, check_finite=False).T, dtype=np.float64)
 
 
+class KroneckerSumPreconditioner:
+    """``M[dC] = A1 dC Sigma + A2 dC B2``: Kronecker terms of the Hessian of ``w PI - lam SP - mu MP``.
+
+    Differentiating the gradient ``2 V^T G R Sigma + C_bar`` (``G`` the adjoint state, ``C_bar =
+    -2 mu C Sigma`` from motor power) along ``dC`` gives ``2 (V^T G V - mu I) dC Sigma`` among
+    other terms, and the curvature of ``(w/2) ln det Sigma`` gives ``(w/2) <Sigma^{-1} dSigma
+    Sigma^{-1}, dSigma>`` with ``dSigma ~ V dC Sigma R^T + (.)^T`` to first order in ``R``
+    (Eq. 13). Their Kronecker parts make the negated Hessian's approximation
+
+        A1 = 2 (mu I - V^T G V),   A2 = w V^T Sigma^{-1} V,   B2 = Sigma R^T Sigma^{-1} R Sigma.
+
+    Both pairs are diagonalised together (``A1 u = a A2 u``, ``B2 v = b Sigma v``), so that
+    ``M = (A2 U (x) Sigma W) diag(a_i + b_j) (U^T A2 (x) W^T Sigma)`` and its inverse cost four
+    small products. The generalised eigenvalues ``a`` are floored at ``FLOOR`` times the largest of
+    ``a`` and ``b``: away from an optimum ``A1`` need not be positive definite, and the
+    preconditioner must be.
+
+    Measured at the optima of ``PI - lam StatePower`` on ``random_loop(50, 5)`` (lam = 0.12,
+    0.15, 0.2) the condition number of ``M^{-1} H`` (beyond the objective's exactly flat
+    directions) is 114 / 67 / 16, against 315 / 4360 / 103 with :class:`Preconditioner`.
+
+    Parameters
+    ----------
+    hess : pictl.HessianAtPoint
+        The point (its adjoint state and Schur factors).
+    w : float
+        Weight of ``PI()`` (> 0).
+    mu : float
+        Motor-power penalty (``K = ... - mu MotorPower()``).
+    """
+
+    FLOOR = 1e-3
+
+    def __init__(self, hess: HessianAtPoint, w: float, mu: float = 0.0) -> None:
+        ev = hess.ev
+        Vs = ev.V_schur
+        L = ev.Y_cho[0]  # Y = U^T Sigma U = L L^T
+        A1 = 2.0 * (mu * np.eye(ev.loop.m) - Vs.T @ hess.adjoint_schur @ Vs)
+        A2 = w * (Vs.T @ ev.Y_inv @ Vs)
+        X = sla.solve_triangular(L, ev.lyap.S @ L, lower=True, check_finite=False)  # L^-1 S L
+        b, Wt = np.linalg.eigh(X.T @ X)  # B2 relative to Y: (L^-1 S L)^T (L^-1 S L)
+        a, Ua = sla.eigh(0.5 * (A1 + A1.T), 0.5 * (A2 + A2.T), check_finite=False)
+        b = np.maximum(b, 0.0)
+        a = np.maximum(a, self.FLOOR * max(float(a[-1]), float(b[-1]), 1e-300))
+        self.d = a[:, None] + b[None, :]
+        Ws = sla.solve_triangular(L, Wt, lower=True, trans="T", check_finite=False)  # W^T Y W = I
+        U = ev.lyap.U
+        self._Ua = Ua
+        self._W = U @ Ws
+        self._Fa = A2 @ Ua
+        self._Fb = U @ (L @ Wt)  # Sigma W = U Y Ws = U L Wt
+
+    def apply(self, X: Array) -> Array:
+        return np.asarray(self._Fa @ (((self._Fa.T @ X) @ self._Fb) * self.d) @ self._Fb.T, dtype=np.float64)
+
+    def solve(self, X: Array) -> Array:
+        return np.asarray(self._Ua @ (((self._Ua.T @ X) @ self._W) / self.d) @ self._W.T, dtype=np.float64)
+
+
+#: The preconditioners of the Newton steps (the trust region lives in their norm).
+Metric = Preconditioner | KroneckerSumPreconditioner
+
+
+def preconditioner(objective: Objective, hess: HessianAtPoint) -> Metric:
+    """The preconditioner of the Newton steps at ``hess``'s point.
+
+    :class:`KroneckerSumPreconditioner` for ``w PI() - lam StatePower() - mu MotorPower()`` with
+    ``w > 0`` (the terms whose Hessian it approximates), else :class:`Preconditioner`.
+    """
+    wts = objective.weights()
+    if wts.w > 0 and set(wts.pi) == {1} and wts.decay == 0 and not wts.unknown:
+        try:
+            return KroneckerSumPreconditioner(hess, wts.w, -wts.motor)
+        except (np.linalg.LinAlgError, ValueError):  # A2 not positive definite (V rank deficient)
+            pass
+    return Preconditioner(hess.ev)
+
+
 def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | str:
     """The trial point evaluated, or why not: ``"inaccurate"`` below pictl's accuracy target, else ``"unstable"``.
 
@@ -158,7 +236,7 @@ def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEva
 
 
 def steihaug(
-    hess: HessianAtPoint, prec: Preconditioner, g: Array, radius: float, tol: float, max_cg: int,
+    hess: HessianAtPoint, prec: Metric, g: Array, radius: float, tol: float, max_cg: int,
     enough: float = 0.0,
 ) -> tuple[Array, Array, bool, int]:
     """Approximately minimise ``-<g, p> - <p, H p> / 2`` (H the objective's Hessian) within ``|p|_M <= radius``.
@@ -204,7 +282,7 @@ def steihaug(
     return p, -Bp, False, k
 
 
-def _to_boundary(prec: Preconditioner, p: Array, d: Array, radius: float) -> float:
+def _to_boundary(prec: Metric, p: Array, d: Array, radius: float) -> float:
     """``tau >= 0`` with ``|p + tau d|_M = radius``."""
     Mp, Md = prec.apply(p), prec.apply(d)
     a = float(np.sum(d * Md))
@@ -271,7 +349,7 @@ def newton_cg(
     ev = LoopEvaluation(loop, C0)
     hess = HessianAtPoint(objective, ev)
     f, C = hess.value, np.array(C0, dtype=float)
-    prec = Preconditioner(ev)
+    prec = preconditioner(objective, hess)
     g = hess.gradient
     gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
     # the first step is Newton's own (CG to its tolerance or to negative curvature, no trust region);
@@ -345,7 +423,7 @@ def newton_cg(
             C = C + p
             try:
                 hess = at_floor if at_floor is not None else HessianAtPoint(objective, ev)
-                prec = Preconditioner(ev)
+                prec = preconditioner(objective, hess)
             except _ERRORS as exc:  # pragma: no cover - the value at this point was finite
                 msg = f"stopped: {exc}"
                 break

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 import pictl
 import solvers
 from solvers._local import local_optimum
-from solvers._newton_cg import newton_cg, preferred_method
+from solvers._newton_cg import KroneckerSumPreconditioner, Preconditioner, newton_cg, preconditioner, preferred_method
 from solvers.convex.local_dual import certified_optimum
 
 CASES = [
@@ -16,6 +19,7 @@ CASES = [
     ((12, 2, 5), pictl.PI(2) - 0.2 * pictl.StatePower() - 0.1 * pictl.MotorPower(), -5.0287639750007),
     ((10, 4, 1), pictl.PI(3) - 0.3 * pictl.StatePower() - 0.05 * pictl.WeightDecay(), -7.1304438891026),
     ((10, 4, 1), pictl.PI() - 0.1 * pictl.StatePower(), 1.7499207769017),
+    ((12, 2, 5), pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.MotorPower(), 1.1193066943226),
 ]
 
 
@@ -115,3 +119,48 @@ def test_stalls_at_the_stability_boundary_and_hands_over() -> None:
     assert out.iterations < 100
     cert = certified_optimum(loop, K)
     assert cert.rounds == 1 and cert.status is solvers.Status.FAILED  # no polish rounds on a stalled run
+
+
+def _dense(op: Callable[[np.ndarray], np.ndarray], m: int, n: int) -> np.ndarray:
+    """The matrix of a linear map on (m, n) arrays, row-major vec."""
+    return np.array([np.ravel(op(e.reshape(m, n))) for e in np.eye(m * n)]).T
+
+
+MOTOR = pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.MotorPower()
+
+
+def test_the_kronecker_preconditioner_is_its_two_term_operator() -> None:
+    """``M = 2 (mu I - V^T G V) (x) Sigma + w V^T Sigma^-1 V (x) Sigma R^T Sigma^-1 R Sigma``, from scratch."""
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    C = local_optimum(loop, MOTOR, method="lbfgs", gtol=1e-10).C
+    ev = pictl.LoopEvaluation(loop, C)
+    prec = preconditioner(MOTOR, pictl.HessianAtPoint(MOTOR, ev))
+    assert isinstance(prec, KroneckerSumPreconditioner)
+    S, R, V = ev.Sigma, loop.closed_loop(C), loop.V
+    Si = np.linalg.inv(S)
+    G = sla.solve_discrete_lyapunov(R.T, 0.5 * Si - 0.1 * np.eye(12) - 0.1 * C.T @ C)  # G = R^T G R + Sigma_bar
+    A1 = 2.0 * (0.1 * np.eye(2) - V.T @ G @ V)
+    assert np.linalg.eigvalsh(np.linalg.solve(V.T @ Si @ V, A1)).min() > 0  # no eigenvalue floored here
+    expected = np.kron(A1, S) + np.kron(V.T @ Si @ V, S @ R.T @ Si @ R @ S)
+    M = _dense(prec.apply, 2, 12)
+    assert np.allclose(M, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    assert np.allclose(_dense(prec.solve, 2, 12) @ M, np.eye(24), atol=1e-9)
+
+
+def test_the_kronecker_preconditioner_conditions_the_hessian() -> None:
+    """At an optimum with motor power: cond(M^-1 H) 146.6 against 427.1 with the state-power preconditioner."""
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    C = local_optimum(loop, MOTOR, method="lbfgs", gtol=1e-10).C
+    ev = pictl.LoopEvaluation(loop, C)
+    hess = pictl.HessianAtPoint(MOTOR, ev)
+    H = -_dense(hess.product, 2, 12)
+    H = 0.5 * (H + H.T)
+    conds = []
+    for prec in (preconditioner(MOTOR, hess), Preconditioner(ev)):
+        M = _dense(prec.apply, 2, 12)
+        w = sla.eigh(H, 0.5 * (M + M.T), eigvals_only=True)
+        conds.append(w[-1] / w[0])
+    assert conds == pytest.approx([146.58144809578, 427.14860165062], rel=1e-5)
+    # weight decay and multi-step PI keep the state-power preconditioner
+    assert isinstance(preconditioner(MOTOR - 0.1 * pictl.WeightDecay(), hess), Preconditioner)
+    assert isinstance(preconditioner(pictl.PI(2) - 0.1 * pictl.StatePower(), hess), Preconditioner)
