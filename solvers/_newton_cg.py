@@ -3,19 +3,26 @@
 Every product with the Hessian is exact (:meth:`pictl.Objective.hessian_at`, two Stein solves on
 the Schur factors of ``R = T + V C`` that the value and gradient already paid for, Eq. 13), so a
 Newton step costs one Schur factorisation plus a few triangular solves per CG iteration. The
-trust region lives in the norm of the preconditioner
+trust region lives in the norm of the preconditioner (:func:`preconditioner`): for one-step PI
+with state and motor power the two Kronecker terms of the Hessian itself,
+
+    M[dC] = 2 (mu I - V^T G V) dC Sigma + w (V^T Sigma^{-1} V) dC (Sigma R^T Sigma^{-1} R Sigma)
+
+(:class:`KroneckerSumPreconditioner`, ``docs/math.md`` Sec 3; at the optima of ``PI - lam
+StatePower`` at n = 50 it cuts the condition number 3-65x against the form below; certified
+optima at n = 100-200 took 0.13-0.30x the L-BFGS-B baseline's time against 0.26-0.39x), else
 
     M[dC] = (V^T Q V) dC Sigma,   Q = R^T Q R + I,
 
-the Kronecker part of the Hessian of the state-power term (positive definite; measured at n = 30,
-m = 3 it cuts the condition number of the bulk of the Hessian at the optimum by about 4x). The
-first step is Newton's own (CG without a trust region, to its tolerance or to negative curvature)
-and its length sets the radius (never below the gradient-sized radius a start would otherwise
-have after a success, never above it after a failure), so a warm start near an optimum is not
-held to a few short steps. A
-trial point outside the stable region (spectral radius >= 1, Eq. 13 has no solution), or so close
-to it that the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so
-every iterate is stable and accurately evaluated. Negative curvature (the objective is not
+the Kronecker part of the Hessian of the state-power term (:class:`Preconditioner`; positive
+definite; measured at n = 30, m = 3 it cuts the condition number of the bulk of the Hessian at
+the optimum by about 4x). The first step is Newton's own (CG without a trust region, to its
+tolerance or to negative curvature) and its length sets the radius (never below the
+gradient-sized radius a start would otherwise have after a success, never above it after a
+failure), so a warm start near an optimum is not held to a few short steps. A trial point
+outside the stable region (spectral radius >= 1, Eq. 13 has no solution), or so close to it that
+the Lyapunov solve misses pictl's accuracy target, is rejected and the radius shrinks, so every
+iterate is stable and accurately evaluated. Negative curvature (the objective is not
 concave in C far from the optimum) ends the CG on the trust-region boundary (Steihaug-Toint).
 In the end game (gradient within ``FLOOR_GTOL`` of ``gtol``) a step whose predicted increase is
 at the rounding of the value (``NOISE``) is accepted when it shrinks the gradient's max-norm and
@@ -65,6 +72,10 @@ NOISE = 1e-13
 #: ... only within this factor of ``gtol`` (far from a stationary point, a tiny predicted increase
 #: relative to a huge value is the stability boundary's business, not rounding).
 FLOOR_GTOL = 1000.0
+
+#: An m x m factor of a preconditioner (``V^T Q V``, ``V^T Sigma^-1 V``) whose condition number
+#: exceeds ``1 / RCOND`` counts as singular: V is rank deficient.
+RCOND = 1e-10
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -119,7 +130,16 @@ def preferred_method(objective: Objective) -> str:
 
 
 class Preconditioner:
-    """``M[dC] = A dC Sigma`` with ``A = V^T Q V`` and its inverse (Cholesky of both factors)."""
+    """``M[dC] = A dC Sigma`` with ``A = V^T Q V`` and its inverse (Cholesky of both factors).
+
+    With a rank-deficient ``V`` (actuators that move the state alike) ``A`` is singular: the
+    directions of C that ``V`` annihilates leave ``R`` unchanged. ``A`` then (condition number
+    beyond ``1 / RCOND``) gets the ridge ``RIDGE`` times its largest eigenvalue, which keeps the
+    range of ``V^T`` invariant, so CG, whose Krylov space the gradient ``V^T (...)`` spans, never
+    leaves it.
+    """
+
+    RIDGE = 1e-8
 
     def __init__(self, ev: LoopEvaluation) -> None:
         V = ev.loop.V
@@ -127,6 +147,9 @@ class Preconditioner:
         A = V.T @ Q @ V
         self.A = 0.5 * (A + A.T)
         self.S = ev.Sigma
+        e = np.linalg.eigvalsh(self.A)
+        if not e[0] > RCOND * e[-1]:
+            self.A = self.A + self.RIDGE * max(float(e[-1]), 1e-300) * np.eye(ev.loop.m)
         self._a = sla.cho_factor(self.A, lower=True, check_finite=False)
         self._s = sla.cho_factor(self.S, lower=True, check_finite=False)
 
@@ -177,9 +200,13 @@ class KroneckerSumPreconditioner:
         L = ev.Y_cho[0]  # Y = U^T Sigma U = L L^T
         A1 = 2.0 * (mu * np.eye(ev.loop.m) - Vs.T @ hess.adjoint_schur @ Vs)
         A2 = w * (Vs.T @ ev.Y_inv @ Vs)
+        A2 = 0.5 * (A2 + A2.T)
+        e2 = np.linalg.eigvalsh(A2)
+        if not e2[0] > RCOND * e2[-1]:  # V rank deficient: A2 is singular (Preconditioner's ridge)
+            raise np.linalg.LinAlgError(f"V^T Sigma^-1 V is singular to {RCOND:g} (rank-deficient V)")
         X = sla.solve_triangular(L, ev.lyap.S @ L, lower=True, check_finite=False)  # L^-1 S L
         b, Wt = np.linalg.eigh(X.T @ X)  # B2 relative to Y: (L^-1 S L)^T (L^-1 S L)
-        a, Ua = sla.eigh(0.5 * (A1 + A1.T), 0.5 * (A2 + A2.T), check_finite=False)
+        a, Ua = sla.eigh(0.5 * (A1 + A1.T), A2, check_finite=False)
         b = np.maximum(b, 0.0)
         a = np.maximum(a, self.FLOOR * max(float(a[-1]), float(b[-1]), 1e-300))
         self.d = a[:, None] + b[None, :]

@@ -164,3 +164,28 @@ def test_the_kronecker_preconditioner_conditions_the_hessian() -> None:
     # weight decay and multi-step PI keep the state-power preconditioner
     assert isinstance(preconditioner(MOTOR - 0.1 * pictl.WeightDecay(), hess), Preconditioner)
     assert isinstance(preconditioner(pictl.PI(2) - 0.1 * pictl.StatePower(), hess), Preconditioner)
+
+
+@pytest.mark.parametrize(("K", "expected"), [
+    (pictl.PI() - 0.1 * pictl.StatePower(), 0.60595614244809),
+    (MOTOR, 0.53202407734033),
+])
+def test_a_rank_deficient_v_is_solved_and_certified(K: pictl.Objective, expected: float) -> None:
+    """Two actuators that move the state alike: the preconditioners' m x m factors are singular.
+
+    Before, the Cholesky factor of ``V^T Q V`` raised an untyped ``LinAlgError`` out of
+    ``certified_optimum``; now ``V^T Q V`` gets a ridge and the Kronecker-sum form stands aside.
+    """
+    base = pictl.random_loop(8, 3, seed=3, spectral_radius=0.8)
+    V = base.V.copy()
+    V[:, 2] = V[:, 0]
+    loop = pictl.LinearLoop(base.T, V, base.noise_covariance)
+    C0 = np.asarray(pictl.stabilizing_controller(loop))
+    hess = pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, C0))
+    assert isinstance(preconditioner(K, hess), Preconditioner)
+    out = local_optimum(loop, K, method="newton-cg", gtol=1e-9)
+    assert out.converged, out.message
+    assert out.value == pytest.approx(expected, rel=1e-9)
+    cert = certified_optimum(loop, K)
+    assert cert.status is solvers.Status.OPTIMAL, cert.message
+    assert cert.value == pytest.approx(expected, rel=1e-9)
