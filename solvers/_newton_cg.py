@@ -4,7 +4,7 @@ Every product with the Hessian is exact (:meth:`pictl.Objective.hessian_at`, two
 the Schur factors of ``R = T + V C`` that the value and gradient already paid for, Eq. 13), so a
 Newton step costs one Schur factorisation plus a few triangular solves per CG iteration. The
 trust region lives in the norm of the preconditioner (:func:`preconditioner`): for one-step PI
-with state and motor power the two Kronecker terms of the Hessian itself,
+with state and motor power a sum of two Kronecker products approximating the Hessian's own terms,
 
     M[dC] = 2 (mu I - V^T G V) dC Sigma + w (V^T Sigma^{-1} V) dC (Sigma R^T Sigma^{-1} R Sigma)
 
@@ -73,9 +73,24 @@ NOISE = 1e-13
 #: relative to a huge value is the stability boundary's business, not rounding).
 FLOOR_GTOL = 1000.0
 
-#: An m x m factor of a preconditioner (``V^T Q V``, ``V^T Sigma^-1 V``) whose condition number
-#: exceeds ``1 / RCOND`` counts as singular: V is rank deficient.
-RCOND = 1e-10
+#: The eigenvalues of ``V^T Q V`` are floored at this fraction of the largest: an exactly
+#: rank-deficient V (two actuators that move the state alike) leaves it singular up to rounding,
+#: where its Cholesky factor fails or amplifies the rounding of the gradient. Measured on two
+#: loops (n = 8, m = 3) with a third actuator ``v_0 + eps z``, eps in 0..1e-3, for ``PI - 0.1 SP``
+#: with and without motor power: 3 of 24 runs missed gtol = 1e-9 at 1e-12, 6 at 1e-15 (rounding),
+#: 3 at 1e-10 and 2 at 1e-8 but with 400-570 iterations where 30-40 do at eps = 1e-6 (a floor
+#: that high shortens the long, paying steps along the actuators' difference).
+EIG_FLOOR = 1e-12
+#: :class:`KroneckerSumPreconditioner` stands aside when ``V^T Sigma^-1 V`` has a condition number
+#: beyond ``1 / KRON_RCOND``: its generalised eigenvectors, and with them the agreement of
+#: ``apply`` and ``solve``, degrade (1e-3 measured at a condition number of 2.5e8).
+KRON_RCOND = 1e-6
+#: ... and beyond this spectral radius of R, where ``Sigma R^T Sigma^-1 R Sigma`` misses how a change
+#: of Sigma carries through ``R dSigma R^T`` (a factor up to ``1 / (1 - rho^2)``), which ``V^T Q V``
+#: holds: a review's 30 loops with ``lam`` in 1e-4..1e-2 and ``m >= n / 2`` converged 15 times with
+#: the Kronecker-sum form throughout, 20 with ``Preconditioner`` throughout, and 19 with this switch
+#: (none below L-BFGS-B, 0.82x the time of the latter).
+RHO_KRON = 0.99
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -133,13 +148,10 @@ class Preconditioner:
     """``M[dC] = A dC Sigma`` with ``A = V^T Q V`` and its inverse (Cholesky of both factors).
 
     With a rank-deficient ``V`` (actuators that move the state alike) ``A`` is singular: the
-    directions of C that ``V`` annihilates leave ``R`` unchanged. ``A`` then (condition number
-    beyond ``1 / RCOND``) gets the ridge ``RIDGE`` times its largest eigenvalue, which keeps the
-    range of ``V^T`` invariant, so CG, whose Krylov space the gradient ``V^T (...)`` spans, never
-    leaves it.
+    directions of C that ``V`` annihilates leave ``R`` unchanged. Its eigenvalues are then
+    floored at ``EIG_FLOOR`` times the largest, which leaves its eigenvectors (and so the range
+    of ``V^T``) as they are.
     """
-
-    RIDGE = 1e-8
 
     def __init__(self, ev: LoopEvaluation) -> None:
         V = ev.loop.V
@@ -147,9 +159,10 @@ class Preconditioner:
         A = V.T @ Q @ V
         self.A = 0.5 * (A + A.T)
         self.S = ev.Sigma
-        e = np.linalg.eigvalsh(self.A)
-        if not e[0] > RCOND * e[-1]:
-            self.A = self.A + self.RIDGE * max(float(e[-1]), 1e-300) * np.eye(ev.loop.m)
+        e, Ue = np.linalg.eigh(self.A)
+        floor = EIG_FLOOR * max(float(e[-1]), 1e-300)
+        if not e[0] > floor:
+            self.A = (Ue * np.maximum(e, floor)) @ Ue.T
         self._a = sla.cho_factor(self.A, lower=True, check_finite=False)
         self._s = sla.cho_factor(self.S, lower=True, check_finite=False)
 
@@ -167,20 +180,27 @@ class KroneckerSumPreconditioner:
     Differentiating the gradient ``2 V^T G R Sigma + C_bar`` (``G`` the adjoint state, ``C_bar =
     -2 mu C Sigma`` from motor power) along ``dC`` gives ``2 (V^T G V - mu I) dC Sigma`` among
     other terms, and the curvature of ``(w/2) ln det Sigma`` gives ``(w/2) <Sigma^{-1} dSigma
-    Sigma^{-1}, dSigma>`` with ``dSigma ~ V dC Sigma R^T + (.)^T`` to first order in ``R``
-    (Eq. 13). Their Kronecker parts make the negated Hessian's approximation
+    Sigma^{-1}, dSigma>`` with ``dSigma = V dC Sigma R^T + (.)^T + R dSigma R^T`` (Eq. 13). The
+    approximation keeps the first two terms of ``dSigma`` and drops its propagation ``R dSigma
+    R^T`` (worth a factor up to ``1 / (1 - rho^2)``, ``rho`` the spectral radius of R; hence the
+    switch ``RHO_KRON`` in :func:`preconditioner`). The Kronecker parts make the negated Hessian's
+    approximation
 
         A1 = 2 (mu I - V^T G V),   A2 = w V^T Sigma^{-1} V,   B2 = Sigma R^T Sigma^{-1} R Sigma.
 
     Both pairs are diagonalised together (``A1 u = a A2 u``, ``B2 v = b Sigma v``), so that
     ``M = (A2 U (x) Sigma W) diag(a_i + b_j) (U^T A2 (x) W^T Sigma)`` and its inverse cost four
     small products. The generalised eigenvalues ``a`` are floored at ``FLOOR`` times the largest of
-    ``a`` and ``b``: away from an optimum ``A1`` need not be positive definite, and the
-    preconditioner must be.
+    ``a`` and ``b``. The floor is not only a safeguard away from an optimum, where ``A1`` need not
+    be positive definite: at a stationary point of ``w PI - lam StatePower`` (``mu = 0``) with ``R``
+    invertible the gradient ``2 V^T G R Sigma = 0`` makes ``V^T G`` vanish, so ``A1`` is zero
+    there (it is nonzero only through null directions of ``R``); near such optima ``M`` is in
+    effect ``A2 (x) B2 + floor A2 (x) Sigma``, and the floor is active at every one of them.
 
-    Measured at the optima of ``PI - lam StatePower`` on ``random_loop(50, 5)`` (lam = 0.12,
-    0.15, 0.2) the condition number of ``M^{-1} H`` (beyond the objective's exactly flat
-    directions) is 114 / 67 / 16, against 315 / 4360 / 103 with :class:`Preconditioner`.
+    Measured at the optima of ``PI - lam StatePower`` on ``random_loop(50, 5, seed=2012,
+    spectral_radius=0.8)`` (the benchmark's loop; lam = 0.12, 0.15, 0.2) the condition number of
+    ``M^{-1} H`` (beyond the objective's exactly flat directions) is 114 / 67 / 16, against
+    315 / 4360 / 103 with :class:`Preconditioner`.
 
     Parameters
     ----------
@@ -202,8 +222,8 @@ class KroneckerSumPreconditioner:
         A2 = w * (Vs.T @ ev.Y_inv @ Vs)
         A2 = 0.5 * (A2 + A2.T)
         e2 = np.linalg.eigvalsh(A2)
-        if not e2[0] > RCOND * e2[-1]:  # V rank deficient: A2 is singular (Preconditioner's ridge)
-            raise np.linalg.LinAlgError(f"V^T Sigma^-1 V is singular to {RCOND:g} (rank-deficient V)")
+        if not e2[0] > KRON_RCOND * e2[-1]:  # (nearly) rank-deficient V: Preconditioner's floor instead
+            raise np.linalg.LinAlgError(f"V^T Sigma^-1 V has a condition number beyond {1 / KRON_RCOND:g}")
         X = sla.solve_triangular(L, ev.lyap.S @ L, lower=True, check_finite=False)  # L^-1 S L
         b, Wt = np.linalg.eigh(X.T @ X)  # B2 relative to Y: (L^-1 S L)^T (L^-1 S L)
         a, Ua = sla.eigh(0.5 * (A1 + A1.T), A2, check_finite=False)
@@ -232,13 +252,15 @@ def preconditioner(objective: Objective, hess: HessianAtPoint) -> Metric:
     """The preconditioner of the Newton steps at ``hess``'s point.
 
     :class:`KroneckerSumPreconditioner` for ``w PI() - lam StatePower() - mu MotorPower()`` with
-    ``w > 0`` (the terms whose Hessian it approximates), else :class:`Preconditioner`.
+    ``w > 0`` (the terms whose Hessian it approximates) at spectral radii of R up to ``RHO_KRON``
+    and a well-conditioned ``V^T Sigma^-1 V`` (``KRON_RCOND``), else :class:`Preconditioner`.
     """
     wts = objective.weights()
-    if wts.w > 0 and set(wts.pi) == {1} and wts.decay == 0 and not wts.unknown:
+    if (wts.w > 0 and set(wts.pi) == {1} and wts.decay == 0 and not wts.unknown
+            and hess.ev.lyap.spectral_radius <= RHO_KRON):
         try:
             return KroneckerSumPreconditioner(hess, wts.w, -wts.motor)
-        except (np.linalg.LinAlgError, ValueError):  # A2 not positive definite (V rank deficient)
+        except (np.linalg.LinAlgError, ValueError):  # V^T Sigma^-1 V ill-conditioned (V nearly rank deficient)
             pass
     return Preconditioner(hess.ev)
 

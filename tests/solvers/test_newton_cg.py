@@ -11,7 +11,14 @@ import scipy.linalg as sla
 import pictl
 import solvers
 from solvers._local import local_optimum
-from solvers._newton_cg import KroneckerSumPreconditioner, Preconditioner, newton_cg, preconditioner, preferred_method
+from solvers._newton_cg import (
+    RHO_KRON,
+    KroneckerSumPreconditioner,
+    Preconditioner,
+    newton_cg,
+    preconditioner,
+    preferred_method,
+)
 from solvers.convex.local_dual import certified_optimum
 
 CASES = [
@@ -20,6 +27,8 @@ CASES = [
     ((10, 4, 1), pictl.PI(3) - 0.3 * pictl.StatePower() - 0.05 * pictl.WeightDecay(), -7.1304438891026),
     ((10, 4, 1), pictl.PI() - 0.1 * pictl.StatePower(), 1.7499207769017),
     ((12, 2, 5), pictl.PI() - 0.1 * pictl.StatePower() - 0.1 * pictl.MotorPower(), 1.1193066943226),
+    ((10, 1, 7), pictl.PI() - 0.1 * pictl.StatePower(), 1.2148546612256),  # one actuator
+    ((6, 6, 7), pictl.PI() - 0.1 * pictl.StatePower(), 1.7652789409697),  # as many actuators as states
 ]
 
 
@@ -166,19 +175,23 @@ def test_the_kronecker_preconditioner_conditions_the_hessian() -> None:
     assert isinstance(preconditioner(pictl.PI(2) - 0.1 * pictl.StatePower(), hess), Preconditioner)
 
 
-@pytest.mark.parametrize(("K", "expected"), [
-    (pictl.PI() - 0.1 * pictl.StatePower(), 0.60595614244809),
-    (MOTOR, 0.53202407734033),
+@pytest.mark.parametrize(("eps", "K", "expected"), [
+    (0.0, pictl.PI() - 0.1 * pictl.StatePower(), 0.60595614244809),
+    (0.0, MOTOR, 0.53202407734033),
+    (1e-4, pictl.PI() - 0.1 * pictl.StatePower(), 0.74818164651990),
+    (1e-4, MOTOR, 0.53201906649563),
 ])
-def test_a_rank_deficient_v_is_solved_and_certified(K: pictl.Objective, expected: float) -> None:
-    """Two actuators that move the state alike: the preconditioners' m x m factors are singular.
+def test_a_rank_deficient_v_is_solved_and_certified(eps: float, K: pictl.Objective, expected: float) -> None:
+    """Two actuators that move the state alike (``eps = 0``) or nearly so: ill-conditioned m x m factors.
 
     Before, the Cholesky factor of ``V^T Q V`` raised an untyped ``LinAlgError`` out of
-    ``certified_optimum``; now ``V^T Q V`` gets a ridge and the Kronecker-sum form stands aside.
+    ``certified_optimum``; now its eigenvalues are floored and the Kronecker-sum form stands aside.
+    With ``eps = 1e-4`` the optimum takes long steps along the actuators' difference (PI - 0.1 SP
+    gains 0.14 nats over ``eps = 0``; cvxpy's lifted program gives 0.74818164651967).
     """
     base = pictl.random_loop(8, 3, seed=3, spectral_radius=0.8)
     V = base.V.copy()
-    V[:, 2] = V[:, 0]
+    V[:, 2] = V[:, 0] + eps * np.random.default_rng(1).standard_normal(8)
     loop = pictl.LinearLoop(base.T, V, base.noise_covariance)
     C0 = np.asarray(pictl.stabilizing_controller(loop))
     hess = pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, C0))
@@ -189,3 +202,37 @@ def test_a_rank_deficient_v_is_solved_and_certified(K: pictl.Objective, expected
     cert = certified_optimum(loop, K)
     assert cert.status is solvers.Status.OPTIMAL, cert.message
     assert cert.value == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_floor_stands_in_for_a1_at_a_state_power_optimum() -> None:
+    """At an optimum of ``PI - lam SP`` ``V^T G R = 0``: ``A1`` is singular and its floor is what M holds."""
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    C = local_optimum(loop, K, method="lbfgs", gtol=1e-10).C
+    ev = pictl.LoopEvaluation(loop, C)
+    hess = pictl.HessianAtPoint(K, ev)
+    prec = preconditioner(K, hess)
+    assert isinstance(prec, KroneckerSumPreconditioner)
+    S, R, V = ev.Sigma, loop.closed_loop(C), loop.V
+    Si = np.linalg.inv(S)
+    G = sla.solve_discrete_lyapunov(R.T, 0.5 * Si - 0.1 * np.eye(12))
+    A1, A2 = -2.0 * V.T @ G @ V, V.T @ Si @ V
+    a = sla.eigh(A1, A2, eigvals_only=True)
+    b = sla.eigh(S @ R.T @ Si @ R @ S, S, eigvals_only=True)
+    assert abs(a[0]) < 1e-8 and a[1] == pytest.approx(2.09055479e-3, rel=1e-6)
+    floor = KroneckerSumPreconditioner.FLOOR * max(a[1], b[-1])
+    assert np.sort(prec.d[0]) == pytest.approx(floor + np.maximum(b, 0.0), rel=1e-8)  # the floored row
+    M = _dense(prec.apply, 2, 12)
+    assert np.allclose(_dense(prec.solve, 2, 12) @ M, np.eye(24), atol=1e-9)
+
+
+def test_near_the_stability_boundary_the_state_power_preconditioner_takes_over() -> None:
+    """m = n and a weak penalty: the optimum sits at spectral radius 0.9989, beyond ``RHO_KRON``."""
+    loop = pictl.random_loop(20, 20, seed=0, spectral_radius=0.8)
+    K = pictl.PI() - 1e-3 * pictl.StatePower()
+    out = newton_cg(loop, K, np.asarray(pictl.stabilizing_controller(loop)), gtol=1e-9)
+    assert out.converged, out.message
+    assert out.value == pytest.approx(51.010325073687, rel=1e-8)  # cvxpy's lifted program: 51.010325073687
+    hess = pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, out.C))
+    assert hess.ev.lyap.spectral_radius > RHO_KRON
+    assert isinstance(preconditioner(K, hess), Preconditioner)
