@@ -194,8 +194,11 @@ class KroneckerSumPreconditioner:
     ``a`` and ``b``. The floor is not only a safeguard away from an optimum, where ``A1`` need not
     be positive definite: at a stationary point of ``w PI - lam StatePower`` (``mu = 0``) with ``R``
     invertible the gradient ``2 V^T G R Sigma = 0`` makes ``V^T G`` vanish, so ``A1`` is zero
-    there (it is nonzero only through null directions of ``R``); near such optima ``M`` is in
-    effect ``A2 (x) B2 + floor A2 (x) Sigma``, and the floor is active at every one of them.
+    there, and with ``k`` zero singular values of ``R`` its rank is at most ``k``: the floor
+    stands in for ``A1`` on the other ``m - k`` directions (measured at the optima of
+    ``random_loop(50, 5, seed=2012, spectral_radius=0.8)``: k = 4 / 5 / 5 at lam = 0.12 / 0.15 /
+    0.2 with 1 / 1 / 0 eigenvalues floored; ``random_loop(10, 4, seed=1)``, lam = 0.1: k = 0, all
+    4 floored).
 
     Measured at the optima of ``PI - lam StatePower`` on ``random_loop(50, 5, seed=2012,
     spectral_radius=0.8)`` (the benchmark's loop; lam = 0.12, 0.15, 0.2) the condition number of

@@ -205,7 +205,10 @@ def test_a_rank_deficient_v_is_solved_and_certified(eps: float, K: pictl.Objecti
 
 
 def test_the_floor_stands_in_for_a1_at_a_state_power_optimum() -> None:
-    """At an optimum of ``PI - lam SP`` ``V^T G R = 0``: ``A1`` is singular and its floor is what M holds."""
+    """At an optimum of ``PI - lam SP`` ``V^T G R = 0``: one zero singular value of R, m = 2, so ``A1`` has rank 1.
+
+    Its other generalised eigenvalue is floored, and that row of ``M``'s spectrum is floor + b.
+    """
     loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
     K = pictl.PI() - 0.1 * pictl.StatePower()
     C = local_optimum(loop, K, method="lbfgs", gtol=1e-10).C
@@ -217,6 +220,7 @@ def test_the_floor_stands_in_for_a1_at_a_state_power_optimum() -> None:
     Si = np.linalg.inv(S)
     G = sla.solve_discrete_lyapunov(R.T, 0.5 * Si - 0.1 * np.eye(12))
     A1, A2 = -2.0 * V.T @ G @ V, V.T @ Si @ V
+    assert int(np.sum(np.linalg.svd(R, compute_uv=False) < 1e-6)) == 1
     a = sla.eigh(A1, A2, eigvals_only=True)
     b = sla.eigh(S @ R.T @ Si @ R @ S, S, eigvals_only=True)
     assert abs(a[0]) < 1e-8 and a[1] == pytest.approx(2.09055479e-3, rel=1e-6)
