@@ -83,11 +83,12 @@ FLOOR_GTOL = 1000.0
 EIG_FLOOR = 1e-12
 #: :class:`KroneckerSumPreconditioner` stands aside when ``V^T Sigma^-1 V`` has a condition number
 #: beyond ``1 / KRON_RCOND``: its generalised eigenvectors, and with them the agreement of
-#: ``apply`` and ``solve``, degrade (1e-3 measured at a condition number of 2.5e8).
+#: ``apply`` and ``solve``, degrade (a review measured ``|M^-1 M - I|`` 1.5e-6 at a condition
+#: number of 2.5e7, 1.8e-4 at 2.5e9, 3.7e-3 at 8.2e9).
 KRON_RCOND = 1e-6
 #: ... and beyond this spectral radius of R, where ``Sigma R^T Sigma^-1 R Sigma`` misses how a change
-#: of Sigma carries through ``R dSigma R^T`` (a factor up to ``1 / (1 - rho^2)``), which ``V^T Q V``
-#: holds: a review's 30 loops with ``lam`` in 1e-4..1e-2 and ``m >= n / 2`` converged 15 times with
+#: of Sigma carries through ``R dSigma R^T`` (about ``1 / (1 - rho^2)`` for a normal R, more for a
+#: non-normal one, so the switch is a measured rule, not a bound), which ``V^T Q V`` holds: a review's 30 loops with ``lam`` in 1e-4..1e-2 and ``m >= n / 2`` converged 15 times with
 #: the Kronecker-sum form throughout, 20 with ``Preconditioner`` throughout, and 19 with this switch
 #: (none below L-BFGS-B, 0.82x the time of the latter).
 RHO_KRON = 0.99
@@ -180,10 +181,13 @@ class KroneckerSumPreconditioner:
     Differentiating the gradient ``2 V^T G R Sigma + C_bar`` (``G`` the adjoint state, ``C_bar =
     -2 mu C Sigma`` from motor power) along ``dC`` gives ``2 (V^T G V - mu I) dC Sigma`` among
     other terms, and the curvature of ``(w/2) ln det Sigma`` gives ``(w/2) <Sigma^{-1} dSigma
-    Sigma^{-1}, dSigma>`` with ``dSigma = V dC Sigma R^T + (.)^T + R dSigma R^T`` (Eq. 13). The
-    approximation keeps the first two terms of ``dSigma`` and drops its propagation ``R dSigma
-    R^T`` (worth a factor up to ``1 / (1 - rho^2)``, ``rho`` the spectral radius of R; hence the
-    switch ``RHO_KRON`` in :func:`preconditioner`). The Kronecker parts make the negated Hessian's
+    Sigma^{-1}, dSigma>`` with ``dSigma = X + X^T + R dSigma R^T``, ``X = V dC Sigma R^T`` (Eq. 13).
+    The approximation drops the propagation ``R dSigma R^T`` (it grows like ``1 / (1 - rho^2)``
+    for a normal R, ``rho`` its spectral radius, and more for a non-normal one: 6.4 against 2.4 at
+    the optimum of the tests' ``random_loop(12, 2, seed=5)``; hence the switch ``RHO_KRON`` in
+    :func:`preconditioner`) and, of ``(w/2) <Sigma^{-1} (X + X^T) Sigma^{-1}, X + X^T> = w <dC,
+    A2 dC B2> + w tr(Sigma^{-1} X Sigma^{-1} X)``, the second term, which is no Kronecker product
+    (measured -4 % to +41 % of the first). The Kronecker parts make the negated Hessian's
     approximation
 
         A1 = 2 (mu I - V^T G V),   A2 = w V^T Sigma^{-1} V,   B2 = Sigma R^T Sigma^{-1} R Sigma.
@@ -202,8 +206,8 @@ class KroneckerSumPreconditioner:
 
     Measured at the optima of ``PI - lam StatePower`` on ``random_loop(50, 5, seed=2012,
     spectral_radius=0.8)`` (the benchmark's loop; lam = 0.12, 0.15, 0.2) the condition number of
-    ``M^{-1} H`` (beyond the objective's exactly flat directions) is 114 / 67 / 16, against
-    315 / 4360 / 103 with :class:`Preconditioner`.
+    ``M^{-1} H`` on the range of H (4 / 0 / 0 exactly flat directions left out) is 169 / 67 / 16,
+    against 498 / 4360 / 103 with :class:`Preconditioner`.
 
     Parameters
     ----------
@@ -475,10 +479,14 @@ def newton_cg(
             C = C + p
             try:
                 hess = at_floor if at_floor is not None else HessianAtPoint(objective, ev)
-                prec = preconditioner(objective, hess)
+                prev_prec, prec = prec, preconditioner(objective, hess)
             except _ERRORS as exc:  # pragma: no cover - the value at this point was finite
                 msg = f"stopped: {exc}"
                 break
+            if type(prec) is not type(prev_prec) and np.isfinite(radius) and pnorm > 0:
+                # the trust region's norm changed form: carry the radius over in the new norm,
+                # measured along the step just taken (the two norms differ 3-20x on a switch)
+                radius *= float(np.sqrt(np.sum(p * prec.apply(p)))) / pnorm
             g = hess.gradient
             gnorm = float(np.sqrt(np.sum(g * prec.solve(g))))
         elif radius < 1e-14 * (1.0 + float(np.sqrt(np.sum(C * prec.apply(C))))):

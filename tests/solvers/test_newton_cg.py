@@ -231,10 +231,18 @@ def test_the_floor_stands_in_for_a1_at_a_state_power_optimum() -> None:
 
 
 def test_near_the_stability_boundary_the_state_power_preconditioner_takes_over() -> None:
-    """m = n and a weak penalty: the optimum sits at spectral radius 0.9989, beyond ``RHO_KRON``."""
+    """m = n and a weak penalty: the optimum sits at spectral radius 0.9989, beyond ``RHO_KRON``.
+
+    The run starts on the Kronecker-sum form (C = 0, spectral radius 0.8) and ends on the
+    state-power one; the trust radius is carried over in the new norm (before, it was kept as a
+    number, in effect 3-20x shorter, and with one BLAS thread the run collapsed its trust region).
+    """
     loop = pictl.random_loop(20, 20, seed=0, spectral_radius=0.8)
     K = pictl.PI() - 1e-3 * pictl.StatePower()
-    out = newton_cg(loop, K, np.asarray(pictl.stabilizing_controller(loop)), gtol=1e-9)
+    C0 = np.asarray(pictl.stabilizing_controller(loop))
+    assert isinstance(preconditioner(K, pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, C0))),
+                      KroneckerSumPreconditioner)
+    out = newton_cg(loop, K, C0, gtol=1e-9)
     assert out.converged, out.message
     assert out.value == pytest.approx(51.010325073687, rel=1e-8)  # cvxpy's lifted program: 51.010325073687
     hess = pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, out.C))
