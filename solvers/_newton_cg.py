@@ -88,9 +88,12 @@ EIG_FLOOR = 1e-12
 KRON_RCOND = 1e-6
 #: ... and beyond this spectral radius of R, where ``Sigma R^T Sigma^-1 R Sigma`` misses how a change
 #: of Sigma carries through ``R dSigma R^T`` (about ``1 / (1 - rho^2)`` for a normal R, more for a
-#: non-normal one, so the switch is a measured rule, not a bound), which ``V^T Q V`` holds: a review's 30 loops with ``lam`` in 1e-4..1e-2 and ``m >= n / 2`` converged 15 times with
-#: the Kronecker-sum form throughout, 20 with ``Preconditioner`` throughout, and 19 with this switch
-#: (none below L-BFGS-B, 0.82x the time of the latter).
+#: non-normal one, so the switch is a measured rule, not a bound), which ``V^T Q V`` holds. On 30
+#: random loops near the stability boundary (n = 8-20, m = n/2..n, ``PI - lam StatePower`` with
+#: lam log-uniform in 1e-4..1e-2, Newton-CG from C = 0, gtol 1e-9, 500 iterations; 2026-12-25)
+#: 18 runs converged with the Kronecker-sum form throughout (12 ending below the best value of
+#: the three variants), 18 with :class:`Preconditioner` throughout (8 below) and 19 with this
+#: switch (1 below), in 1.03x the time of the second.
 RHO_KRON = 0.99
 
 _F = TypeVar("_F", bound=Callable[..., Any])
