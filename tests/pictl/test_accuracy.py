@@ -179,7 +179,11 @@ def test_non_normal_loop_is_blamed_on_non_normality_with_its_numbers() -> None:
     V = np.zeros((n, 3))
     V[-1, 0] = V[-2, 1] = V[-3, 2] = 1.0
     loop = pictl.LinearLoop(T, V, sensor_noise=np.eye(n))
-    with pytest.raises(pictl.PictlError, match=r"spectral radius 0\.5\).*R is far from normal \(its powers grow to "
+    # the refinement's error estimate of this solve is rounding noise (6.2e-3 with one BLAS thread,
+    # 1.8e-2 with two), so it lands on either side of UNUSABLE_ERROR: an error or a warning (an error
+    # here, since warnings are errors in the tests), both with the message asked for
+    with pytest.raises((pictl.PictlError, pictl.AccuracyWarning),
+                       match=r"spectral radius 0\.5\).*R is far from normal \(its powers grow to "
                        r"\|R\^\d+\|_2 = \d\.\d+e\+\d\d before they decay; condition number of its eigenvector "
                        r"matrix inf, entries up to 2\)") as exc:
         pictl.PI().gradient(loop, np.zeros((3, n)))
