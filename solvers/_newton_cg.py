@@ -10,7 +10,7 @@ with state and motor power a sum of two Kronecker products approximating the Hes
 
 (:class:`KroneckerSumPreconditioner`, ``docs/math.md`` Sec 3; at the optima of ``PI - lam
 StatePower`` at n = 50 it cuts the condition number 3-65x against the form below; certified
-optima at n = 100-200 took 0.13-0.30x the L-BFGS-B baseline's time against 0.26-0.39x), else
+optima at n = 100-200 took 0.11-0.33x the L-BFGS-B baseline's time against 0.26-0.39x), else
 
     M[dC] = (V^T Q V) dC Sigma,   Q = R^T Q R + I,
 
@@ -77,9 +77,10 @@ FLOOR_GTOL = 1000.0
 #: rank-deficient V (two actuators that move the state alike) leaves it singular up to rounding,
 #: where its Cholesky factor fails or amplifies the rounding of the gradient. Measured on two
 #: loops (n = 8, m = 3) with a third actuator ``v_0 + eps z``, eps in 0..1e-3, for ``PI - 0.1 SP``
-#: with and without motor power: 3 of 24 runs missed gtol = 1e-9 at 1e-12, 6 at 1e-15 (rounding),
-#: 3 at 1e-10 and 2 at 1e-8 but with 400-570 iterations where 30-40 do at eps = 1e-6 (a floor
-#: that high shortens the long, paying steps along the actuators' difference).
+#: with and without motor power: 3 of 24 runs missed gtol = 1e-9 at 1e-12, 8 at 1e-15 (rounding),
+#: 3 at 1e-10, 2 at 1e-8 and 3 at 1e-6; at eps = 1e-6 the floors 1e-8 and 1e-6 took 400-1000
+#: iterations where 1e-12 took 18-48 (one miss): a floor that high shortens the long, paying steps
+#: along the actuators' difference.
 EIG_FLOOR = 1e-12
 #: :class:`KroneckerSumPreconditioner` stands aside when ``V^T Sigma^-1 V`` has a condition number
 #: beyond ``1 / KRON_RCOND``: its generalised eigenvectors, and with them the agreement of
