@@ -73,6 +73,10 @@ class Evaluator:
         """Drop the cached point, so that the next call solves (and warns) afresh."""
         self._x, self._ev, self._err = None, None, None
 
+    def seed(self, x: Array, ev: LoopEvaluation) -> None:
+        """Cache ``ev`` as the loop at ``x`` (an evaluation a route over C already made there)."""
+        self._x, self._ev, self._err = np.array(x, dtype=float), ev, None
+
     def at(self, x: Array) -> LoopEvaluation | None:
         """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""
         x = np.asarray(x, dtype=float)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -35,6 +35,7 @@ from pictl import (
     Combination,
     InvalidParameterError,
     LinearLoop,
+    LoopEvaluation,
     Objective,
     Parameterization,
     PictlError,
@@ -82,6 +83,9 @@ class _Run(NamedTuple):
     ok: bool
     multipliers: tuple[float, ...]
     stalled: bool = False
+    #: the loop at ``x`` as the method evaluated it, when that evaluation met pictl's accuracy
+    #: target (the end check then reuses its factorisation instead of solving afresh)
+    evaluation: LoopEvaluation | None = None
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,9 @@ class CSpaceOutcome:
     stalled : bool
         Newton-CG stopped at the stability boundary (:data:`solvers._newton_cg.STALLED`): the
         optimum lies beyond what the route over C evaluates, polishing cannot help.
+    evaluation : pictl.LoopEvaluation or None
+        The loop at ``C`` (its Schur factorisation and stationary covariance), for a caller that
+        goes on at this point (:func:`solvers.convex.certificate.certify` reuses it).
     """
 
     C: Array
@@ -129,6 +136,7 @@ class CSpaceOutcome:
     violation: float = 0.0
     multipliers: tuple[float, ...] = ()
     stalled: bool = False
+    evaluation: LoopEvaluation | None = field(default=None, repr=False, compare=False)
 
 
 def random_stabilizing_starts(
@@ -345,7 +353,10 @@ def local_optimum(
     # into the message, which is what the caller reads (the route may still be superseded by another)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AccuracyWarning)
-        ev.forget()  # the forward solve at the end point too, not only the adjoint one
+        if run.evaluation is not None:  # checked when it was made: its factorisation serves
+            ev.seed(x, run.evaluation)
+        else:  # the forward solve at the end point too, not only the adjoint one
+            ev.forget()
         vg = ev.value_grad(x)
         if vg is None:  # pragma: no cover - every method returns a stable point
             raise PictlError("the controller-space solve ended outside the stable region")
@@ -387,6 +398,7 @@ def local_optimum(
         iterations=iters, evaluations=ev.count, converged=bool(ok), message=msg,
         seconds=time.perf_counter() - t0, grad_norm=gmax,
         violation=viol, multipliers=tuple(float(u) for u in mult), stalled=run.stalled,
+        evaluation=ev.at(x),
     )
 
 
@@ -413,9 +425,10 @@ def _solve_free(
 def _solve_newton(
     ev: Evaluator, x0: Array, gtol: float, max_iter: int
 ) -> _Run:
-    out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000))
+    out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000),
+                    start=ev.at(x0))
     ev.count += out.evaluations + 1
-    return _Run(out.C.ravel(), out.iterations, out.message, out.converged, (), out.stalled)
+    return _Run(out.C.ravel(), out.iterations, out.message, out.converged, (), out.stalled, out.evaluation)
 
 
 def _solve_hybrid(

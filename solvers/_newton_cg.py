@@ -40,7 +40,7 @@ from __future__ import annotations
 import functools
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -123,6 +123,10 @@ class NewtonOutcome:
     message : str
     stalled : bool
         Stopped by ``STALL_INACCURATE`` (the message then starts its reason with :data:`STALLED`).
+    evaluation : pictl.LoopEvaluation or None
+        The loop at ``C`` when ``C`` is an accepted trial point, whose value met pictl's accuracy
+        target (:func:`_evaluate`); None when the run ended at its start. A caller's end check
+        reuses its Schur factorisation and forward solve.
     """
 
     C: Array
@@ -134,6 +138,7 @@ class NewtonOutcome:
     converged: bool
     message: str
     stalled: bool = False
+    evaluation: LoopEvaluation | None = field(default=None, repr=False, compare=False)
 
 
 def preferred_method(objective: Objective) -> str:
@@ -378,6 +383,7 @@ def newton_cg(
     gtol: float = 1e-9,
     max_iter: int = 500,
     max_cg: int | None = None,
+    start: LoopEvaluation | None = None,
 ) -> NewtonOutcome:
     """Maximise ``objective`` over C from a stabilising ``C0`` by trust-region Newton-CG.
 
@@ -394,6 +400,9 @@ def newton_cg(
         Newton iterations.
     max_cg : int, optional
         CG iterations per Newton step (default ``m n``).
+    start : pictl.LoopEvaluation, optional
+        ``loop`` already evaluated at ``C0`` (its Schur factorisation is reused); ignored unless
+        it is of this loop and exactly this ``C0``.
 
     Returns
     -------
@@ -406,7 +415,9 @@ def newton_cg(
     """
     m, n = loop.m, loop.n
     cg_cap = m * n if max_cg is None else max_cg
-    ev = LoopEvaluation(loop, C0)
+    reuse = start is not None and start.loop is loop and np.array_equal(start.C, C0)
+    ev = start if start is not None and reuse else LoopEvaluation(loop, C0)
+    moved = False
     hess = HessianAtPoint(objective, ev)
     f, C = hess.value, np.array(C0, dtype=float)
     prec = preconditioner(objective, hess)
@@ -481,6 +492,7 @@ def newton_cg(
         if trial is not None and (ratio > 1e-4 or at_floor is not None):
             ev, f = trial
             C = C + p
+            moved = True
             try:
                 hess = at_floor if at_floor is not None else HessianAtPoint(objective, ev)
                 prev_prec, prec = prec, preconditioner(objective, hess)
@@ -499,7 +511,7 @@ def newton_cg(
     gmax = float(np.max(np.abs(g))) if g.size else 0.0
     return NewtonOutcome(C, float(f), gmax, it, products, evaluations, gmax <= gtol,
                          f"trust-region Newton-CG: {msg}; {it} iterations, {products} Hessian-vector products",
-                         stalled)
+                         stalled, ev if moved else None)
 
 
 def stationarity_tol(gtol: float, value: float, budgets: bool = False) -> float:

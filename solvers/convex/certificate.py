@@ -181,14 +181,17 @@ class _Stein:
     def __init__(self, T: Array) -> None:
         self.T = T
         self.count = 0
-        try:
-            self._lyap: SchurLyapunov | None = SchurLyapunov(T)
-        except UnstableLoopError:
-            self._lyap = None
+        self._lyap: SchurLyapunov | None = None
+        self._stable: bool | None = None  # T's Schur factorisation, made at the first solve
 
     def __call__(self, F: Array) -> Array:
         self.count += 1
         F = 0.5 * (F + F.T)
+        if self._stable is None:
+            try:
+                self._lyap, self._stable = SchurLyapunov(self.T), True
+            except UnstableLoopError:
+                self._stable = False
         if self._lyap is not None:
             return self._lyap.solve_adjoint(F)
         X = sla.solve_discrete_lyapunov(self.T.T, F)
@@ -204,6 +207,7 @@ def certify(
     budget: float | None = None,
     refine_steps: int = 8,
     null_rtol: float = NULL_RTOL,
+    evaluation: LoopEvaluation | None = None,
 ) -> Certificate:
     """Certify a candidate controller: a dual point built from ``Sigma(C)`` and its bound.
 
@@ -222,6 +226,9 @@ def certify(
         Damped Newton steps minimising the bound over (Y, eta).
     null_rtol : float
         Eigenvalues of ``Sigma - D`` below ``null_rtol * max`` are candidates for Z's support.
+    evaluation : pictl.LoopEvaluation, optional
+        ``loop`` already evaluated at ``C`` (a local route's end point): its Schur factorisation
+        and stationary covariance are reused. Ignored unless it is of this loop and exactly this ``C``.
 
     Returns
     -------
@@ -234,7 +241,9 @@ def certify(
         return Certificate(float("inf"), float("nan"), float("inf"), False,
                            f"the certificate needs w > 0 and lam >= 0, got w = {w:g}, lam = {lam:g}")
     try:
-        ev = LoopEvaluation(loop, C)
+        reuse = (evaluation is not None and evaluation.loop is loop
+                 and np.array_equal(evaluation.C, np.asarray(C, dtype=float)))
+        ev = evaluation if evaluation is not None and reuse else LoopEvaluation(loop, C)
         S = ev.Sigma
         value = 0.5 * w * (ev.logdet_Sigma - ev.logdet_D) - lam * float(np.trace(S))
     except (PictlError, np.linalg.LinAlgError) as exc:

@@ -215,11 +215,11 @@ def certified_optimum(
                 cert = _lifted(loop, spec, cons, local)
                 if spec.mu == 0 and spec.w > 0:  # dropping the motor budget only raises the optimum: Sec 7 bounds it
                     alt = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
-                                  refine_steps=8 * rounds)
+                                  refine_steps=8 * rounds, evaluation=local.evaluation)
                     cert = alt if alt.valid and (not cert.valid or alt.bound < cert.bound) else cert
             else:
                 cert = certify(loop, local.C, w=spec.w, lam=spec.lam, budget=spec.state_budget,
-                               refine_steps=8 * rounds)
+                               refine_steps=8 * rounds, evaluation=local.evaluation)
                 if not (cert.valid and cert.gap <= tolerance(cert.bound, verify_tol)):
                     alt = _lifted(loop, spec, cons, local)
                     cert = alt if alt.valid and (not cert.valid or alt.bound < cert.bound) else cert

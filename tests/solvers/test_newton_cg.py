@@ -19,6 +19,7 @@ from solvers._newton_cg import (
     preconditioner,
     preferred_method,
 )
+from solvers.convex.certificate import certify
 from solvers.convex.local_dual import certified_optimum
 
 CASES = [
@@ -248,3 +249,35 @@ def test_near_the_stability_boundary_the_state_power_preconditioner_takes_over()
     hess = pictl.HessianAtPoint(K, pictl.LoopEvaluation(loop, out.C))
     assert hess.ev.lyap.spectral_radius > RHO_KRON
     assert isinstance(preconditioner(K, hess), Preconditioner)
+
+
+def test_one_factorisation_serves_the_start_and_the_end() -> None:
+    # the start's evaluation is reused when it is of this loop and this C0 (else ignored), and the
+    # end point's is handed back so that the end check and the certificate need no factorisation
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    C0 = np.zeros((2, 12))
+    plain = newton_cg(loop, K, C0, gtol=1e-9)
+    started = newton_cg(loop, K, C0, gtol=1e-9, start=pictl.LoopEvaluation(loop, C0))
+    other = newton_cg(loop, K, C0, gtol=1e-9, start=pictl.LoopEvaluation(loop, C0 + 1e-3))  # not C0: ignored
+    for out in (started, other):
+        assert out.iterations == plain.iterations and out.products == plain.products
+        np.testing.assert_array_equal(out.C, plain.C)
+    ev = plain.evaluation
+    assert ev is not None and ev.loop is loop
+    np.testing.assert_array_equal(ev.C, plain.C)
+    assert float(K.evaluate(ev)) == plain.value == pytest.approx(1.1865186396465, rel=1e-6)
+    assert newton_cg(loop, K, plain.C, gtol=1e-6).evaluation is None  # ended where it started: nothing checked
+
+
+def test_the_certificate_reuses_the_local_end_point() -> None:
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    out = local_optimum(loop, K, method="newton-cg", gtol=1e-9)
+    assert out.evaluation is not None
+    np.testing.assert_array_equal(out.evaluation.C, out.C)
+    shared = certify(loop, out.C, lam=0.1, evaluation=out.evaluation)
+    fresh = certify(loop, out.C, lam=0.1)
+    stale = certify(loop, out.C, lam=0.1, evaluation=pictl.LoopEvaluation(loop, 0 * out.C))
+    assert shared.valid and shared.bound == fresh.bound == stale.bound
+    assert shared.value == fresh.value == stale.value == pytest.approx(1.1865186396465, rel=1e-6)
