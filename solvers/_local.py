@@ -23,7 +23,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.optimize as so
@@ -121,7 +121,8 @@ class CSpaceOutcome:
         optimum lies beyond what the route over C evaluates, polishing cannot help.
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` (its Schur factorisation and stationary covariance), for a caller that
-        goes on at this point (:func:`solvers.convex.certificate.certify` reuses it).
+        goes on at this point (:func:`solvers.convex.certificate.certify` reuses it). Not pickled
+        (None after unpickling).
     """
 
     C: Array
@@ -137,6 +138,10 @@ class CSpaceOutcome:
     multipliers: tuple[float, ...] = ()
     stalled: bool = False
     evaluation: LoopEvaluation | None = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without :attr:`evaluation`, a cache of the factorisation (large; LAPACK handles do not pickle)."""
+        return {**self.__dict__, "evaluation": None}
 
 
 def random_stabilizing_starts(

@@ -126,7 +126,7 @@ class NewtonOutcome:
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` when ``C`` is an accepted trial point, whose value met pictl's accuracy
         target (:func:`_evaluate`); None when the run ended at its start. A caller's end check
-        reuses its Schur factorisation and forward solve.
+        reuses its Schur factorisation and forward solve. Not pickled (None after unpickling).
     """
 
     C: Array
@@ -139,6 +139,10 @@ class NewtonOutcome:
     message: str
     stalled: bool = False
     evaluation: LoopEvaluation | None = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without :attr:`evaluation`, a cache of the factorisation (large; LAPACK handles do not pickle)."""
+        return {**self.__dict__, "evaluation": None}
 
 
 def preferred_method(objective: Objective) -> str:
