@@ -121,7 +121,8 @@ class CSpaceOutcome:
         optimum lies beyond what the route over C evaluates, polishing cannot help.
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` (its Schur factorisation and stationary covariance), for a caller that
-        goes on at this point (:func:`solvers.convex.certificate.certify` reuses it). Not pickled
+        goes on at this point (:func:`solvers.convex.certificate.certify` reuses it;
+        :func:`solvers.convex.local_dual.certified_optimum` drops it once used). Not pickled
         (None after unpickling).
     """
 

@@ -13,7 +13,7 @@ relaxation's dual, Sec 7a).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -243,6 +243,7 @@ def certified_optimum(
                                 timings=timings)
     if local is None:  # pragma: no cover - max_rounds >= 1 runs the loop at least once
         return CertifiedOutcome(Status.FAILED, "no local solve ran", seconds=time.perf_counter() - t0)
+    local = replace(local, evaluation=None)  # the certificate has used it; an outcome kept in a sweep stays small
     secs = time.perf_counter() - t0
     if why_not is not None:
         ok = local.converged and local.violation <= verify_tol

@@ -288,11 +288,14 @@ def test_outcomes_pickle_without_the_factorisation() -> None:
     # the end point's evaluation is a cache (LAPACK handles do not pickle): dask and the study store
     # pickle outcomes, which keep every other field
     loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
-    out = certified_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower())
-    assert out.local is not None and out.local.evaluation is not None
+    out = local_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower(), method="newton-cg", gtol=1e-9)
+    assert out.evaluation is not None
     back = pickle.loads(pickle.dumps(out))
-    assert back.local is not None and back.local.evaluation is None
-    assert back.status is out.status and back.value == out.value == pytest.approx(1.1865186396465, rel=1e-6)
+    assert back.evaluation is None
+    assert back.converged and back.value == out.value == pytest.approx(1.1865186396465, rel=1e-6)
     np.testing.assert_array_equal(back.C, out.C)
+    cert = certified_optimum(loop, pictl.PI() - 0.1 * pictl.StatePower())
+    assert cert.local is not None and cert.local.evaluation is None  # used by the certificate, then dropped
+    assert pickle.loads(pickle.dumps(cert)).value == cert.value
     newton = newton_cg(loop, pictl.PI() - 0.1 * pictl.StatePower(), np.zeros((2, 12)), gtol=1e-9)
     assert pickle.loads(pickle.dumps(newton)).evaluation is None and newton.evaluation is not None
