@@ -82,6 +82,15 @@ class LoopEvaluation:
         self.R: Array = loop.T + loop.V @ self.C
         self.lyap = SchurLyapunov(self.R)
 
+    def is_at(self, loop: LinearLoop, C: ArrayLike) -> bool:
+        """Whether this is ``loop`` (the same object) under exactly the controller ``C``.
+
+        A caller handed an evaluation to reuse (its Schur factorisation and cached solves) checks
+        it with this before trusting it.
+        """
+        C = np.asarray(C)
+        return self.loop is loop and C.shape == self.C.shape and bool(np.array_equal(self.C, C))
+
     @property
     def pi_rate(self) -> float | None:
         """``pi / (tau dt)`` in nats per second where the loop's sampling interval ``dt`` is known."""

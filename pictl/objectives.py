@@ -147,7 +147,10 @@ class Objective(ABC):
         UnstableLoopError
             If ``R = T + V C`` has spectral radius >= 1.
         """
-        ev = LoopEvaluation(loop, C)
+        return self.value_and_gradient_on(LoopEvaluation(loop, C))
+
+    def value_and_gradient_on(self, ev: LoopEvaluation) -> tuple[float, Array]:
+        """Value and gradient on a precomputed :class:`LoopEvaluation` (see :meth:`value_and_gradient`)."""
         val, sb, rb, cb = self._contribute(ev, True)
         return float(val), ev.gradient_C(sb, rb, cb)
 

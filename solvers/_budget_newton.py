@@ -103,18 +103,20 @@ class MultiplierOutcome:
     stalled: bool = False
 
 
-def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array) -> tuple[Array | None, float, int]:
+def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array,
+             at: LoopEvaluation | None = None) -> tuple[Array | None, float, int]:
     """``(dC/deta, dg/deta, products)`` at a penalised optimum; ``dC/deta`` is None where the Hessian
     is not negative definite.
 
     Solves ``H p = -grad g`` (``dC/deta = -p``) by the Newton route's preconditioned CG
     (:func:`solvers._newton_cg.steihaug` without a trust region) to the relative residual
-    :data:`TANGENT_RTOL` in the preconditioner's norm.
+    :data:`TANGENT_RTOL` in the preconditioner's norm. ``at``: the loop already evaluated at ``C``
+    (the penalised solve's end point), whose factorisation serves the Hessian and ``grad g``.
     """
-    ev = LoopEvaluation(loop, C)
+    ev = at if at is not None and at.is_at(loop, C) else LoopEvaluation(loop, C)
     hess = HessianAtPoint(penalised, ev)
     prec = preconditioner(penalised, hess)
-    b = np.asarray(budget.term.gradient(loop, C), dtype=float)
+    b = np.asarray(budget.term.value_and_gradient_on(ev)[1], dtype=float)
     size = math.sqrt(float(np.sum(b * prec.solve(b))))
     p, _, negative, k = steihaug(hess, prec, b, math.inf, TANGENT_RTOL * size, b.size)
     if negative:
@@ -249,7 +251,10 @@ def penalty_newton(
         products += out.products
         evaluations += out.evaluations
         last = out.message
-        phi_end = float(term.value(loop, out.C)) / P - 1.0
+        # the end point's own evaluation when the solve moved (its factorisation serves the term,
+        # the tangent and the budget's gradient)
+        end = out.evaluation if out.evaluation is not None and out.evaluation.is_at(loop, out.C) else None
+        phi_end = float(term.evaluate(end) if end is not None else term.value(loop, out.C)) / P - 1.0
         if not _usable(out, g_k):
             failures += 1
             if failures > MAX_FAILURES:
@@ -300,7 +305,7 @@ def penalty_newton(
             return done(False, why, stalled_lo)
         if phi > 0.0 and eta > ETA_CEIL * scale:
             return done(False, _infeasible(phi, eta, "as the multiplier grows"))
-        dC, dg, k = _tangent(loop, penalised, budget, C)
+        dC, dg, k = _tangent(loop, penalised, budget, C, end)
         products += k
         dphi = eta * dg / P  # d phi / d log eta (NaN where the Hessian is not negative definite)
         if dC is not None and dphi < 0.0:

@@ -106,8 +106,7 @@ class Evaluator:
         obj = self.objective if objective is None else objective
         self.count += 1
         try:
-            val, sb, rb, cb = obj._contribute(ev, True)
-            g = ev.gradient_C(sb, rb, cb)
+            val, g = obj.value_and_gradient_on(ev)
         except (PictlError, np.linalg.LinAlgError, ValueError, FloatingPointError):
             return None
         if not (np.isfinite(val) and np.all(np.isfinite(g))):

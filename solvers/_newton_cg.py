@@ -419,8 +419,7 @@ def newton_cg(
     """
     m, n = loop.m, loop.n
     cg_cap = m * n if max_cg is None else max_cg
-    reuse = start is not None and start.loop is loop and np.array_equal(start.C, C0)
-    ev = start if start is not None and reuse else LoopEvaluation(loop, C0)
+    ev = start if start is not None and start.is_at(loop, C0) else LoopEvaluation(loop, C0)
     moved = False
     hess = HessianAtPoint(objective, ev)
     f, C = hess.value, np.array(C0, dtype=float)

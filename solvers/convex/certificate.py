@@ -241,9 +241,7 @@ def certify(
         return Certificate(float("inf"), float("nan"), float("inf"), False,
                            f"the certificate needs w > 0 and lam >= 0, got w = {w:g}, lam = {lam:g}")
     try:
-        reuse = (evaluation is not None and evaluation.loop is loop
-                 and np.array_equal(evaluation.C, np.asarray(C, dtype=float)))
-        ev = evaluation if evaluation is not None and reuse else LoopEvaluation(loop, C)
+        ev = evaluation if evaluation is not None and evaluation.is_at(loop, C) else LoopEvaluation(loop, C)
         S = ev.Sigma
         value = 0.5 * w * (ev.logdet_Sigma - ev.logdet_D) - lam * float(np.trace(S))
     except (PictlError, np.linalg.LinAlgError) as exc:

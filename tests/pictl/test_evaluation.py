@@ -74,3 +74,18 @@ def test_gradient_from_adjoint_thin_direct_term() -> None:
     square = pictl.LoopEvaluation(pictl.random_loop(3, 3, seed=2, spectral_radius=0.7), np.zeros((3, 3)))
     with pytest.raises(pictl.InvalidParameterError, match="R_bar_left"):
         square.gradient_from_adjoint(np.eye(3), R_bar_left=np.zeros((3, 3)))
+
+
+def test_an_evaluation_says_where_it_is_and_serves_value_and_gradient() -> None:
+    loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
+    C = np.full((2, 6), 0.01)
+    ev = pictl.evaluate(loop, C)
+    assert ev.is_at(loop, C) and ev.is_at(loop, C.tolist())
+    assert not ev.is_at(loop, C + 1e-15) and not ev.is_at(loop, C[:, :5])
+    same = pictl.LinearLoop(loop.T, loop.V, loop.noise_covariance)  # equal, but another loop object
+    assert not ev.is_at(same, C)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    v, g = K.value_and_gradient_on(ev)
+    v2, g2 = K.value_and_gradient(loop, C)
+    assert v == v2 and K.evaluate(ev) == v
+    np.testing.assert_array_equal(g, g2)

@@ -10,7 +10,7 @@ import pytest
 
 import pictl
 import solvers
-from solvers._budget_newton import penalty_newton
+from solvers._budget_newton import _tangent, penalty_newton
 from solvers._local import SLSQP_MAX_SIZE, local_optimum
 from solvers._newton_cg import NewtonOutcome, newton_cg
 from solvers.convex.local_dual import certified_optimum
@@ -249,3 +249,19 @@ def test_a_supremum_at_the_stability_boundary_is_reported_as_stalled() -> None:
     # ("the supremum lies there") or the stalled solves running out ("stalled at the stability boundary")
     assert "stability boundary" in out.message
     assert cert.status is not solvers.Status.OPTIMAL and cert.rounds == 1
+
+
+def test_the_tangent_reuses_the_end_points_factorisation() -> None:
+    # the penalised solve's end point is already evaluated: the tangent and the term's gradient use that
+    # factorisation (an evaluation at another C is ignored), with the same numbers as a fresh one
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    penalised = pictl.PI() - 0.1 * pictl.StatePower()
+    out = newton_cg(loop, penalised, np.zeros((2, 12)), gtol=1e-9)
+    assert out.evaluation is not None
+    budget = pictl.StatePower() <= 10.0
+    fresh = _tangent(loop, penalised, budget, out.C)
+    for at in (out.evaluation, pictl.LoopEvaluation(loop, np.zeros((2, 12)))):
+        dC, dg, k = _tangent(loop, penalised, budget, out.C, at)
+        assert dC is not None and fresh[0] is not None
+        np.testing.assert_array_equal(dC, fresh[0])
+        assert dg == fresh[1] < 0.0 and k == fresh[2]
