@@ -78,7 +78,10 @@ class LoopEvaluation:
         self.tau = check_tau(tau)
         check_loop(loop)
         self.loop = loop
-        self.C: Array = loop.check_controller(C)
+        # its own read-only copy: a caller's array changed in place must not leave R and the
+        # cached solves describing another controller than ``C`` (and :meth:`is_at` saying yes)
+        self.C: Array = np.array(loop.check_controller(C), dtype=np.float64)
+        self.C.flags.writeable = False
         self.R: Array = loop.T + loop.V @ self.C
         self.lyap = SchurLyapunov(self.R)
 
@@ -87,6 +90,17 @@ class LoopEvaluation:
 
         A caller handed an evaluation to reuse (its Schur factorisation and cached solves) checks
         it with this before trusting it.
+
+        Parameters
+        ----------
+        loop : LinearLoop
+        C : array_like
+            A controller; any shape (a wrong one is simply not this evaluation's).
+
+        Returns
+        -------
+        bool
+            ``loop`` is this evaluation's loop object and ``C`` equals its controller entry by entry.
         """
         C = np.asarray(C)
         return self.loop is loop and C.shape == self.C.shape and bool(np.array_equal(self.C, C))

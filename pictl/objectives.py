@@ -150,7 +150,21 @@ class Objective(ABC):
         return self.value_and_gradient_on(LoopEvaluation(loop, C))
 
     def value_and_gradient_on(self, ev: LoopEvaluation) -> tuple[float, Array]:
-        """Value and gradient on a precomputed :class:`LoopEvaluation` (see :meth:`value_and_gradient`)."""
+        """Value and gradient on a precomputed :class:`LoopEvaluation` (see :meth:`value_and_gradient`).
+
+        Parameters
+        ----------
+        ev : LoopEvaluation
+            The loop under the controller; its Schur factorisation and forward solve are reused.
+
+        Returns
+        -------
+        value : float
+        gradient : ndarray, shape (m, n)
+            ``dK/dC`` at ``ev.C``. It agrees with :meth:`value_and_gradient` at ``ev.C`` to rounding
+            (about 1e-14 relative): an evaluation whose Schur factor ``S`` has been formed (for
+            Hessian-vector products) multiplies by it, a fresh one by ``U^T R U`` in factored form.
+        """
         val, sb, rb, cb = self._contribute(ev, True)
         return float(val), ev.gradient_C(sb, rb, cb)
 

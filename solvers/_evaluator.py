@@ -74,8 +74,26 @@ class Evaluator:
         self._x, self._ev, self._err = None, None, None
 
     def seed(self, x: Array, ev: LoopEvaluation) -> None:
-        """Cache ``ev`` as the loop at ``x`` (an evaluation a route over C already made there)."""
-        self._x, self._ev, self._err = np.array(x, dtype=float), ev, None
+        """Cache ``ev`` as the loop at ``x`` (an evaluation a route over C already made there).
+
+        Parameters
+        ----------
+        x : ndarray
+            The decision vector.
+        ev : pictl.LoopEvaluation
+            The loop at ``matrix(x)``; ignored (the cache is dropped instead) when it is not.
+        """
+        if ev.is_at(self.loop, self.matrix(x)):
+            self._x, self._ev, self._err = np.array(x, dtype=float), ev, None
+        else:
+            self.forget()
+
+    def cached(self, x: Array) -> LoopEvaluation | None:
+        """The cached evaluation when it is at ``x``, else None (nothing is solved)."""
+        x = np.asarray(x, dtype=float)
+        if self._x is not None and self._x.shape == x.shape and np.array_equal(self._x, x):
+            return self._ev
+        return None
 
     def at(self, x: Array) -> LoopEvaluation | None:
         """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""

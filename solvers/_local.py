@@ -122,8 +122,8 @@ class CSpaceOutcome:
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` (its Schur factorisation and stationary covariance), for a caller that
         goes on at this point (:func:`solvers.convex.certificate.certify` reuses it;
-        :func:`solvers.convex.local_dual.certified_optimum` drops it once used). Not pickled
-        (None after unpickling).
+        :func:`solvers.convex.local_dual.certified_optimum` drops it once used). Not pickled or
+        copied (None after unpickling, ``copy.copy`` and ``copy.deepcopy``).
     """
 
     C: Array
@@ -432,7 +432,7 @@ def _solve_newton(
     ev: Evaluator, x0: Array, gtol: float, max_iter: int
 ) -> _Run:
     out = newton_cg(ev.loop, ev.objective, ev.matrix(x0), gtol=gtol, max_iter=min(max_iter, 1000),
-                    start=ev.at(x0))
+                    start=ev.cached(x0))  # made by the start check; never a new solve here
     ev.count += out.evaluations + 1
     return _Run(out.C.ravel(), out.iterations, out.message, out.converged, (), out.stalled, out.evaluation)
 

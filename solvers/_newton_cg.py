@@ -126,7 +126,8 @@ class NewtonOutcome:
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` when ``C`` is an accepted trial point, whose value met pictl's accuracy
         target (:func:`_evaluate`); None when the run ended at its start. A caller's end check
-        reuses its Schur factorisation and forward solve. Not pickled (None after unpickling).
+        reuses its Schur factorisation and forward solve. Not pickled or copied (None after
+        unpickling, ``copy.copy`` and ``copy.deepcopy``).
     """
 
     C: Array

@@ -181,17 +181,16 @@ class _Stein:
     def __init__(self, T: Array) -> None:
         self.T = T
         self.count = 0
-        self._lyap: SchurLyapunov | None = None
-        self._stable: bool | None = None  # T's Schur factorisation, made at the first solve
+        self._lyap: SchurLyapunov | None = None  # T's Schur factorisation, made at the first solve
 
     def __call__(self, F: Array) -> Array:
         self.count += 1
         F = 0.5 * (F + F.T)
-        if self._stable is None:
+        if self.count == 1:
             try:
-                self._lyap, self._stable = SchurLyapunov(self.T), True
+                self._lyap = SchurLyapunov(self.T)
             except UnstableLoopError:
-                self._stable = False
+                pass  # an unstable T: scipy's solver below
         if self._lyap is not None:
             return self._lyap.solve_adjoint(F)
         X = sla.solve_discrete_lyapunov(self.T.T, F)
@@ -228,7 +227,9 @@ def certify(
         Eigenvalues of ``Sigma - D`` below ``null_rtol * max`` are candidates for Z's support.
     evaluation : pictl.LoopEvaluation, optional
         ``loop`` already evaluated at ``C`` (a local route's end point): its Schur factorisation
-        and stationary covariance are reused. Ignored unless it is of this loop and exactly this ``C``.
+        and stationary covariance are reused, and an accuracy warning of that forward solve is not
+        issued again (whoever made it has seen it). Ignored unless it is of this loop and exactly
+        this ``C`` (:meth:`pictl.LoopEvaluation.is_at`).
 
     Returns
     -------

@@ -89,3 +89,31 @@ def test_an_evaluation_says_where_it_is_and_serves_value_and_gradient() -> None:
     v2, g2 = K.value_and_gradient(loop, C)
     assert v == v2 and K.evaluate(ev) == v
     np.testing.assert_array_equal(g, g2)
+
+
+def test_an_evaluation_keeps_its_own_controller() -> None:
+    # a caller's array changed in place must not leave R and the cached solves on another controller
+    loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
+    C = np.full((2, 6), 0.01)
+    ev = pictl.evaluate(loop, C)
+    pi_before = ev.pi
+    C += 0.01
+    assert not ev.is_at(loop, C) and ev.is_at(loop, np.full((2, 6), 0.01))
+    assert ev.pi == pi_before == pytest.approx(pictl.PI().value(loop, np.full((2, 6), 0.01)), rel=1e-14)
+    with pytest.raises(ValueError, match="read-only"):
+        ev.C[0, 0] = 1.0
+
+
+def test_a_gradient_on_a_reused_evaluation_agrees_to_rounding() -> None:
+    # from n = 48 (the Cayley-first factorisation) a gradient on an evaluation whose Schur factor S has been
+    # formed (as Hessian-vector products do) multiplies by S, a fresh one by U^T R U in factored form
+    loop = pictl.random_loop(50, 10, seed=2012, spectral_radius=0.8)
+    C = 0.01 * np.ones((10, 50))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    v, g = K.value_and_gradient(loop, C)
+    ev = pictl.evaluate(loop, C)
+    _ = ev.lyap.S
+    v2, g2 = K.value_and_gradient_on(ev)
+    assert v2 == v
+    np.testing.assert_allclose(g2, g, rtol=0, atol=1e-12 * float(np.max(np.abs(g))))
+    assert float(np.max(np.abs(g))) == pytest.approx(float(np.max(np.abs(g2))), rel=1e-12)

@@ -299,3 +299,12 @@ def test_outcomes_pickle_without_the_factorisation() -> None:
     assert pickle.loads(pickle.dumps(cert)).value == cert.value
     newton = newton_cg(loop, pictl.PI() - 0.1 * pictl.StatePower(), np.zeros((2, 12)), gtol=1e-9)
     assert pickle.loads(pickle.dumps(newton)).evaluation is None and newton.evaluation is not None
+
+
+def test_the_hybrid_route_hands_its_end_point_on() -> None:
+    loop = pictl.random_loop(12, 2, seed=5, spectral_radius=0.8)
+    K = pictl.PI(2) - 0.2 * pictl.StatePower() - 0.1 * pictl.MotorPower()
+    out = local_optimum(loop, K, method="lbfgs+newton-cg", gtol=1e-9)
+    assert out.converged, out.message
+    assert out.evaluation is not None and out.evaluation.is_at(loop, out.C)
+    assert out.value == pytest.approx(-5.0287639750007, rel=1e-6)
