@@ -88,17 +88,18 @@ class Evaluator:
         else:
             self.forget()
 
+    def _holds(self, x: Array) -> bool:
+        return self._x is not None and self._x.shape == x.shape and bool(np.array_equal(self._x, x))
+
     def cached(self, x: Array) -> LoopEvaluation | None:
         """The cached evaluation when it is at ``x``, else None (nothing is solved)."""
         x = np.asarray(x, dtype=float)
-        if self._x is not None and self._x.shape == x.shape and np.array_equal(self._x, x):
-            return self._ev
-        return None
+        return self._ev if self._holds(x) else None
 
     def at(self, x: Array) -> LoopEvaluation | None:
         """The loop evaluated at ``x`` (None outside the stable region or on a numerical failure)."""
         x = np.asarray(x, dtype=float)
-        if self._x is not None and self._x.shape == x.shape and np.array_equal(self._x, x):
+        if self._holds(x):
             return self._ev
         self._x = x.copy()
         try:
