@@ -323,8 +323,26 @@ class LoopEvaluation:
         return html_fields("LoopEvaluation", self._fields())
 
 
-def evaluate(loop: LinearLoop, C: ArrayLike, tau: int = 1) -> LoopEvaluation:
-    """Evaluate ``loop`` under ``C`` once, for several objectives or diagnostics."""
+def evaluate(loop: LinearLoop, C: ArrayLike, tau: int = 1, *, reuse: LoopEvaluation | None = None) -> LoopEvaluation:
+    """Evaluate ``loop`` under ``C`` once, for several objectives or diagnostics.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+    C : array_like, shape (m, n)
+    tau : int, default 1
+        Lead time of :attr:`LoopEvaluation.pi`.
+    reuse : LoopEvaluation, optional
+        An evaluation made before (a solver's end point, say): returned as it is when it is of
+        ``loop``, exactly ``C`` (:meth:`LoopEvaluation.is_at`) and ``tau``, so its Schur
+        factorisation and cached solves serve; else a new evaluation is made.
+
+    Returns
+    -------
+    LoopEvaluation
+    """
+    if reuse is not None and reuse.tau == tau and reuse.is_at(loop, C):
+        return reuse
     return LoopEvaluation(loop, C, tau)
 
 

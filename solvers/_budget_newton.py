@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import Budget, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, spectral_radius
+from pictl import Budget, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, evaluate, spectral_radius
 from solvers._newton_cg import NewtonOutcome, preconditioner, stationarity_tol, steihaug
 
 __all__ = ["BUDGET_RTOL", "MultiplierOutcome", "penalty_newton"]
@@ -113,7 +113,7 @@ def _tangent(loop: LinearLoop, penalised: Objective, budget: Budget, C: Array,
     :data:`TANGENT_RTOL` in the preconditioner's norm. ``at``: the loop already evaluated at ``C``
     (the penalised solve's end point), whose factorisation serves the Hessian and ``grad g``.
     """
-    ev = at if at is not None and at.is_at(loop, C) else LoopEvaluation(loop, C)
+    ev = evaluate(loop, C, reuse=at)
     hess = HessianAtPoint(penalised, ev)
     prec = preconditioner(penalised, hess)
     b = np.asarray(budget.term.value_and_gradient_on(ev)[1], dtype=float)
@@ -253,8 +253,8 @@ def penalty_newton(
         last = out.message
         # the end point's own evaluation when the solve moved (its factorisation serves the term,
         # the tangent and the budget's gradient)
-        end = out.evaluation if out.evaluation is not None and out.evaluation.is_at(loop, out.C) else None
-        phi_end = float(term.evaluate(end) if end is not None else term.value(loop, out.C)) / P - 1.0
+        end = out.evaluation
+        phi_end = float(term.evaluate(evaluate(loop, out.C, reuse=end))) / P - 1.0
         if not _usable(out, g_k):
             failures += 1
             if failures > MAX_FAILURES:

@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError
+from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError, evaluate
 
 __all__ = ["STALLED", "KroneckerSumPreconditioner", "Metric", "NewtonOutcome", "Preconditioner", "newton_cg",
            "preconditioner", "preferred_method", "stationarity_tol", "steihaug"]
@@ -420,7 +420,7 @@ def newton_cg(
     """
     m, n = loop.m, loop.n
     cg_cap = m * n if max_cg is None else max_cg
-    ev = start if start is not None and start.is_at(loop, C0) else LoopEvaluation(loop, C0)
+    ev = evaluate(loop, C0, reuse=start)
     moved = False
     hess = HessianAtPoint(objective, ev)
     f, C = hess.value, np.array(C0, dtype=float)

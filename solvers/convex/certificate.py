@@ -45,6 +45,7 @@ from pictl import (
     PictlError,
     SchurLyapunov,
     UnstableLoopError,
+    evaluate,
 )
 
 __all__ = ["Certificate", "certify", "dual_bound"]
@@ -242,7 +243,7 @@ def certify(
         return Certificate(float("inf"), float("nan"), float("inf"), False,
                            f"the certificate needs w > 0 and lam >= 0, got w = {w:g}, lam = {lam:g}")
     try:
-        ev = evaluation if evaluation is not None and evaluation.is_at(loop, C) else LoopEvaluation(loop, C)
+        ev = evaluate(loop, C, reuse=evaluation)
         S = ev.Sigma
         value = 0.5 * w * (ev.logdet_Sigma - ev.logdet_D) - lam * float(np.trace(S))
     except (PictlError, np.linalg.LinAlgError) as exc:

@@ -117,3 +117,15 @@ def test_a_gradient_on_a_reused_evaluation_agrees_to_rounding() -> None:
     assert v2 == v
     np.testing.assert_allclose(g2, g, rtol=0, atol=1e-12 * float(np.max(np.abs(g))))
     assert float(np.max(np.abs(g))) == pytest.approx(float(np.max(np.abs(g2))), rel=1e-12)
+
+
+def test_evaluate_reuses_an_evaluation_only_where_it_is() -> None:
+    loop = pictl.random_loop(6, 2, seed=3, spectral_radius=0.7)
+    C = np.full((2, 6), 0.01)
+    ev = pictl.evaluate(loop, C)
+    assert pictl.evaluate(loop, C.copy(), reuse=ev) is ev
+    for other in (pictl.evaluate(loop, C + 1e-3, reuse=ev), pictl.evaluate(loop, C, 2, reuse=ev),
+                  pictl.evaluate(pictl.LinearLoop(loop.T, loop.V, loop.noise_covariance), C, reuse=ev)):
+        assert other is not ev
+    assert pictl.evaluate(loop, C, 2, reuse=ev).pi == pytest.approx(pictl.PI(2).value(loop, C), rel=1e-14)
+    assert pictl.evaluate(loop, C + 1e-3, reuse=ev).pi == pytest.approx(pictl.PI().value(loop, C + 1e-3), rel=1e-14)
