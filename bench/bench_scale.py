@@ -47,7 +47,7 @@ import pictl
 import solvers
 from solvers._newton_cg import preferred_method
 from solvers.casadi.over_c import solve_cspace
-from solvers.convex.local_dual import certified_optimum
+from solvers.convex.local_dual import WarmStart, certified_optimum
 
 LAM = 0.1
 SEED = 2012
@@ -180,9 +180,14 @@ WARM_REPEATS = 3
 
 
 def warm_sweep(n: int, m: int, lams: list[float]) -> None:
-    """Issue item 5: a penalty sweep and a perturbed world, each re-solved from the previous optimum."""
+    """Issue item 5: a penalty sweep and a perturbed world, each re-solved from the previous optimum.
+
+    Each re-solve also runs once more from its own (cold) optimum: the fixed cost of a certified
+    solve (start check, the gradient there, end check, certificate), the least any warm start
+    could take, printed as the floor of the ratio.
+    """
     loop = make_loop(n, m)
-    t_cold = t_warm = 0.0
+    t_cold = t_warm = t_floor = 0.0
     it_cold = it_warm = 0
     prev = None
     worlds = [loop] * len(lams) + [pictl.LinearLoop(loop.T * (1 + 0.01 * k), loop.V, loop.noise_covariance)
@@ -196,6 +201,10 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
             cold_times.append(tc)
             warm_times.append(tw)
         tc, tw = float(np.median(cold_times)), float(np.median(warm_times))
+        own = WarmStart(cold.C, ()) if prev is not None and cold.C is not None else None
+        floor_times = [timed(lambda lp=lp, ob=obj, at=own: certified_optimum(lp, ob, warm=at))[0]
+                       for _ in range(WARM_REPEATS)] if own is not None else [0.0]
+        tf = float(np.median(floor_times))
         assert cold.value is not None and warm.value is not None
         if abs(cold.value - warm.value) > 1e-7 * (1 + abs(cold.value)) or warm.status is not solvers.Status.OPTIMAL:
             print(f"scale:   warm start lam = {lam:g}: {warm.status.value}, value {warm.value} vs cold {cold.value}",
@@ -203,15 +212,17 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
         if prev is not None:  # a re-solve (the first point has no previous optimum: both runs are cold)
             t_cold += tc
             t_warm += tw
+            t_floor += tf
             it_cold += cold.local.iterations if cold.local else 0
             it_warm += warm.local.iterations if warm.local else 0
             print(f"scale:   re-solve lam = {lam:g}{'' if lp is loop else ', perturbed world'}: cold {tc:.3f}s, "
-                  f"warm {tw:.3f}s ({tw / tc:.2f}x)", flush=True)
+                  f"warm {tw:.3f}s ({tw / tc:.2f}x), from its own optimum {tf:.3f}s ({tf / tc:.2f}x)", flush=True)
         prev = warm.warm
     print(f"scale: warm starts, n = {n}, m = {m}: sweep lam in {lams} then T x 1.01, 1.02, the {len(worlds) - 1} "
           f"re-solves (medians of {WARM_REPEATS}): cold {t_cold:.2f}s ({it_cold} local iterations), "
           f"warm {t_warm:.2f}s ({it_warm}): "
-          f"{t_warm / t_cold:.2f}x of cold (target <= 1/3)", flush=True)
+          f"{t_warm / t_cold:.2f}x of cold (target <= 1/3); from each re-solve's own optimum {t_floor:.3f}s "
+          f"({t_floor / t_cold:.2f}x, the fixed cost)", flush=True)
 
 
 def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:
