@@ -26,6 +26,7 @@ from pictl.controllers import Parameterization
 from pictl.diagnostics import finite_difference_jacobian
 from pictl.display import cell, html_fields, repr_fields
 from pictl.evaluation import LoopEvaluation
+from pictl.hessian import HessianAtPoint, parameter_product
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_loop, check_positive
 from pictl.learning._iteration import iterate as _iterate
@@ -310,11 +311,14 @@ class Verdict:
         ``relative_gradient <= rtol``.
     rtol : float
     hessian_eigenvalues : ndarray or None
-        Of the symmetrised central finite-difference Hessian of the exact gradient
-        (``None`` if not computed).
+        Of the exact Hessian (Hessian-vector products, :meth:`pictl.Objective.hessian_at`),
+        or, for a term without second derivatives, a parameterisation without
+        ``jacobian_derivative`` or an explicit ``h``, of the symmetrised central
+        finite-difference Hessian of the exact gradient (``None`` if not computed).
     flat_directions : int
-        Hessian eigenvalues within tolerance of zero (for example the orthogonal
-        invariance of the PI, Sec 6.3).
+        Hessian eigenvalues within ``1e-6`` of the largest in magnitude (for example the
+        orthogonal invariance of the PI, Sec 6.3); the finite-difference Hessian adds an
+        absolute floor of ``1e-9`` for its rounding.
     kind : StationaryKind
         ``"maximum"``, ``"saddle"``, ``"minimum"``, ``"degenerate"`` (all flat),
         ``"stationary"`` (Hessian not computed) or ``"not stationary"``.
@@ -403,6 +407,34 @@ def _newton_gain(gc: Array, eig: Array, value: float) -> float:
     return 0.0 if gain == 0.0 else float("inf")
 
 
+def _exact_hessian(
+    objective: Objective, ev: LoopEvaluation, parameterization: Parameterization | None, theta: Array | None
+) -> Array | None:
+    """The exact Hessian over C (or ``theta``), one Hessian-vector product per column.
+
+    None when a term of ``objective`` has no second derivatives or ``parameterization`` no
+    ``jacobian_derivative`` (:func:`judge` then takes finite differences of the exact gradient).
+    Exact, the Hessian scales with the units of C (``V -> a V`` multiplies it by ``a^2``) and a
+    relative threshold counts its flat directions whatever the units; a difference step does not
+    scale so (measured: with ``V -> 1e6 V`` the default step called a maximum a saddle, with
+    ``V -> 1e-6 V`` the absolute floor called every direction flat).
+    """
+    try:
+        hess = HessianAtPoint(objective, ev)
+        if parameterization is None:
+            m, n = ev.C.shape
+            eye = np.eye(m * n)
+            cols = [hess.product(eye[i].reshape(m, n)).reshape(-1) for i in range(m * n)]
+        else:
+            if theta is None:  # pragma: no cover - judge sets theta with a parameterisation
+                return None
+            eye = np.eye(theta.size)
+            cols = [parameter_product(hess, parameterization, theta, eye[i]) for i in range(theta.size)]
+    except InvalidParameterError:  # a term without second derivatives, a parameterisation without them
+        return None
+    return np.column_stack(cols) if cols else np.zeros((0, 0))
+
+
 def judge(
     loop: LinearLoop,
     objective: Objective,
@@ -434,9 +466,13 @@ def judge(
         ``rtol`` (relative), which needs the Hessian (without it a single term is
         stationary only where its gradient is exactly zero).
     hessian : bool or "auto"
-        Compute the Hessian (``"auto"``: when there are at most 100 parameters).
+        Compute the Hessian (``"auto"``: when there are at most 100 parameters): exact, one
+        Hessian-vector product per parameter, whenever every term has second derivatives
+        (all of pictl's do) and ``parameterization`` a ``jacobian_derivative``; else by
+        central finite differences of the exact gradient.
     h : float, optional
-        Finite-difference step (default ``1e-5 max(1, |C|_max)``).
+        Finite-difference step; given, the Hessian is a finite-difference one with this step
+        (default, where finite differences are needed: ``1e-5 max(1, |C|_max)``).
     parameterization : pictl.Parameterization, optional
         Judge in the parameters ``theta`` of ``C = C(theta)``.
 
@@ -497,13 +533,17 @@ def judge(
     flat = 0
     p = x0.size
     if hessian is True or (hessian == "auto" and p <= 100):
-        step = 1e-5 * max(1.0, float(np.max(np.abs(x0)))) if h is None else check_positive("h", h)
-        H = finite_difference_jacobian(lambda x: np.asarray(grad(x)[1], dtype=float), x0, step,
-                                       undefined=(UnstableLoopError,))
+        H = _exact_hessian(objective, ev, parameterization, theta) if h is None else None
+        floor = 0.0
+        if H is None:  # no second derivatives to be had, or a step asked for: finite differences
+            step = 1e-5 * max(1.0, float(np.max(np.abs(x0)))) if h is None else h
+            H = finite_difference_jacobian(lambda x: np.asarray(grad(x)[1], dtype=float), x0, step,
+                                           undefined=(UnstableLoopError,))
+            floor = 1e-9  # the differences' rounding (an absolute floor: it depends on the units of C)
         H = 0.5 * (H + H.T)
         hess_eig, vecs = np.linalg.eigh(H)
         hess_eig = np.asarray(hess_eig, dtype=float)
-        htol = 1e-6 * max(float(np.max(np.abs(hess_eig))), 1e-300) + 1e-9
+        htol = 1e-6 * max(float(np.max(np.abs(hess_eig))), 1e-300) + floor
         flat = int(np.count_nonzero(np.abs(hess_eig) <= htol))
         pos = int(np.count_nonzero(hess_eig > htol))
         neg = int(np.count_nonzero(hess_eig < -htol))

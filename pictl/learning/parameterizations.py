@@ -53,6 +53,12 @@ class FixedGainRotation:
         (phi,) = self.check_params(theta)
         return (self.c * rotation(phi + np.pi / 2))[None]
 
+    def jacobian_derivative(self, theta: ArrayLike, dtheta: ArrayLike) -> Array:
+        """Derivative of :meth:`jacobian` along ``dtheta``: ``-c U(phi) dphi``, shape (1, 2, 2) (Hessians over phi)."""
+        (phi,) = self.check_params(theta)
+        (dphi,) = self.check_params(dtheta)
+        return (-self.c * dphi * rotation(phi))[None]
+
     def params_from_matrix(self, C: ArrayLike) -> Array:
         """``phi`` of ``C = c U(phi)``; raises if ``C`` is not of that form with this ``c``."""
         c, phi = rotation_params(C)

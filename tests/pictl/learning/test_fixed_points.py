@@ -96,6 +96,65 @@ def test_verdicts_do_not_depend_on_units(a: float) -> None:
     assert not va.stationary and va.measure == "relative gradient"
 
 
+@pytest.mark.parametrize("a", [1e-6, 1e-3, 1e3, 1e6])
+def test_hessian_verdicts_do_not_depend_on_units(normal_loop: pictl.LinearLoop, a: float) -> None:
+    """V -> a V, C -> C / a: the exact Hessian scales by a^2, so kind and flat count stay.
+
+    With finite differences they did not: the default step called this maximum a saddle at
+    a = 1e6, and the absolute floor called every direction flat at a = 1e-6.
+    """
+    K = pictl.PI() - 0.5 * pictl.StatePower()
+    fp = L.find_fixed_point(L.gradient_ascent(K, 0.2), normal_loop, np.zeros((2, 2)), tol=1e-12)
+    v1 = L.judge(normal_loop, K, fp.C)
+    scaled = pictl.LinearLoop(normal_loop.T, a * normal_loop.V, normal_loop.noise_covariance)
+    va = L.judge(scaled, K, fp.C / a)
+    assert v1.kind == va.kind == "maximum"
+    assert va.flat_directions == v1.flat_directions
+    assert v1.hessian_eigenvalues is not None and va.hessian_eigenvalues is not None
+    top = float(np.max(np.abs(v1.hessian_eigenvalues)))  # the flat one (orthogonal invariance) is rounding
+    np.testing.assert_allclose(va.hessian_eigenvalues / a**2, v1.hessian_eigenvalues, rtol=1e-9, atol=1e-10 * top)
+
+
+def test_exact_hessian_agrees_with_finite_differences(normal_loop: pictl.LinearLoop) -> None:
+    """The exact Hessian of judge, and the finite-difference one an explicit h or a parameterisation
+    without ``jacobian_derivative`` still gets, agree to the differences' accuracy."""
+
+    class NoSecondDerivative:  # FullMatrix without jacobian_derivative
+        names = pictl.FullMatrix(2, 2).names
+
+        def check_params(self, theta: np.ndarray) -> np.ndarray:
+            return pictl.FullMatrix(2, 2).check_params(theta)
+
+        def matrix(self, theta: np.ndarray) -> np.ndarray:
+            return pictl.FullMatrix(2, 2).matrix(theta)
+
+        def jacobian(self, theta: np.ndarray) -> np.ndarray:
+            return pictl.FullMatrix(2, 2).jacobian(theta)
+
+    K = pictl.PI() - 0.5 * pictl.StatePower()
+    C = 0.2 * pictl.rotation(0.9)
+    exact = L.judge(normal_loop, K, C)
+    fd = L.judge(normal_loop, K, C, h=1e-5)
+    plain = L.judge(normal_loop, K, C.reshape(-1), parameterization=NoSecondDerivative())
+    full = L.judge(normal_loop, K, C.reshape(-1), parameterization=pictl.FullMatrix(2, 2))
+    assert exact.hessian_eigenvalues is not None
+    for other in (fd, plain, full):
+        assert other.hessian_eigenvalues is not None
+        np.testing.assert_allclose(other.hessian_eigenvalues, exact.hessian_eigenvalues, rtol=1e-6, atol=1e-9)
+    # the exact one against a Hessian-vector product of the objective itself
+    H = np.column_stack([K.hessian_vector_product(normal_loop, C, np.eye(4)[i].reshape(2, 2)).ravel()
+                         for i in range(4)])
+    np.testing.assert_allclose(np.linalg.eigvalsh(0.5 * (H + H.T)), exact.hessian_eigenvalues, rtol=1e-12)
+
+
+def test_fixed_gain_rotation_jacobian_derivative_matches_differences() -> None:
+    par = FixedGainRotation(0.7)
+    theta, d = np.array([0.4]), np.array([0.3])
+    h = 1e-6
+    fd = (par.jacobian(theta + h * d) - par.jacobian(theta - h * d)) / (2 * h)
+    np.testing.assert_allclose(par.jacobian_derivative(theta, d), fd, atol=1e-9)
+
+
 def test_under_actuated_record_shows_the_gap() -> None:
     rec = pictl.paper.sec6_under_actuated()
     assert rec.fixed_point.converged and not rec.verdict.stationary
