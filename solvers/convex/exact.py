@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective
+from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import certify
 from solvers.convex.conic import solve_exact
@@ -20,7 +21,15 @@ from solvers.convex.duals import certify_motor, excess_allowance, floor_bound
 from solvers.convex.gram import complete
 from solvers.convex.newton import NewtonOutcome, NewtonStop, newton_solve
 from solvers.convex.options import ConvexOptions
-from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
+from solvers.convex.outcome import (
+    budget_violation,
+    conic_failure,
+    constant,
+    evaluate_exact,
+    polish,
+    result,
+    spec_stats,
+)
 from solvers.convex.problem import ConvexSpec, VCoordinates
 
 __all__ = ["solve_state"]
@@ -121,6 +130,29 @@ def _stopped_early(
     return res if res.status is Status.OPTIMAL else None
 
 
+def _polished(
+    loop: LinearLoop, objective: Objective, C: Array, value: float, notes: list[str], stats: dict[str, Any]
+) -> tuple[Array, float]:
+    """The recovered C after a Newton-CG polish over C, when that raised the exact value (else C).
+
+    The Gram completion attains the program's Sigma, which the barrier method gives to its
+    tolerance; where ``Sigma - D`` is singular (the optimum of most state-power penalties with few
+    motors) the completion's factor is the square root of that, so C comes out only to about 1e-5:
+    on 144 small loops (n = 4-12, ``PI - lam StatePower``, lam = 0.05-0.3) 49 recovered
+    controllers had a gradient ratio above ``judge``'s 1e-6 (up to 6e-5) and values 1e-9 below the
+    local route's. The polish fixes what C can still gain; along the directions that keep Sigma
+    (a singular R's family of optima) the gradient vanishes and C stays the completion's choice.
+    With a budget the completion's C is kept: a polish would have to meet the budget exactly.
+    """
+    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective))
+    vp = None if Cp is None else evaluate_exact(loop, objective, Cp)
+    stats["polish"] = note
+    if Cp is None or vp is None or not vp >= value:
+        return C, value
+    notes.append(note)
+    return Cp, vp
+
+
 def _verify(
     loop: LinearLoop,
     objective: Objective,
@@ -149,6 +181,8 @@ def _verify(
     if value is None:
         return result(Status.FAILED, "; ".join(notes) + "; the recovered controller does not give a stable loop",
                        loop, C, None, None, iterations, t0, stats, route)
+    if opts.polish and not cons:
+        C, value = _polished(loop, objective, C, value, notes, stats)
     if dual_from is not None:  # weak duality at a dual point built from C, evaluated exactly (docs/math.md, Sec 7)
         bound, why = float("inf"), "no valid dual point"
         if dual_from.w > 0:

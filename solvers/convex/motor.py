@@ -19,14 +19,21 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from pictl import Budget, LinearLoop, Objective, PictlError, stabilizing_controller
-from solvers._local import local_optimum
+from pictl import Budget, LinearLoop, Objective, stabilizing_controller
 from solvers._result import Result, Status, gap_status, tolerance
 from solvers.convex.conic import solve_motor_relaxation
 from solvers.convex.duals import MotorCertificate, certify_motor, excess_allowance
 from solvers.convex.gram import complete
 from solvers.convex.options import ConvexOptions
-from solvers.convex.outcome import budget_violation, conic_failure, constant, evaluate_exact, result, spec_stats
+from solvers.convex.outcome import (
+    budget_violation,
+    conic_failure,
+    constant,
+    evaluate_exact,
+    polish,
+    result,
+    spec_stats,
+)
 from solvers.convex.problem import ConvexSpec, VCoordinates
 
 __all__ = ["solve_motor"]
@@ -103,7 +110,7 @@ def solve_motor(
     if closed:
         notes.append(f"{best_name} already attains the dual bound: no polish needed")
     elif best_C is not None and opts.polish:
-        Cp, pmsg = _polish(loop, objective, cons, best_C)
+        Cp, pmsg = polish(loop, objective, cons, best_C)
         notes.append(pmsg)
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
@@ -141,20 +148,3 @@ def solve_motor(
     else:
         msg += "; the relaxation is not tight here: the value is a local optimum, the bound an upper bound"
     return result(status, msg, loop, best_C, best_v, dual, out.iterations, t0, stats, route)
-
-
-def _polish(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array
-) -> tuple[Array | None, str]:
-    """Local polish from ``C0``: :func:`solvers._local.local_optimum` on pictl's exact gradient.
-
-    The shared local route over C (L-BFGS-B without budgets, Newton on the multiplier of one
-    budget, SLSQP or the augmented Lagrangian with several), so that this backend needs no other
-    backend. Returns the polished
-    controller (None when the route raised) and a note for the message.
-    """
-    try:
-        out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10)
-    except PictlError as exc:
-        return None, f"local polish over C failed ({type(exc).__name__}: {exc})"
-    return np.asarray(out.C, dtype=float), f"polished by the local route over C ({out.message})"

@@ -56,7 +56,9 @@ class ConvexOptions:
     relaxation : {"lifted", "lmi"}
         Motor-power relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`).
     polish : bool
-        Polish motor-power problems locally from the recovered C (default True).
+        Polish the recovered C locally (default True): motor-power problems by the local route
+        over C, state-power penalties (no budget) by Newton-CG over C, which raises the
+        completion's C from about 1e-5 to the local route's stationarity.
     verbose : bool
         Solver output: Newton's outer iterations, or the conic solver's log.
     parameterization : None
@@ -84,7 +86,8 @@ class ConvexOptions:
     )
     relaxation: str = option("lifted", "motor-power relaxation: 'lifted' (default, tighter) or 'lmi'",
                              Choice(("lifted", "lmi")))
-    polish: bool = option(True, "bool (default True): polish motor-power problems locally from the recovered C", Flag())
+    polish: bool = option(True, "bool (default True): polish the recovered C locally (motor power; state-power "
+                          "penalties)", Flag())
     verbose: bool = option(False, "bool (default False): solver output (Newton iterations or the conic log)", Flag())
     parameterization: Any = option(
         None, "None only: the convex route optimises over the full C (use backend='casadi' for C(theta))",

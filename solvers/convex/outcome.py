@@ -9,11 +9,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
+from solvers._local import local_optimum
 from solvers._result import Result, Status
 from solvers.convex.conic import ConicOutcome
 from solvers.convex.problem import ConvexSpec
 
-__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "result", "spec_stats"]
+__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "polish", "result",
+           "spec_stats"]
 
 Array = NDArray[np.float64]
 
@@ -99,3 +101,20 @@ def conic_failure(out: ConicOutcome, what: str, prefix: str) -> tuple[Status, st
     if out.status is Status.UNBOUNDED:
         return Status.UNBOUNDED, f"{prefix}{what} is unbounded ({out.message})"
     return Status.FAILED, f"{prefix}{out.message}"
+
+
+def polish(
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, method: str = "auto"
+) -> tuple[Array | None, str]:
+    """Local polish from ``C0``: :func:`solvers._local.local_optimum` on pictl's exact gradient, ``gtol = 1e-10``.
+
+    The shared local route over C (``method``: by default L-BFGS-B without budgets, Newton on the
+    multiplier of one budget, SLSQP or the augmented Lagrangian with several), so that this
+    backend needs no other backend. Returns the polished controller (None when the route raised)
+    and a note for the message.
+    """
+    try:
+        out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10, method=method)
+    except PictlError as exc:
+        return None, f"local polish over C failed ({type(exc).__name__}: {exc})"
+    return np.asarray(out.C, dtype=float), f"polished by the local route over C ({out.message})"

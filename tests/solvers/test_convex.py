@@ -139,6 +139,26 @@ def test_under_actuated_recovered_C_attains_the_global_optimum(n: int, m: int) -
     assert best_local == pytest.approx(r.value, abs=1e-4)  # multistart finds the global optimum here
 
 
+def test_recovered_controller_is_polished_to_a_stationary_point() -> None:
+    """The Gram completion's C at a singular Sigma - D is accurate to about 1e-5 only: here its
+    gradient was 1.2e-4 (judge's ratio 6e-5) at a certified value 1e-9 below the optimum. The
+    polish (Newton-CG over C, 2 iterations) takes it to the local route's stationarity."""
+    loop = pictl.random_loop(8, 2, seed=6, spectral_radius=0.8)
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    raw = solvers.maximize(loop, obj, "cvxpy", polish=False)
+    r = solvers.maximize(loop, obj, "cvxpy")
+    assert raw.status is Status.OPTIMAL and r.status is Status.OPTIMAL, (raw.message, r.message)
+    assert r.route == raw.route == "newton"
+    assert float(np.max(np.abs(obj.gradient(loop, raw.C)))) > 1e-5
+    assert float(np.max(np.abs(obj.gradient(loop, r.C)))) <= 1e-10
+    assert "polished by the local route over C" in r.message and "polish" not in raw.stats
+    assert raw.value < r.value <= r.bound
+    assert r.value == pytest.approx(-5.708126626210294, rel=1e-12)
+    assert r.bound == raw.bound
+    assert pictl.learning.judge(loop, obj, r.C, hessian=False).stationary
+    assert not pictl.learning.judge(loop, obj, raw.C, hessian=False).stationary
+
+
 @pytest.mark.parametrize(("n", "m"), [(3, 1), (5, 3)])
 def test_newton_and_clarabel_agree(n: int, m: int) -> None:
     loop = random_loop(n, m, seed=n + 7 * m)
