@@ -29,13 +29,19 @@ def below(value: float, bound: float | None) -> bool:
 
 def test_fuzz_case_small_motor_penalty() -> None:
     loop = pictl.random_loop(3, 1, seed=1, spectral_radius=0.6)
-    r = solvers.maximize(loop, PI() - 0.1 * MotorPower(), "cvxpy")
-    assert r.route == "lifted+clarabel" and r.status is Status.OPTIMAL and r.certified
-    assert r.value == pytest.approx(0.9282377994, rel=1e-6)
-    assert below(r.value, r.bound)
+    raw = solvers.maximize(loop, PI() - 0.1 * MotorPower(), "cvxpy", polish=False)
+    assert raw.route == "lifted+clarabel" and raw.status is Status.OPTIMAL and raw.certified
+    assert raw.value == pytest.approx(0.9282377994, rel=1e-6)
+    assert below(raw.value, raw.bound)
     # CasADi and L-BFGS-B reach 0.9282378137: the bound is above it, and within verify_tol of it
-    assert r.bound >= 0.9282378137 and r.bound == pytest.approx(0.9282378137, rel=1e-6)
-    assert r.stats["relaxation_value"] == pytest.approx(0.9282377781, rel=1e-9)  # Clarabel's, below the value
+    assert raw.bound >= 0.9282378137 and raw.bound == pytest.approx(0.9282378137, rel=1e-6)
+    assert raw.stats["relaxation_value"] == pytest.approx(0.9282377781, rel=1e-9)  # Clarabel's, below the value
+    # the candidate attains the bound within verify_tol, and the polish over C still takes it to the
+    # local optimum the other routes reach; the dual at the polished C closes the gap to 7e-13
+    r = solvers.maximize(loop, PI() - 0.1 * MotorPower(), "cvxpy")
+    assert r.route == "lifted+clarabel+cspace" and r.status is Status.OPTIMAL and r.certified
+    assert r.value == pytest.approx(0.9282378137, rel=1e-9)
+    assert below(r.value, r.bound) and r.bound - r.value < 1e-11
 
 
 def test_fuzz_case_state_and_motor_penalty() -> None:
