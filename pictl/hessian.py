@@ -261,4 +261,7 @@ def parameter_product(
     dC = np.einsum("p,pij->ij", v, J)
     hv = np.einsum("pij,ij->p", J, hess.product(dC))
     dJ: Array = np.asarray(deriv(theta, v), dtype=np.float64)
+    if dJ.shape != J.shape:
+        raise ShapeError(f"controller: jacobian_derivative(theta, dtheta) must have the shape of jacobian(theta), "
+                         f"{J.shape}, got {dJ.shape}")
     return np.asarray(hv + np.einsum("pij,ij->p", dJ, hess.gradient), dtype=np.float64)

@@ -131,11 +131,14 @@ def gap_status(
 
 #: Every route a :class:`Result` can name, and what it is. ``A->B``: route A ran first and did
 #: not certify, B gave the answer. A motor-power relaxation route may end in ``+cspace`` when
-#: the local polish over C (:func:`solvers._local.local_optimum`) gave the controller.
+#: the local polish over C (:func:`solvers._local.local_optimum`) gave the controller. The exact
+#: program's routes (``newton``, ``clarabel``, ``scs``) polish their recovered controller by
+#: Newton-CG over C without a budget (option ``polish``); the message says when it moved C.
 ROUTES: dict[str, str] = {
-    "newton": "barrier Newton method on the exact log-det program, certified by its duality gap",
+    "newton": "barrier Newton method on the exact log-det program, certified by its duality gap (the "
+              "recovered controller polished by Newton-CG over C when there is no budget)",
     "clarabel": "the exact log-det program through cvxpy and Clarabel, certified by the Lagrange dual at the "
-                "recovered controller",
+                "recovered controller (polished like newton's)",
     "scs": "the exact log-det program through cvxpy and SCS, certified like clarabel",
     "newton->clarabel": "Newton could not certify; the Clarabel route gave the answer",
     "newton->scs": "Newton could not certify; the SCS route gave the answer",

@@ -393,8 +393,7 @@ def _newton_gain(gc: Array, eig: Array, value: float) -> float:
     The relative change of the value a Newton step predicts, with the gradient ``gc`` in the
     Hessian's eigenbasis: the single-term stationarity measure of :func:`judge` (units of the
     value over units of the value, whatever the units of the parameters: the threshold is
-    relative, unlike the flat-direction count's absolute floor). Infinite for a nonzero gradient
-    on an all-zero Hessian.
+    relative). Infinite for a nonzero gradient on an all-zero Hessian.
     """
     top = float(np.max(np.abs(eig))) if eig.size else 0.0
     if top == 0.0:
@@ -430,7 +429,7 @@ def _exact_hessian(
                 return None
             eye = np.eye(theta.size)
             cols = [parameter_product(hess, parameterization, theta, eye[i]) for i in range(theta.size)]
-    except InvalidParameterError:  # a term without second derivatives, a parameterisation without them
+    except (InvalidParameterError, NotImplementedError):  # a term or a parameterisation without second derivatives
         return None
     return np.column_stack(cols) if cols else np.zeros((0, 0))
 

@@ -26,6 +26,7 @@ from solvers.convex.outcome import (
     conic_failure,
     constant,
     evaluate_exact,
+    evaluates_accurately,
     polish,
     result,
     spec_stats,
@@ -35,6 +36,10 @@ from solvers.convex.problem import ConvexSpec, VCoordinates
 __all__ = ["solve_state"]
 
 Array = NDArray[np.float64]
+
+#: Newton-CG iterations of the polish of the recovered C (measured: 1-3 from the completion's C; a
+#: polish that needs more, for example creeping along the stability boundary, is not one).
+POLISH_ITER = 50
 
 
 def solve_state(
@@ -144,7 +149,10 @@ def _polished(
     (a singular R's family of optima) the gradient vanishes and C stays the completion's choice.
     With a budget the completion's C is kept: a polish would have to meet the budget exactly.
     """
-    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective))
+    if not evaluates_accurately(loop, objective, C):
+        stats["polish"] = "not polished: the value at the recovered C misses pictl's accuracy target"
+        return C, value
+    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective), max_iter=POLISH_ITER)
     vp = None if Cp is None else evaluate_exact(loop, objective, Cp)
     stats["polish"] = note
     if Cp is None or vp is None or not vp >= value:

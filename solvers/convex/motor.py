@@ -31,6 +31,7 @@ from solvers.convex.outcome import (
     conic_failure,
     constant,
     evaluate_exact,
+    evaluates_accurately,
     polish,
     result,
     spec_stats,
@@ -40,6 +41,10 @@ from solvers.convex.problem import ConvexSpec, VCoordinates
 __all__ = ["solve_motor"]
 
 Array = NDArray[np.float64]
+
+#: Iteration cap of the Newton-CG polish of a candidate that already attains the bound (its gain is
+#: rounding-sized: 1-3 Newton steps raise its stationarity from about 1e-5 to 1e-10).
+CLOSED_POLISH_ITER = 50
 
 
 def solve_motor(
@@ -110,17 +115,30 @@ def solve_motor(
     closed = cert.valid and best_C is not None and cert.bound - best_v <= tolerance(cert.bound, opts.verify_tol)
     if closed:
         notes.append(f"{best_name} already attains the dual bound")
-    if best_C is not None and opts.polish:
-        # also when the bound is attained: a candidate from the conic solver's covariance is
-        # stationary only to about 1e-5 (measured: 12 of 36 small loops below judge's 1e-6)
-        Cp, pmsg = polish(loop, objective, cons, best_C, method="auto" if cons else preferred_method(objective))
-        notes.append(pmsg)
+    # A candidate that attains the bound is polished too when there is no budget and its value is
+    # accurate: from the conic solver's covariance it is stationary only to about 1e-5 (12 of 12
+    # small loops with PI - 0.1 SP - 0.2 MP failed judge's 1e-6); the polish is kept only if the
+    # bound still closes at its end point. With budgets such a candidate is kept as it is: a
+    # polish's end point may cross a budget by a rounding amount that no projection undoes when two
+    # budgets bind (a review found certified answers turned failed that way).
+    if (best_C is not None and opts.polish and not (closed and cons)
+            and (not closed or evaluates_accurately(loop, objective, best_C))):
+        if closed:  # Newton-CG, capped: from a candidate at the bound a polish is a few steps
+            Cp, pmsg = polish(loop, objective, cons, best_C, method=preferred_method(objective),
+                              max_iter=CLOSED_POLISH_ITER)
+        else:
+            Cp, pmsg = polish(loop, objective, cons, best_C)
+        if not closed:
+            notes.append(pmsg)
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
             tried["polished"] = v
             if v is not None and v > best_v and budget_violation(loop, cons, Cp) <= opts.verify_tol:
-                best_C, best_v, best_name, polisher = Cp, v, "polished", "cspace"
-                cert = certificate([Cp])
+                new = certificate([Cp])
+                if not closed or (new.valid and new.bound - v <= tolerance(new.bound, opts.verify_tol)):
+                    best_C, best_v, best_name, polisher, cert = Cp, v, "polished", "cspace", new
+                    if closed:
+                        notes.append(pmsg)
     stats["candidates"] = tried
     stats["relaxation_value"] = bound
     stats["dual_certificate"] = cert.reason

@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
-from solvers._local import local_optimum
+from pictl import AccuracyWarning, Budget, LinearLoop, Objective, PictlError, evaluate
+from solvers._local import MAX_ITER, local_optimum
 from solvers._result import Result, Status
 from solvers.convex.conic import ConicOutcome
 from solvers.convex.problem import ConvexSpec
 
-__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "polish", "result",
-           "spec_stats"]
+__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "evaluates_accurately",
+           "polish", "result", "spec_stats"]
 
 Array = NDArray[np.float64]
 
@@ -43,6 +44,25 @@ def evaluate_exact(loop: LinearLoop, objective: Objective, C: Array) -> float | 
     except (PictlError, np.linalg.LinAlgError, ValueError):
         return None
     return v if np.isfinite(v) else None
+
+
+def evaluates_accurately(loop: LinearLoop, objective: Objective, C: Array) -> bool:
+    """Whether the exact value at ``C`` meets pictl's accuracy target (no :class:`pictl.AccuracyWarning`).
+
+    A polish that was not part of a route before asks this first: the local routes judge their
+    steps by values, and near the stability boundary, where the Lyapunov solve misses the target,
+    Newton-CG only creeps until it stalls (measured: ``PI - 1e-6 StatePower`` at n = 30, m = 3,
+    spectral radius 0.993, 8 s on a 10 s solve for no gain).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AccuracyWarning)
+        try:
+            objective.value(loop, C)
+        except AccuracyWarning:
+            return False
+        except (PictlError, np.linalg.LinAlgError, ValueError):
+            return False
+    return True
 
 
 def budget_violation(loop: LinearLoop, cons: tuple[Budget, ...], C: Array) -> float:
@@ -104,17 +124,19 @@ def conic_failure(out: ConicOutcome, what: str, prefix: str) -> tuple[Status, st
 
 
 def polish(
-    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, method: str = "auto"
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C0: Array, method: str = "auto",
+    max_iter: int | None = None,
 ) -> tuple[Array | None, str]:
     """Local polish from ``C0``: :func:`solvers._local.local_optimum` on pictl's exact gradient, ``gtol = 1e-10``.
 
     The shared local route over C (``method``: by default L-BFGS-B without budgets, Newton on the
     multiplier of one budget, SLSQP or the augmented Lagrangian with several), so that this
-    backend needs no other backend. Returns the polished controller (None when the route raised)
-    and a note for the message.
+    backend needs no other backend; ``max_iter`` caps each inner solve (default the route's own
+    limit). Returns the polished controller (None when the route raised) and a note for the message.
     """
     try:
-        out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10, method=method)
+        out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10, method=method,
+                            max_iter=MAX_ITER if max_iter is None else max_iter)
     except PictlError as exc:
         return None, f"local polish over C failed ({type(exc).__name__}: {exc})"
     return np.asarray(out.C, dtype=float), f"polished by the local route over C ({out.message})"

@@ -9,6 +9,7 @@ checked against multistart local search on pictl's exact gradient.
 from __future__ import annotations
 
 import json
+import warnings
 
 import clarabel as _clarabel  # noqa: F401 - the backends are required dependencies: a failed import fails the suite
 import cvxpy as _cvxpy  # noqa: F401
@@ -22,6 +23,7 @@ import pictl
 import solvers
 import solvers.convex.exact
 import solvers.convex.motor
+import solvers.convex.outcome
 from solvers import Status
 from solvers._blas_threads import single_blas_thread
 from solvers.convex import CONVEX, ConvexOptions  # noqa: E402
@@ -157,6 +159,38 @@ def test_recovered_controller_is_polished_to_a_stationary_point() -> None:
     assert r.bound == raw.bound
     assert pictl.learning.judge(loop, obj, r.C, hessian=False).stationary
     assert not pictl.learning.judge(loop, obj, raw.C, hessian=False).stationary
+
+
+def test_no_polish_where_the_value_misses_the_accuracy_target(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Near the stability boundary the local routes judge steps by values they cannot evaluate
+    (PI - 1e-6 StatePower at n = 30: the polish crept for 8 s and gained nothing): no polish there."""
+
+    class Warns:
+        def value(self, loop: pictl.LinearLoop, C: np.ndarray) -> float:
+            warnings.warn(pictl.AccuracyWarning("beyond double precision", 1e-8), stacklevel=2)
+            return 0.0
+
+    loop = pictl.random_loop(8, 2, seed=6, spectral_radius=0.8)
+    assert not solvers.convex.outcome.evaluates_accurately(loop, Warns(), np.zeros((2, 8)))  # type: ignore[arg-type]
+    obj = pictl.PI() - 0.3 * pictl.StatePower()
+    assert solvers.convex.outcome.evaluates_accurately(loop, obj, np.zeros((2, 8)))
+    monkeypatch.setattr(solvers.convex.exact, "evaluates_accurately", lambda *args: False)
+    r = solvers.maximize(loop, obj, "cvxpy")
+    raw = solvers.maximize(loop, obj, "cvxpy", polish=False)
+    assert r.status is Status.OPTIMAL and r.stats["polish"].startswith("not polished: the value")
+    np.testing.assert_array_equal(r.C, raw.C)
+
+
+def test_motor_candidate_at_the_bound_with_budgets_is_not_polished() -> None:
+    """With two budgets binding, a polish's end point crossed a budget by 9e-14 and the certified
+    answer turned failed (a review's reproducer); a candidate that attains the bound is kept."""
+    loop = pictl.random_loop(3, 1, seed=7, spectral_radius=0.99)
+    cons = [pictl.StatePower() <= 60.0, pictl.MotorPower() <= 2.0]
+    r = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=cons)
+    raw = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=cons, polish=False)
+    assert r.status is Status.OPTIMAL and raw.status is Status.OPTIMAL, (r.message, raw.message)
+    assert r.route == raw.route == "lifted+clarabel"
+    assert r.value == raw.value and r.value == pytest.approx(2.9577111830, rel=1e-9)
 
 
 @pytest.mark.parametrize(("n", "m"), [(3, 1), (5, 3)])

@@ -147,6 +147,28 @@ def test_exact_hessian_agrees_with_finite_differences(normal_loop: pictl.LinearL
     np.testing.assert_allclose(np.linalg.eigvalsh(0.5 * (H + H.T)), exact.hessian_eigenvalues, rtol=1e-12)
 
 
+def test_parameterisation_second_derivatives_that_fail(normal_loop: pictl.LinearLoop) -> None:
+    """A jacobian_derivative that raises NotImplementedError falls back to finite differences; one of
+    the wrong shape is a ShapeError naming it, not an einsum error."""
+
+    class Unfinished(FixedGainRotation):
+        def jacobian_derivative(self, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+            raise NotImplementedError
+
+    class WrongShape(FixedGainRotation):
+        def jacobian_derivative(self, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+            return np.zeros((2, 2))
+
+    K = pictl.PI() - 0.5 * pictl.StatePower()
+    theta = np.array([0.9])
+    exact = L.judge(normal_loop, K, theta, parameterization=FixedGainRotation(0.2))
+    fd = L.judge(normal_loop, K, theta, parameterization=Unfinished(0.2))
+    assert exact.hessian_eigenvalues is not None and fd.hessian_eigenvalues is not None
+    np.testing.assert_allclose(fd.hessian_eigenvalues, exact.hessian_eigenvalues, rtol=1e-6)
+    with pytest.raises(pictl.ShapeError, match=r"jacobian_derivative\(theta, dtheta\) must have the shape"):
+        L.judge(normal_loop, K, theta, parameterization=WrongShape(0.2))
+
+
 def test_fixed_gain_rotation_jacobian_derivative_matches_differences() -> None:
     par = FixedGainRotation(0.7)
     theta, d = np.array([0.4]), np.array([0.3])
