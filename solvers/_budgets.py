@@ -17,7 +17,7 @@ import pictl
 from pictl import Budget, LinearLoop, MotorPower, Objective, PictlError, StatePower
 from solvers._result import Result, Status
 
-__all__ = ["PROJECT_MAX", "meet_budgets", "zero_budget"]
+__all__ = ["PROJECT_MAX", "meet_budgets", "project_onto_budgets", "zero_budget"]
 
 #: Largest relative budget violation that is projected away (larger ones make the answer ``failed``).
 PROJECT_MAX = 1e-5
@@ -54,14 +54,58 @@ def _violation(loop: LinearLoop, constraints: tuple[Budget, ...], C: np.ndarray)
         return float("inf")
 
 
+def project_onto_budgets(
+    loop: LinearLoop, constraints: tuple[Budget, ...], C: np.ndarray
+) -> tuple[np.ndarray, float] | None:
+    """``(C(t), t)``: ``C`` moved onto the budgets it breaks by a hair, else None; ``(C, 1)`` when it meets them all.
+
+    ``C(t) = C_0 + t (C - C_0)``, ``C_0`` the least-power controller of the first broken budget
+    (which must meet every budget), at the largest feasible ``t`` of the crossing nearest to
+    ``t = 1``: steps ``1 - t`` of 1e-15, doubling, until a feasible point, then bisection between
+    it and the last infeasible one. Feasibility need not be monotone along the segment, and a
+    bisection over all of ``[0, 1]`` could land at another crossing (a review found ``t = 0.67``
+    and the value -956.8 for 14.41). Only violations up to :data:`PROJECT_MAX` (relative) of
+    state- or motor-power budgets are projected.
+    """
+    viol = _violation(loop, constraints, C)
+    if viol <= 0.0:
+        return C, 1.0
+    broken = next(c for c in constraints if c.term.value(loop, C) > c.limit)
+    if viol > PROJECT_MAX or not isinstance(broken.term, StatePower | MotorPower):
+        return None
+    try:
+        C0 = pictl.least_power(loop, broken.term)[1]
+    except PictlError:
+        return None
+    if _violation(loop, constraints, C0) > 0.0:
+        return None
+
+    def feasible(t: float) -> bool:
+        return _violation(loop, constraints, C0 + t * (C - C0)) <= 0.0
+
+    hi, step = 1.0, 1e-15  # C(hi) breaks a budget
+    while step < 1.0 and not feasible(1.0 - step):
+        hi, step = 1.0 - step, 2.0 * step
+    lo = max(1.0 - step, 0.0)  # C(lo) meets every budget (C(0) = C_0 does)
+    while hi - lo > 1e-16 * hi:
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if feasible(mid):
+            lo = mid
+        else:
+            hi = mid
+    return C0 + lo * (C - C0), lo
+
+
 def meet_budgets(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], result: Result,
                  verify_tol: float = 1e-6) -> Result:
     """``result`` if its controller meets every budget exactly; else projected onto them, or ``failed``.
 
-    The projection ``C(t) = C_0 + t (C - C_0)`` (``C_0`` the least-power controller of the
-    first broken budget, which meets it) takes the largest ``t`` in ``[0, 1]`` (bisection) at
-    which every budget holds exactly; it is used for violations up to :data:`PROJECT_MAX`
-    (relative), and the value is recomputed there. ``optimal`` stays only while the bound is
+    The projection is :func:`project_onto_budgets` (violations up to :data:`PROJECT_MAX`, moved by
+    a hair towards the least-power controller), and the value is recomputed there: a value that
+    falls by more than ``verify_tol * (1 + |value|)`` makes the answer ``failed`` (the point is no
+    longer the one whose conditions were checked), and ``optimal`` stays only while the bound is
     within ``verify_tol * (1 + |value|)`` of the new value.
     """
     if not constraints or result.C is None or result.status not in (Status.OPTIMAL, Status.LOCAL_OPTIMUM):
@@ -73,28 +117,19 @@ def meet_budgets(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     broken = next(c for c in constraints if c.term.value(loop, C) > c.limit)
     fail = dataclasses.replace(result, status=Status.FAILED, message=result.message + (
         f"; but the exact value breaks the budget {broken!r} by {viol:.2g} (relative): not a feasible controller"))
-    if viol > PROJECT_MAX or not isinstance(broken.term, StatePower | MotorPower):
+    projected = project_onto_budgets(loop, constraints, C)
+    if projected is None:
         return fail
-    try:
-        C0 = pictl.least_power(loop, broken.term)[1]
-    except PictlError:
-        return fail
-    if _violation(loop, constraints, C0) > 0.0:
-        return fail
-    lo, hi = 0.0, 1.0  # C(lo) meets every budget, C(hi) does not
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if _violation(loop, constraints, C0 + mid * (C - C0)) <= 0.0:
-            lo = mid
-        else:
-            hi = mid
-    Cp = C0 + lo * (C - C0)
+    Cp, t = projected
     value = float(objective.value(loop, Cp))
+    if result.value is not None and value < result.value - verify_tol * (1.0 + abs(result.value)):
+        return dataclasses.replace(fail, message=fail.message + (
+            f" (projected onto it, the value falls from {result.value:.10g} to {value:.10g}: no answer by a hair)"))
     ev = pictl.evaluate(loop, Cp)
     status = result.status
     if status is Status.OPTIMAL and (result.bound is None or result.bound - value > verify_tol * (1.0 + abs(value))):
         status = Status.LOCAL_OPTIMUM
     note = (f"; projected onto the budget {broken!r} (the solver's answer broke it by {viol:.2g} relative; "
-            f"t = 1 - {1.0 - lo:.1e} towards the least-power controller), value {value:.10g}")
+            f"t = 1 - {1.0 - t:.1e} towards the least-power controller), value {value:.10g}")
     return dataclasses.replace(result, status=status, C=Cp, R=ev.R, Sigma=ev.Sigma, value=value,
                                message=result.message + note)

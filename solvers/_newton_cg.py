@@ -49,8 +49,8 @@ from numpy.typing import NDArray
 
 from pictl import AccuracyWarning, HessianAtPoint, LinearLoop, LoopEvaluation, Objective, PictlError, evaluate
 
-__all__ = ["STALLED", "KroneckerSumPreconditioner", "Metric", "NewtonOutcome", "Preconditioner", "newton_cg",
-           "preconditioner", "preferred_method", "stationarity_tol", "steihaug"]
+__all__ = ["STALLED", "KroneckerSumPreconditioner", "Metric", "NewtonOutcome", "Preconditioner", "evaluate_trial",
+           "newton_cg", "preconditioner", "preferred_method", "stationarity_tol", "steihaug"]
 
 Array = NDArray[np.float64]
 
@@ -125,7 +125,7 @@ class NewtonOutcome:
         Stopped by ``STALL_INACCURATE`` (the message then starts its reason with :data:`STALLED`).
     evaluation : pictl.LoopEvaluation or None
         The loop at ``C`` when ``C`` is an accepted trial point, whose value met pictl's accuracy
-        target (:func:`_evaluate`); None when the run ended at its start. A caller's end check
+        target (:func:`evaluate_trial`); None when the run ended at its start. A caller's end check
         reuses its Schur factorisation and forward solve. Not pickled or copied (None after
         unpickling, ``copy.copy`` and ``copy.deepcopy``).
     """
@@ -286,7 +286,7 @@ def preconditioner(objective: Objective, hess: HessianAtPoint) -> Metric:
     return Preconditioner(hess.ev)
 
 
-def _evaluate(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | str:
+def evaluate_trial(loop: LinearLoop, objective: Objective, C: Array) -> tuple[LoopEvaluation, float] | str:
     """The trial point evaluated, or why not: ``"inaccurate"`` below pictl's accuracy target, else ``"unstable"``.
 
     A trial point so close to the stability boundary that the Lyapunov solve misses its accuracy
@@ -367,7 +367,7 @@ def _steering_quietly(fn: _F) -> _F:
 
     Gradients, Hessian-vector products and the preconditioner only steer the Newton steps, so
     their accuracy warnings near the stability boundary are not shown; every accepted value is
-    checked to pictl's accuracy target (:func:`_evaluate` turns the warning into a rejection).
+    checked to pictl's accuracy target (:func:`evaluate_trial` turns the warning into a rejection).
     """
 
     @functools.wraps(fn)
@@ -452,7 +452,7 @@ def newton_cg(
             p, Hp, boundary, k = steihaug(hess, prec, g, radius, tol, cg_cap, ENOUGH * gtol)
             products += k
         pred = float(np.sum(g * p) + 0.5 * np.sum(p * Hp))  # model increase
-        evaluated = _evaluate(loop, objective, C + p)
+        evaluated = evaluate_trial(loop, objective, C + p)
         evaluations += 1
         trial = None if isinstance(evaluated, str) else evaluated
         if evaluated == "inaccurate":

@@ -22,6 +22,7 @@ from solvers.convex.gram import complete
 from solvers.convex.newton import NewtonOutcome, NewtonStop, newton_solve
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import (
+    POLISH_NEWTON_ITER,
     budget_violation,
     conic_failure,
     constant,
@@ -36,10 +37,6 @@ from solvers.convex.problem import ConvexSpec, VCoordinates
 __all__ = ["solve_state"]
 
 Array = NDArray[np.float64]
-
-#: Newton-CG iterations of the polish of the recovered C (measured: 1-3 from the completion's C; a
-#: polish that needs more, for example creeping along the stability boundary, is not one).
-POLISH_ITER = 50
 
 
 def solve_state(
@@ -152,10 +149,10 @@ def _polished(
     if not evaluates_accurately(loop, objective, C):
         stats["polish"] = "not polished: the value at the recovered C misses pictl's accuracy target"
         return C, value
-    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective), max_iter=POLISH_ITER)
+    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective), max_iter=POLISH_NEWTON_ITER)
     vp = None if Cp is None else evaluate_exact(loop, objective, Cp)
     stats["polish"] = note
-    if Cp is None or vp is None or not vp >= value:
+    if Cp is None or vp is None or not vp >= value or np.array_equal(Cp, C):
         return C, value
     notes.append(note)
     return Cp, vp

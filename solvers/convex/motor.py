@@ -20,6 +20,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, stabilizing_controller
+from solvers._budgets import project_onto_budgets
 from solvers._newton_cg import preferred_method
 from solvers._result import Result, Status, gap_status, tolerance
 from solvers.convex.conic import solve_motor_relaxation
@@ -27,6 +28,7 @@ from solvers.convex.duals import MotorCertificate, certify_motor, excess_allowan
 from solvers.convex.gram import complete
 from solvers.convex.options import ConvexOptions
 from solvers.convex.outcome import (
+    POLISH_NEWTON_ITER,
     budget_violation,
     conic_failure,
     constant,
@@ -41,10 +43,6 @@ from solvers.convex.problem import ConvexSpec, VCoordinates
 __all__ = ["solve_motor"]
 
 Array = NDArray[np.float64]
-
-#: Iteration cap of the Newton-CG polish of a candidate that already attains the bound (its gain is
-#: rounding-sized: 1-3 Newton steps raise its stationarity from about 1e-5 to 1e-10).
-CLOSED_POLISH_ITER = 50
 
 
 def solve_motor(
@@ -125,11 +123,14 @@ def solve_motor(
             and (not closed or evaluates_accurately(loop, objective, best_C))):
         if closed:  # Newton-CG, capped: from a candidate at the bound a polish is a few steps
             Cp, pmsg = polish(loop, objective, cons, best_C, method=preferred_method(objective),
-                              max_iter=CLOSED_POLISH_ITER)
+                              max_iter=POLISH_NEWTON_ITER)
         else:
             Cp, pmsg = polish(loop, objective, cons, best_C)
         if not closed:
             notes.append(pmsg)
+        if Cp is not None and cons:  # an end point past a budget by a hair counts where it is projected
+            projected = project_onto_budgets(loop, cons, Cp)
+            Cp = None if projected is None else projected[0]
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
             tried["polished"] = v

@@ -57,8 +57,10 @@ class ConvexOptions:
         Motor-power relaxation (:func:`solvers.convex.conic.solve_motor_relaxation`).
     polish : bool
         Polish the recovered C locally (default True): motor-power problems by the local route
-        over C, state-power penalties (no budget) by Newton-CG over C, which raises the
-        completion's C from about 1e-5 to the local route's stationarity.
+        over C (a candidate that already attains the bound only without budgets, by Newton-CG,
+        kept when the bound still closes), state-power penalties (no budget) by Newton-CG over C,
+        which raises the completion's C from about 1e-5 to the local route's stationarity. A
+        polished end point past a budget by a hair counts where it is projected onto it.
     verbose : bool
         Solver output: Newton's outer iterations, or the conic solver's log.
     parameterization : None

@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import time
-import warnings
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import AccuracyWarning, Budget, LinearLoop, Objective, PictlError, evaluate
+from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
 from solvers._local import MAX_ITER, local_optimum
+from solvers._newton_cg import evaluate_trial
 from solvers._result import Result, Status
 from solvers.convex.conic import ConicOutcome
 from solvers.convex.problem import ConvexSpec
 
-__all__ = ["BACKEND", "budget_violation", "conic_failure", "constant", "evaluate_exact", "evaluates_accurately",
-           "polish", "result", "spec_stats"]
+__all__ = ["BACKEND", "POLISH_NEWTON_ITER", "budget_violation", "conic_failure", "constant", "evaluate_exact",
+           "evaluates_accurately", "polish", "result", "spec_stats"]
 
 Array = NDArray[np.float64]
 
@@ -47,22 +47,20 @@ def evaluate_exact(loop: LinearLoop, objective: Objective, C: Array) -> float | 
 
 
 def evaluates_accurately(loop: LinearLoop, objective: Objective, C: Array) -> bool:
-    """Whether the exact value at ``C`` meets pictl's accuracy target (no :class:`pictl.AccuracyWarning`).
+    """Whether the exact value at ``C`` meets pictl's accuracy target (:func:`solvers._newton_cg.evaluate_trial`).
 
     A polish that was not part of a route before asks this first: the local routes judge their
     steps by values, and near the stability boundary, where the Lyapunov solve misses the target,
     Newton-CG only creeps until it stalls (measured: ``PI - 1e-6 StatePower`` at n = 30, m = 3,
     spectral radius 0.993, 8 s on a 10 s solve for no gain).
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", AccuracyWarning)
-        try:
-            objective.value(loop, C)
-        except AccuracyWarning:
-            return False
-        except (PictlError, np.linalg.LinAlgError, ValueError):
-            return False
-    return True
+    return not isinstance(evaluate_trial(loop, objective, C), str)
+
+
+#: Newton-CG steps of a polish of a recovered or relaxed controller that was not polished before
+#: (measured: 1-3 from the Gram completion's C; 40-50 on fully actuated loops at spectral radius
+#: 0.99999, where the trust region collapses or this cap ends it after 0.3-0.5 s).
+POLISH_NEWTON_ITER = 50
 
 
 def budget_violation(loop: LinearLoop, cons: tuple[Budget, ...], C: Array) -> float:

@@ -166,7 +166,7 @@ def test_no_polish_where_the_value_misses_the_accuracy_target(monkeypatch: pytes
     (PI - 1e-6 StatePower at n = 30: the polish crept for 8 s and gained nothing): no polish there."""
 
     class Warns:
-        def value(self, loop: pictl.LinearLoop, C: np.ndarray) -> float:
+        def evaluate(self, ev: pictl.LoopEvaluation) -> float:
             warnings.warn(pictl.AccuracyWarning("beyond double precision", 1e-8), stacklevel=2)
             return 0.0
 

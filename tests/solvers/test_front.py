@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 import pictl
 import solvers
 from solvers import Result, Status
+from solvers._budgets import project_onto_budgets
 from solvers._registry import get_backend
 
 
@@ -258,6 +260,47 @@ def test_every_claimed_optimum_is_a_kkt_point_meeting_its_budgets(
         assert b.value(loop, r.C) <= b.limit, (b, b.value(loop, r.C))  # met by the exact value
     assert r.value == pytest.approx(K.value(loop, r.C), rel=1e-12, abs=1e-14)
     assert _kkt_residual(loop, K, budgets, r.C) <= 1e-4, r.message
+
+
+def test_projection_takes_the_crossing_nearest_to_the_answer() -> None:
+    """Feasibility need not be monotone along the segment to the least-power controller: a
+    bisection over [0, 1] landed at t = 0.67 (value -956.8 for 14.41, still called a local optimum).
+    The motor route's polish broke StatePower() <= 370396.47 by 2.6e-12 here; projected by a hair it
+    beats the unpolished candidate."""
+    loop = pictl.random_loop(6, 3, seed=2, spectral_radius=0.99)
+    K = pictl.PI() - 0.3 * pictl.MotorPower()
+    budget = pictl.StatePower() <= 370396.47
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pictl.AccuracyWarning)  # the loop sits at spectral radius 0.99998
+        r = solvers.maximize(loop, K, "cvxpy", constraints=[budget])
+        raw = solvers.maximize(loop, K, "cvxpy", constraints=[budget], polish=False)
+    assert r.status is raw.status is solvers.Status.LOCAL_OPTIMUM, (r.message, raw.message)
+    assert r.route == "lifted+clarabel+cspace" and raw.route == "lifted+clarabel"
+    assert budget.value(loop, r.C) <= budget.limit
+    assert r.value > raw.value and r.value == pytest.approx(14.40938684987, rel=1e-9)
+    C = np.asarray(r.C)
+    C0 = pictl.least_power(loop, pictl.StatePower())[1]
+    over = C + 1e-7 * (C - C0)  # just past the budget along the segment
+    projected = project_onto_budgets(loop, (budget,), over)
+    assert projected is not None and projected[1] > 1.0 - 1e-6
+    assert budget.value(loop, projected[0]) <= budget.limit
+
+
+def test_two_binding_budgets_keep_a_feasible_candidate() -> None:
+    """With both budgets binding, the least-power controller of one breaks the other, so a polished
+    end point past a budget by 5.7e-16 cannot be projected: the feasible candidate stays (the answer
+    was failed)."""
+    loop = pictl.random_loop(8, 8, seed=0, spectral_radius=0.5)
+    K = pictl.PI() - 0.3 * pictl.StatePower()
+    free = solvers.maximize(loop, K, "cvxpy")
+    Ps, Pm = pictl.StatePower().value(loop, free.C), pictl.MotorPower().value(loop, free.C)
+    cons = [pictl.StatePower() <= 0.8 * Ps, pictl.MotorPower() <= 0.8 * Pm]
+    r = solvers.maximize(loop, K, "cvxpy", constraints=cons)
+    raw = solvers.maximize(loop, K, "cvxpy", constraints=cons, polish=False)
+    assert r.status is raw.status is solvers.Status.LOCAL_OPTIMUM, r.message
+    assert r.value == raw.value and r.value == pytest.approx(-3.375932329572, rel=1e-9)
+    for b in cons:
+        assert b.value(loop, r.C) <= b.limit
 
 
 def test_a_hair_over_the_budget_is_projected_onto_it() -> None:
