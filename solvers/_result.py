@@ -133,10 +133,10 @@ def gap_status(
 #: not certify, B gave the answer. A motor-power relaxation route may end in ``+cspace`` when
 #: the local polish over C (:func:`solvers._local.local_optimum`) gave the controller. The exact
 #: program's routes (``newton``, ``clarabel``, ``scs``) polish their recovered controller by
-#: Newton-CG over C without a budget (option ``polish``); the message says when it moved C.
+#: Newton-CG over C (option ``polish``); the message says when it moved C.
 ROUTES: dict[str, str] = {
     "newton": "barrier Newton method on the exact log-det program, certified by its duality gap (the "
-              "recovered controller polished by Newton-CG over C when there is no budget)",
+              "recovered controller polished by Newton-CG over C)",
     "clarabel": "the exact log-det program through cvxpy and Clarabel, certified by the Lagrange dual at the "
                 "recovered controller (polished like newton's)",
     "scs": "the exact log-det program through cvxpy and SCS, certified like clarabel",

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective
+from solvers._budgets import project_onto_budgets
 from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import certify
@@ -133,26 +134,35 @@ def _stopped_early(
 
 
 def _polished(
-    loop: LinearLoop, objective: Objective, C: Array, value: float, notes: list[str], stats: dict[str, Any]
+    loop: LinearLoop, objective: Objective, cons: tuple[Budget, ...], C: Array, value: float, notes: list[str],
+    stats: dict[str, Any],
 ) -> tuple[Array, float]:
-    """The recovered C after a Newton-CG polish over C, when that raised the exact value (else C).
+    """The recovered C after a polish over C, when that raised the exact value and meets every budget (else C).
 
     The Gram completion attains the program's Sigma, which the barrier method gives to its
     tolerance; where ``Sigma - D`` is singular (the optimum of most state-power penalties with few
     motors) the completion's factor is the square root of that, so C comes out only to about 1e-5:
     on 144 small loops (n = 4-12, ``PI - lam StatePower``, lam = 0.05-0.3) 49 recovered
     controllers had a gradient ratio above ``judge``'s 1e-6 (up to 6e-5) and values 1e-9 below the
-    local route's. The polish fixes what C can still gain; along the directions that keep Sigma
-    (a singular R's family of optima) the gradient vanishes and C stays the completion's choice.
-    With a budget the completion's C is kept: a polish would have to meet the budget exactly.
+    local route's; under a state budget the KKT residual was 1e-6 to 4e-5. The polish fixes what
+    C can still gain (Newton-CG over C; with a budget Newton-CG on the penalised objective and
+    Newton on the multiplier, its end point projected onto the budget by a hair,
+    :func:`solvers._budgets.project_onto_budgets`, and kept only where it meets it exactly); along
+    the directions that keep Sigma (a singular R's family of optima) the gradient vanishes and C
+    stays the completion's choice.
     """
     if not evaluates_accurately(loop, objective, C):
         stats["polish"] = "not polished: the value at the recovered C misses pictl's accuracy target"
         return C, value
-    Cp, note = polish(loop, objective, (), C, method=preferred_method(objective), max_iter=POLISH_NEWTON_ITER)
+    Cp, note = polish(loop, objective, cons, C, method="auto" if cons else preferred_method(objective),
+                      max_iter=POLISH_NEWTON_ITER)
+    if Cp is not None and cons:
+        projected = project_onto_budgets(loop, cons, Cp)
+        Cp = None if projected is None else projected[0]
     vp = None if Cp is None else evaluate_exact(loop, objective, Cp)
     stats["polish"] = note
-    if Cp is None or vp is None or not vp >= value or np.array_equal(Cp, C):
+    if (Cp is None or vp is None or not vp >= value or np.array_equal(Cp, C)
+            or budget_violation(loop, cons, Cp) > 0.0):
         return C, value
     notes.append(note)
     return Cp, vp
@@ -186,8 +196,8 @@ def _verify(
     if value is None:
         return result(Status.FAILED, "; ".join(notes) + "; the recovered controller does not give a stable loop",
                        loop, C, None, None, iterations, t0, stats, route)
-    if opts.polish and not cons:
-        C, value = _polished(loop, objective, C, value, notes, stats)
+    if opts.polish:
+        C, value = _polished(loop, objective, cons, C, value, notes, stats)
     if dual_from is not None:  # weak duality at a dual point built from C, evaluated exactly (docs/math.md, Sec 7)
         bound, why = float("inf"), "no valid dual point"
         if dual_from.w > 0:

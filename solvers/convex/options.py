@@ -58,9 +58,10 @@ class ConvexOptions:
     polish : bool
         Polish the recovered C locally (default True): motor-power problems by the local route
         over C (a candidate that already attains the bound only without budgets, by Newton-CG,
-        kept when the bound still closes), state-power penalties (no budget) by Newton-CG over C,
-        which raises the completion's C from about 1e-5 to the local route's stationarity. A
-        polished end point past a budget by a hair counts where it is projected onto it.
+        kept when the bound still closes), the exact program's (state power, with or without its
+        budget) by Newton-CG over C, which raises the completion's C from about 1e-5 to the local
+        route's stationarity. A polished end point past a budget by a hair counts where it is
+        projected onto it; the exact program keeps it only where it meets the budget exactly.
     verbose : bool
         Solver output: Newton's outer iterations, or the conic solver's log.
     parameterization : None

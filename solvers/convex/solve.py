@@ -15,9 +15,9 @@ where the rows of W span the orthogonal complement of range(V). The backend
    falling back to cvxpy with Clarabel or SCS (route ``"newton->clarabel"``; ``method="conic"``
    runs only the conic route, ``"clarabel"`` or ``"scs"``) when Newton cannot certify;
 2. recovers a controller C attaining the optimal Sigma by Gram completion
-   (:mod:`solvers.convex.gram`; among all such C the one with the least motor power) and,
-   without a budget, polishes it by Newton-CG over C (option ``polish``: the completion's C is
-   accurate to about 1e-5 where ``Sigma - D`` is singular);
+   (:mod:`solvers.convex.gram`; among all such C the one with the least motor power) and
+   polishes it by Newton-CG over C (option ``polish``: the completion's C is accurate to about
+   1e-5 where ``Sigma - D`` is singular; under a budget the polish must meet it exactly);
 3. verifies: the exact pictl objective at C, ``objective.value(loop, C)``, must equal the
    bound within ``verify_tol`` (:func:`solvers._result.gap_status`); the bound is a Lagrange
    dual value evaluated exactly (Newton's final dual point, or the dual built at the recovered

@@ -161,6 +161,28 @@ def test_recovered_controller_is_polished_to_a_stationary_point() -> None:
     assert not pictl.learning.judge(loop, obj, raw.C, hessian=False).stationary
 
 
+def test_recovered_controller_under_a_budget_is_polished_onto_it() -> None:
+    """Under an active state budget the completion's C had a KKT residual of 1.6e-5; the polish
+    (Newton-CG on the penalised objective, Newton on the multiplier, projected onto the budget by a
+    hair) takes it to 1e-10 and meets the budget exactly."""
+    loop = pictl.random_loop(8, 2, seed=0, spectral_radius=0.8)
+    free = solvers.maximize(loop, pictl.PI() - 0.3 * pictl.StatePower(), "cvxpy")
+    budget = pictl.StatePower() <= float(np.trace(free.Sigma))
+    r = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=[budget])
+    raw = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=[budget], polish=False)
+
+    def kkt(C: np.ndarray) -> float:
+        gP, gS = pictl.PI().gradient(loop, C), pictl.StatePower().gradient(loop, C)
+        eta = float(np.sum(gP * gS) / np.sum(gS * gS))
+        return float(np.linalg.norm(gP - eta * gS) / np.linalg.norm(gP))
+
+    assert r.status is raw.status is Status.OPTIMAL, (r.message, raw.message)
+    assert kkt(raw.C) > 1e-5 and kkt(r.C) < 1e-10
+    assert budget.value(loop, r.C) <= budget.limit
+    assert raw.value < r.value <= r.bound
+    assert "polished by the local route over C" in r.message
+
+
 def test_no_polish_where_the_value_misses_the_accuracy_target(monkeypatch: pytest.MonkeyPatch) -> None:
     """Near the stability boundary the local routes judge steps by values they cannot evaluate
     (PI - 1e-6 StatePower at n = 30: the polish crept for 8 s and gained nothing): no polish there."""
