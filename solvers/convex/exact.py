@@ -13,7 +13,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective
-from solvers._budgets import project_onto_budgets
 from solvers._newton_cg import preferred_method
 from solvers._result import FEAS_TOL, Result, Status, gap_status, tolerance
 from solvers.convex.certificate import certify
@@ -146,8 +145,8 @@ def _polished(
     controllers had a gradient ratio above ``judge``'s 1e-6 (up to 6e-5) and values 1e-9 below the
     local route's; under a state budget the KKT residual was 1e-6 to 4e-5. The polish fixes what
     C can still gain (Newton-CG over C; with a budget Newton-CG on the penalised objective and
-    Newton on the multiplier, its end point projected onto the budget by a hair,
-    :func:`solvers._budgets.project_onto_budgets`, and kept only where it meets it exactly); along
+    Newton on the multiplier, its end point projected onto the budget by a hair by
+    :func:`solvers.convex.outcome.polish`, and kept only where it meets it exactly); along
     the directions that keep Sigma (a singular R's family of optima) the gradient vanishes and C
     stays the completion's choice.
     """
@@ -156,9 +155,6 @@ def _polished(
         return C, value
     Cp, note = polish(loop, objective, cons, C, method="auto" if cons else preferred_method(objective),
                       max_iter=POLISH_NEWTON_ITER)
-    if Cp is not None and cons:
-        projected = project_onto_budgets(loop, cons, Cp)
-        Cp = None if projected is None else projected[0]
     vp = None if Cp is None else evaluate_exact(loop, objective, Cp)
     stats["polish"] = note
     if (Cp is None or vp is None or not vp >= value or np.array_equal(Cp, C)

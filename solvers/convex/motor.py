@@ -20,7 +20,6 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, stabilizing_controller
-from solvers._budgets import project_onto_budgets
 from solvers._newton_cg import preferred_method
 from solvers._result import Result, Status, gap_status, tolerance
 from solvers.convex.conic import solve_motor_relaxation
@@ -128,9 +127,6 @@ def solve_motor(
             Cp, pmsg = polish(loop, objective, cons, best_C)
         if not closed:
             notes.append(pmsg)
-        if Cp is not None and cons:  # an end point past a budget by a hair counts where it is projected
-            projected = project_onto_budgets(loop, cons, Cp)
-            Cp = None if projected is None else projected[0]
         if Cp is not None:
             v = evaluate_exact(loop, objective, Cp)
             tried["polished"] = v

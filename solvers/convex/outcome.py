@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl import Budget, LinearLoop, Objective, PictlError, evaluate
+from solvers._budgets import project_onto_budgets
 from solvers._local import MAX_ITER, local_optimum
 from solvers._newton_cg import evaluate_trial
 from solvers._result import Result, Status
@@ -130,11 +131,16 @@ def polish(
     The shared local route over C (``method``: by default L-BFGS-B without budgets, Newton on the
     multiplier of one budget, SLSQP or the augmented Lagrangian with several), so that this
     backend needs no other backend; ``max_iter`` caps each inner solve (default the route's own
-    limit). Returns the polished controller (None when the route raised) and a note for the message.
+    limit). An end point past a budget by a hair is returned where it projects onto the budgets
+    (:func:`solvers._budgets.project_onto_budgets`), None when it does not. Returns the polished
+    controller (None when the route raised or its end point could not be projected) and a note for
+    the message.
     """
     try:
         out = local_optimum(loop, objective, cons, C0=C0, gtol=1e-10, method=method,
                             max_iter=MAX_ITER if max_iter is None else max_iter)
     except PictlError as exc:
         return None, f"local polish over C failed ({type(exc).__name__}: {exc})"
-    return np.asarray(out.C, dtype=float), f"polished by the local route over C ({out.message})"
+    C = np.asarray(out.C, dtype=float)
+    projected = project_onto_budgets(loop, cons, C) if cons else (C, 1.0)
+    return None if projected is None else projected[0], f"polished by the local route over C ({out.message})"
