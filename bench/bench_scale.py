@@ -180,14 +180,15 @@ WARM_REPEATS = 3
 
 
 def warm_sweep(n: int, m: int, lams: list[float]) -> None:
-    """Issue item 5: a penalty sweep and a perturbed world, each re-solved from the previous optimum.
+    """Issue 20, item 3: a penalty sweep and a perturbed world, each re-solved from the previous optimum.
 
     Each re-solve also runs once more from its own (cold) optimum: the fixed cost of a certified
     solve (start check, the gradient there, end check, certificate), the least any warm start
-    could take, printed as the floor of the ratio.
+    could take, printed as the floor of the ratio. The baseline of the other targets (scipy
+    L-BFGS-B from C = 0, :func:`baseline`) is timed once on each re-solve, for reference.
     """
     loop = make_loop(n, m)
-    t_cold = t_warm = t_floor = 0.0
+    t_cold = t_warm = t_floor = t_base = 0.0
     it_cold = it_warm = 0
     prev = None
     worlds = [loop] * len(lams) + [pictl.LinearLoop(loop.T * (1 + 0.01 * k), loop.V, loop.noise_covariance)
@@ -213,6 +214,7 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
             t_cold += tc
             t_warm += tw
             t_floor += tf
+            t_base += baseline(lp, obj)[0]
             it_cold += cold.local.iterations if cold.local else 0
             it_warm += warm.local.iterations if warm.local else 0
             print(f"scale:   re-solve lam = {lam:g}{'' if lp is loop else ', perturbed world'}: cold {tc:.3f}s, "
@@ -223,6 +225,9 @@ def warm_sweep(n: int, m: int, lams: list[float]) -> None:
           f"warm {t_warm:.2f}s ({it_warm}): "
           f"{t_warm / t_cold:.2f}x of cold (target <= 1/3); from each re-solve's own optimum {t_floor:.3f}s "
           f"({t_floor / t_cold:.2f}x, the fixed cost)", flush=True)
+    print(f"scale: warm starts against the baseline of the other targets (scipy L-BFGS-B on pictl's exact "
+          f"gradient from C = 0, one run each): baseline {t_base:.2f}s, cold {t_cold / t_base:.2f}x, "
+          f"warm {t_warm / t_base:.2f}x [info]", flush=True)
 
 
 def budget(n: int, m: int, tn: int, tm: int, levels: int) -> None:

@@ -48,10 +48,20 @@ def zero_budget(loop: LinearLoop, objective: Objective, constraints: tuple[Budge
 
 def _violation(loop: LinearLoop, constraints: tuple[Budget, ...], C: np.ndarray) -> float:
     """Largest relative violation ``(term - limit) / limit`` (inf when ``C`` does not stabilise)."""
+    return _broken(loop, constraints, C)[0]
+
+
+def _broken(loop: LinearLoop, constraints: tuple[Budget, ...], C: np.ndarray) -> tuple[float, Budget | None]:
+    """:func:`_violation` and the first budget ``C`` breaks (None when it meets all, or does not stabilise).
+
+    Each term is evaluated once.
+    """
     try:
-        return max((c.term.value(loop, C) - c.limit) / max(c.limit, 1e-300) for c in constraints)
+        values = [c.term.value(loop, C) for c in constraints]
     except PictlError:
-        return float("inf")
+        return float("inf"), None
+    viol = max((v - c.limit) / max(c.limit, 1e-300) for v, c in zip(values, constraints, strict=True))
+    return viol, next((c for v, c in zip(values, constraints, strict=True) if v > c.limit), None)
 
 
 def project_onto_budgets(
@@ -67,11 +77,10 @@ def project_onto_budgets(
     and the value -956.8 for 14.41). Only violations up to :data:`PROJECT_MAX` (relative) of
     state- or motor-power budgets are projected.
     """
-    viol = _violation(loop, constraints, C)
+    viol, broken = _broken(loop, constraints, C)
     if viol <= 0.0:
         return C, 1.0
-    broken = next(c for c in constraints if c.term.value(loop, C) > c.limit)
-    if viol > PROJECT_MAX or not isinstance(broken.term, StatePower | MotorPower):
+    if broken is None or viol > PROJECT_MAX or not isinstance(broken.term, StatePower | MotorPower):
         return None
     try:
         C0 = pictl.least_power(loop, broken.term)[1]
@@ -111,21 +120,22 @@ def meet_budgets(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     if not constraints or result.C is None or result.status not in (Status.OPTIMAL, Status.LOCAL_OPTIMUM):
         return result
     C = np.asarray(result.C, dtype=float)
-    viol = _violation(loop, constraints, C)
+    viol, broken = _broken(loop, constraints, C)
     if viol <= 0.0:
         return result
-    broken = next(c for c in constraints if c.term.value(loop, C) > c.limit)
-    fail = dataclasses.replace(result, status=Status.FAILED, message=result.message + (
-        f"; but the exact value breaks the budget {broken!r} by {viol:.2g} (relative): not a feasible controller"))
+    what = ("its controller does not stabilise the loop" if broken is None
+            else f"the exact value breaks the budget {broken!r} by {viol:.2g} (relative)")
+    fail = dataclasses.replace(result, status=Status.FAILED, message=f"{result.message}; but {what}: "
+                               "not a feasible controller")
     projected = project_onto_budgets(loop, constraints, C)
     if projected is None:
         return fail
     Cp, t = projected
-    value = float(objective.value(loop, Cp))
+    ev = pictl.evaluate(loop, Cp)
+    value = float(objective.evaluate(ev))
     if result.value is not None and value < result.value - verify_tol * (1.0 + abs(result.value)):
         return dataclasses.replace(fail, message=fail.message + (
             f" (projected onto it, the value falls from {result.value:.10g} to {value:.10g}: no answer by a hair)"))
-    ev = pictl.evaluate(loop, Cp)
     status = result.status
     if status is Status.OPTIMAL and (result.bound is None or result.bound - value > verify_tol * (1.0 + abs(value))):
         status = Status.LOCAL_OPTIMUM

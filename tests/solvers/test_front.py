@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import pictl
 import solvers
 from solvers import Result, Status
-from solvers._budgets import project_onto_budgets
+from solvers._budgets import meet_budgets, project_onto_budgets
 from solvers._registry import get_backend
 
 
@@ -301,6 +301,21 @@ def test_two_binding_budgets_keep_a_feasible_candidate() -> None:
     assert r.value == raw.value and r.value == pytest.approx(-3.375932329572, rel=1e-9)
     for b in cons:
         assert b.value(loop, r.C) <= b.limit
+
+
+def test_an_answer_that_does_not_stabilise_fails_the_budget_guard() -> None:
+    """The guard judges the exact value: an answer whose controller gives no stationary loop fails
+    with that said (it raised UnstableLoopError from inside the guard)."""
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    claimed = Result(Status.OPTIMAL, "a backend's answer", "cvxpy", value=1.0, route="test", C=2.0 * np.eye(2),
+                     bound=1.0)
+    r = meet_budgets(loop, K, (pictl.StatePower() <= 10.0,), claimed)
+    assert r.status is Status.FAILED
+    assert r.message == (
+        "a backend's answer; but its controller does not stabilise the loop: not a feasible controller")
+    ok = Result(Status.OPTIMAL, "a backend's answer", "cvxpy", value=1.0, route="test", C=np.zeros((2, 2)), bound=1.0)
+    assert meet_budgets(loop, K, (pictl.StatePower() <= 10.0,), ok) is ok  # Tr Sigma = 2 meets it
 
 
 def test_a_hair_over_the_budget_is_projected_onto_it() -> None:
