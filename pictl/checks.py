@@ -303,6 +303,31 @@ def check_covariance(
     return sym
 
 
+def check_symmetric(name: str, value: NDArray[np.float64]) -> None:
+    """Check that a matrix or stack ``(..., n, n)`` is symmetric up to :data:`SYMMETRY_RTOL`.
+
+    The tolerance is relative to the largest entry of each matrix; non-finite entries are left to
+    the caller (they neither pass nor fail here).
+
+    Raises
+    ------
+    InvalidParameterError
+        ``value`` is asymmetric beyond the tolerance.
+    """
+    if value.size == 0 or value.shape[-1] < 2:
+        return
+    with np.errstate(invalid="ignore"):
+        finite = np.where(np.isfinite(value), value, 0.0)
+        asym = np.max(np.abs(finite - np.swapaxes(finite, -1, -2)), axis=(-2, -1))
+        rel = asym / np.maximum(np.max(np.abs(finite), axis=(-2, -1)), 1e-300)
+    if np.any(rel > SYMMETRY_RTOL):
+        k = int(np.argmax(rel))
+        raise InvalidParameterError(
+            f"{name} must be symmetric: largest |{name} - {name}^T| entry is {float(np.ravel(asym)[k]):.3g} "
+            f"(relative {float(np.ravel(rel)[k]):.3g}, tolerance {SYMMETRY_RTOL:g})"
+        )
+
+
 def _raise_asymmetric(name: str, asym: float, rel: float) -> None:
     raise NoiseCovarianceError(
         f"{name} must be symmetric: largest |{name} - {name}^T| entry is {asym:.3g} "
@@ -331,9 +356,10 @@ def _check_covariance_2x2(
     if definite:
         _check_normal_scale(name, scale)
     if scale > 0.0 and not 2.0**-500 <= scale <= 2.0**500:  # scale-free: test the normalised matrix
-        f = math.ldexp(1.0, -math.frexp(scale)[1])
+        # divide by the power of two (a subnormal scale's inverse 2^1030 would overflow)
+        f = math.ldexp(1.0, math.frexp(scale)[1])
         try:
-            return _check_covariance_2x2(name, value * f, definite, singular_error) / f
+            return _check_covariance_2x2(name, value / f, definite, singular_error) * f
         except NoiseCovarianceError as exc:
             raise type(exc)(f"{exc} (of {name} normalised by its scale {scale:.3g})") from None
     safe = max(scale, 1e-300)

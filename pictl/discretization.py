@@ -62,7 +62,10 @@ def check_dt(dt: object, name: str = "dt") -> float:
     """Return ``dt`` as a finite float > 0, or raise :class:`pictl.InvalidParameterError`."""
     if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, (int, float, np.integer, np.floating)):
         raise InvalidParameterError(f"{name} must be a sampling interval in seconds (a number > 0), got {dt!r:.40}")
-    v = float(dt)
+    try:
+        v = float(dt)
+    except OverflowError:  # an int beyond the float range
+        v = math.inf
     if not math.isfinite(v) or v <= 0:
         raise InvalidParameterError(f"{name} must be a finite sampling interval > 0 (seconds), got {dt!r:.40}")
     return v

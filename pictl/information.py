@@ -13,7 +13,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl.checks import _to_float_array, as_square_stack, broadcast_batch, check_covariance, check_tau, noise_scale
+from pictl.checks import (
+    _to_float_array,
+    as_square_stack,
+    broadcast_batch,
+    check_covariance,
+    check_symmetric,
+    check_tau,
+    noise_scale,
+)
 from pictl.closed_forms_2x2 import boundary_factors_2x2
 from pictl.lyapunov import stationary_covariance
 from pictl.stability import _raise_unstable, check_stable, spectral_radius
@@ -47,7 +55,14 @@ def logdet_spd(X: ArrayLike) -> Array | float:
     Returns
     -------
     float or ndarray of shape (...)
-        ``ln det X``; NaN for every matrix that is not positive definite.
+        ``ln det X``; NaN for every matrix that is not positive definite (or has a non-finite entry).
+
+    Raises
+    ------
+    ShapeError
+        ``X`` is not a square matrix or stack.
+    InvalidParameterError
+        ``X`` is asymmetric beyond :data:`pictl.checks.SYMMETRY_RTOL` (relative to its largest entry).
 
     Notes
     -----
@@ -56,14 +71,18 @@ def logdet_spd(X: ArrayLike) -> Array | float:
     X = _to_float_array("X", X)  # NaN entries allowed: they give NaN (used by on_unstable="nan")
     if X.ndim < 2 or X.shape[-1] != X.shape[-2] or X.shape[-1] == 0:
         raise ShapeError(f"X must be a square matrix or a stack (..., n, n) with n >= 1, got shape {X.shape}")
+    if np.isinf(X).any():  # an infinite entry gives NaN, as a NaN one does
+        X = np.where(np.isinf(X), np.nan, X)
     if X.shape[-2:] == (1, 1):
         x = X[..., 0, 0]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.log(np.where(x > 0, x, np.nan))
         return float(out) if np.ndim(out) == 0 else out
+    check_symmetric("X", X)
     with np.errstate(invalid="ignore"):
         amax = np.max(np.abs(X), axis=(-2, -1))
-        extreme = bool(np.any((amax < 2.0**-400) | (amax > 2.0**400)))
+        # zero and non-finite matrices are not rescaled (they give NaN below)
+        extreme = bool(np.any(np.isfinite(amax) & (amax > 0) & ((amax < 2.0**-400) | (amax > 2.0**400))))
     if extreme:  # scale-free: ln det X = ln det(X / s) + n ln s with s a power of two (exact)
         s = np.where(np.isfinite(amax) & (amax > 0), noise_scale(np.where(np.isfinite(X), X, 0.0)), 1.0)
         inner = np.asarray(logdet_spd(X / s[..., None, None]))
@@ -465,8 +484,16 @@ def state_entropy(Sigma: ArrayLike) -> Array | float:
     -------
     float or ndarray of shape (...)
         NaN where ``Sigma`` is not positive definite.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError
+        ``Sigma`` is not a finite square matrix or stack.
+    InvalidParameterError
+        ``Sigma`` is asymmetric beyond :data:`pictl.checks.SYMMETRY_RTOL`.
     """
     Sigma = as_square_stack("Sigma", Sigma)
+    check_symmetric("Sigma", Sigma)
     out = np.asarray(logdet_spd(Sigma)) * 0.5 + Sigma.shape[-1] * _GAUSS
     return float(out) if np.ndim(out) == 0 else out
 

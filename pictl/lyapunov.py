@@ -52,7 +52,16 @@ from pictl._errors import (
     ShapeError,
 )
 from pictl._lazy import sla
-from pictl.checks import _check_entries, _to_float_array, as_matrix, as_square_stack, broadcast_batch, noise_scale
+from pictl.checks import (
+    _check_entries,
+    _to_float_array,
+    as_matrix,
+    as_square_stack,
+    broadcast_batch,
+    check_covariance,
+    check_symmetric,
+    noise_scale,
+)
 from pictl.closed_forms_2x2 import stein_2x2
 from pictl.stability import check_stable, spectral_radius, stable_2x2, stable_mask
 from pictl.sylvester import BlockedSylvester
@@ -195,6 +204,7 @@ def _as_rhs(name: str, F: ArrayLike, n: int) -> Array:
         raise ShapeError(f"{name} must have shape ({n}, {n}), got {F.shape}")
     if not np.isfinite(F).all():
         raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    check_symmetric(name, F)
     return F
 
 
@@ -452,6 +462,7 @@ class SchurLyapunov:
             self._W = self._Minv @ self.U.T
         W = self._W
         Q = as_matrix("Q", Q, self.n, self.n)
+        check_symmetric("Q", Q)
         C = -2.0 * (W @ Q @ W.T)
         X = self._fwd.solve(C)
         if self._needs_refinement(Q, X):  # |U^T Q U| = |Q| in the Frobenius norm
@@ -467,12 +478,14 @@ class SchurLyapunov:
         return self.U @ as_matrix("X", X, self.n, self.n) @ self.U.T
 
     def solve(self, Q: ArrayLike) -> Array:
-        """Solve ``X = R X R^T + Q`` (Eq. 13 with ``Q = D``)."""
+        """Solve ``X = R X R^T + Q`` (Eq. 13 with ``Q = D``; ``Q`` symmetric)."""
         X = self.from_schur(self.solve_schur_from(Q))
         return 0.5 * (X + X.T)
 
     def solve_adjoint(self, Q: ArrayLike) -> Array:
-        """Solve the adjoint equation ``X = R^T X R + Q``."""
+        """Solve the adjoint equation ``X = R^T X R + Q`` (``Q`` symmetric)."""
+        Q = as_matrix("Q", Q, self.n, self.n)
+        check_symmetric("Q", Q)
         X = self.from_schur(self.solve_schur(self.to_schur(Q), adjoint=True))
         return 0.5 * (X + X.T)
 
@@ -538,6 +551,8 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     ------
     ShapeError, NonFiniteError
         ``R`` or ``D`` is not a finite square stack, or their sizes differ.
+    NoiseCovarianceError
+        ``D`` is not symmetric positive semidefinite.
     UnstableLoopError
         If a loop is unstable and ``on_unstable="raise"``.
 
@@ -552,6 +567,7 @@ def stationary_covariance(R: ArrayLike, D: ArrayLike, *, on_unstable: str = "rai
     if R.shape[-1] != D.shape[-1]:
         raise ShapeError(f"R is {R.shape[-2:]} but D is {D.shape[-2:]}: both must be n x n with the same n")
     broadcast_batch("R", R, "D", D)
+    D = check_covariance("D", D)
     if not isinstance(on_unstable, str) or on_unstable not in ("raise", "nan"):
         raise InvalidParameterError(f"on_unstable must be 'raise' or 'nan', got {on_unstable!r}")
     rho = spectral_radius(R)

@@ -7,7 +7,7 @@ from typing import Literal
 import numpy as np
 
 from pictl._errors import InvalidParameterError
-from pictl.checks import check_int, check_nonnegative
+from pictl.checks import check_allocation, check_int, check_nonnegative
 from pictl.loop import LinearLoop
 from pictl.lyapunov import spectral_radius as _spectral_radius
 
@@ -54,6 +54,7 @@ def random_loop(
     """
     n = check_int("n", n, 1)
     m = check_int("m", m, 1)
+    check_allocation("random_loop's T (n x n) and V (n x m)", n * max(n, m))
     seed = check_int("seed", seed, 0)
     r = check_nonnegative("spectral_radius", spectral_radius)
     sk = check_nonnegative("motor_noise", motor_noise)

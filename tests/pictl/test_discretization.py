@@ -102,7 +102,7 @@ def test_from_continuous_statespace() -> None:
         pictl.LinearLoop.from_continuous_statespace(control.ss(A2, B2, [[1.0, 0.0]], 0), Q2, 0.1)
 
 
-@pytest.mark.parametrize("dt", [0.0, -1.0, float("nan"), float("inf"), True, "0.1", None])
+@pytest.mark.parametrize("dt", [0.0, -1.0, float("nan"), float("inf"), True, "0.1", None, 10**400])
 def test_bad_dt(dt: object) -> None:
     with pytest.raises(pictl.InvalidParameterError, match="dt"):
         check_dt(dt)

@@ -343,3 +343,25 @@ def test_pi_from_whitened_keeps_a_small_pi() -> None:
     R, D = loop.T, loop.noise_covariance
     W = pictl.whitened_operator(R, pictl.stationary_covariance(R, D), 10)
     assert pictl.pi_from_whitened(W) == pytest.approx(3.519647412811863e-06, rel=1e-14)
+
+
+def test_logdet_of_zero_or_infinite_matrices_is_nan() -> None:
+    """Not positive definite, or not finite: NaN (a zero or an infinite matrix recursed without end)."""
+    from pictl.information import logdet_spd
+
+    for X in (np.zeros((3, 3)), np.zeros((2, 2)), np.array([[np.inf, 0.0], [0.0, 1.0]]), np.diag([np.inf, 1.0, 1.0])):
+        assert np.isnan(logdet_spd(X))
+    out = logdet_spd(np.stack([2.0 * np.eye(3), np.full((3, 3), np.inf)]))
+    assert out[0] == pytest.approx(3 * np.log(2.0), rel=1e-15) and np.isnan(out[1])
+
+
+def test_entropy_and_logdet_refuse_an_asymmetric_matrix() -> None:
+    from pictl.information import logdet_spd
+
+    msg = r"Sigma must be symmetric: largest \|Sigma - Sigma\^T\| entry is 5"
+    with pytest.raises(pictl.InvalidParameterError, match=msg):
+        pictl.state_entropy([[1.0, 5.0], [0.0, 1.0]])
+    with pytest.raises(pictl.InvalidParameterError, match=r"X must be symmetric"):
+        logdet_spd([[1.0, 5.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    # within the tolerance (relative 1e-8) the matrix is taken as symmetric
+    assert pictl.state_entropy([[1.0, 1e-10], [0.0, 1.0]]) == pytest.approx(2 * GAUSS, rel=1e-15)

@@ -176,3 +176,11 @@ def test_closed_loop_statespace_gramian_is_sigma() -> None:
     C = np.array([[-0.2, 0.1, -0.05]])
     Sigma = pictl.stationary_covariance(loop.closed_loop(C), loop.noise_covariance)
     np.testing.assert_allclose(control.gram(loop.closed_loop_statespace(C), "c"), Sigma, rtol=1e-9)
+
+
+def test_subnormal_two_by_two_noise_gives_the_scale_error() -> None:
+    """The 2 x 2 check normalised a subnormal matrix by 2^1030, which overflowed (OverflowError)."""
+    with pytest.raises(pictl.SingularNoiseError, match=r"has scale 1e-310 \(largest entry\), below 1e-250"):
+        pictl.LinearLoop(0.5 * np.eye(2), np.eye(2), 1e-310 * np.eye(2))
+    loop = pictl.LinearLoop(0.5 * np.eye(2), np.eye(2), np.eye(2), motor_noise=1e-310 * np.eye(2))
+    assert pictl.PI().value(loop, np.zeros((2, 2))) == pytest.approx(-np.log(0.75), rel=1e-15)

@@ -344,3 +344,31 @@ def test_cayley_route_hands_the_boundary_and_huge_loops_to_the_direct_route() ->
     with pytest.raises(pictl.UnstableLoopError) as info:
         pictl.SchurLyapunov(R)
     assert info.value.spectral_radius == pytest.approx(float(np.max(np.abs(np.linalg.eigvals(R)))), rel=1e-12)
+
+
+def test_stationary_covariance_checks_the_noise() -> None:
+    """D is a covariance: an indefinite or asymmetric one is refused (it gave -1.33 I, and a
+    non-positive-semidefinite Sigma from D's upper triangle)."""
+    with pytest.raises(pictl.NoiseCovarianceError, match="D must be positive semidefinite, but it is indefinite"):
+        pictl.stationary_covariance(0.5 * np.eye(2), -np.eye(2))
+    with pytest.raises(pictl.NoiseCovarianceError, match=r"D must be symmetric: largest \|D - D\^T\| entry is 3"):
+        pictl.stationary_covariance(0.5 * np.eye(2), [[1.0, 3.0], [0.0, 1.0]])
+    with pytest.raises(pictl.NoiseCovarianceError, match="D must be positive semidefinite"):
+        pictl.stationary_covariance(0.5 * np.eye(3), np.stack([np.eye(3), -np.eye(3)]))
+    # a singular (semidefinite) D is a valid noise: Sigma = D / (1 - 0.25) on its range
+    Sigma = pictl.stationary_covariance(0.5 * np.eye(2), np.diag([1.0, 0.0]))
+    np.testing.assert_allclose(Sigma, np.diag([4.0 / 3.0, 0.0]), rtol=1e-14, atol=0)
+
+
+def test_schur_lyapunov_refuses_an_asymmetric_right_hand_side() -> None:
+    """The solves are for symmetric Q: an asymmetric one was solved as sym(Q) (residual 1.0)."""
+    R = np.array([[0.5, 0.2, 0.0], [0.0, 0.3, 0.1], [0.1, 0.0, 0.4]])
+    Q = np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    lyap = pictl.SchurLyapunov(R)
+    for solve in (lyap.solve, lyap.solve_adjoint, lyap.solve_schur_from):
+        with pytest.raises(pictl.InvalidParameterError, match=r"Q must be symmetric: largest \|Q - Q\^T\| entry is 2"):
+            solve(Q)
+    with pytest.raises(pictl.InvalidParameterError, match=r"F must be symmetric"):
+        lyap.solve_schur(Q)
+    X = lyap.solve(Q + Q.T)
+    np.testing.assert_allclose(X - R @ X @ R.T, Q + Q.T, rtol=0, atol=1e-14)

@@ -26,3 +26,9 @@ def test_isotropic_and_zero_radius() -> None:
 def test_bad_arguments_name_themselves(kw: dict) -> None:
     with pytest.raises(pictl.InvalidParameterError, match=next(iter(kw))):
         pictl.random_loop(3, 1, seed=0, **kw)
+
+
+def test_huge_sizes_are_refused_before_any_allocation() -> None:
+    for n in (10**12, 10**400):
+        with pytest.raises(pictl.AllocationError, match=r"random_loop's T \(n x n\) and V \(n x m\) would need"):
+            pictl.random_loop(n, 1, seed=0)
