@@ -111,13 +111,16 @@ def meet_budgets(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
                  verify_tol: float = 1e-6) -> Result:
     """``result`` if its controller meets every budget exactly; else projected onto them, or ``failed``.
 
+    Every status that claims a controller (``optimal``, ``optimal_inaccurate``, ``local_optimum``)
+    is judged.
+
     The projection is :func:`project_onto_budgets` (violations up to :data:`PROJECT_MAX`, moved by
     a hair towards the least-power controller), and the value is recomputed there: a value that
     falls by more than ``verify_tol * (1 + |value|)`` makes the answer ``failed`` (the point is no
     longer the one whose conditions were checked), and ``optimal`` stays only while the bound is
     within ``verify_tol * (1 + |value|)`` of the new value.
     """
-    if not constraints or result.C is None or result.status not in (Status.OPTIMAL, Status.LOCAL_OPTIMUM):
+    if not constraints or result.C is None or not result.status.ok:
         return result
     C = np.asarray(result.C, dtype=float)
     viol, broken = _broken(loop, constraints, C)

@@ -23,6 +23,7 @@ from solvers._checks import check_problem
 from solvers._registry import available, choose
 from solvers._result import ROUNDING, Result, Status, gap_status
 from solvers._scaling import check_ranges, normalised, rescaled
+from solvers._stationarity import stationary_or_polished
 
 __all__ = ["certified_or_demoted", "maximize", "one_step_relaxation", "with_one_step_bound"]
 
@@ -78,6 +79,7 @@ def maximize(
         return zero_budget(loop, objective, cons, be.name)
     scaled, k = normalised(objective)
     res = rescaled(be.solve(loop, scaled, cons, opts), loop, objective, k)
+    res = stationary_or_polished(loop, objective, cons, res, opts)
     res = certified_or_demoted(meet_budgets(loop, objective, cons, res, getattr(opts, "verify_tol", 1e-6)))
     return with_one_step_bound(loop, objective, cons, res)
 

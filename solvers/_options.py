@@ -150,6 +150,21 @@ class Custom(Check):
         return self.text
 
 
+def parameterization_or_none(name: str, value: Any) -> Any:
+    """``None`` or an object with the ``names`` and ``matrix(theta)`` of a :class:`pictl.Parameterization`.
+
+    Whether a backend can pose it is that backend's question (it needs the loop: a status
+    ``not_supported`` with the reason); a value that is no parameterisation at all (a number, a
+    string) is an ill-typed option.
+    """
+    if value is None or (getattr(value, "names", None) is not None and callable(getattr(value, "matrix", None))):
+        return value
+    raise InvalidParameterError(
+        f"{name} must be a parameterisation of the controller (an object with names and matrix(theta), for "
+        f"example pictl.Rotation() or pictl.FullMatrix(m, n)) or None, got {value!r:.60}"
+    )
+
+
 def option(default: Any, doc: str, check: Check) -> Any:
     """A dataclass field of an ``Options`` class, with its documentation and its check.
 

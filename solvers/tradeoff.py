@@ -59,7 +59,8 @@ from solvers.convex.routes import takes_start
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
-__all__ = ["Tradeoff", "tradeoff", "minimum_budget", "default_levels", "MAX_LEVELS", "FIRST_FRACTION"]
+__all__ = ["Tradeoff", "tradeoff", "minimum_budget", "default_levels", "MAX_LEVELS", "FIRST_FRACTION",
+           "TRADEOFF_BACKENDS"]
 
 Array = NDArray[np.float64]
 
@@ -388,6 +389,10 @@ def _warm_options(loop: LinearLoop, objective: pictl.Objective, cons: list[pictl
     return opts
 
 
+#: The backends a trade-off curve runs on (the branch and bound needs a parameterisation and a box).
+TRADEOFF_BACKENDS = ("auto", "casadi", "cvxpy")
+
+
 def tradeoff(
     loop: LinearLoop,
     term: Term,
@@ -446,6 +451,9 @@ def tradeoff(
     tau = check_tau(tau)
     if not isinstance(warm_start, (bool, np.bool_)):
         raise InvalidParameterError(f"warm_start must be True or False, got {warm_start!r:.40}")
+    if not isinstance(backend, str) or backend not in TRADEOFF_BACKENDS:
+        raise InvalidParameterError(f"backend must be one of {', '.join(map(repr, TRADEOFF_BACKENDS))} (a budget "
+                                    f"curve over the full controller), got {backend!r:.40}")
     lv = _check_levels(levels)
     minimum: float | None
     if isinstance(lv, int):

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pictl import InvalidParameterError
-from solvers._options import Custom, Flag, Integer, Real, option
+from solvers._options import Custom, Flag, Integer, Real, option, parameterization_or_none
 
 __all__ = ["MAX_DIM", "MAX_GRID_POINTS", "BnbOptions", "check_box"]
 
@@ -51,11 +51,6 @@ def check_box(name: str, value: Any) -> tuple[tuple[str, float, float], ...]:
     return tuple(out)
 
 
-def _any(name: str, value: Any) -> Any:
-    """Checked by the backend (it needs the loop)."""
-    return value
-
-
 @dataclass(frozen=True)
 class BnbOptions:
     """Options of the branch-and-bound backend.
@@ -81,7 +76,8 @@ class BnbOptions:
     """
 
     parameterization: Any = option(None, "pictl.Rotation, pictl.FullMatrix (m n <= 3) or an object with "
-                                         "deviation_bound (required)", Custom(_any, "a parameterisation"))
+                                         "deviation_bound (required)",
+                                   Custom(parameterization_or_none, "a parameterisation"))
     box: tuple[tuple[str, float, float], ...] = option(
         (), "dict parameter -> (lo, hi), finite lo <= hi (required)", Custom(check_box, "a dict name -> (lo, hi)"))
     tol: float = option(1e-9, "certification tolerance (> 0, default 1e-9)", Real(positive=True))

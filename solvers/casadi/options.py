@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pictl import InvalidParameterError
-from solvers._options import C_INT_MAX, Check, Choice, Custom, Flag, Integer, Real, option
+from solvers._options import C_INT_MAX, Check, Choice, Custom, Flag, Integer, Real, option, parameterization_or_none
 from solvers.casadi.routes import AUTO_CSPACE_N
 
 __all__ = ["IPOPT_OPTIONS", "MAX_STARTS", "CasadiOptions", "ipopt_settings"]
@@ -146,11 +146,6 @@ def _check_mapping(name: str, value: Any) -> Any:
     return value
 
 
-def _any(name: str, value: Any) -> Any:
-    """Checked by :func:`solvers.casadi.problem.make_controller` (it needs the loop)."""
-    return value
-
-
 @dataclass(frozen=True)
 class CasadiOptions:
     """Options of the CasADi backend (``solvers.maximize(..., backend="casadi", **options)``).
@@ -197,7 +192,7 @@ class CasadiOptions:
                                       Custom(_check_initial, "a list of starting controllers"))
     return_all: bool = option(False, "bool: list every distinct local optimum in Result.local_optima", Flag())
     parameterization: Any = option(None, "pictl.Rotation, pictl.FullMatrix or an object with casadi_matrix",
-                                   Custom(_any, "a parameterisation"))
+                                   Custom(parameterization_or_none, "a parameterisation"))
     bounds: Any = option(None, "dict name -> (lo, hi) on controller parameters",
                          Custom(_check_mapping, "a dict name -> (lo, hi)"))
     fixed: Any = option(None, "dict name -> value: parameters held fixed", Custom(_check_mapping, "a dict"))

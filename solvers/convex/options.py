@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pictl.checks import as_matrix
-from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option
+from solvers._options import C_INT_MAX, Choice, Custom, Flag, Integer, Real, option, parameterization_or_none
 
 __all__ = ["PARAMETERIZATION_MESSAGE", "ConvexOptions"]
 
@@ -14,11 +14,6 @@ __all__ = ["PARAMETERIZATION_MESSAGE", "ConvexOptions"]
 def _initial(name: str, value: Any) -> Any:
     """None, or a finite real matrix (its shape is checked against the loop when the route runs)."""
     return None if value is None else as_matrix(name, value)
-
-
-def _no_parameterization(name: str, value: Any) -> Any:
-    """Any value passes here; :meth:`ConvexBackend.can_pose` explains why it cannot be used."""
-    return value
 
 
 #: Why the convex route does not take ``parameterization=`` (the front door's ``auto`` then picks CasADi).
@@ -94,5 +89,5 @@ class ConvexOptions:
     verbose: bool = option(False, "bool (default False): solver output (Newton iterations or the conic log)", Flag())
     parameterization: Any = option(
         None, "None only: the convex route optimises over the full C (use backend='casadi' for C(theta))",
-        Custom(_no_parameterization, "None"),
+        Custom(parameterization_or_none, "None"),
     )

@@ -297,14 +297,20 @@ def test_motor_relaxation_bounds_every_exact_value() -> None:
     lifted = solvers.maximize(loop, obj, "cvxpy", polish=False)
     lmi = solvers.maximize(loop, obj, "cvxpy", relaxation="lmi", polish=False)
     for r in (lifted, lmi):
-        assert r.status in (Status.OPTIMAL, Status.LOCAL_OPTIMUM), r.message
         check_contract(loop, obj, r)
         assert r.bound >= r.value - 1e-6
         assert r.stats["gap"] == pytest.approx(r.bound - r.value)
     assert lifted.bound <= lmi.bound + 1e-6  # the lifted relaxation is the tighter one
     # on this loop it is tight: the minimum-motor-power Gram completion of its Sigma attains it
-    assert lifted.status is Status.OPTIMAL and lmi.status is Status.LOCAL_OPTIMUM
-    assert lmi.bound - lmi.value > 1e-3 and "not tight" in lmi.message
+    assert lifted.status is Status.OPTIMAL, lifted.message
+    # the LMI's is not, and its unpolished candidate is not stationary (it was called a local optimum)
+    assert lmi.status is Status.FAILED and lmi.bound - lmi.value > 1e-3 and "not tight" in lmi.message
+    assert lmi.message.endswith("do not hold at the returned controller: KKT residual 1.19 (tolerance 1.3e-06) "
+                                "(not polished: polish=False)")
+    # polished (the default), the candidate climbs to where a Stein dual point closes the gap
+    polished = solvers.maximize(loop, obj, "cvxpy", relaxation="lmi")
+    assert polished.status is Status.OPTIMAL and polished.route == "lmi+clarabel+cspace", polished.message
+    assert polished.value == pytest.approx(0.5266160595545, rel=1e-9) and polished.value >= lifted.value > lmi.value
     found = local_values(loop, obj, starts=4, seed=5)
     assert max(found) <= lifted.bound + 1e-6
     assert max(found) <= lmi.bound + 1e-6

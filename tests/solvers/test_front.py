@@ -274,7 +274,9 @@ def test_projection_takes_the_crossing_nearest_to_the_answer() -> None:
         warnings.simplefilter("ignore", pictl.AccuracyWarning)  # the loop sits at spectral radius 0.99998
         r = solvers.maximize(loop, K, "cvxpy", constraints=[budget])
         raw = solvers.maximize(loop, K, "cvxpy", constraints=[budget], polish=False)
-    assert r.status is raw.status is solvers.Status.LOCAL_OPTIMUM, (r.message, raw.message)
+    assert r.status is solvers.Status.LOCAL_OPTIMUM, r.message
+    # unpolished, the candidate is no stationary point (KKT residual 883): not a local optimum
+    assert raw.status is solvers.Status.FAILED and "(not polished: polish=False)" in raw.message, raw.message
     assert r.route == "lifted+clarabel+cspace" and raw.route == "lifted+clarabel"
     assert budget.value(loop, r.C) <= budget.limit
     assert r.value > raw.value and r.value == pytest.approx(14.40938684987, rel=1e-9)
@@ -287,9 +289,11 @@ def test_projection_takes_the_crossing_nearest_to_the_answer() -> None:
 
 
 def test_two_binding_budgets_keep_a_feasible_candidate() -> None:
-    """With both budgets binding, the least-power controller of one breaks the other, so a polished
-    end point past a budget by 5.7e-16 cannot be projected: the feasible candidate stays (the answer
-    was failed)."""
+    """With both budgets binding, the least-power controller of one breaks the other, so the motor
+    route's polished end point past a budget by 5.7e-16 cannot be projected (the answer was failed).
+    The feasible candidate it kept, -3.37593 and called a local optimum, is no stationary point (KKT
+    residual 0.371): the front door's check polishes it by SLSQP to -3.22149649, where the bound's
+    gap closes."""
     loop = pictl.random_loop(8, 8, seed=0, spectral_radius=0.5)
     K = pictl.PI() - 0.3 * pictl.StatePower()
     free = solvers.maximize(loop, K, "cvxpy")
@@ -297,8 +301,10 @@ def test_two_binding_budgets_keep_a_feasible_candidate() -> None:
     cons = [pictl.StatePower() <= 0.8 * Ps, pictl.MotorPower() <= 0.8 * Pm]
     r = solvers.maximize(loop, K, "cvxpy", constraints=cons)
     raw = solvers.maximize(loop, K, "cvxpy", constraints=cons, polish=False)
-    assert r.status is raw.status is solvers.Status.LOCAL_OPTIMUM, r.message
-    assert r.value == raw.value and r.value == pytest.approx(-3.375932329572, rel=1e-9)
+    assert r.status is solvers.Status.OPTIMAL and r.route == "lifted+clarabel+cspace", r.message
+    assert r.value == pytest.approx(-3.221496494937, rel=1e-9) and r.bound - r.value <= 1e-6 * abs(r.bound)
+    assert raw.status is solvers.Status.FAILED and raw.value == pytest.approx(-3.375932329572, rel=1e-9)
+    assert "KKT residual 0.371" in raw.message, raw.message
     for b in cons:
         assert b.value(loop, r.C) <= b.limit
 
@@ -330,3 +336,15 @@ def test_a_hair_over_the_budget_is_projected_onto_it() -> None:
     assert "projected onto the budget MotorPower() <= 0.001 (the solver's answer broke it by 4.9e-08" in r.message
     assert r.value == pytest.approx(K.value(loop, r.C), rel=1e-15)
     assert r.bound - r.value <= 1e-6 * (1 + abs(r.value))
+
+
+def test_an_inaccurate_optimum_meets_the_budget_exactly() -> None:
+    """``optimal_inaccurate`` is judged by the budget guard too: it broke MotorPower() <= 0.00621 by
+    4.3e-6 (relative) without a word, and the trade-off curve's powers rose above their levels."""
+    loop = pictl.random_loop(2, 1, seed=473538988, spectral_radius=0.6658947578947357)
+    budget = pictl.MotorPower() <= 0.0062149676017065995
+    r = solvers.maximize(loop, pictl.PI(), "cvxpy", constraints=[budget])
+    assert r.status is solvers.Status.OPTIMAL_INACCURATE and budget.value(loop, r.C) <= budget.limit
+    assert "projected onto the budget MotorPower() <= 0.00621497 (the solver's answer broke it by 4.3e-06" in r.message
+    curve = solvers.tradeoff(loop, pictl.MotorPower(), levels=6)
+    assert np.all(curve.powers <= curve.levels)

@@ -93,3 +93,21 @@ def test_the_size_thresholds_are_quoted_where_they_are_explained() -> None:
     assert f"at most {AUTO_CSPACE_ROWS} equality rows" in readme
     assert f"n = {AUTO_CSPACE_N}" in (CasadiOptions.__doc__ or "") and f"n = {AUTO_CSPACE_N}" in (solvers.__doc__ or "")
     assert f"up to n = {AUTO_CSPACE_N}" in readme
+
+
+@pytest.mark.parametrize("backend", ["casadi", "cvxpy", "bnb"])
+@pytest.mark.parametrize("bad", [3, "x", np.eye(2)])
+def test_a_value_that_is_no_parameterization_is_an_ill_typed_option(backend: str, bad: object) -> None:
+    """A number or a string is no parameterisation: InvalidParameterError (it came back as not_supported)."""
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    extra = {"box": {"c": (0.0, 0.5)}} if backend == "bnb" else {}
+    with pytest.raises(pictl.InvalidParameterError, match="parameterization must be a parameterisation of the "
+                                                          "controller"):
+        solvers.maximize(loop, K, backend, parameterization=bad, **extra)
+
+
+def test_a_real_parameterization_the_backend_cannot_pose_is_a_status() -> None:
+    loop = pictl.random_loop(3, 2, seed=0, spectral_radius=0.8)
+    r = solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "cvxpy", parameterization=pictl.FullMatrix(2, 3))
+    assert r.status is solvers.Status.NOT_SUPPORTED and "cannot restrict C to" in r.message

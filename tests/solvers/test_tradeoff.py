@@ -227,3 +227,11 @@ def test_plot_draws_on_a_given_axes_from_the_least_power_point() -> None:
     assert labels == [line.get_label() for line in ax.lines]  # every legend entry is a drawn line
     assert labels[-1] == "infeasible budget" and labels[0] == r"max PI$_{1}$ s.t. $\mathrm{tr}\,\Sigma \leq P$"
     assert ax.get_xlabel() == r"budget $P$ on $\mathrm{tr}\,\Sigma$"
+
+
+def test_tradeoff_refuses_a_backend_that_cannot_draw_a_curve() -> None:
+    """The branch and bound needs a parameterisation and a box: every point came back not_supported."""
+    loop = pictl.random_loop(3, 2, seed=0, spectral_radius=0.8)
+    for backend in ("bnb", "ipopt", 3):
+        with pytest.raises(pictl.InvalidParameterError, match=r"backend must be one of 'auto', 'casadi', 'cvxpy'"):
+            solvers.tradeoff(loop, pictl.StatePower(), levels=2, backend=backend)  # type: ignore[arg-type]
