@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -411,6 +414,37 @@ def check_int(name: str, value: object, minimum: int | None) -> int:
     if minimum is not None and out < minimum:
         raise InvalidParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return out
+
+
+def check_parameterization(value: object, name: str = "parameterization",
+                           needs: tuple[str, ...] = ("matrix",)) -> Any:
+    """``value`` if it is a controller parameterisation (:class:`pictl.Parameterization`), else an error.
+
+    Raises :class:`InvalidParameterError` naming ``name`` otherwise.
+
+    A parameterisation has ``names`` and the methods in ``needs`` (``matrix(theta)`` by default;
+    gradients over theta need ``check_params`` and ``jacobian`` too).
+    """
+    if getattr(value, "names", None) is None or not all(callable(getattr(value, m, None)) for m in needs):
+        raise InvalidParameterError(
+            f"{name} must be a parameterisation of the controller (an object with names and "
+            f"{', '.join(f'{m}(theta)' for m in needs)}, for example pictl.Rotation() or pictl.FullMatrix(m, n)), "
+            f"got {value!r:.60}"
+        )
+    return value
+
+
+def check_file_path(path: object, name: str = "path") -> Path:
+    """``path`` as a :class:`pathlib.Path` naming a file to write, or :class:`InvalidParameterError`.
+
+    A ``str`` or ``os.PathLike`` that is not empty, not ``"."`` and not an existing directory.
+    """
+    if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
+        raise InvalidParameterError(f"{name} must be a file name (str or os.PathLike), got {path!r:.60}")
+    p = Path(path)
+    if p.is_dir():
+        raise InvalidParameterError(f"{name} must be a file name, but {str(p)!r} is a directory")
+    return p
 
 
 def check_allocation(what: str, entries: int, limit: int = MAX_ELEMENTS) -> None:

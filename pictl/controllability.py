@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from pictl._errors import InvalidParameterError
 from pictl._lazy import sla
 from pictl.loop import LinearLoop, check_loop
 from pictl.lyapunov import spectral_radius
@@ -50,6 +51,8 @@ def uncontrollable_modes(loop: LinearLoop, *, unstable_only: bool = False) -> ND
         The uncontrollable eigenvalues (empty when there are none).
     """
     loop = check_loop(loop)
+    if not isinstance(unstable_only, (bool, np.bool_)):
+        raise InvalidParameterError(f"unstable_only must be True or False, got {unstable_only!r:.40}")
     T, V = loop.T, loop.V
     n = T.shape[0]
     scale = max(1.0, float(np.linalg.norm(T, 2)), float(np.linalg.norm(V, 2)))

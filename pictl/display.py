@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from pictl._errors import InvalidParameterError
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
 
@@ -112,8 +114,15 @@ def html_table(title: str, headers: Sequence[str], rows: Sequence[Sequence[objec
 
 
 def new_axes(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.2)) -> Axes:
-    """``ax``, or the Axes of a new ``pyplot`` figure of ``figsize`` inches when ``ax`` is None."""
+    """``ax``, or the Axes of a new ``pyplot`` figure of ``figsize`` inches when ``ax`` is None.
+
+    Raises :class:`pictl.InvalidParameterError` when ``ax`` is neither None nor a matplotlib Axes.
+    """
     if ax is not None:
+        from matplotlib.axes import Axes as _Axes  # lazy: pictl imports matplotlib only to plot
+
+        if not isinstance(ax, _Axes):
+            raise InvalidParameterError(f"ax must be a matplotlib Axes or None, got {type(ax).__name__}")
         return ax
     import matplotlib.pyplot as plt
 

@@ -102,8 +102,13 @@ class LoopEvaluation:
         bool
             ``loop`` is this evaluation's loop object and ``C`` equals its controller entry by entry.
         """
-        C = np.asarray(C)
-        return self.loop is loop and C.shape == self.C.shape and bool(np.array_equal(self.C, C))
+        if self.loop is not loop:
+            return False
+        try:
+            C = np.asarray(C, dtype=float)
+        except (TypeError, ValueError):  # ragged, strings: not this controller
+            return False
+        return C.shape == self.C.shape and bool(np.array_equal(self.C, C))
 
     @property
     def pi_rate(self) -> float | None:
@@ -341,6 +346,8 @@ def evaluate(loop: LinearLoop, C: ArrayLike, tau: int = 1, *, reuse: LoopEvaluat
     -------
     LoopEvaluation
     """
+    if reuse is not None and not isinstance(reuse, LoopEvaluation):
+        raise InvalidParameterError(f"reuse must be a pictl.LoopEvaluation or None, got {type(reuse).__name__}")
     if reuse is not None and reuse.tau == tau and reuse.is_at(loop, C):
         return reuse
     return LoopEvaluation(loop, C, tau)

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, ShapeError
-from pictl.checks import as_matrix
+from pictl.checks import as_matrix, as_real_array
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 
@@ -108,6 +108,11 @@ class HessianAtPoint:
     """
 
     def __init__(self, objective: _Differentiable, ev: LoopEvaluation) -> None:
+        if not callable(getattr(objective, "_contribute", None)):
+            raise InvalidParameterError(f"objective must be a pictl objective, got {type(objective).__name__}")
+        if not isinstance(ev, LoopEvaluation):
+            raise InvalidParameterError(f"ev must be a pictl.LoopEvaluation (pictl.evaluate(loop, C)), got "
+                                        f"{type(ev).__name__}")
         self.ev = ev
         val, sb, rb, cb = objective._contribute(ev, True)
         self.value = float(val)
@@ -255,7 +260,7 @@ def parameter_product(
             "Hessian over its parameters needs (the derivative of dC/dtheta along dtheta)"
         )
     J: Array = np.asarray(controller.jacobian(theta), dtype=np.float64)
-    v: Array = np.asarray(dtheta, dtype=np.float64).reshape(-1)
+    v: Array = as_real_array("dtheta", dtheta).reshape(-1)
     if v.shape != (J.shape[0],):
         raise ShapeError(f"dtheta must have {J.shape[0]} entries, got {v.size}")
     dC = np.einsum("p,pij->ij", v, J)

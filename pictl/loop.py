@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError, ShapeError, SingularNoiseError
+from pictl._errors import InvalidParameterError, NonFiniteError, ShapeError, SingularNoiseError
 from pictl._statespace import loop_dt, read_statespace, to_statespace
-from pictl.checks import as_matrix, check_covariance, noise_scale
+from pictl.checks import MAX_ABS, as_matrix, check_covariance, noise_scale
 from pictl.discretization import check_dt, zoh_discretize
 from pictl.display import html_fields
 from pictl.stability import spectral_radius
@@ -106,6 +106,12 @@ class LinearLoop:
         # Scale-free test: the PI does not depend on the noise scale, so D is judged after
         # normalising it by a power of two (exact); ln det D adds n ln(scale) back.
         scale = float(noise_scale(D))
+        if not float(np.max(np.abs(D))) <= MAX_ABS:  # each of V Sk V^T and Sr within range, their sum not
+            raise NonFiniteError(
+                f"noise covariance D = V Sk V^T + Sr has an entry of magnitude {float(np.max(np.abs(D))):.3g} > "
+                f"{MAX_ABS:g}: products of such entries overflow. The predictive information does not depend on "
+                "the noise scale: multiply sensor_noise and motor_noise by a common factor"
+            )
         if not scale >= _MIN_NOISE_SCALE:
             raise SingularNoiseError(
                 f"noise covariance D = V Sk V^T + Sr has scale {float(np.max(np.abs(D))):.3g} (largest entry), "

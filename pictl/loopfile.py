@@ -171,6 +171,8 @@ def loads_loop(text: str, source: str | os.PathLike[str] = "<string>") -> LoopSp
 
     See :func:`load_loop`.
     """
+    if not isinstance(source, (str, os.PathLike)):
+        raise LoopFileError(f"source must name the text (a str or os.PathLike), got {describe(source)}")
     src = Path(source)
     if not isinstance(text, str):
         raise LoopFileError(f"{src}: expected the TOML text as a str, got {describe(text)}")

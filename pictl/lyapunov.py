@@ -333,6 +333,8 @@ class SchurLyapunov:
         Until :attr:`S` is formed and for ``k < n`` this is ``((A U^T) R) U``: three k x n x n
         products instead of the two n x n x n ones that form ``S``.
         """
+        if type(A) is not np.ndarray or A.dtype != np.float64 or A.ndim != 2 or A.shape[1] != self.n:
+            A = as_matrix("A", A, None, self.n)
         if self._S is not None or A.shape[0] >= self.n:
             return A @ self.S
         return ((A @ self.U.T) @ self.R) @ self.U

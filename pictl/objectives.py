@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
 from pictl._lazy import sla
-from pictl.checks import check_nonnegative, check_tau
+from pictl.checks import check_nonnegative, check_parameterization, check_tau
 from pictl.controllers import Parameterization
 from pictl.evaluation import LoopEvaluation
 from pictl.hessian import (
@@ -71,6 +71,14 @@ def _check_weight(w: object) -> float:
     if not ok:
         raise InvalidParameterError(f"objective weights must be finite real numbers, got {w!r:.40}")
     return float(w)  # type: ignore[arg-type]
+
+
+def _evaluation(ev: object) -> LoopEvaluation:
+    """``ev`` if it is a :class:`LoopEvaluation`, else :class:`InvalidParameterError`."""
+    if not isinstance(ev, LoopEvaluation):
+        raise InvalidParameterError(f"ev must be a pictl.LoopEvaluation (pictl.evaluate(loop, C)), got "
+                                    f"{type(ev).__name__}")
+    return ev
 
 
 class Objective(ABC):
@@ -121,7 +129,7 @@ class Objective(ABC):
 
     def evaluate(self, ev: LoopEvaluation) -> float:
         """Value on a precomputed :class:`LoopEvaluation`."""
-        return float(self._contribute(ev, False)[0])
+        return float(self._contribute(_evaluation(ev), False)[0])
 
     def value_and_gradient(self, loop: LinearLoop, C: ArrayLike) -> tuple[float, Array]:
         """Exact value and gradient ``dK/dC`` in one pass.
@@ -165,6 +173,7 @@ class Objective(ABC):
             (about 1e-14 relative): an evaluation whose Schur factor ``S`` has been formed (for
             Hessian-vector products) multiplies by it, a fresh one by ``U^T R U`` in factored form.
         """
+        ev = _evaluation(ev)
         val, sb, rb, cb = self._contribute(ev, True)
         return float(val), ev.gradient_C(sb, rb, cb)
 
@@ -198,6 +207,7 @@ class Objective(ABC):
         gradient : ndarray, shape (p,)
             ``sum_ij dK/dC_ij dC_ij/dtheta_p`` (chain rule through the exact ``dK/dC``).
         """
+        check_parameterization(controller, "controller", ("check_params", "matrix", "jacobian"))
         theta = controller.check_params(theta)
         val, g = self.value_and_gradient(loop, controller.matrix(theta))
         J = controller.jacobian(theta)
@@ -298,6 +308,7 @@ class Objective(ABC):
         ShapeError
             ``dtheta`` has the wrong size.
         """
+        check_parameterization(controller, "controller", ("check_params", "matrix", "jacobian"))
         theta = controller.check_params(theta)
         hess = self.hessian_at(loop, controller.matrix(theta))
         return parameter_product(hess, controller, theta, dtheta)

@@ -18,6 +18,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from pictl._errors import InvalidParameterError
+from pictl.checks import check_int, check_real, check_tau
+
 if TYPE_CHECKING:  # pragma: no cover - the terms name their kind (Term.kind), so nothing is imported
     from pictl.objectives import Objective, Term
 
@@ -62,7 +65,12 @@ class Weights:
     outside_convex: tuple[Term, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "pi", types.MappingProxyType(dict(self.pi)))
+        if not isinstance(self.pi, Mapping):
+            raise InvalidParameterError(f"Weights: pi must be a mapping lead time -> weight, got {self.pi!r:.40}")
+        pi = {check_tau(tau): check_real(f"Weights: pi[{tau!r:.20}]", w) for tau, w in self.pi.items()}
+        object.__setattr__(self, "pi", types.MappingProxyType(pi))
+        for name in ("state", "motor", "decay"):
+            object.__setattr__(self, name, check_real(f"Weights: {name}", getattr(self, name)))
 
     def __hash__(self) -> int:
         return hash((tuple(self.pi.items()), self.state, self.motor, self.decay, self.unknown, self.outside_convex))
@@ -105,7 +113,7 @@ class Weights:
         -------
         tuple of float
         """
-        top = self.tau_max if tau_max is None else tau_max
+        top = self.tau_max if tau_max is None else check_int("tau_max", tau_max, 0)
         return tuple(float(self.pi.get(tau, 0.0)) for tau in range(1, top + 1))
 
     # -- the sign rule and the convex route -----------------------------------------------------

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pictl import InvalidParameterError, LinearLoop, Objective
+from pictl.checks import check_int
 from pictl.display import html_fields, log_time_axis, new_axes, repr_fields
 from pictl.learning import (
     FixedPoint,
@@ -182,8 +183,9 @@ class CrossCheck:
         """
         if self.problem is None:
             raise InvalidParameterError("this CrossCheck carries no problem to re-run (it was built by hand)")
+        points = check_int("points", points, 0)
         loop, rule, objective, start = self.problem
-        n_steps = max(200, self.fixed_point.steps) if steps is None else int(steps)
+        n_steps = max(200, self.fixed_point.steps) if steps is None else check_int("steps", steps, 1)
         path = expected_path(rule, loop, start, n_steps, record_every=max(1, n_steps // 400))
         K = np.array([objective.value(loop, C) for C in path.C])
         ax = new_axes(ax)

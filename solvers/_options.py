@@ -19,6 +19,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from pictl import InvalidParameterError
+from pictl.checks import check_parameterization
 
 __all__ = [
     "choices_of",
@@ -151,18 +152,13 @@ class Custom(Check):
 
 
 def parameterization_or_none(name: str, value: Any) -> Any:
-    """``None`` or an object with the ``names`` and ``matrix(theta)`` of a :class:`pictl.Parameterization`.
+    """``None`` or a parameterisation (:func:`pictl.checks.check_parameterization`: ``names`` and ``matrix(theta)``).
 
     Whether a backend can pose it is that backend's question (it needs the loop: a status
     ``not_supported`` with the reason); a value that is no parameterisation at all (a number, a
     string) is an ill-typed option.
     """
-    if value is None or (getattr(value, "names", None) is not None and callable(getattr(value, "matrix", None))):
-        return value
-    raise InvalidParameterError(
-        f"{name} must be a parameterisation of the controller (an object with names and matrix(theta), for "
-        f"example pictl.Rotation() or pictl.FullMatrix(m, n)) or None, got {value!r:.60}"
-    )
+    return None if value is None else check_parameterization(value, name)
 
 
 def option(default: Any, doc: str, check: Check) -> Any:

@@ -48,6 +48,7 @@ from pictl.loop import check_loop
 from pictl.lyapunov import stationary_covariance
 from solvers._crosscheck_result import Conclusion, CrossCheck, rel_distance
 from solvers._front import maximize
+from solvers._options import parameterization_or_none
 from solvers._result import Result, Status
 
 __all__ = ["Conclusion", "CrossCheck", "crosscheck"]
@@ -265,7 +266,11 @@ def crosscheck(
             raise PictlError(f"rule {rule.name!r} has no paired exact objective: pass objective=")
     if not isinstance(objective, Objective):
         raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
-    par = parameterization if parameterization is not None else getattr(rule, "parameterization", None)
+    if not isinstance(solve_if_undefined, (bool, np.bool_)):
+        raise InvalidParameterError(f"solve_if_undefined must be True or False, got {solve_if_undefined!r:.40}")
+    par = parameterization_or_none("parameterization", parameterization)
+    if par is None:
+        par = getattr(rule, "parameterization", None)
     end = None if time_limit is None else t0 + time_limit
     timings: dict[str, float] = {}
     domain = rule_domain(rule, loop)

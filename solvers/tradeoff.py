@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import pictl
 from pictl import PI, InvalidParameterError, LinearLoop, MotorPower, PictlError, StatePower, Term, UnstableLoopError
-from pictl.checks import as_real_array, check_int, check_positive, check_tau
+from pictl.checks import as_real_array, check_file_path, check_int, check_positive, check_tau
 from pictl.display import cell, html_table, new_axes, text_table
 from pictl.loop import check_loop
 from pictl.records import plain
@@ -229,8 +229,14 @@ class Tradeoff:
         return out
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        """Write ``level, pi, bound, power, status, certified, backend, solve_time`` (one row per level)."""
-        with open(path, "w", newline="", encoding="utf-8") as f:
+        """Write ``level, pi, bound, power, status, certified, backend, solve_time`` (one row per level).
+
+        Raises
+        ------
+        pictl.InvalidParameterError
+            ``path`` is no file name (not a str or os.PathLike, empty, or a directory).
+        """
+        with open(check_file_path(path), "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(["level", "pi", "bound", "power", "status", "certified", "backend", "solve_time"])
             for lv, v, b, p, c, r in zip(self.levels, self.values, self.bounds, self.powers, self.certified,
@@ -287,7 +293,21 @@ class Tradeoff:
         matplotlib Axes
             Its lines: the curve, the certified / not certified markers, the least-power point,
             ``C = 0``, the controllers, the infeasible levels (each only when there is one).
+
+        Raises
+        ------
+        pictl.PictlError
+            A controller of the wrong shape, with non-finite entries or that does not stabilise
+            the loop (the message names its label); ``ax`` not an Axes.
         """
+        if controllers is not None and not isinstance(controllers, Mapping):
+            raise InvalidParameterError(f"controllers must be a mapping label -> C, got {type(controllers).__name__}")
+        given: dict[str, tuple[float, float]] = {}  # the caller's controllers: (power, PI), checked first
+        for label, C in (controllers or {}).items():
+            try:
+                given[str(label)] = (float(self.term.value(self.loop, C)), float(PI(self.tau).value(self.loop, C)))
+            except PictlError as exc:
+                raise type(exc)(f"controllers[{label!r}]: {exc}") from None
         ax = new_axes(ax)
         x, v, b = self.levels, self.values, self.bounds
         order = np.argsort(x)
@@ -322,16 +342,13 @@ class Tradeoff:
             ax.plot(*start[0], "D", color="C0", ms=5, ls="none", zorder=4,
                     label=("$C = 0$" if zero else "least-power controller") + f": P = {start[0][0]:.3g}, "
                     f"PI = {_short(start[0][1])}")
-        marks = dict(controllers or {})
+        marks = dict(given)
         if uncontrolled and not (start and not np.any(C0)):
             if float(np.max(np.abs(np.linalg.eigvals(self.loop.T)))) < 1.0:
-                marks = {"$C = 0$": np.zeros((self.loop.m, self.loop.n)), **marks}
-        for i, (label, C) in enumerate(marks.items()):
-            try:
-                px = float(self.term.value(self.loop, C))
-                py = float(pi.value(self.loop, C))
-            except PictlError:
-                continue
+                zeros = np.zeros((self.loop.m, self.loop.n))
+                marks = {"$C = 0$": (float(self.term.value(self.loop, zeros)), float(pi.value(self.loop, zeros))),
+                         **marks}
+        for i, (label, (px, py)) in enumerate(marks.items()):
             ax.plot([px], [py], marker="*sD^vP"[i % 6], ms=11 if i == 0 else 8, ls="none", color=f"C{i + 1}",
                     mec="black", mew=0.5, label=f"{label}: P = {px:.3g}, PI = {_short(py)}")
         bad = x[~ok]

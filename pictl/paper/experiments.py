@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl._errors import InvalidParameterError, PictlError
-from pictl.checks import check_allocation, check_real
+from pictl._errors import InvalidParameterError, PictlError, ShapeError
+from pictl.checks import _to_float_array, check_allocation, check_real
 from pictl.controllers import Rotation, rotation
 from pictl.information import predictive_information
 from pictl.learning._checks import check_int, check_nonnegative, check_positive
@@ -81,7 +81,9 @@ def rotation_part(C: Array) -> tuple[Array, Array]:
     For ``C = c U(phi)`` this inverts exactly: ``c = |(C00 + C11, C10 - C01)| / 2``,
     ``phi = atan2(C10 - C01, C00 + C11)``.
     """
-    C = np.asarray(C, dtype=float)
+    C = _to_float_array("C", C)  # NaN entries (a diverged run's record) give NaN
+    if C.ndim < 2 or C.shape[-2:] != (2, 2):
+        raise ShapeError(f"C must be a 2 x 2 controller or a stack (..., 2, 2), got shape {C.shape}")
     x = C[..., 0, 0] + C[..., 1, 1]
     y = C[..., 1, 0] - C[..., 0, 1]
     return 0.5 * np.hypot(x, y), np.arctan2(y, x)
@@ -434,8 +436,8 @@ def sec6_learning(
     seed = check_int("seed", seed, 0)
     r = eq29(eps, lam)
     s2 = check_positive("sigma2", sigma2)
-    if mode not in ("expected", "online"):
-        raise InvalidParameterError(f"mode must be 'expected' or 'online', got {mode!r}")
+    if not isinstance(mode, str) or mode not in ("expected", "online"):
+        raise InvalidParameterError(f"mode must be 'expected' or 'online', got {mode!r:.40}")
     rng = np.random.default_rng(seed)
     T = rng.standard_normal((n, n))
     T *= 0.5 / np.linalg.norm(T, 2)

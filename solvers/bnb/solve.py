@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from pictl import Budget, InvalidParameterError, LinearLoop, Objective, PictlError, UnstableLoopError
+from pictl import Budget, InvalidParameterError, LinearLoop, Objective, PictlError, ShapeError, UnstableLoopError
 from solvers._checks import check_problem
 from solvers._result import LocalOptimum, Result, Status, gap_status, tolerance
 from solvers.bnb.backend import BnbBackend, objective_weights
@@ -45,6 +45,10 @@ def _box(loop: LinearLoop, par: Any, opts: BnbOptions) -> tuple[np.ndarray, np.n
     box = ", ".join(f"{n}: [{a:g}, {b:g}]" for n, a, b in zip(names, lo, hi, strict=True))
     corners = [0.5 * (lo + hi)] + [np.where(np.array(bits, dtype=bool), hi, lo)
                                    for bits in np.ndindex(*(2,) * len(names))]
+    shape = np.shape(par.matrix(corners[0]))
+    if shape != (loop.m, loop.n):
+        raise ShapeError(f"parameterization {par!r:.60} gives a controller of shape {shape}; this loop needs C of "
+                         f"shape ({loop.m}, {loop.n})")
     for theta in corners:
         R = loop.T + loop.V @ par.matrix(theta)
         rho = float(np.max(np.abs(np.linalg.eigvals(R))))

@@ -17,7 +17,7 @@ import numpy as np
 
 from pictl import InvalidParameterError
 from solvers._options import C_INT_MAX, Check, Choice, Custom, Flag, Integer, Real, option, parameterization_or_none
-from solvers.casadi.routes import AUTO_CSPACE_N
+from solvers.casadi.routes import AUTO_CSPACE_N, AUTO_CSPACE_TAU
 
 __all__ = ["IPOPT_OPTIONS", "MAX_STARTS", "CasadiOptions", "ipopt_settings"]
 
@@ -182,8 +182,8 @@ class CasadiOptions:
         Hessians (route ``"ipopt"``). ``cspace``: only C, pictl's exact values and gradients
         through CasADi callbacks, a limited-memory Hessian, a presolve by the local routes over C
         (with budgets too; route ``"ipopt-cspace"``); it needs the full C without bounds. ``auto``
-        (default): lifted up to n = 24 sensors, controller space above (measured in
-        bench/bench_scale.py).
+        (default): lifted up to n = 24 sensors and lead time tau = 16, controller space above
+        (measured in bench/bench_scale.py and at n = 2; the lifted NLP is not built beyond tau = 128).
     """
 
     starts: int = option(8, "total number of starts (int >= 1, default 8)", Integer(1, MAX_STARTS))
@@ -205,7 +205,8 @@ class CasadiOptions:
     verbose: bool = option(False, "bool: let IPOPT print its iterations", Flag())
     warm: bool = option(False, "bool: warm-start mode (starts close to an optimum)", Flag())
     method: str = option(
-        "auto", f"'auto' (default: 'lifted' for n <= {AUTO_CSPACE_N}, else 'cspace'), 'lifted' or 'cspace'",
+        "auto", f"'auto' (default: 'lifted' for n <= {AUTO_CSPACE_N} and tau <= {AUTO_CSPACE_TAU}, else 'cspace'), "
+        "'lifted' or 'cspace'",
         Choice(("auto", "lifted", "cspace")),
     )
 

@@ -95,7 +95,7 @@ from solvers.casadi.problem import (
     unsupported_budget,
     unsupported_term,
 )
-from solvers.casadi.routes import use_cspace
+from solvers.casadi.routes import LIFTED_MAX_TAU, use_cspace
 from solvers.casadi.run import run_start
 
 __all__ = ["solve"]
@@ -173,8 +173,13 @@ def solve(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...
             "is not reachable through V, PBH test), so no stationary covariance exists (Eq. 13)",
         )
 
-    if use_cspace(loop, ctrl, opts):  # the one decision by size (solvers/casadi/routes.py)
+    if use_cspace(loop, ctrl, opts, weights.tau_max):  # the one decision by size (solvers/casadi/routes.py)
         return solve_in_cspace(loop, objective, constraints, opts, user_starts, t0)
+    if weights.tau_max > LIFTED_MAX_TAU:
+        return early(Status.NOT_SUPPORTED, (
+            f"the lifted NLP unrolls tau steps of the loop, and tau = {weights.tau_max} is beyond {LIFTED_MAX_TAU}; "
+            "over the full C without bounds (method='cspace' or 'auto') any tau is solved with pictl's exact "
+            "gradient"))
 
     # -- starts ------------------------------------------------------------------------------------
     rho_max = start_radius(loop)

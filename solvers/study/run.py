@@ -24,8 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pictl import InvalidParameterError
-from pictl.checks import check_nonnegative
+from pictl.checks import check_nonnegative, check_positive
 from pictl.display import RunProgress, cell, html_table, text_table
 from solvers._result import Result, Status
 from solvers.study.store import Store, outcome, result_row, summarize
@@ -298,9 +300,18 @@ def sweep(
         raise InvalidParameterError(f"workers must be an integer >= 1, got {workers!r:.40}")
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1):
         raise InvalidParameterError(f"chunk_size must be an integer >= 1, got {chunk_size!r:.40}")
-    if scheduler is not None and not isinstance(scheduler, str):
-        raise InvalidParameterError(f"scheduler must be an address string or None, got {type(scheduler).__name__}")
+    if scheduler is not None and not (isinstance(scheduler, str) and (scheduler == SYNCHRONOUS or "://" in scheduler)):
+        raise InvalidParameterError(f"scheduler must be None, {SYNCHRONOUS!r} or a scheduler address such as "
+                                    f"'tcp://host:8786', got {scheduler!r:.60}")
+    if not isinstance(progress, (bool, np.bool_)):
+        raise InvalidParameterError(f"progress must be True or False, got {progress!r:.40}")
+    if out is not None and (not isinstance(out, (str, os.PathLike)) or str(out) == ""):
+        raise InvalidParameterError(f"out must be a directory name (str or os.PathLike) or None, got {out!r:.60}")
     save_every = check_nonnegative("save_every", save_every)
+    target_chunk_seconds = check_positive("target_chunk_seconds", target_chunk_seconds)
+    if isinstance(problems, (str, bytes)) or not isinstance(problems, Iterable):
+        raise InvalidParameterError(f"problems must be an iterable of (loop, objective) pairs or tasks, got "
+                                    f"{type(problems).__name__}")
     tasks = [as_task(p, i) for i, p in enumerate(problems)]
     keys = [t.key for t in tasks]
     stats = SweepStats(total=len(tasks))

@@ -24,14 +24,15 @@ import json
 import numbers
 import traceback
 import types
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pictl import InvalidParameterError, LinearLoop, Objective, predictive_information
+from pictl import InvalidParameterError, LinearLoop, Objective, ShapeError, predictive_information
+from pictl.checks import as_matrix, as_real_array, check_tau
 from pictl.learning import simulate
 from solvers._front import maximize
 from solvers._result import Result, Status
@@ -237,6 +238,9 @@ class SolveTask(Task):
             raise InvalidParameterError(
                 f"SolveTask: objective must be a pictl.Objective, got {type(self.objective).__name__}"
             )
+        if isinstance(self.constraints, (str, bytes)) or not isinstance(self.constraints, Iterable):
+            raise InvalidParameterError(f"SolveTask: constraints must be a sequence of pictl.Budget, got "
+                                        f"{type(self.constraints).__name__}")
         object.__setattr__(self, "constraints", tuple(self.constraints))
         object.__setattr__(self, "options", _frozen_options(self.options, "SolveTask options"))
 
@@ -296,7 +300,12 @@ class PITask(Task):
 
     def __post_init__(self) -> None:
         _check_loop(self.loop, "PITask")
-        object.__setattr__(self, "C", np.asarray(self.C, dtype=float))
+        C = as_real_array("PITask: C", self.C)
+        if C.shape[-2:] != (self.loop.m, self.loop.n) or C.ndim not in (2, 3):
+            raise ShapeError(f"PITask: C must have shape ({self.loop.m}, {self.loop.n}) or (k, {self.loop.m}, "
+                             f"{self.loop.n}), got {C.shape}")
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "tau", check_tau(self.tau))
 
     def payload(self) -> dict[str, Any]:
         return {"loop": self.loop, "C": self.C, "tau": self.tau}
@@ -326,7 +335,7 @@ class SimulateTask(Task):
 
     def __post_init__(self) -> None:
         _check_loop(self.loop, "SimulateTask")
-        object.__setattr__(self, "C0", np.asarray(self.C0, dtype=float))
+        object.__setattr__(self, "C0", as_matrix("SimulateTask: C0", self.C0, self.loop.m, self.loop.n))
         object.__setattr__(self, "options", _frozen_options(self.options, "SimulateTask options"))
 
     def payload(self) -> dict[str, Any]:

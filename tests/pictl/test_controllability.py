@@ -35,3 +35,9 @@ def test_unstable_controllable_loop_gets_a_stabilizing_gain(seed: int) -> None:
     C = pictl.stabilizing_controller(loop)
     assert C is not None
     assert pictl.spectral_radius(loop.closed_loop(C)) < 1.0
+
+
+def test_unstable_only_must_be_a_bool() -> None:
+    loop = pictl.random_loop(2, 2, seed=0, spectral_radius=0.5)
+    with pytest.raises(pictl.InvalidParameterError, match="unstable_only must be True or False, got 'no'"):
+        pictl.uncontrollable_modes(loop, unstable_only="no")  # type: ignore[arg-type]

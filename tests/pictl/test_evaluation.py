@@ -129,3 +129,19 @@ def test_evaluate_reuses_an_evaluation_only_where_it_is() -> None:
         assert other is not ev
     assert pictl.evaluate(loop, C, 2, reuse=ev).pi == pytest.approx(pictl.PI(2).value(loop, C), rel=1e-14)
     assert pictl.evaluate(loop, C + 1e-3, reuse=ev).pi == pytest.approx(pictl.PI().value(loop, C + 1e-3), rel=1e-14)
+
+
+def test_evaluation_objects_are_checked() -> None:
+    """A review's fuzz: these gave AttributeError (or numpy's ValueError for a ragged controller)."""
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    ev = pictl.evaluate(loop, np.zeros((2, 2)))
+    for call in (lambda: pictl.PI().evaluate("x"), lambda: pictl.StatePower().value_and_gradient_on(None),
+                 lambda: pictl.HessianAtPoint(pictl.PI(), "x")):
+        with pytest.raises(pictl.InvalidParameterError, match="ev must be a pictl.LoopEvaluation"):
+            call()  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="reuse must be a pictl.LoopEvaluation or None"):
+        pictl.evaluate(loop, np.zeros((2, 2)), reuse="x")  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="objective must be a pictl objective"):
+        pictl.HessianAtPoint("x", ev)  # type: ignore[arg-type]
+    assert not ev.is_at(loop, [[1], [2, 3]]) and not ev.is_at(loop, [[1j, 0], [0, 0]])
+    assert ev.is_at(loop, [[0, 0], [0, 0]])

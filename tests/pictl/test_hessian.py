@@ -148,3 +148,16 @@ def test_a_term_without_second_derivatives_says_so() -> None:
     loop, C = loop_and_controller(2, 3, 1)
     with pytest.raises(pictl.InvalidParameterError, match="second derivatives"):
         HessianAtPoint(Plain() + pictl.PI(), pictl.evaluate(loop, C))
+
+
+def test_parameter_derivatives_check_the_controller_and_direction() -> None:
+    """A string controller gave AttributeError, a string or complex dtheta numpy's errors."""
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = pictl.PI()
+    with pytest.raises(pictl.InvalidParameterError, match="controller must be a parameterisation of the controller"):
+        K.parameter_gradient(loop, "rot", [0.1, 0.2])  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="controller must be a parameterisation"):
+        K.parameter_hessian_vector_product(loop, 3, [0.1, 0.2], [1.0, 0.0])  # type: ignore[arg-type]
+    for bad in ("ab", [1j, 0.0]):
+        with pytest.raises(pictl.ShapeError, match="dtheta must be"):
+            K.parameter_hessian_vector_product(loop, pictl.Rotation(), [0.1, 0.2], bad)  # type: ignore[arg-type]

@@ -184,3 +184,10 @@ def test_subnormal_two_by_two_noise_gives_the_scale_error() -> None:
         pictl.LinearLoop(0.5 * np.eye(2), np.eye(2), 1e-310 * np.eye(2))
     loop = pictl.LinearLoop(0.5 * np.eye(2), np.eye(2), np.eye(2), motor_noise=1e-310 * np.eye(2))
     assert pictl.PI().value(loop, np.zeros((2, 2))) == pytest.approx(-np.log(0.75), rel=1e-15)
+
+
+def test_noise_whose_sum_overflows_the_entry_range_is_refused_at_construction() -> None:
+    """Sr and V Sk V^T each within range, D = 2e100 beyond it: the error came later, naming Q."""
+    msg = r"noise covariance D = V Sk V\^T \+ Sr has an entry of magnitude 2e\+100"
+    with pytest.raises(pictl.NonFiniteError, match=msg):
+        pictl.LinearLoop(0.5 * np.eye(2), np.eye(2, 1), 1e100 * np.eye(2), [[1e100]])

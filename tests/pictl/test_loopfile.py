@@ -388,3 +388,8 @@ def test_dimensions_are_capped_before_the_entries_are_read() -> None:
     wide = "[" + ", ".join(["0.0"] * (MAX_DIMENSION + 1)) + "]"
     with pytest.raises(pictl.LoopFileError, match=rf"w.toml: \[loop\] V: .*at most {MAX_DIMENSION} rows and columns"):
         loads_loop(f"[loop]\nT = [[0.5]]\nV = [{wide}]\nsensor_noise = 1.0\nmotor_noise = 1.0\n", "w.toml")
+
+
+def test_loads_loop_needs_a_source_name() -> None:
+    with pytest.raises(pictl.LoopFileError, match=r"source must name the text \(a str or os.PathLike\)"):
+        loads_loop("x = 1", None)  # type: ignore[arg-type]

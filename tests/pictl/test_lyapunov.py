@@ -372,3 +372,12 @@ def test_schur_lyapunov_refuses_an_asymmetric_right_hand_side() -> None:
         lyap.solve_schur(Q)
     X = lyap.solve(Q + Q.T)
     np.testing.assert_allclose(X - R @ X @ R.T, Q + Q.T, rtol=0, atol=1e-14)
+
+
+def test_times_s_checks_its_argument() -> None:
+    lyap = pictl.SchurLyapunov(0.5 * np.eye(3))
+    with pytest.raises(pictl.ShapeError, match="A must be a real numeric array"):
+        lyap.times_S("abc")  # type: ignore[arg-type]
+    with pytest.raises(pictl.ShapeError, match=r"A must have shape \(any, 3\), got \(4, 2\)"):
+        lyap.times_S(np.zeros((4, 2)))
+    np.testing.assert_allclose(lyap.times_S([[1.0, 0.0, 0.0]]), [[0.5, 0.0, 0.0]], rtol=1e-15, atol=1e-16)

@@ -133,3 +133,18 @@ def test_unknown_terms_are_kept_in_order() -> None:
     wts = (Entropy() + PI() - 0.1 * StatePower()).weights()
     assert wts.unknown == (Entropy(),) and wts.outside_convex == (Entropy(),)
     assert (wts.w, wts.lam) == (1.0, 0.1)
+
+
+def test_weights_check_their_fields() -> None:
+    """Weights(state=nan) passed; Weights(pi="x") and pi_by_tau("x") gave Python's errors."""
+    from pictl.weights import Weights
+
+    with pytest.raises(pictl.InvalidParameterError, match="Weights: state must be finite, got nan"):
+        Weights(state=float("nan"))
+    with pytest.raises(pictl.InvalidParameterError, match="Weights: pi must be a mapping lead time -> weight"):
+        Weights(pi="x")  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="tau must be an integer >= 1"):
+        Weights(pi={0: 1.0})
+    with pytest.raises(pictl.InvalidParameterError, match="tau_max must be an integer >= 0"):
+        Weights(pi={1: 1.0}).pi_by_tau("x")  # type: ignore[arg-type]
+    assert Weights(pi={1: 2, 3: 1}, state=-1).pi_by_tau() == (2.0, 0.0, 1.0)

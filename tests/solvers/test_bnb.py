@@ -194,3 +194,12 @@ def test_large_weights_are_scaled_back_in_the_maxima() -> None:
     assert r.status is Status.OPTIMAL and r.value == pytest.approx(50.0 * 0.5277174565073477, abs=1e-8)
     assert r.stats["maxima"][0]["value"] == pytest.approx(r.value, abs=1e-9)
     assert r.bound is not None and r.stats["gap"] == pytest.approx(r.bound - r.value, abs=1e-9)
+
+
+def test_a_parameterisation_of_another_shape_is_refused() -> None:
+    """pictl.Rotation() gives a 2 x 2 controller: on a loop with one motor numpy's matmul failed."""
+    loop = pictl.random_loop(2, 1, seed=0, spectral_radius=0.5)
+    msg = r"gives a controller of shape \(2, 2\); this loop needs C of shape \(1, 2\)"
+    with pytest.raises(pictl.ShapeError, match=msg):
+        solvers.maximize(loop, pictl.PI() - 0.1 * pictl.StatePower(), "bnb", parameterization=pictl.Rotation(),
+                         box={"c": (0.0, 0.1), "phi": (0.0, 1.0)})

@@ -580,3 +580,21 @@ def test_casadi_options_are_a_typed_dataclass() -> None:
     assert parsed.ipopt == (("tol", 1.0),)
     with pytest.raises(dataclasses.FrozenInstanceError):
         opts.starts = 2  # type: ignore[misc]
+
+
+def test_long_lead_times_run_over_c() -> None:
+    """The lifted NLP unrolls tau steps (PI(500) took 111 s at n = 2, PI(100000) over 4 GB): auto
+    goes over C above tau = 16, and the lifted NLP is not built beyond tau = 128."""
+    from solvers.casadi.routes import AUTO_CSPACE_TAU, LIFTED_MAX_TAU
+
+    loop = pictl.random_loop(2, 2, seed=0, spectral_radius=0.8)
+    K = pictl.PI(AUTO_CSPACE_TAU + 1) - 0.1 * pictl.StatePower()
+    r = solvers.maximize(loop, K, "casadi", starts=1)
+    assert r.status is solvers.Status.LOCAL_OPTIMUM and r.route == "ipopt-cspace", r.message
+    assert r.value == pytest.approx(-0.224335683686, rel=1e-9)
+    short = solvers.maximize(loop, pictl.PI(AUTO_CSPACE_TAU) - 0.1 * pictl.StatePower(), "casadi", starts=1)
+    assert short.route == "ipopt"
+    long = pictl.PI(LIFTED_MAX_TAU + 1) - 0.1 * pictl.StatePower()
+    refused = solvers.maximize(loop, long, "casadi", starts=1, method="lifted")
+    assert refused.status is solvers.Status.NOT_SUPPORTED
+    assert refused.message.startswith("the lifted NLP unrolls tau steps of the loop, and tau = 129 is beyond 128")

@@ -256,3 +256,24 @@ def test_the_plot_draws_the_rules_path_the_optimum_and_the_stationary_points() -
     assert lines[1].get_ydata()[0] == pytest.approx(cc.optimum_value, rel=1e-12)
     assert [ln.get_ydata()[0] for ln in lines[2:]] == pytest.approx([p.value for p in sp.points[:5]], rel=1e-12)
     assert ax.get_xscale() == "symlog" and len(ax.figure.axes) == 2  # the Sigma distance on a twin axis
+
+
+def test_crosscheck_refuses_a_value_that_is_no_parameterisation() -> None:
+    loop = pictl.random_loop(3, 2, seed=0, spectral_radius=0.5)
+    with pytest.raises(pictl.InvalidParameterError, match="parameterization must be a parameterisation"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), parameterization="x")  # type: ignore[arg-type]
+
+
+def test_solve_if_undefined_must_be_a_bool() -> None:
+    loop = pictl.random_loop(3, 2, seed=0, spectral_radius=0.5)
+    with pytest.raises(pictl.InvalidParameterError, match="solve_if_undefined must be True or False"):
+        crosscheck(loop, learning.eq29(0.01, 0.002), solve_if_undefined="no")  # type: ignore[arg-type]
+
+
+def test_the_plot_checks_its_arguments() -> None:
+    loop = pictl.paper.under_actuated_loop()
+    cc = crosscheck(loop, learning.eq29(eps=0.01, lam=0.002), starts=1)
+    for kw, match in (({"steps": "x"}, "steps must be"), ({"points": "x"}, "points must be"),
+                      ({"ax": "x"}, "ax must be a matplotlib Axes")):
+        with pytest.raises(pictl.InvalidParameterError, match=match):
+            cc.plot(**kw)  # type: ignore[arg-type]

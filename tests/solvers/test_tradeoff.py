@@ -235,3 +235,29 @@ def test_tradeoff_refuses_a_backend_that_cannot_draw_a_curve() -> None:
     for backend in ("bnb", "ipopt", 3):
         with pytest.raises(pictl.InvalidParameterError, match=r"backend must be one of 'auto', 'casadi', 'cvxpy'"):
             solvers.tradeoff(loop, pictl.StatePower(), levels=2, backend=backend)  # type: ignore[arg-type]
+
+
+def test_to_csv_needs_a_file_name(tmp_path: Path) -> None:
+    """None gave TypeError, a directory IsADirectoryError, a file descriptor closed the caller's file."""
+    loop = pictl.random_loop(3, 2, seed=0, spectral_radius=0.8)
+    curve = solvers.tradeoff(loop, pictl.StatePower(), levels=2)
+    for bad in (None, "", ".", tmp_path, 3):
+        with pytest.raises(pictl.InvalidParameterError, match="path must be a file name"):
+            curve.to_csv(bad)  # type: ignore[arg-type]
+    curve.to_csv(tmp_path / "curve.csv")
+    header = (tmp_path / "curve.csv").read_text().splitlines()[0]
+    assert header == "level,pi,bound,power,status,certified,backend,solve_time"
+
+
+def test_plot_refuses_controllers_it_cannot_mark_and_a_bad_axes() -> None:
+    """A controller of the wrong shape or a NaN one was dropped silently; ax="x" gave AttributeError."""
+    curve = solvers.tradeoff(LOOP, pictl.StatePower(), levels=[0.6, 1.0])
+    m, n = LOOP.m, LOOP.n
+    with pytest.raises(pictl.ShapeError, match=r"controllers\['a'\]: C must have shape"):
+        curve.plot(controllers={"a": np.zeros((n + 1, n + 1))})
+    with pytest.raises(pictl.NonFiniteError, match=r"controllers\['nan'\]: C contains NaN"):
+        curve.plot(controllers={"nan": np.full((m, n), np.nan)})
+    with pytest.raises(pictl.InvalidParameterError, match="controllers must be a mapping label -> C"):
+        curve.plot(controllers=[np.zeros((m, n))])  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match="ax must be a matplotlib Axes or None, got str"):
+        curve.plot(ax="x")  # type: ignore[arg-type]

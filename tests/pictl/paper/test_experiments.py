@@ -111,3 +111,21 @@ def test_the_paper_package_holds_the_experiments() -> None:
     assert P.sec6_learning is pictl.paper.experiments.sec6_learning
     with pytest.raises(AttributeError):
         L.sec6_learning  # noqa: B018 - the experiments live in pictl.paper only
+
+
+def test_rotation_part_checks_the_shape() -> None:
+    from pictl.paper.experiments import rotation_part
+
+    for bad in (0.5, np.zeros((3, 3))):
+        with pytest.raises(pictl.ShapeError, match=r"C must be a 2 x 2 controller or a stack \(\.\.\., 2, 2\)"):
+            rotation_part(bad)
+    c, phi = rotation_part(0.3 * pictl.rotation(0.4))
+    assert c == pytest.approx(0.3, rel=1e-15) and phi == pytest.approx(0.4, rel=1e-15)
+    assert np.isnan(rotation_part(np.full((2, 2), np.nan))[0])  # a diverged run's record stays NaN
+
+
+def test_sec6_mode_must_be_a_name() -> None:
+    from pictl.paper.experiments import sec6_learning
+
+    with pytest.raises(pictl.InvalidParameterError, match="mode must be 'expected' or 'online'"):
+        sec6_learning(mode=np.array(["a", "b"]))  # type: ignore[arg-type]

@@ -177,3 +177,32 @@ def test_the_ctrl_c_race_of_distributed_sync_is_dropped_and_nothing_else() -> No
     assert f.filter(record(race, ValueError("other")))
     assert f.filter(record("Exception in callback functools.partial(<function other>)", NameError("x")))
     assert f.filter(record("a worker died", None))
+
+
+def test_sweep_options_and_tasks_are_checked_before_any_work() -> None:
+    """A review's fuzz: these gave TypeError or distributed's ValueError, or passed silently (a
+    complex C lost its imaginary part; out="" wrote the store into the working directory)."""
+    from solvers.study import SimulateTask
+
+    loop = pictl.random_loop(2, 2, seed=0, spectral_radius=0.5)
+    K = pictl.PI() - 0.1 * pictl.StatePower()
+    bad_calls = [
+        (lambda: solvers.sweep(3), pictl.InvalidParameterError, "problems must be an iterable"),  # type: ignore[arg-type]
+        (lambda: solvers.sweep([], out=3), pictl.InvalidParameterError, "out must be a directory name"),  # type: ignore[arg-type]
+        (lambda: solvers.sweep([], out=""), pictl.InvalidParameterError, "out must be a directory name"),
+        (lambda: solvers.sweep([(loop, K)], scheduler="bogus"), pictl.InvalidParameterError,
+         "scheduler must be None, 'synchronous' or a scheduler address"),
+        (lambda: solvers.sweep([], target_chunk_seconds=float("nan")), pictl.InvalidParameterError,
+         "target_chunk_seconds"),
+        (lambda: solvers.sweep([], progress="no"), pictl.InvalidParameterError, "progress must be True or False"),  # type: ignore[arg-type]
+        (lambda: PITask(loop, [[0.1 + 3j, 0.0], [0.0, 0.0]]), pictl.ShapeError, "PITask: C must be real"),
+        (lambda: PITask(loop, np.zeros((3, 3))), pictl.ShapeError, r"PITask: C must have shape \(2, 2\)"),
+        (lambda: PITask(loop, np.zeros((2, 2)), tau=0), pictl.PictlError, "tau"),
+        (lambda: SimulateTask(loop, pictl.learning.eq29(0.01, 0.002), "x", 5), pictl.ShapeError,
+         "SimulateTask: C0 must be a real numeric array"),
+        (lambda: SolveTask(loop, K, constraints=3), pictl.InvalidParameterError,  # type: ignore[arg-type]
+         "SolveTask: constraints must be a sequence of pictl.Budget"),
+    ]
+    for call, error, match in bad_calls:
+        with pytest.raises(error, match=match):
+            call()
