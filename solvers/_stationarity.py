@@ -17,12 +17,9 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-from scipy.optimize import nnls
 
 import pictl
 from pictl import Budget, LinearLoop, Objective, PictlError
-from solvers._local import local_optimum
-from solvers._newton_cg import preferred_method
 from solvers._result import Result, Status, gap_status
 
 __all__ = ["ACTIVE_RTOL", "KKT_RTOL", "kkt_residual", "stationary_or_polished"]
@@ -47,6 +44,8 @@ def kkt_residual(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     active = [b for b in constraints if b.term.value(loop, C) >= b.limit * (1.0 - ACTIVE_RTOL)]
     if not active:
         return float(np.max(np.abs(g))) if g.size else 0.0
+    from scipy.optimize import nnls  # loaded where used: `import solvers` stays free of scipy.optimize
+
     A = np.column_stack([np.asarray(b.term.gradient(loop, C), dtype=float).ravel() for b in active])
     scale = np.maximum(np.max(np.abs(A), axis=0), 1e-300)  # columns of order 1 for the fit
     mu, _ = nnls(A / scale, g)
@@ -87,6 +86,10 @@ def stationary_or_polished(loop: LinearLoop, objective: Objective, constraints: 
     if getattr(options, "polish", True) is False:  # the caller asked for the backend's answer as it is
         return dataclasses.replace(result, status=Status.FAILED, message=(
             f"{result.message}; but {what} (not polished: polish=False)"))
+    # the local routes (scipy.optimize, scipy.linalg) load only when a polish runs: `import solvers` stays light
+    from solvers._local import local_optimum
+    from solvers._newton_cg import preferred_method
+
     method = "auto" if constraints else preferred_method(objective)
     try:
         out = local_optimum(loop, objective, constraints, C0=C, gtol=1e-10, method=method)

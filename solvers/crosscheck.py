@@ -37,8 +37,8 @@ from pictl.learning import (
     StationaryPoints,
     StopReason,
     Verdict,
-    domain_margin,
     find_fixed_point,
+    in_domain,
     judge,
     rule_domain,
     stationary_points,
@@ -158,7 +158,7 @@ def _confirm(rule: Rule, loop: LinearLoop, p: RuleStationaryPoint, seed: int, to
     d = rng.standard_normal(np.shape(x))
     push = 1e-6 * max(1.0, float(np.linalg.norm(x))) / max(float(np.linalg.norm(d)), 1e-300)
     start = x + push * d
-    if p.theta is None and domain_margin(rule, loop, start) <= 0.0:  # pragma: no cover - on the domain's edge
+    if p.theta is None and not in_domain(rule, loop, start):  # pragma: no cover - on the domain's edge
         return ""
     wanted = np.ceil(np.log(1e-3) / np.log(max(p.rate, 1e-12))) if 0 < p.rate < 1 else 20
     steps = int(min(CONFIRM_STEPS, max(20, wanted)))
@@ -280,7 +280,7 @@ def crosscheck(
     C_start: ArrayLike
     if C0 is None:
         zero = np.zeros((loop.m, loop.n))
-        if domain_margin(rule, loop, zero) > 0.0 or domain.center is None:
+        if in_domain(rule, loop, zero) or domain.center is None:
             C_start, start = zero, "C = 0"
         else:
             C_start = domain.center
@@ -378,7 +378,7 @@ def _value_key(value: float | None) -> float:
 
 def _inside(rule: Rule, loop: LinearLoop, x: Array, par: Parameterization | None) -> bool:
     C = np.asarray(par.matrix(x)) if par is not None else x
-    return bool(np.all(np.isfinite(C))) and domain_margin(rule, loop, C) > 0.0
+    return bool(np.all(np.isfinite(C))) and in_domain(rule, loop, C)
 
 
 def _undefined(

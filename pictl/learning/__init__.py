@@ -17,7 +17,7 @@ whether that is really an optimum of the PI.
   their outcomes as enums in :mod:`~pictl.learning.outcomes`.
 - :mod:`~pictl.learning.stationary`: :func:`stationary_points`, the roots of a rule's mean
   update found directly, with their stability under the rule (attracting, saddle, repelling);
-  :mod:`~pictl.learning.domain`: where a rule is defined (:func:`rule_domain`).
+  :mod:`~pictl.learning.domain`: where a rule is defined (:func:`rule_domain`, :func:`in_domain`).
 - The paper's learning experiments live in :mod:`pictl.paper.experiments`.
 
 Example
@@ -32,7 +32,7 @@ Example
 (True, 1.609438)
 """
 
-from pictl.learning.domain import DomainKind, RuleDomain, domain_margin, rule_domain
+from pictl.learning.domain import DomainKind, RuleDomain, domain_margin, edge_tolerance, in_domain, rule_domain
 from pictl.learning.estimation import PIEstimate, estimate_pi, wishart_logdet_bias
 from pictl.learning.fixed_points import FixedPoint, LearningPath, Verdict, expected_path, find_fixed_point, judge
 from pictl.learning.observation import Observation, RuleState
@@ -118,4 +118,6 @@ __all__ = [
     "RuleDomain",
     "DomainKind",
     "domain_margin",
+    "in_domain",
+    "edge_tolerance",
 ]

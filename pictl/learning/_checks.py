@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError
-from pictl.checks import check_int, check_nonnegative, check_positive
-from pictl.loop import check_loop
+from pictl.checks import as_matrix, check_covariance, check_int, check_nonnegative, check_positive
+from pictl.loop import LinearLoop, check_loop
 
 __all__ = [
     "check_int",
@@ -17,6 +19,8 @@ __all__ = [
     "check_forgetting",
     "check_loop",
     "check_probability",
+    "check_optimum_sigma",
+    "start_labels",
 ]
 
 Array = NDArray[np.float64]
@@ -43,3 +47,31 @@ def check_probability(name: str, value: object) -> float:
     return v
 
 
+def check_optimum_sigma(loop: LinearLoop, optimum_sigma: ArrayLike) -> Array:
+    """``optimum_sigma`` as a stationary covariance of ``loop``: a finite symmetric positive definite (n, n) matrix.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError
+        Not a finite (n, n) matrix.
+    NoiseCovarianceError
+        Not symmetric (beyond rounding) or not positive definite: no stationary covariance is.
+    """
+    return check_covariance("optimum_sigma", as_matrix("optimum_sigma", optimum_sigma, loop.n, loop.n), definite=True)
+
+
+def start_labels(labels: object, count: int) -> list[str]:
+    """The names of ``count`` given starts: ``labels`` (a sequence of strings) or ``"start 0"``, ..."""
+    if labels is None:
+        return [f"start {i}" for i in range(count)]
+    if isinstance(labels, (str, bytes)) or not isinstance(labels, Iterable):
+        raise InvalidParameterError(
+            f"labels must be a sequence of strings, one per start, got {type(labels).__name__} {labels!r:.40}"
+        )
+    names = list(labels)
+    if len(names) != count:
+        raise InvalidParameterError(f"labels must name every start: {len(names)} labels for {count} starts")
+    for i, name in enumerate(names):
+        if not isinstance(name, str):
+            raise InvalidParameterError(f"labels[{i}] must be a string, got {type(name).__name__} {name!r:.40}")
+    return names

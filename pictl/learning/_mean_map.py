@@ -53,17 +53,24 @@ class MeanMap:
         """Number of parameters ``p``."""
         return len(self.par.names) if self.par is not None else self.loop.m * self.loop.n
 
-    def x_of(self, C0: Array) -> Array:
-        """Flat parameters of a start (a controller, or ``theta`` of a parameterised rule)."""
-        st = self.rule.init(C0)
+    def x_of(self, C0: Array, name: str = "C0") -> Array:
+        """Flat parameters of a start (a controller, or ``theta`` of a parameterised rule).
+
+        Raises
+        ------
+        ShapeError, NonFiniteError
+            A matrix rule's start is not a finite (m, n) controller (``name`` in the message).
+        """
+        st = self.rule.init(C0 if self.par is not None else self.loop.check_controller(C0, name))
         if self.par is not None and st.theta is not None:
             return np.asarray(st.theta, dtype=float).copy()
         return np.asarray(st.C, dtype=float).reshape(-1).copy()
 
     def state(self, x: Array) -> RuleState:
+        """The rule state at ``x`` (a flat vector of :attr:`size` entries, as :meth:`x_of` makes)."""
         if self.par is not None:
-            return RuleState(np.asarray(self.par.matrix(x), dtype=float), 0, np.asarray(x, dtype=float))
-        return RuleState(np.asarray(x, dtype=float).reshape(self.loop.m, self.loop.n))
+            return RuleState._unchecked(np.asarray(self.par.matrix(x), dtype=float), 0, np.asarray(x, dtype=float))
+        return RuleState._unchecked(np.asarray(x, dtype=float).reshape(self.loop.m, self.loop.n))
 
     def C_of(self, x: Array) -> Array:
         """The controller at ``x``."""

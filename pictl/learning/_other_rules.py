@@ -94,13 +94,13 @@ class _GradientAscent(_Rule):
             if theta is not None and thn is not None:
                 theta[idx] = thn
         dC = newC - C
-        return dC, RuleState(newC, state.step + 1, theta, state.skipped + skipped)
+        return dC, RuleState._unchecked(newC, state.step + 1, theta, state.skipped + skipped)
 
     def _expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
         """One exact gradient step on ``loop`` (keeps ``theta`` of a parameterised rule)."""
         C = loop.check_controller(state.C)
         Cn, th = self._step_one(loop, C, state.theta)
-        return Cn - C, RuleState(Cn, state.step + 1, th if th is not None else state.theta, state.skipped)
+        return Cn - C, RuleState._unchecked(Cn, state.step + 1, th if th is not None else state.theta, state.skipped)
 
     def _expected_update(self, loop: LinearLoop, C: ArrayLike) -> Array:
         """``eps dK/dC`` (or, with a parameterisation, the change of ``C(theta)`` after one theta step)."""
@@ -181,13 +181,13 @@ class _Normalized(_Rule):
         """The inner rule's step, then the rescaling of every robot's ``C``."""
         _, st = self.rule.update(state, obs)
         C = self._rescale(st.C, strict=False)
-        return C - state.C, dataclasses.replace(st, C=C)
+        return C - state.C, st._replace(C)
 
     def _expected_step(self, loop: LinearLoop, state: RuleState) -> tuple[Array, RuleState]:
         """The inner rule's mean step, then the rescaling."""
         _, st = self.rule.expected_step(loop, state)
         C = self._rescale(st.C, strict=False)
-        return C - state.C, dataclasses.replace(st, C=C)
+        return C - state.C, st._replace(C)
 
     def _expected_update(self, loop: LinearLoop, C: ArrayLike) -> Array:
         """Mean change of ``C`` after the inner rule's mean step and the rescaling."""

@@ -10,6 +10,7 @@ from pictl._lazy import sla
 from pictl.checks import check_nonnegative, check_positive
 from pictl.learning._checks import check_rate
 from pictl.learning._rule_base import _row_times, _Rule, _swap, noise_scale
+from pictl.learning.domain import EDGE_RTOL, contractive_margin, edge_tolerance
 from pictl.learning.observation import Observation
 from pictl.loop import LinearLoop
 from pictl.lyapunov import stationary_covariance
@@ -24,35 +25,43 @@ Array = NDArray[np.float64]
 def _isotropic_direction(R: Array, V: Array, gamma: float | None) -> tuple[Array, NDArray[np.bool_], Array | None]:
     """``V^T f(R R^T) R`` with ``f(x) = 1/(1-x)`` (Eq. 27) or ``(gamma-x)/(1-x)^2`` (Eq. 29).
 
-    Returns the direction, the mask of robots inside the domain (all eigenvalues of
-    ``R R^T`` below 1, i.e. ``Q = I - R R^T`` positive definite) and, when some robot
-    is outside, the largest eigenvalue of each ``R R^T`` (else ``None``).
+    Returns the direction, the mask of robots inside the domain (margin ``1 - |R|_2^2`` above
+    :func:`~pictl.learning.domain.edge_tolerance`, so ``Q = I - R R^T`` is positive definite
+    by more than rounding) and, when some robot is outside, the largest eigenvalue of each
+    ``R R^T`` (else ``None``).
 
-    Inside the domain (the usual case) a Cholesky factorisation of ``Q`` checks it and
-    two solves give ``Q^{-1} R`` or ``Q^{-1} Q^{-1} (gamma I - R R^T) R``; otherwise an
-    eigen-decomposition of ``R R^T`` serves the robots inside and zeroes the others.
+    Inside the domain (the usual case) a Cholesky factorisation of ``Q`` checks that ``Q`` is
+    positive definite and solves give ``Z = Q^{-1} R`` and, for Eq. 29,
+    ``Z - (1 - gamma) Q^{-1} Z = Q^{-2} (Q - (1 - gamma) I) R = Q^{-2} (gamma I - R R^T) R``.
+    ``Z`` certifies the margin at no extra cost: with ``u`` the top eigenvector of ``R R^T``,
+    ``|u^T Z| = sqrt(1 - q)/q`` for the least eigenvalue ``q`` of ``Q``, so
+    ``|Z|_F < 1/(2 tol)`` proves ``q > tol``. Otherwise (Cholesky failed, or the margin may be
+    at the rounding level) the margins are computed as :func:`~pictl.learning.domain.domain_margin`
+    does and an eigen-decomposition of ``R R^T`` serves the robots inside and zeroes the others.
     """
     n = R.shape[-1]
     M = R @ _swap(R)
     Q = np.eye(n) - M
-    rhs = R if gamma is None else gamma * R - M @ R
+    tol = EDGE_RTOL * n  # edge_tolerance(n), inlined: this runs once per simulation step
     try:
         if Q.ndim == 2:
             cf = sla.cho_factor(Q, lower=True, check_finite=False)
-            X = sla.cho_solve(cf, rhs, check_finite=False)
-            if gamma is not None:
-                X = sla.cho_solve(cf, X, check_finite=False)
+            Z = sla.cho_solve(cf, R, check_finite=False)  # Fortran order: vdot of Z^T does not copy
+            if float(np.vdot(Z.T, Z.T)) * (tol * tol) < 0.25:
+                X = Z if gamma is None else Z - (1.0 - gamma) * sla.cho_solve(cf, Z, check_finite=False)
+                return _swap(V) @ X, np.ones(R.shape[:-2], dtype=bool), None
         else:
             np.linalg.cholesky(Q)  # raises unless every Q is positive definite
-            X = np.linalg.solve(Q, rhs)
-            if gamma is not None:
-                X = np.linalg.solve(Q, X)
-        return _swap(V) @ X, np.ones(R.shape[:-2], dtype=bool), None
+            Z = np.linalg.solve(Q, R)
+            if float(np.vdot(Z, Z)) * (tol * tol) < 0.25:  # the sum over robots bounds each |Z_k|_F^2
+                X = Z if gamma is None else Z - (1.0 - gamma) * np.linalg.solve(Q, Z)
+                return _swap(V) @ X, np.ones(R.shape[:-2], dtype=bool), None
     except np.linalg.LinAlgError:
         pass
+    margin = contractive_margin(R)
+    top = 1.0 - margin
+    inside = margin > tol
     w, U = np.linalg.eigh(M)
-    top = w[..., -1]
-    inside = top < 1.0
     safe = np.where(inside[..., None], 1.0 - w, 1.0)
     f = 1.0 / safe if gamma is None else (gamma - w) / (safe * safe)
     f = np.where(inside[..., None], f, 0.0)
@@ -64,7 +73,8 @@ class _Eq27(_Rule):
     """Eq. 27: ``dC = eps V^T (I - R R^T)^{-1} R``, gradient ascent on Eq. 20.
 
     Uses the world model ``T``, ``V`` of the observation. Defined while all
-    eigenvalues of ``R R^T`` are below 1 (Sec 6.1); online updates outside that
+    eigenvalues of ``R R^T`` are below 1 (Sec 6.1) by more than rounding
+    (:func:`~pictl.learning.domain.edge_tolerance`); online updates outside that
     domain are skipped (counted in ``state.skipped``), the mean update raises.
     The PI has no maximum without a penalty, so this rule has no fixed point.
     """
@@ -84,9 +94,15 @@ class _Eq27(_Rule):
         d, inside, top = _isotropic_direction(loop.closed_loop(C), loop.V, self._gamma)
         if not bool(inside):
             largest = float("nan") if top is None else float(top)
+            edge = ""
+            if largest < 1.0:
+                edge = (
+                    f" (1 - {1.0 - largest:.3g}: within the rounding level {edge_tolerance(loop.n):.3g} of 1, "
+                    "where (I - R R^T)^{-1} is rounding noise)"
+                )
             raise DivergenceError(
                 f"{self.name} is defined only while all eigenvalues of R R^T are below 1 (Sec 6.1); "
-                f"the largest is {largest:.6g}"
+                f"the largest at C is {largest:.6g}{edge}"
             )
         return self.eps * d
 

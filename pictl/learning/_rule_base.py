@@ -10,7 +10,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pictl._errors import InvalidParameterError
+from pictl._errors import InvalidParameterError, ShapeError
 from pictl.learning._checks import check_loop
 from pictl.learning.observation import Observation, RuleState
 from pictl.loop import LinearLoop
@@ -70,6 +70,21 @@ def _check_obs(obs: object) -> Observation:
     return obs
 
 
+def _check_pair(state: RuleState, obs: Observation) -> None:
+    """``state.C`` is ``(..., m, n)`` for the observation's ``V`` (n x m), with one controller per state ``obs.s``.
+
+    Shape comparisons only: it runs once per simulation step.
+    """
+    C, s, V = state.C, obs.s, obs.V
+    if C.shape[-2:] != V.shape[-1:] + s.shape[-1:] or C.shape[:-2] != s.shape[:-1]:
+        n, m = s.shape[-1], V.shape[-1]
+        raise ShapeError(
+            f"state.C has shape {C.shape}, but the observation is of a loop with n = {n} states and m = {m} motors "
+            f"and states s of shape {s.shape}: state.C must have shape {s.shape[:-1] + (m, n)} "
+            "(build the state with rule.init for this loop, broadcast to the ensemble)"
+        )
+
+
 def noise_scale(loop: LinearLoop) -> float:
     """``sigma^2 = Tr D / n``: the isotropic noise level the paper's rules assume (``D = sigma^2 I``)."""
     check_loop(loop)
@@ -112,8 +127,19 @@ class _Rule:
         return RuleState.of(C0)
 
     def update(self, state: RuleState, obs: Observation) -> tuple[Array, RuleState]:
-        """One online update from the observation ``obs``: ``(dC, new_state)``, ``new_state.C = state.C + dC``."""
-        return self._update(_check_state(state), _check_obs(obs))
+        """One online update from the observation ``obs``: ``(dC, new_state)``, ``new_state.C = state.C + dC``.
+
+        Raises
+        ------
+        InvalidParameterError
+            ``state`` is not a :class:`RuleState` or ``obs`` not an :class:`Observation`.
+        ShapeError
+            ``state.C`` does not fit the observation's loop (``(m, n)`` from ``obs.V``) or its
+            robots (one controller per state ``obs.s``).
+        """
+        state, obs = _check_state(state), _check_obs(obs)
+        _check_pair(state, obs)
+        return self._update(state, obs)
 
     def expected_update(self, loop: LinearLoop, C: ArrayLike) -> Array:
         """The deterministic (mean) update at ``C`` for the loop's ``T``, ``V`` and ``D``.
@@ -123,7 +149,8 @@ class _Rule:
         UnstableLoopError
             The rule needs the stationary covariance and ``R`` is unstable.
         DivergenceError
-            ``C`` lies outside the rule's domain (Eq. 27/29: ``R R^T`` has an eigenvalue >= 1).
+            ``C`` lies outside the rule's domain (Eq. 27/29: ``R R^T`` has an eigenvalue >= 1, or
+            within rounding of 1, :func:`pictl.learning.edge_tolerance`).
         """
         check_loop(loop)
         return self._expected_update(loop, C)

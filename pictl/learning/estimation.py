@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, NonFiniteError, PictlError, ShapeError
 from pictl._lazy import sla
-from pictl.checks import as_real_array, check_allocation, check_real, check_tau
+from pictl.checks import as_real_array, check_allocation, check_real, check_tau, describe
 from pictl.learning._checks import check_int, check_positive, check_probability
 
 __all__ = ["PIEstimate", "default_block_length", "estimate_pi", "var1_weight", "wishart_logdet_bias"]
@@ -303,7 +303,9 @@ def estimate_pi(
     block_length : int, optional
         Bootstrap block length in pairs; default ``2 (N t^2)^(1/3)`` (at most
         ``N/4``) with ``t = (1 + r^2)/(1 - r^2)`` the correlation time of the
-        influence values and ``r`` the spectral radius of the fitted VAR(1).
+        influence values and ``r`` the spectral radius of the fitted VAR(1). A given
+        one must fit in a run and leave at least 2 blocks: at most
+        ``min(N, K N / 2)`` for ``K`` runs of ``N`` pairs.
     correction : {"auto", "var1", "independent"}, default "auto"
         Which bias correction and variance to use. ``auto``: the VAR(1) ones
         whenever the fitted VAR(1) is stationary, else the independent-pairs ones
@@ -374,6 +376,14 @@ def estimate_pi(
             f"got {max(Np, 0)} x {K}"
         )
     npairs = Np * K
+    if method == "bootstrap" and block_length is not None:
+        longest = min(Np, npairs // 2)  # a block lies within one run; the resamples need >= 2 blocks
+        if block_length > longest:
+            raise InvalidParameterError(
+                f"block_length must be at most {longest} for {Np} lagged pairs per run x {K} run(s): a block of "
+                "consecutive pairs lies within one run and the bootstrap needs at least 2 blocks to resample "
+                f"(its interval has one degree of freedom per block); got {describe(block_length)}"
+            )
     flat = arr.reshape(-1, n)
     mu = flat.mean(axis=0)
     spread = float(np.mean(flat[: min(len(flat), 4096)].var(axis=0))) if len(flat) > 1 else 0.0

@@ -21,14 +21,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError, ShapeError, UnstableLoopError
 from pictl.approximations import is_normal
-from pictl.checks import as_matrix, as_real_array, check_allocation, check_nonnegative, check_real
+from pictl.checks import as_real_array, check_allocation, check_nonnegative, check_real
 from pictl.controllers import Parameterization
 from pictl.diagnostics import finite_difference_jacobian
 from pictl.display import cell, html_fields, repr_fields
 from pictl.evaluation import LoopEvaluation
 from pictl.hessian import HessianAtPoint, parameter_product
 from pictl.information import predictive_information
-from pictl.learning._checks import check_int, check_loop, check_positive
+from pictl.learning._checks import check_int, check_loop, check_optimum_sigma, check_positive
 from pictl.learning._iteration import iterate as _iterate
 from pictl.learning.domain import check_start
 from pictl.learning.observation import RuleState
@@ -458,7 +458,8 @@ def judge(
     optimum_value : float, optional
         Known optimal value of ``objective`` (for example from a solver), for the gap.
     optimum_sigma : array_like, shape (n, n), optional
-        Stationary covariance at the optimum, compared with ``Sigma(C)``.
+        Stationary covariance at the optimum, compared with ``Sigma(C)``: symmetric positive
+        definite (:func:`pictl.learning._checks.check_optimum_sigma`).
     rtol : float, default 1e-6
         Stationary when ``|grad K| <= rtol * sum_i |w_i| |grad term_i|``; a single term
         (no competing gradient) when a Newton step would raise ``|K|`` by at most
@@ -484,6 +485,8 @@ def judge(
     ------
     UnstableLoopError
         ``T + V C`` is unstable.
+    NoiseCovarianceError
+        ``optimum_sigma`` is not symmetric positive definite.
     """
     check_loop(loop)
     if not isinstance(objective, Objective):
@@ -498,6 +501,7 @@ def judge(
         )
     if optimum_value is not None:
         optimum_value = check_real("optimum_value", optimum_value)
+    Sopt = None if optimum_sigma is None else check_optimum_sigma(loop, optimum_sigma)
     if h is not None:
         h = check_positive("h", h)
     if parameterization is not None:
@@ -569,8 +573,7 @@ def judge(
     pi = float(PI().evaluate(ev))
     gap = None if optimum_value is None else float(optimum_value) - float(value)
     sgap = None
-    if optimum_sigma is not None:
-        Sopt = as_matrix("optimum_sigma", optimum_sigma, loop.n, loop.n)
+    if Sopt is not None:
         sgap = float(np.linalg.norm(ev.Sigma - Sopt) / max(float(np.linalg.norm(Sopt)), 1e-300))
     return Verdict(
         objective=repr(objective),

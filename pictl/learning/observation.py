@@ -23,6 +23,15 @@ __all__ = ["Observation", "RuleState"]
 Array = NDArray[np.float64]
 
 
+def _model_array(name: str, value: object, batch: tuple[int, ...], rows: int, cols: int) -> Array:
+    """A world-model array: shared ``(rows, cols)`` or one per robot ``batch + (rows, cols)``."""
+    arr = as_real_array(name, value)  # type: ignore[arg-type]  # checked: real, finite, named
+    if arr.shape != (rows, cols) and arr.shape != batch + (rows, cols):
+        per_robot = f" or {batch + (rows, cols)} (one per robot)" if batch else ""
+        raise ShapeError(f"{name} must have shape {(rows, cols)} (shared){per_robot}, got {arr.shape}")
+    return arr
+
+
 @dataclass(frozen=True)
 class Observation:
     """One transition of the loop and the world model the robot currently holds.
@@ -47,8 +56,10 @@ class Observation:
 
     Notes
     -----
-    The constructor does not validate (it runs once per simulation step);
-    use :meth:`from_loop` to build a checked observation by hand.
+    The constructor checks the fields (real finite arrays of matching shapes, raising
+    :class:`pictl.ShapeError` or :class:`pictl.NonFiniteError` that name the field) and
+    converts them to float arrays; :meth:`from_loop` builds one from a loop's own model.
+    :func:`pictl.learning.simulate` builds its observations unchecked, from arrays it made.
     """
 
     s: Array
@@ -58,6 +69,40 @@ class Observation:
     V: Array
     D: Array
     step: int = 0
+
+    def __post_init__(self) -> None:
+        s = as_real_array("s", self.s)
+        if s.ndim < 1 or s.shape[-1] < 1:
+            raise ShapeError(f"s must have shape (..., n) with n >= 1, got {s.shape}")
+        batch, n = s.shape[:-1], s.shape[-1]
+        T = _model_array("T", self.T, batch, n, n)
+        V = as_real_array("V", self.V)
+        if V.ndim < 2 or V.shape[-2] != n or V.shape[-1] < 1:
+            raise ShapeError(f"V must have shape ({n}, m) or (..., {n}, m) with m >= 1 (n = {n} from s), got {V.shape}")
+        m = V.shape[-1]
+        V = _model_array("V", V, batch, n, m)
+        D = _model_array("D", self.D, batch, n, n)
+        s_next = as_real_array("s_next", self.s_next)
+        if s_next.shape != s.shape:
+            raise ShapeError(f"s_next must have the shape of s {s.shape}, got {s_next.shape}")
+        a = as_real_array("a", self.a)
+        if a.shape != batch + (m,):
+            raise ShapeError(f"a must have shape {batch + (m,)} (m = {m} from V), got {a.shape}")
+        step = check_int("step", self.step, 0)
+        for name, value in (("s", s), ("s_next", s_next), ("a", a), ("T", T), ("V", V), ("D", D), ("step", step)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def _unchecked(cls, s: Array, s_next: Array, a: Array, T: Array, V: Array, D: Array, step: int) -> Observation:
+        """An observation from arrays known to be consistent (the step loop of ``simulate``), not checked.
+
+        Writes the instance dictionary directly (the dataclass is frozen, not slotted): cheaper
+        than the generated ``__init__``, which would also run the checks.
+        """
+        obs = object.__new__(cls)
+        d = obs.__dict__
+        d["s"], d["s_next"], d["a"], d["T"], d["V"], d["D"], d["step"] = s, s_next, a, T, V, D, step
+        return obs
 
     @classmethod
     def from_loop(
@@ -91,7 +136,7 @@ class Observation:
         aa = np.zeros(s_arr.shape[:-1] + (loop.m,)) if a is None else as_real_array("a", a)
         if aa.shape != s_arr.shape[:-1] + (loop.m,):
             raise ShapeError(f"a must have shape {s_arr.shape[:-1] + (loop.m,)}, got {aa.shape}")
-        return cls(s_arr, sn, aa, loop.T, loop.V, loop.noise_covariance, int(step))
+        return cls._unchecked(s_arr, sn, aa, loop.T, loop.V, loop.noise_covariance, int(step))
 
     def model_loop(self, index: tuple[int, ...] = ()) -> LinearLoop:
         """The world model as a :class:`pictl.LinearLoop` (of robot ``index`` for per-robot models).
@@ -122,12 +167,49 @@ class RuleState:
         Robot-updates skipped because the world model was outside the rule's
         domain (for example ``R R^T`` with an eigenvalue >= 1 for Eq. 27/29, or an
         unstable model loop for exact gradient ascent).
+
+    Notes
+    -----
+    The constructor checks the fields (``C`` a finite real matrix or stack, ``theta`` one
+    vector per controller, ``step`` and ``skipped`` integers >= 0); the states the rules
+    return (:meth:`advance`) are not re-checked, so that a diverging update reaches the
+    caller's divergence test.
     """
 
     C: Array
     step: int = 0
     theta: Array | None = None
     skipped: int = 0
+
+    def __post_init__(self) -> None:
+        C = as_real_array("C", self.C)
+        if C.ndim not in (2, 3) or 0 in C.shape:
+            raise ShapeError(f"C must be a matrix (m, n) or a stack (K, m, n) with no empty axis, got shape {C.shape}")
+        step = check_int("step", self.step, 0)
+        skipped = check_int("skipped", self.skipped, 0)
+        theta = None
+        if self.theta is not None:
+            theta = as_real_array("theta", self.theta)
+            if theta.ndim != C.ndim - 1 or theta.shape[:-1] != C.shape[:-2] or theta.shape[-1] < 1:
+                want = "(p,)" if C.ndim == 2 else f"({C.shape[0]}, p)"
+                raise ShapeError(f"theta must have shape {want} for C of shape {C.shape}, got {theta.shape}")
+        for name, value in (("C", C), ("step", step), ("theta", theta), ("skipped", skipped)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def _unchecked(cls, C: Array, step: int = 0, theta: Array | None = None, skipped: int = 0) -> RuleState:
+        """A state from arrays known to be consistent (the rules' updates), not checked.
+
+        Unchecked so that an update's non-finite ``C`` reaches the caller's divergence test.
+        """
+        st = object.__new__(cls)
+        d = st.__dict__  # frozen, not slotted: the fields live in the instance dictionary
+        d["C"], d["step"], d["theta"], d["skipped"] = C, step, theta, skipped
+        return st
+
+    def _replace(self, C: Array) -> RuleState:
+        """This state with another ``C`` of the same shape (unchecked, as :meth:`advance`)."""
+        return RuleState._unchecked(C, self.step, self.theta, self.skipped)
 
     def broadcast(self, ensemble: int) -> RuleState:
         """Copy a single-robot state to ``ensemble`` robots (arrays get a leading axis)."""
@@ -141,7 +223,8 @@ class RuleState:
 
     def advance(self, C: Array, theta: Array | None = None, skipped: int = 0) -> RuleState:
         """The state after one update to ``C`` (step counter + 1)."""
-        return RuleState(C, self.step + 1, self.theta if theta is None else theta, self.skipped + int(skipped))
+        theta = self.theta if theta is None else theta
+        return RuleState._unchecked(C, self.step + 1, theta, self.skipped + int(skipped))
 
     @classmethod
     def of(cls, C0: ArrayLike, m: int | None = None, n: int | None = None) -> RuleState:

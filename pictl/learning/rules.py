@@ -54,6 +54,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from pictl._errors import InvalidParameterError
+from pictl.checks import describe
 from pictl.controllers import Parameterization
 from pictl.learning._other_rules import _Frozen, _GradientAscent, _Normalized
 from pictl.learning._paper_rules import _Eq27, _Eq29, _Eq30, _Eq31, _Eq32
@@ -143,14 +144,18 @@ def make_rule(spec: Mapping[str, Any]) -> Rule:
     Raises
     ------
     InvalidParameterError
-        Unknown name, or arguments the constructor does not take.
+        A name that is not a string or not a known rule, or arguments the constructor does not take.
     """
     if not isinstance(spec, Mapping) or "name" not in spec:
         raise InvalidParameterError(f"a rule spec must be a mapping with a 'name' key, got {spec!r}")
     kwargs = dict(spec)
     name = kwargs.pop("name")
-    if name not in RULES:
-        raise InvalidParameterError(f"unknown rule name {name!r}; expected one of {sorted(RULES)}")
+    if not isinstance(name, str) or name not in RULES:
+        if isinstance(name, str):
+            what = f"unknown rule name {name!r:.60}"
+        else:
+            what = f"the rule name must be a string, got {describe(name)}"
+        raise InvalidParameterError(f"{what}; expected one of {sorted(RULES)}")
     if name == "normalized" and isinstance(kwargs.get("rule"), Mapping):
         kwargs["rule"] = make_rule(kwargs["rule"])
     try:

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import IdentifiabilityWarning, InvalidParameterError, PictlError, ShapeError, UnstableLoopError
-from pictl.checks import as_real_array, check_allocation
+from pictl.checks import as_real_array, check_allocation, describe
 from pictl.display import RunProgress
 from pictl.information import predictive_information
 from pictl.learning._checks import check_forgetting, check_int, check_loop, check_positive
@@ -149,7 +149,7 @@ class SimulationOptions:
         forgetting: object,
         saturate: object,
         record_every: object,
-        progress: bool | None,
+        progress: object,
         check_every: object,
         model_delta: object,
         warmup: object,
@@ -158,9 +158,11 @@ class SimulationOptions:
         steps_ = check_int("steps", steps, 0)
         K = check_int("ensemble size", ensemble, 1)
         check_allocation("simulate (ensemble x (n + m)^2)", K * (loop.n + loop.m) ** 2)
-        if steps_ * K > MAX_ROBOT_STEPS:
+        total = steps_ * K  # a Python int: exact however large
+        if total > MAX_ROBOT_STEPS:
+            size = f"{float(total):.3g}" if total < 10**300 else f"about 10^{len(str(total)) - 1}"
             raise InvalidParameterError(
-                f"steps x ensemble = {float(steps_) * K:.3g} robot-steps exceeds {MAX_ROBOT_STEPS:.0e} "
+                f"steps x ensemble = {size} robot-steps exceeds {MAX_ROBOT_STEPS:.0e} "
                 "(days of computing); reduce steps or ensemble"
             )
         seed_ = check_int("seed", seed, 0)
@@ -170,11 +172,14 @@ class SimulationOptions:
         rec = max(1, math.ceil(steps_ / 100)) if record_every is None else check_int("record_every", record_every, 1)
         if not isinstance(saturate, bool):
             raise InvalidParameterError(f"saturate must be True or False, got {saturate!r}")
+        if progress is not None and not isinstance(progress, (bool, np.bool_)):
+            raise InvalidParameterError(f"progress must be True, False or None, got {describe(progress)}")
         if warmup is None:
             warm = 100 * (loop.n + loop.m) if (isinstance(model, str) and model == "rls") else 0
         else:
             warm = check_int("warmup", warmup, 0)
-        return cls(steps_, K, seed_, f, delta, saturate, rec, every, warm, progress)
+        show = None if progress is None else bool(progress)
+        return cls(steps_, K, seed_, f, delta, saturate, rec, every, warm, show)
 
 
 def _initial_rule_state(rule: Rule, loop: LinearLoop, C0: ArrayLike, K: int) -> RuleState:
@@ -298,7 +303,7 @@ def simulate(
         Initial controller (m, n), one per robot (K, m, n), or for a parameterised
         gradient rule the parameter vector ``theta0``.
     steps : int
-        Number of steps, >= 0.
+        Number of steps, >= 0 (``steps x ensemble`` at most :data:`MAX_ROBOT_STEPS`).
     ensemble : int, default 1
         Number of independent robots ``K``, >= 1.
     seed : int, default 0
@@ -345,7 +350,8 @@ def simulate(
     Raises
     ------
     InvalidParameterError
-        Bad ``steps``, ``ensemble``, ``forgetting``, ``record_every`` ...
+        Bad ``steps`` (``steps x ensemble`` above :data:`MAX_ROBOT_STEPS`), ``ensemble``, ``forgetting``,
+        ``record_every``, ``progress`` (not a bool or None) ...
     UnstableLoopError
         ``T + V C0`` is unstable.
     ShapeError
@@ -364,7 +370,7 @@ def simulate(
     s = _initial_state(loop, state.C, initial_state, rng, opts.ensemble)
     recorder = _Recorder(loop, rls)
     recorder(0, s, state.C)
-    bar = RunProgress(opts.steps, progress, f"simulate {getattr(rule, 'name', 'rule')}")
+    bar = RunProgress(opts.steps, opts.progress, f"simulate {getattr(rule, 'name', 'rule')}")
     t0 = time.perf_counter()
     interrupted = False
     try:
@@ -453,7 +459,7 @@ def _run(
                 rls.update(s, a, s_next)
                 Tm, Vm, Dm = rls.T, rls.V, rls.noise_covariance
             if t >= warm:
-                _, new_state = rule.update(state, Observation(s, s_next, a, Tm, Vm, Dm, t))
+                _, new_state = rule.update(state, Observation._unchecked(s, s_next, a, Tm, Vm, Dm, t))
                 Cn = new_state.C
                 if not math.isfinite(float(np.sum(Cn))):
                     bad = np.flatnonzero(~np.all(np.isfinite(Cn), axis=(-2, -1)))

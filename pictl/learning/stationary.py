@@ -33,15 +33,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pictl._errors import InvalidParameterError, PictlError
-from pictl.checks import as_real_array, check_int, check_positive
+from pictl.checks import as_real_array, check_allocation, check_int, check_positive, check_real, describe
 from pictl.display import html_table, repr_fields
-from pictl.learning._checks import check_loop
+from pictl.learning._checks import check_loop, check_optimum_sigma, start_labels
 from pictl.learning._mean_map import MeanMap
 from pictl.learning._paper_rules import _Eq29
 from pictl.learning._roots import DENSE_MAX, Deadline, safe, solve_root, spectrum
 from pictl.learning._rule_base import Rule
 from pictl.learning._starts import default_starts, eq29_stationary_controller, iterated_start
-from pictl.learning.domain import check_start, domain_margin, rule_domain
+from pictl.learning.domain import check_start, in_domain, rule_domain
 from pictl.learning.fixed_points import Verdict, judge
 from pictl.loop import LinearLoop
 from pictl.lyapunov import stationary_covariance
@@ -57,9 +57,13 @@ __all__ = [
     "eq29_stationary_controller",
     "merge_stationary_points",
     "DENSE_MAX",
+    "MAX_ITER",
 ]
 
 Array = NDArray[np.float64]
+
+#: Largest ``max_iter`` of :func:`stationary_points` (Newton iterations per start; the default is 25).
+MAX_ITER = 100_000
 
 class Stability(StrEnum):
     """How a rule's mean iteration behaves near one of its stationary points."""
@@ -332,12 +336,15 @@ def stationary_points(
     time_limit : float, optional
         Seconds; at the limit the roots found so far come back with ``complete = False``.
     random_starts : int, default 3
+        Seeded random controllers inside the domain, built one at a time as the search reaches
+        them (a time limit stops their construction too). With ``V = 0`` no controller changes
+        ``R`` and there is none.
     objective : pictl.Objective, optional
         The exact objective to value and judge the roots by; default ``rule.paired_objective``.
     optimum_value, optimum_sigma : optional
         Passed to :func:`pictl.learning.judge` (the gap and the Sigma distance to a known optimum).
     max_iter : int, default 25
-        Newton iterations per start.
+        Newton iterations per start, at most :data:`MAX_ITER`.
     labels : sequence of str, optional
         Names of the given ``starts`` (default ``"start 0"``, ...).
     iterate_steps : int, default 300
@@ -353,8 +360,15 @@ def stationary_points(
     ------
     RuleDomainError, UnstableLoopError
         A given start lies outside the rule's domain.
+    ShapeError, NonFiniteError
+        A given start is not a finite (m, n) controller (or parameter vector).
+    NoiseCovarianceError
+        ``optimum_sigma`` is not a symmetric positive definite (n, n) matrix.
+    AllocationError
+        ``random_starts`` so large that the starts would not fit in memory.
     PictlError
-        ``rule`` is not a rule, or a bad argument.
+        ``rule`` is not a rule, or a bad argument (``labels`` not one string per start,
+        ``max_iter`` above :data:`MAX_ITER`, ...).
 
     Examples
     --------
@@ -370,7 +384,12 @@ def stationary_points(
     tol = check_positive("tol", tol)
     seed = check_int("seed", seed, 0)
     random_starts = check_int("random_starts", random_starts, 0)
+    check_allocation("random_starts (random_starts x m x n kept starts)", random_starts * loop.m * loop.n)
     max_iter = check_int("max_iter", max_iter, 1)
+    if max_iter > MAX_ITER:
+        raise InvalidParameterError(
+            f"max_iter must be at most {MAX_ITER} (Newton iterations per start), got {describe(max_iter)}"
+        )
     iterate_steps = check_int("iterate_steps", iterate_steps, 0)
     if time_limit is not None:
         time_limit = check_positive("time_limit", time_limit)
@@ -378,6 +397,10 @@ def stationary_points(
         objective = rule.paired_objective(loop)
     elif not isinstance(objective, Objective):
         raise PictlError(f"objective must be a pictl.Objective, got {type(objective).__name__}")
+    if optimum_value is not None:
+        optimum_value = check_real("optimum_value", optimum_value)
+    if optimum_sigma is not None:
+        optimum_sigma = check_optimum_sigma(loop, optimum_sigma)
     t0 = time.perf_counter()
     deadline = Deadline(time_limit)
     F = MeanMap(rule, loop)
@@ -385,15 +408,13 @@ def stationary_points(
     if starts is not None:
         if isinstance(starts, (str, bytes)) or not isinstance(starts, Sequence):
             raise InvalidParameterError(f"starts must be a sequence of controllers, got {type(starts).__name__}")
-        names = list(labels) if labels is not None else [f"start {i}" for i in range(len(starts))]
-        if len(names) != len(starts):
-            raise InvalidParameterError(f"labels must name every start: {len(names)} labels for {len(starts)} starts")
+        names = start_labels(labels, len(starts))
         for i, (name, S) in enumerate(zip(names, starts, strict=True)):
             arr = as_real_array(f"starts[{i}]", S)
-            x = F.x_of(arr)
+            x = F.x_of(arr, f"starts[{i}]")
             check_start(rule, loop, F.C_of(x), f"starts[{i}]")
             given.append((name, arr))
-    all_starts = given + default_starts(rule, loop, seed, random_starts)
+    all_starts = default_starts(rule, loop, seed, random_starts, given)
     it_start = iterated_start(F, all_starts, iterate_steps, tol, deadline) if iterate_steps else None
     if it_start is not None:
         all_starts.insert(0, it_start)
@@ -403,7 +424,7 @@ def stationary_points(
             C29 = eq29_stationary_controller(loop, rule.gamma, near)
         except PictlError:
             C29 = None
-        if C29 is not None and domain_margin(rule, loop, C29) > 0.0:
+        if C29 is not None and in_domain(rule, loop, C29):
             label = "Eq. 29's closed-form family (R R^T = gamma on range V)"
             all_starts.insert(1 if it_start is not None else 0, (label, C29))
     points: list[RuleStationaryPoint] = []

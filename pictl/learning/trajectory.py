@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pictl._errors import InvalidParameterError
+from pictl.checks import check_file_path
 from pictl.display import cell, html_fields, log_time_axis, new_axes, repr_fields
 from pictl.learning.observation import RuleState
 
@@ -247,7 +248,7 @@ class Trajectory:
 
     def save(self, path: str | Path) -> Path:
         """Write the record to a ``.npz`` file (arrays plus a JSON ``meta`` entry); returns the path."""
-        path = _check_path(path)
+        path = check_file_path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
         arrays: dict[str, Any] = {
@@ -296,20 +297,35 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        """Read a record written by :meth:`save`."""
-        path = _check_path(path)
+        """Read a record written by :meth:`save`.
+
+        Raises
+        ------
+        InvalidParameterError
+            ``path`` is not a file name, or the file cannot be read, is empty, is not an
+            ``.npz`` archive, or lacks an entry or holds one of the wrong type or shape (the
+            message says which).
+        """
+        path = check_file_path(path)
         try:
             return cls._load(path)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, EOFError, zipfile.BadZipFile, ValueError, KeyError, TypeError) as exc:
             raise InvalidParameterError(
                 f"path: {str(path)!r} is not a trajectory file written by Trajectory.save ({type(exc).__name__}: {exc})"
             ) from None
 
     @classmethod
     def _load(cls, path: Path) -> Trajectory:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            get = {k: z[k] for k in z.files if k != "meta"}
+        with open(path, "rb") as fh:  # our handle: np.load leaks its own when the zip archive is corrupt
+            loaded = np.load(fh, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ValueError("it holds a single array (.npy), not an .npz archive")
+            with loaded as z:
+                meta = json.loads(str(z["meta"]))
+                get = {k: z[k] for k in z.files if k != "meta"}
+        if not isinstance(meta, dict):
+            raise ValueError(f"meta must be a JSON object, got {type(meta).__name__}")
+        _check_arrays(get, meta)
         div = None
         if meta["diverged"] is not None:
             d = meta["diverged"]
@@ -349,6 +365,37 @@ class Trajectory:
 
 
 
+def _array(get: dict[str, Any], key: str, shape: tuple[int | None, ...], kinds: str = "iuf") -> NDArray[Any]:
+    """Entry ``key`` of a loaded archive: a real array (dtype kind in ``kinds``) of ``shape`` (None: any size)."""
+    a = get[key]
+    want = "(" + ", ".join("any" if d is None else str(d) for d in shape) + ")"
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in kinds:
+        raise ValueError(f"{key} must be a real numeric array of shape {want}, got dtype {getattr(a, 'dtype', '?')}")
+    if a.ndim != len(shape) or any(d is not None and d != k for d, k in zip(shape, a.shape, strict=True)):
+        raise ValueError(f"{key} must have shape {want}, got {a.shape}")
+    return a
+
+
+def _check_arrays(get: dict[str, Any], meta: dict[str, Any]) -> None:
+    """Shapes and dtypes of a loaded record agree with each other (``R`` records, ``K`` robots, ``m x n``)."""
+    R = _array(get, "times", (None,), "iu").shape[0]
+    K, m, n = _array(get, "final_C", (None, None, None)).shape
+    if R < 1 or K < 1 or m < 1 or n < 1:
+        raise ValueError(f"times and final_C must be non-empty, got {R} record(s) and final_C of shape {(K, m, n)}")
+    _array(get, "C", (R, K, m, n))
+    _array(get, "pi", (R, K))
+    _array(get, "model_error", (R, K))
+    _array(get, "states", (R, K, n))
+    _array(get, "final_state", (K, n))
+    optional = {"model_condition": (R, K), "model_T": (K, n, n), "model_V": (K, n, m), "model_D": (K, n, n)}
+    for key, shape in optional.items():
+        if key in get:
+            _array(get, key, shape)
+    if meta.get("diverged") is not None:
+        _array(get, "diverged_last_state", (K, n))
+        _array(get, "diverged_last_C", (K, m, n))
+
+
 class SimulationInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`pictl.learning.simulate`, carrying what was recorded until then.
 
@@ -361,10 +408,3 @@ class SimulationInterrupted(KeyboardInterrupt):
         super().__init__(f"interrupted after {trajectory.steps_done} of {trajectory.steps} steps")
         self.trajectory = trajectory
 
-def _check_path(path: object) -> Path:
-    if not isinstance(path, (str, os.PathLike)) or str(path) in ("", "."):
-        raise InvalidParameterError(f"path must be a file name (str or os.PathLike), got {path!r:.60}")
-    p = Path(path)
-    if p.is_dir():
-        raise InvalidParameterError(f"path must be a file name, but {str(p)!r} is a directory")
-    return p

@@ -222,8 +222,18 @@ def test_bootstrap_block_length_and_seed() -> None:
     assert a.std_error == b.std_error
     short = L.estimate_pi(x, method="bootstrap", block_length=1)  # ignores the correlation: too small
     assert short.std_error < 0.6 * a.std_error
-    whole = L.estimate_pi(x, method="bootstrap", block_length=10**6)  # clipped to the run
-    assert np.isfinite(whole.std_error)
+    # a block as long as the run would make every resample the run itself (std_error ~1e-16, CI [x, x]):
+    # the bootstrap needs at least 2 blocks, so block_length is at most N/2 for one run
+    for too_long in (10**6, 2999, 1500):
+        with pytest.raises(pictl.InvalidParameterError, match="block_length must be at most 1499 .*at least 2 blocks"):
+            L.estimate_pi(x, method="bootstrap", block_length=too_long)
+    half = L.estimate_pi(x, method="bootstrap", block_length=1499)  # the longest: 2 blocks
+    assert np.isfinite(half.std_error) and half.std_error > 0.1 * a.std_error
+    runs = np.stack([x[:1500], x[1500:]], axis=1)[:, :, None]  # 2 runs of 1499 pairs: one block each is enough
+    assert np.isfinite(L.estimate_pi(runs, method="bootstrap", block_length=1499).std_error)
+    with pytest.raises(pictl.InvalidParameterError, match="block_length must be at most 1499 "):
+        L.estimate_pi(runs, method="bootstrap", block_length=1500)  # a block lies within one run
+    assert np.isfinite(L.estimate_pi(x, block_length=10**6).std_error)  # the asymptotic method does not use it
 
 
 def test_estimation_arguments_raise_pictl_errors() -> None:

@@ -313,3 +313,21 @@ def test_a_finite_but_overflowing_step_is_reported_as_divergence_without_a_warni
     loop = pictl.LinearLoop(0.5 * pictl.rotation(0.3), np.eye(2), np.eye(2))
     fp = L.find_fixed_point(L.eq29(1e308, 0.002), loop, np.zeros((2, 2)))
     assert fp.reason == "diverged" and not fp.converged
+
+
+def test_judge_checks_optimum_sigma_as_a_positive_definite_covariance() -> None:
+    loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    K = L.eq29(0.01, 0.002).paired_objective(loop)
+    C = 0.5 * np.eye(2)
+    Sigma = pictl.stationary_covariance(loop.closed_loop(C), loop.noise_covariance)
+    assert L.judge(loop, K, C, optimum_sigma=Sigma).sigma_gap == pytest.approx(0.0, abs=1e-14)
+    bad = [
+        (-np.eye(2), pictl.NoiseCovarianceError, "optimum_sigma must be positive definite"),  # sigma_gap 2.0 before
+        (np.zeros((2, 2)), pictl.NoiseCovarianceError, "optimum_sigma must be positive definite"),
+        (np.array([[1.0, 0.5], [0.0, 1.0]]), pictl.NoiseCovarianceError, "optimum_sigma must be symmetric"),
+        (np.eye(3), pictl.ShapeError, r"optimum_sigma must have shape \(2, 2\)"),
+        (np.full((2, 2), np.nan), pictl.NonFiniteError, "optimum_sigma contains NaN"),
+    ]
+    for S, error, message in bad:
+        with pytest.raises(error, match=message):
+            L.judge(loop, K, C, optimum_sigma=S)

@@ -69,3 +69,55 @@ def test_observation_from_loop_and_broadcast_check_their_arguments() -> None:
         st.broadcast(10**12)
     with pytest.raises(pictl.PictlError, match="m must be an integer"):
         L.RuleState.of(np.zeros((2, 2)), np.ones(3))
+
+
+def _fields() -> dict[str, object]:
+    return dict(s=np.ones((3, 2)), s_next=np.ones((3, 2)), a=np.ones((3, 1)), T=0.5 * np.eye(2),
+                V=np.ones((2, 1)), D=np.eye(2), step=4)
+
+
+def test_observation_checks_its_fields() -> None:
+    obs = L.Observation(**{**_fields(), "s": [[1, 2]] * 3, "T": np.stack([0.5 * np.eye(2)] * 3)})  # type: ignore[arg-type]
+    assert obs.s.dtype == np.float64 and obs.T.shape == (3, 2, 2)  # converted; per-robot models allowed
+    bad: list[tuple[dict[str, object], type[Exception], str]] = [
+        ({"s": "abc"}, pictl.ShapeError, "s must be a real numeric array"),
+        ({"s": 3.0}, pictl.ShapeError, r"s must have shape \(\.\.\., n\)"),
+        ({"s_next": np.ones((3, 3))}, pictl.ShapeError, r"s_next must have the shape of s \(3, 2\)"),
+        ({"a": np.ones((3, 2))}, pictl.ShapeError, r"a must have shape \(3, 1\)"),
+        ({"T": np.eye(3)}, pictl.ShapeError, r"T must have shape \(2, 2\) \(shared\) or \(3, 2, 2\)"),
+        ({"T": np.zeros((4, 2, 2))}, pictl.ShapeError, r"T must have shape \(2, 2\)"),
+        ({"V": np.ones((3, 1))}, pictl.ShapeError, r"V must have shape \(2, m\)"),
+        ({"V": "x"}, pictl.ShapeError, "V must be a real numeric array"),
+        ({"D": np.full((2, 2), np.nan)}, pictl.NonFiniteError, "D contains NaN"),
+        ({"s": np.full((3, 2), np.inf)}, pictl.NonFiniteError, "s contains NaN"),
+        ({"step": -1}, pictl.InvalidParameterError, "step must be an integer >= 0"),
+        ({"step": "x"}, pictl.InvalidParameterError, "step must be an integer"),
+    ]
+    for change, error, message in bad:
+        with pytest.raises(error, match=message):
+            L.Observation(**{**_fields(), **change})  # type: ignore[arg-type]  # all accepted before
+    with pytest.raises(pictl.ShapeError, match="T must"):
+        dataclasses.replace(L.Observation(**_fields()), T=np.eye(3))  # type: ignore[arg-type]
+
+
+def test_rule_state_checks_its_fields() -> None:
+    st = L.RuleState([[1, 2], [3, 4]], 2, None, 1)  # type: ignore[arg-type]
+    assert st.C.dtype == np.float64 and (st.step, st.skipped) == (2, 1)
+    assert L.RuleState(np.zeros((4, 2, 2)), theta=np.zeros((4, 3))).theta.shape == (4, 3)  # type: ignore[union-attr]
+    bad: list[tuple[dict[str, object], type[Exception], str]] = [
+        ({"C": "x"}, pictl.ShapeError, "C must be a real numeric array"),
+        ({"C": np.zeros(3)}, pictl.ShapeError, r"C must be a matrix \(m, n\) or a stack"),
+        ({"C": np.zeros((2, 2, 2, 2))}, pictl.ShapeError, "C must be a matrix"),
+        ({"C": np.full((2, 2), np.nan)}, pictl.NonFiniteError, "C contains NaN"),
+        ({"C": np.eye(2), "step": -1}, pictl.InvalidParameterError, "step must be an integer >= 0"),
+        ({"C": np.eye(2), "skipped": 0.5}, pictl.InvalidParameterError, "skipped must be an integer"),
+        ({"C": np.eye(2), "theta": "x"}, pictl.ShapeError, "theta must be a real numeric array"),
+        ({"C": np.zeros((4, 2, 2)), "theta": np.zeros((3, 2))}, pictl.ShapeError, r"theta must have shape \(4, p\)"),
+        ({"C": np.eye(2), "theta": np.zeros((1, 2))}, pictl.ShapeError, r"theta must have shape \(p,\)"),
+    ]
+    for kwargs, error, message in bad:
+        with pytest.raises(error, match=message):
+            L.RuleState(**kwargs)  # type: ignore[arg-type]  # all accepted before
+    # the states the rules return are not re-checked: a diverging update reaches simulate's divergence test
+    nan = st.advance(np.full((2, 2), np.nan))
+    assert nan.step == 3 and np.isnan(nan.C).all()

@@ -246,3 +246,38 @@ def test_rule_methods_reject_wrong_state_and_observation_types() -> None:
         L.noise_scale("x")
     with pytest.raises(pictl.PictlError, match="C0"):
         L.gradient_ascent(K, 0.01, L.FixedGainRotation(0.3)).init(1 + 2j)
+
+
+@pytest.mark.parametrize("name", [["eq29"], {"eq29": 1}, 3, None, b"eq29"])
+def test_make_rule_refuses_a_name_that_is_not_a_string(name: object) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="the rule name must be a string, got .*expected one of"):
+        L.make_rule({"name": name, "eps": 0.01})  # a list or a dict gave TypeError: unhashable
+    with pytest.raises(pictl.InvalidParameterError, match="the rule name must be a string"):
+        L.make_rule({"name": "normalized", "rule": {"name": name}, "norm": 1.0})
+
+
+RULE_MAKERS = [
+    lambda: L.eq27(0.01),
+    lambda: L.eq29(0.01, 0.002),
+    lambda: L.eq30(0.01),
+    lambda: L.eq31(0.01),
+    lambda: L.eq32(0.01, 0.001),
+    lambda: L.gradient_ascent(pictl.PI() - 0.1 * pictl.StatePower(), 0.01),
+    lambda: L.normalized(L.eq30(0.01), 1.0),
+    lambda: L.frozen(),
+]
+
+
+@pytest.mark.parametrize("make", RULE_MAKERS, ids=["eq27", "eq29", "eq30", "eq31", "eq32", "gradient", "normalized",
+                                                   "frozen"])
+def test_update_refuses_a_state_that_does_not_fit_the_observation(make) -> None:
+    rule = make()
+    loop22 = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
+    state23 = L.RuleState(0.1 * np.ones((2, 3)))
+    with pytest.raises(pictl.ShapeError, match=r"state.C has shape \(2, 3\), .*must have shape \(2, 2\)"):
+        rule.update(state23, L.Observation.from_loop(loop22, np.zeros(2)))  # a broadcast ValueError before
+    ens = rule.init(0.1 * np.eye(2)).broadcast(4)
+    with pytest.raises(pictl.ShapeError, match=r"state.C has shape \(4, 2, 2\), .*must have shape \(3, 2, 2\)"):
+        rule.update(ens, L.Observation.from_loop(loop22, np.ones((3, 2))))  # 4 controllers, 3 robots' states
+    dC, new = rule.update(ens, L.Observation.from_loop(loop22, np.ones((4, 2))))
+    assert dC.shape == (4, 2, 2) and new.C.shape == (4, 2, 2)

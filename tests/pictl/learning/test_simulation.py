@@ -200,3 +200,13 @@ def test_simulate_rejects_a_huge_number_of_robot_steps() -> None:
         L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 10**12)
     with pytest.raises(pictl.PictlError, match="robot-steps exceeds"):
         L.simulate(loop, L.eq29(0.01, 0.002), np.zeros((2, 2)), 10**6, ensemble=10**5)
+
+
+def test_simulate_refuses_an_astronomical_step_count_and_a_progress_that_is_no_bool(loop: pictl.LinearLoop) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match=r"about 10\^400 robot-steps exceeds"):
+        L.simulate(loop, L.frozen(), 0.1 * np.eye(2), 10**400, model="true")  # OverflowError before
+    for bad in ("no", 1, 0.0, [], "True"):
+        with pytest.raises(pictl.InvalidParameterError, match="progress must be True, False or None, got"):
+            L.simulate(loop, L.frozen(), 0.1 * np.eye(2), 5, model="true", progress=bad)  # type: ignore[arg-type]
+    tr = L.simulate(loop, L.frozen(), 0.1 * np.eye(2), 5, model="true", progress=np.False_)  # type: ignore[arg-type]
+    assert tr.ok

@@ -203,3 +203,80 @@ def test_the_matrix_free_route_above_the_dense_size(monkeypatch: pytest.MonkeyPa
     assert p.residual <= 1e-10 and p.neutral_directions == 3 and p.unstable_directions == 0
     assert p.rate == pytest.approx(0.6, rel=1e-6)
     assert len(p.eigenvalues) == 7  # the leading k = p - 2 only
+
+
+LOOP32 = pictl.random_loop(3, 2, seed=0, spectral_radius=0.8)
+
+
+def test_given_starts_labels_and_counts_are_checked() -> None:
+    rule = learning.eq29(0.01, 0.002)
+    for bad in (np.zeros((3, 2)), np.zeros((3, 3)), np.zeros((1, 2, 3))):  # (3, 2) was reshaped to (2, 3) silently
+        with pytest.raises(pictl.ShapeError, match=r"starts\[0\] must .*shape"):
+            learning.stationary_points(rule, LOOP32, starts=[bad])
+    ok = [np.zeros((2, 3)), np.zeros((2, 3))]
+    for labels in (3, "ab", b"ab"):
+        with pytest.raises(pictl.InvalidParameterError, match="labels must be a sequence of strings"):
+            learning.stationary_points(rule, LOOP32, starts=ok, labels=labels)  # type: ignore[arg-type]
+    with pytest.raises(pictl.InvalidParameterError, match=r"labels\[1\] must be a string, got int"):
+        learning.stationary_points(rule, LOOP32, starts=ok, labels=["a", 2])  # type: ignore[list-item]
+    with pytest.raises(pictl.InvalidParameterError, match="max_iter must be at most 100000 .*an integer of 401 digits"):
+        learning.stationary_points(rule, LOOP32, max_iter=10**400)
+    with pytest.raises(pictl.AllocationError, match="random_starts"):
+        learning.stationary_points(rule, LOOP32, random_starts=10**12)
+    with pytest.raises(pictl.NoiseCovarianceError, match="optimum_sigma must be positive definite"):
+        learning.stationary_points(rule, LOOP32, optimum_sigma=-np.eye(3))  # before the search, not after it
+    with pytest.raises(pictl.InvalidParameterError, match="optimum_value must be finite"):
+        learning.stationary_points(rule, LOOP32, optimum_value=float("nan"))
+
+
+@pytest.mark.parametrize("gamma", [float("nan"), float("inf"), -1.0, 0.0, 1.0, 1.5, "x", None, True])
+def test_the_closed_form_eq29_point_needs_gamma_in_the_unit_interval(gamma: object) -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="gamma must"):
+        eq29_stationary_controller(LOOP32, gamma)  # type: ignore[arg-type]  # all-NaN matrices before
+
+
+def test_the_closed_form_eq29_point_checks_the_loop_and_near() -> None:
+    with pytest.raises(pictl.InvalidParameterError, match="loop must be a pictl.LinearLoop, got NoneType"):
+        eq29_stationary_controller(None, 0.5)  # type: ignore[arg-type]
+    with pytest.raises(pictl.ShapeError, match=r"near must have shape \(2, 3\)"):
+        eq29_stationary_controller(LOOP32, 0.5, near=np.zeros((3, 2)))
+    C = eq29_stationary_controller(LOOP32, 0.5, near=np.zeros((2, 3)))
+    assert C.shape == (2, 3) and np.all(np.isfinite(C))
+
+
+def test_random_starts_are_built_lazily_under_a_time_limit() -> None:
+    """20000 random starts took 49 s to build before the 1 s limit was first checked."""
+    import time
+
+    t0 = time.perf_counter()
+    sp = learning.stationary_points(learning.eq29(0.01, 0.002), LOOP32, random_starts=20000, time_limit=0.5)
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 5.0, elapsed
+    assert not sp.complete and "the time limit (0.5 s) stopped the search" in sp.message
+    assert len(sp.starts) < 20000
+
+
+@pytest.mark.parametrize(
+    "make", [lambda: learning.eq29(0.01, 0.002), lambda: learning.eq30(0.01)], ids=["eq29", "eq30"]
+)
+def test_a_loop_without_actuation_has_no_random_start(make) -> None:
+    """V = 0: no controller moves R = T; a random start was scaled by 1/max(|V G|, 1e-300) to entries ~1e299."""
+    loop = pictl.LinearLoop(0.5 * np.eye(2), np.zeros((2, 1)), np.eye(2))
+    sp = learning.stationary_points(make(), loop, random_starts=3)
+    assert sp.complete and len(sp) == 1 and sp[0].residual == 0.0
+    assert not any("random" in s.label for s in sp.starts)
+
+
+def test_random_starts_move_r_when_v_is_rank_deficient() -> None:
+    """Directions of C that V annihilates do not move R: the random starts are drawn in the others."""
+    V = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 1.0]])  # rank 1: C -> V C ignores the (1, -1) direction
+    loop = pictl.LinearLoop(0.3 * np.eye(3), V, np.eye(3))
+    rule = learning.eq29(0.01, 0.002)
+    from pictl.learning._starts import default_starts
+
+    starts = [C for label, C in default_starts(rule, loop, 0, 5) if label.startswith("random")]
+    assert len(starts) == 5
+    P = np.linalg.pinv(V) @ V
+    for C in starts:
+        np.testing.assert_allclose(P @ C, C, atol=1e-12)  # no part in null(V)
+        assert learning.domain_margin(rule, loop, C) > 0.0

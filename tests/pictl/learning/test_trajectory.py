@@ -62,3 +62,35 @@ def test_bad_arguments_name_themselves(run: pictl.learning.Trajectory) -> None:
         run.plot("entropy", _axes())
     with pytest.raises(pictl.InvalidParameterError, match="robot must be an integer from 0 to 2, got 3"):
         run.plot("C", _axes(), robot=3)
+
+
+def test_load_refuses_empty_and_malformed_files(run: pictl.learning.Trajectory, tmp_path) -> None:
+    path = run.save(tmp_path / "ok.npz")
+    back = L.Trajectory.load(path)
+    assert back.ensemble == 3 and "Trajectory(" in repr(back)
+    good = dict(np.load(path))
+    (tmp_path / "empty.npz").write_bytes(b"")
+    (tmp_path / "zip.npz").write_bytes(b"PK\x03\x04 not a zip archive")
+    np.save(tmp_path / "one.npy", np.ones(3))
+    cases = {
+        "empty.npz": "EOFError",  # EOFError escaped before
+        "zip.npz": "BadZipFile",
+        "one.npy": "single array",
+    }
+    changes = {
+        "final_C": (np.array("garbage"), "final_C must be a real numeric array"),  # loaded, then repr IndexError
+        "pi": (np.ones((21, 7)), r"pi must have shape \(21, 3\)"),
+        "C": (np.ones((21, 3, 2, 1)), r"C must have shape \(21, 3, 1, 2\)"),
+        "times": (np.linspace(0.0, 1.0, 21), "times must be a real numeric array of shape"),
+        "states": (np.ones((21, 3)), r"states must have shape \(21, 3, 2\)"),
+        "model_T": (np.ones((3, 3, 3)), r"model_T must have shape \(3, 2, 2\)"),
+        "meta": (np.array("[1, 2]"), "meta must be a JSON object"),
+    }
+    for key, (value, message) in changes.items():
+        name = f"bad_{key}.npz"
+        np.savez(tmp_path / name, **{**good, key: value})
+        cases[name] = message
+    for name, message in cases.items():
+        refused = f"not a trajectory file written by Trajectory.save .*{message}"
+        with pytest.raises(pictl.InvalidParameterError, match=refused):
+            L.Trajectory.load(tmp_path / name)
