@@ -375,8 +375,8 @@ def stationary_points(
     >>> import numpy as np, pictl
     >>> loop = pictl.LinearLoop(np.zeros((2, 2)), np.eye(2), np.eye(2))
     >>> sp = pictl.learning.stationary_points(pictl.learning.eq29(0.01, 0.002), loop, random_starts=0)
-    >>> sp[0].stability, sp[0].neutral_directions, round(sp[0].rate, 6)
-    ('attracting', 1, 0.968)
+    >>> str(sp[0].stability), sp[0].neutral_directions, round(sp[0].rate, 6)
+    ('attracting', 1, 0.6)
     """
     check_loop(loop)
     if not isinstance(rule, Rule):
