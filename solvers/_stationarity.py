@@ -40,13 +40,14 @@ def kkt_residual(loop: LinearLoop, objective: Objective, constraints: tuple[Budg
     grad g_i`` with ``mu_i >= 0`` on the active budgets (within :data:`ACTIVE_RTOL` of their
     limit); the multipliers are the nonnegative least-squares fit (``scipy.optimize.nnls``).
     """
-    g = np.asarray(objective.gradient(loop, C), dtype=float).ravel()
-    active = [b for b in constraints if b.term.value(loop, C) >= b.limit * (1.0 - ACTIVE_RTOL)]
+    ev = pictl.evaluate(loop, C)  # one factorisation serves the objective and every budget
+    g = np.asarray(objective.value_and_gradient_on(ev)[1], dtype=float).ravel()
+    active = [b for b in constraints if b.term.evaluate(ev) >= b.limit * (1.0 - ACTIVE_RTOL)]
     if not active:
         return float(np.max(np.abs(g))) if g.size else 0.0
     from scipy.optimize import nnls  # loaded where used: `import solvers` stays free of scipy.optimize
 
-    A = np.column_stack([np.asarray(b.term.gradient(loop, C), dtype=float).ravel() for b in active])
+    A = np.column_stack([np.asarray(b.term.value_and_gradient_on(ev)[1], dtype=float).ravel() for b in active])
     scale = np.maximum(np.max(np.abs(A), axis=0), 1e-300)  # columns of order 1 for the fit
     mu, _ = nnls(A / scale, g)
     r = g - (A / scale) @ mu
