@@ -20,6 +20,7 @@ from pictl._errors import (
     InvalidParameterError,
     NoiseCovarianceError,
     NonFiniteError,
+    PictlError,
     ShapeError,
     SingularNoiseError,
 )
@@ -277,15 +278,9 @@ def check_covariance(
             raise type(exc)(f"{exc} (of {name} normalised by its scale, about {float(np.max(s2)):.3g})") from None
         return sym * s2[..., None, None]
     if n == 1:
-        asym = np.zeros_like(scale)
         sym = value.copy()
-    else:
-        asym = np.max(np.abs(value - np.swapaxes(value, -1, -2)), axis=(-2, -1))
+    check_symmetric(name, value, NoiseCovarianceError)
     safe = np.maximum(scale, 1e-300)
-    rel = asym / safe
-    if np.any(rel > SYMMETRY_RTOL):
-        k = int(np.argmax(rel))
-        _raise_asymmetric(name, float(np.ravel(asym)[k]), float(np.ravel(rel)[k]))
     if n == 1:
         lo = value[..., 0, 0]
     elif n == 2:
@@ -306,7 +301,8 @@ def check_covariance(
     return sym
 
 
-def check_symmetric(name: str, value: NDArray[np.float64]) -> None:
+def check_symmetric(name: str, value: NDArray[np.float64],
+                    error: type[PictlError] = InvalidParameterError) -> None:
     """Check that a matrix or stack ``(..., n, n)`` is symmetric up to :data:`SYMMETRY_RTOL`.
 
     The tolerance is relative to the largest entry of each matrix; non-finite entries are left to
@@ -315,7 +311,8 @@ def check_symmetric(name: str, value: NDArray[np.float64]) -> None:
     Raises
     ------
     InvalidParameterError
-        ``value`` is asymmetric beyond the tolerance.
+        ``value`` is asymmetric beyond the tolerance (``error``: :class:`NoiseCovarianceError`
+        for a covariance, :func:`check_covariance`).
     """
     if value.size == 0 or value.shape[-1] < 2:
         return
@@ -325,14 +322,11 @@ def check_symmetric(name: str, value: NDArray[np.float64]) -> None:
         rel = asym / np.maximum(np.max(np.abs(finite), axis=(-2, -1)), 1e-300)
     if np.any(rel > SYMMETRY_RTOL):
         k = int(np.argmax(rel))
-        raise InvalidParameterError(
-            f"{name} must be symmetric: largest |{name} - {name}^T| entry is {float(np.ravel(asym)[k]):.3g} "
-            f"(relative {float(np.ravel(rel)[k]):.3g}, tolerance {SYMMETRY_RTOL:g})"
-        )
+        _raise_asymmetric(name, float(np.ravel(asym)[k]), float(np.ravel(rel)[k]), error)
 
 
-def _raise_asymmetric(name: str, asym: float, rel: float) -> None:
-    raise NoiseCovarianceError(
+def _raise_asymmetric(name: str, asym: float, rel: float, error: type[PictlError] = NoiseCovarianceError) -> None:
+    raise error(
         f"{name} must be symmetric: largest |{name} - {name}^T| entry is {asym:.3g} "
         f"(relative {rel:.3g}, tolerance {SYMMETRY_RTOL:g})"
     )

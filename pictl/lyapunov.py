@@ -488,7 +488,7 @@ class SchurLyapunov:
         """Solve the adjoint equation ``X = R^T X R + Q`` (``Q`` symmetric)."""
         Q = as_matrix("Q", Q, self.n, self.n)
         check_symmetric("Q", Q)
-        X = self.from_schur(self.solve_schur(self.to_schur(Q), adjoint=True))
+        X = self.from_schur(self.solve_schur(self.U.T @ Q @ self.U, adjoint=True))
         return 0.5 * (X + X.T)
 
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 import pictl
-from pictl import Budget, LinearLoop, Objective, PictlError
+from pictl import Budget, LinearLoop, LoopEvaluation, Objective, PictlError
 from solvers._result import Result, Status, gap_status
 
 __all__ = ["ACTIVE_RTOL", "KKT_RTOL", "kkt_residual", "stationary_or_polished"]
@@ -33,14 +33,16 @@ KKT_RTOL = 1e-6
 ACTIVE_RTOL = 1e-6
 
 
-def kkt_residual(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], C: np.ndarray) -> float:
+def kkt_residual(loop: LinearLoop, objective: Objective, constraints: tuple[Budget, ...], C: np.ndarray,
+                 reuse: LoopEvaluation | None = None) -> float:
     """Max-norm of ``grad K - sum_i mu_i grad g_i`` at ``C``, ``mu >= 0`` by least squares over the active budgets.
 
     Maximising ``K`` subject to ``g_i(C) <= limit_i``, a local optimum has ``grad K = sum_i mu_i
     grad g_i`` with ``mu_i >= 0`` on the active budgets (within :data:`ACTIVE_RTOL` of their
     limit); the multipliers are the nonnegative least-squares fit (``scipy.optimize.nnls``).
+    ``reuse``: an evaluation of ``loop`` at ``C`` made before (:func:`pictl.evaluate`).
     """
-    ev = pictl.evaluate(loop, C)  # one factorisation serves the objective and every budget
+    ev = pictl.evaluate(loop, C, reuse=reuse)  # one factorisation serves the objective and every budget
     g = np.asarray(objective.value_and_gradient_on(ev)[1], dtype=float).ravel()
     active = [b for b in constraints if b.term.evaluate(ev) >= b.limit * (1.0 - ACTIVE_RTOL)]
     if not active:
@@ -95,12 +97,12 @@ def stationary_or_polished(loop: LinearLoop, objective: Objective, constraints: 
     try:
         out = local_optimum(loop, objective, constraints, C0=C, gtol=1e-10, method=method)
         polished = np.asarray(out.C, dtype=float)
-        res1 = kkt_residual(loop, objective, constraints, polished) if out.converged else np.inf
+        res1 = kkt_residual(loop, objective, constraints, polished, out.evaluation) if out.converged else np.inf
     except PictlError as exc:
         return dataclasses.replace(result, status=Status.FAILED, message=(
             f"{result.message}; but {what}, and a polish by the local route over C failed ({exc})"))
     if res1 <= KKT_RTOL * (1.0 + abs(out.value)) and out.value >= result.value - tol:
-        ev = pictl.evaluate(loop, polished)
+        ev = pictl.evaluate(loop, polished, reuse=out.evaluation)
         value = float(out.value)
         # the bound holds for every controller: at the polished value its gap may close (the budgets
         # are judged exactly after this, by meet_budgets, which demotes an answer it has to move)

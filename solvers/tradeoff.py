@@ -302,10 +302,17 @@ class Tradeoff:
         """
         if controllers is not None and not isinstance(controllers, Mapping):
             raise InvalidParameterError(f"controllers must be a mapping label -> C, got {type(controllers).__name__}")
-        given: dict[str, tuple[float, float]] = {}  # the caller's controllers: (power, PI), checked first
+        pi = PI(self.tau)
+
+        def mark(C: ArrayLike) -> tuple[float, float]:
+            """``(term(C), PI_tau(C))`` from one evaluation of the loop under ``C``."""
+            ev = pictl.evaluate(self.loop, C)
+            return float(self.term.evaluate(ev)), float(pi.evaluate(ev))
+
+        given: dict[str, tuple[float, float]] = {}  # the caller's controllers, checked first
         for label, C in (controllers or {}).items():
             try:
-                given[str(label)] = (float(self.term.value(self.loop, C)), float(PI(self.tau).value(self.loop, C)))
+                given[str(label)] = mark(C)
             except PictlError as exc:
                 raise type(exc)(f"controllers[{label!r}]: {exc}") from None
         ax = new_axes(ax)
@@ -313,7 +320,6 @@ class Tradeoff:
         order = np.argsort(x)
         x, v, b, cert = x[order], v[order], b[order], self.certified[order]
         what = r"\mathrm{tr}\,\Sigma" if isinstance(self.term, StatePower) else r"\mathbb{E}\,|a|^2"
-        pi = PI(self.tau)
         start: list[tuple[float, float]] = []
         if self.minimum is not None:
             try:
@@ -345,9 +351,7 @@ class Tradeoff:
         marks = dict(given)
         if uncontrolled and not (start and not np.any(C0)):
             if float(np.max(np.abs(np.linalg.eigvals(self.loop.T)))) < 1.0:
-                zeros = np.zeros((self.loop.m, self.loop.n))
-                marks = {"$C = 0$": (float(self.term.value(self.loop, zeros)), float(pi.value(self.loop, zeros))),
-                         **marks}
+                marks = {"$C = 0$": mark(np.zeros((self.loop.m, self.loop.n))), **marks}
         for i, (label, (px, py)) in enumerate(marks.items()):
             ax.plot([px], [py], marker="*sD^vP"[i % 6], ms=11 if i == 0 else 8, ls="none", color=f"C{i + 1}",
                     mec="black", mew=0.5, label=f"{label}: P = {px:.3g}, PI = {_short(py)}")
